@@ -1,0 +1,67 @@
+"""`evorobogami SUBCOMMAND ...`: parses, hands over to the package that owns the subcommand, prints.
+
+Each package's ``cli`` module has ``register(subparsers)``, which adds its
+subcommands with ``set_defaults(handler=...)``; a handler takes the parsed
+arguments and returns the exit status. Handlers import their heavy
+dependencies themselves, so ``--help`` stays fast. A user error (any of the
+packages' error families) is printed as one line and exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+# The order here is the order in `evorobogami --help`.
+COMMAND_MODULES = ("tui.cli", "study.cli", "sim.cli", "render.cli", "evolution.cli")
+ERROR_CLASSES = (
+    ("sim.errors", "SimError"),
+    ("render.errors", "RenderError"),
+    ("study.errors", "StudyError"),
+    ("evolution.errors", "EvolutionError"),
+)
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    classes = []
+    for module_name, class_name in ERROR_CLASSES:
+        module = importlib.import_module(module_name)
+        classes.append(getattr(module, class_name))
+    return tuple(classes)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="evorobogami",
+        description="Human-in-the-loop evolutionary robotics (EvoRobogami, GECCO 2022).",
+    )
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for module_name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name != module_name:
+                raise
+            continue
+        module.register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    user_errors = _user_errors()
+    try:
+        return int(args.handler(args) or 0)
+    except user_errors as exc:
+        print(f"evorobogami {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"evorobogami {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""render: offscreen pictures of robots (preview PNG, walk GIF, mesh export) through OSMesa."""

@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Sourced by scripts/run.sh and scripts/test.sh: makes .venv with the pinned
+# dependencies and checks the OSMesa system library. Idempotent and quick when
+# nothing changed (a stamp file records what was installed).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="$ROOT/.venv"
+PYTHON="${PYTHON:-python3}"
+
+need_apt=()
+if ! "$PYTHON" -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null; then
+  echo "EvoRobogami needs Python >= 3.11 (found: $("$PYTHON" --version 2>&1)). Set PYTHON=/path/to/python3.11." >&2
+  exit 1
+fi
+if ! "$PYTHON" -c 'import ensurepip, venv' 2>/dev/null; then
+  need_apt+=("python3-venv")
+fi
+if ! ldconfig -p 2>/dev/null | grep -q 'libOSMesa\.so'; then
+  need_apt+=("libosmesa6")
+fi
+if [ ${#need_apt[@]} -gt 0 ]; then
+  if [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null; then
+    echo "Installing system packages: ${need_apt[*]}" >&2
+    DEBIAN_FRONTEND=noninteractive apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_apt[@]}" >/dev/null
+  else
+    echo "Missing system packages. Run: sudo apt-get install -y ${need_apt[*]}" >&2
+    exit 1
+  fi
+fi
+
+stamp="$VENV/.evorobogami-installed"
+wanted="$(cat "$ROOT/requirements/constraints.txt" "$ROOT/pyproject.toml" | sha256sum | cut -d' ' -f1)"
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$wanted" ]; then
+  [ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
+  "$VENV/bin/python" -m pip install -q --disable-pip-version-check --upgrade pip
+  "$VENV/bin/python" -m pip install -q --disable-pip-version-check \
+    -c "$ROOT/requirements/constraints.txt" -e "$ROOT[dev]"
+  echo "$wanted" > "$stamp"
+fi
+export PYOPENGL_PLATFORM=osmesa
+export PATH="$VENV/bin:$PATH"

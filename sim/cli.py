@@ -1,0 +1,53 @@
+"""sim's subcommands: `simulate` and `bench`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from sim.environments import ENVIRONMENT_NAMES
+
+    simulate = subparsers.add_parser("simulate", help="simulate a design and print its fitness")
+    simulate.add_argument("design", help="design JSON file")
+    simulate.add_argument("--env", choices=ENVIRONMENT_NAMES, default="ground", help="environment (default: ground)")
+    simulate.add_argument("--json", action="store_true", help="print one JSON object instead of a sentence")
+    simulate.add_argument("--duration", type=float, default=None, help="simulated seconds (default: 30)")
+    simulate.set_defaults(handler=run_simulate)
+
+    bench = subparsers.add_parser("bench", help="benchmark the simulator (us per step, evaluations per second)")
+    bench.add_argument("--repeats", type=int, default=3, help="evaluations per environment (default: 3)")
+    bench.add_argument("--env", choices=ENVIRONMENT_NAMES, action="append", help="only these environments")
+    bench.set_defaults(handler=run_bench)
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    from sim.design import load_design
+    from sim.errors import SimError
+    from sim.simulate import DURATION_S, simulate
+
+    design = load_design(args.design)
+    duration = DURATION_S if args.duration is None else args.duration
+    if not 0 < duration <= 600:
+        raise SimError(f"--duration must be in (0, 600] seconds, got {duration}")
+    result = simulate(design, args.env, duration_s=duration)
+    if args.json:
+        print(json.dumps(result.summary()))
+    elif result.failed:
+        print(f"{args.env}: failed evaluation ({result.reason}) after {result.sim_seconds:.2f} s")
+    else:
+        fell = " (fell off the edge)" if result.fell_off else ""
+        print(f"{args.env}: fitness {result.fitness:.4f} m (dx {result.dx:.4f} m, dy {result.dy:.4f} m){fell}")
+    return 0
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    from sim.bench import print_benchmark
+
+    if args.repeats < 1:
+        from sim.errors import SimError
+
+        raise SimError(f"--repeats must be at least 1, got {args.repeats}")
+    print_benchmark(environments=args.env, repeats=args.repeats)
+    return 0

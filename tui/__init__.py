@@ -1,0 +1,1 @@
+"""tui: the Textual study app that presents study/ and calls sim/ and render/."""
