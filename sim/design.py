@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -301,3 +302,81 @@ def design_to_genome(design: Design) -> np.ndarray:
 def neutral_design() -> Design:
     """Every option at the middle of its range: the genome of all 0.5."""
     return design_from_genome(np.full(GENOME_LENGTH, 0.5))
+
+
+# ---------------------------------------------------------------- editing, by allele path
+# The study app and replay scripts change one allele at a time by its path:
+# "body_shape", "body_scale.x", "num_legs", "mirrored_layout", "legs[i].num_links",
+# "legs[i].links[j].shape", "legs[i].links[j].length_scale". Adding legs or links
+# appends neutral ones (every gene at 0.5); removing them drops the last ones.
+
+NEUTRAL_LINK = Link(shape=LINK_SHAPE_IDS[3], length_scale=1.0)
+NEUTRAL_LEG_LINKS = 3
+
+
+def allele_paths(design: Design) -> list[str]:
+    """Every allele path of this design, in genome order."""
+    paths = ["body_shape", "body_scale.x", "body_scale.y", "body_scale.z", "num_legs", "mirrored_layout"]
+    for i, leg in enumerate(design.legs):
+        paths.append(f"legs[{i}].num_links")
+        for j in range(leg.num_links):
+            paths += [f"legs[{i}].links[{j}].shape", f"legs[{i}].links[{j}].length_scale"]
+    return paths
+
+
+def _check_path(design: Design, path: str) -> list[tuple[str, int | None]]:
+    steps = _parse_path(path)
+    if path not in allele_paths(design):
+        raise DesignError(f"design path '{path}': no such allele in this design (e.g. body_scale.x, legs[0].num_links)")
+    return steps
+
+
+def get_allele(design: Design, path: str) -> Any:
+    data = design_to_dict(design)
+    for key, index in _check_path(design, path):
+        data = data[key] if index is None else data[key][index]
+    return data
+
+
+def set_allele(design: Design, path: str, value: Any) -> Design:
+    """A new design with one allele changed; raises DesignError for a bad path or value."""
+    data = design_to_dict(design)
+    steps = _check_path(design, path)
+    if path == "num_legs":
+        count = _whole(value, "num_legs", LEG_COUNTS)
+        legs = data["legs"][:count]
+        while len(legs) < count:
+            legs.append(_neutral_leg_dict())
+        data["legs"], data["num_legs"] = legs, count
+        return design_from_dict(data)
+    target = data
+    for key, index in steps[:-1]:
+        target = target[key] if index is None else target[key][index]
+    key, index = steps[-1]
+    if key == "num_links":
+        count = _whole(value, path, LINK_COUNTS)
+        links = target["links"][:count]
+        while len(links) < count:
+            links.append({"shape": NEUTRAL_LINK.shape, "length_scale": NEUTRAL_LINK.length_scale})
+        target["links"], target["num_links"] = links, count
+    elif index is None:
+        target[key] = value
+    else:
+        target[key][index] = value
+    return design_from_dict(data)
+
+
+def _neutral_leg_dict() -> dict[str, Any]:
+    link = {"shape": NEUTRAL_LINK.shape, "length_scale": NEUTRAL_LINK.length_scale}
+    return {"num_links": NEUTRAL_LEG_LINKS, "links": [dict(link) for _ in range(NEUTRAL_LEG_LINKS)]}
+
+
+def _parse_path(path: str) -> list[tuple[str, int | None]]:
+    """'legs[1].links[0].shape' -> [('legs', 1), ('links', 0), ('shape', None)]."""
+    steps: list[tuple[str, int | None]] = []
+    for part in path.split("."):
+        match = re.fullmatch(r"([a-z_]+)(?:\[(\d+)\])?", part)
+        if match is None:
+            raise DesignError(f"design path '{path}': malformed (example: legs[0].links[1].shape)")
+        steps.append((match.group(1), None if match.group(2) is None else int(match.group(2))))
+    return steps
