@@ -21,8 +21,6 @@ joint torque limit (sim.world.JOINT_TORQUE_LIMIT_NM).
 
 from __future__ import annotations
 
-import numpy as np
-
 from sim.morphology import Morphology
 
 STILL = {2: (-0.4, 0.8), 3: (-0.4, 0.5, 0.4)}
@@ -37,39 +35,50 @@ SWITCH_TIMEOUT = 3.0  # s after the other group finished its motion
 
 
 class GaitController:
-    """Steps with the world: ``command(t, q)`` gives joint velocity commands."""
+    """Steps with the world: ``command(t, q, out)`` writes joint velocity commands.
+
+    Works on plain Python floats: with a dozen joints that is about twice as
+    fast as numpy, and this runs at every physics step.
+    """
 
     def __init__(self, morphology: Morphology) -> None:
         joints = morphology.parts[1:]
         link_counts = [morphology.design.legs[part.leg].num_links for part in joints]
-        # targets[m, j]: target angle of joint j in motion m.
-        self.targets = np.array(
-            [[motion[count][part.link] for part, count in zip(joints, link_counts, strict=True)] for motion in MOTIONS]
-        )
-        group_of_joint = np.array([morphology.gait_groups[part.leg] for part in joints])
-        self.group_masks = [group_of_joint == 0, group_of_joint == 1]
+        # targets[m][j]: target angle of joint j in motion m.
+        self.targets = [
+            [motion[count][part.link] for part, count in zip(joints, link_counts, strict=True)] for motion in MOTIONS
+        ]
+        self.group_of_joint = [morphology.gait_groups[part.leg] for part in joints]
+        self.group_joints = [
+            [j for j, group in enumerate(self.group_of_joint) if group == wanted] for wanted in (0, 1)
+        ]
         self.phase = [0, 1]  # index into MOTIONS of each group's current target
         self.last_finish = [0.0, 0.0]
         self.current = self._current_targets()
 
-    def _current_targets(self) -> np.ndarray:
-        return np.where(self.group_masks[0], self.targets[self.phase[0] % 3], self.targets[self.phase[1] % 3])
+    def _current_targets(self) -> list[float]:
+        by_group = [self.targets[self.phase[0] % 3], self.targets[self.phase[1] % 3]]
+        return [by_group[group][j] for j, group in enumerate(self.group_of_joint)]
 
-    def _should_switch(self, group: int, t: float, error: np.ndarray) -> bool:
-        if np.all(np.abs(error[self.group_masks[group]]) < ARRIVAL_TOLERANCE):
+    def _should_switch(self, group: int, t: float, error: list[float]) -> bool:
+        if all(-ARRIVAL_TOLERANCE < error[j] < ARRIVAL_TOLERANCE for j in self.group_joints[group]):
             return True
         other_finished = self.last_finish[1 - group]
         # The timer runs from the other group's last finish, once per finish.
         return self.last_finish[group] <= other_finished and t - other_finished >= SWITCH_TIMEOUT
 
-    def command(self, t: float, q: np.ndarray) -> np.ndarray:
-        error = self.current - q
-        switching = [self._should_switch(group, t, error) for group in (0, 1)]
-        for group in (0, 1):
-            if switching[group]:
-                self.phase[group] += 1
-                self.last_finish[group] = t
+    def command(self, t: float, q: list[float]) -> list[float]:
+        """Joint velocity commands (rad/s) for joint angles ``q`` at time ``t``."""
+        error = [target - angle for target, angle in zip(self.current, q, strict=True)]
+        switching = [self._should_switch(0, t, error), self._should_switch(1, t, error)]
         if switching[0] or switching[1]:
+            for group in (0, 1):
+                if switching[group]:
+                    self.phase[group] += 1
+                    self.last_finish[group] = t
             self.current = self._current_targets()
-            error = self.current - q
-        return np.clip(POSITION_GAIN * error, -MAX_JOINT_SPEED, MAX_JOINT_SPEED)
+            error = [target - angle for target, angle in zip(self.current, q, strict=True)]
+        limit = MAX_JOINT_SPEED / POSITION_GAIN
+        return [
+            MAX_JOINT_SPEED if e > limit else (-MAX_JOINT_SPEED if e < -limit else POSITION_GAIN * e) for e in error
+        ]

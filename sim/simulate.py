@@ -28,7 +28,7 @@ from sim.world import build_robot, build_terrain, build_world
 
 DURATION_S = 30.0
 TIME_STEP_S = 0.005
-SAMPLE_EVERY_STEPS = 10  # trajectory at 20 Hz, plenty for a GIF shown sped up
+SAMPLE_EVERY_STEPS = 20  # trajectory at 10 Hz: a GIF of 30 s shown 3x faster needs about 3.3 Hz
 START_CLEARANCE_M = 0.02
 FALL_DEPTH_M = 0.10
 EXPLODED_SPEED_M_S = 50.0
@@ -125,24 +125,37 @@ def _pose_matrices(positions: np.ndarray, quaternions: np.ndarray) -> np.ndarray
     return matrices
 
 
-def _quaternion_from_matrix(rotation: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) of a rotation matrix (Shepperd's method, w >= 0)."""
-    m = rotation
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    if trace > 0:
-        s = math.sqrt(trace + 1.0) * 2
-        q = (0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s)
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
-        q = ((m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s)
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
-        q = ((m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s)
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
-        q = ((m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s)
-    quaternion = np.array(q)
-    return quaternion if quaternion[0] >= 0 else -quaternion
+def _quaternions_from_matrices(rotations: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions (w, x, y, z), w >= 0, of (..., 3, 3) rotation matrices."""
+    m = rotations
+    # Each of the four candidates is accurate where its magnitude is largest (Shepperd's method).
+    squares = np.stack(
+        [
+            1 + m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2],
+            1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2],
+            1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2],
+            1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2],
+        ],
+        axis=-1,
+    )
+    best = np.argmax(squares, axis=-1)
+    root = np.sqrt(np.maximum(np.take_along_axis(squares, best[..., None], axis=-1)[..., 0], 1e-300))
+    q = np.empty((*m.shape[:-2], 4))
+    wx, wy, wz = m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]
+    xy, xz, yz = m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1]
+    candidates = [
+        (root, wx / root, wy / root, wz / root),
+        (wx / root, root, xy / root, xz / root),
+        (wy / root, xy / root, root, yz / root),
+        (wz / root, xz / root, yz / root, root),
+    ]
+    for index, candidate in enumerate(candidates):
+        chosen = best == index
+        for axis in range(4):
+            q[..., axis] = np.where(chosen, candidate[axis], q[..., axis]) if index else candidate[axis]
+    q *= 0.5
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0, -q, q)
 
 
 def start_height(morphology: Morphology, env: Environment) -> float:
@@ -177,6 +190,105 @@ def rest_pose_transforms(morphology: Morphology, env: Environment | None = None)
     return transforms
 
 
+class Walk:
+    """One run in progress: the world, the controller and the trajectory so far.
+
+    ``simulate`` drives it as ``control(); world.step(); after_step()`` per step;
+    the benchmark drives the same object to time DART's step on its own.
+    """
+
+    def __init__(
+        self,
+        morphology: Morphology,
+        environment: Environment,
+        *,
+        dt: float,
+        sample_every: int,
+        record: bool = True,
+        physics: dict[str, str] | None = None,
+    ) -> None:
+        self.morphology = morphology
+        self.environment = environment
+        self.dt = dt
+        self.sample_every = sample_every
+        self.robot = build_robot(morphology)
+        self.world = build_world(self.robot, build_terrain(environment), dt=dt, **(physics or {}))
+        self.start = np.array([*environment.start_xy_m, start_height(morphology, environment)])
+        positions = self.robot.getPositions()
+        positions[3:6] = self.start
+        self.robot.setPositions(positions)
+        self.controller = GaitController(morphology)
+        self.bodies = [self.robot.getBodyNode(i) for i in range(self.robot.getNumBodyNodes())]
+        self.fall_height = environment.lowest_surface_m - FALL_DEPTH_M
+        self.commands = np.zeros(self.robot.getNumDofs())
+        self.steps_done = 0
+        self.record = record
+        # Generalised positions at each sample; part poses are worked out once, at the end.
+        self.sample_steps: list[int] = []
+        self.samples: list[np.ndarray] = []
+        self._sample(self.robot.getPositions())
+
+    def _sample(self, state: np.ndarray) -> None:
+        self.sample_steps.append(self.steps_done)
+        self.samples.append(state)
+
+    def control(self) -> None:
+        joint_angles = self.robot.getPositions()[6:].tolist()
+        self.commands[6:] = self.controller.command(self.steps_done * self.dt, joint_angles)
+        self.robot.setCommands(self.commands)
+
+    def after_step(self, *, last: bool) -> str | None:
+        """Count the step; every ``sample_every`` steps (and at the end) check and record. Returns why it ended."""
+        self.steps_done += 1
+        if self.steps_done % self.sample_every and not last:
+            return None
+        state = self.robot.getPositions()
+        speed = float(np.abs(self.robot.getVelocities()).max())
+        if not (np.all(np.isfinite(state)) and speed < EXPLODED_SPEED_M_S):
+            return REASON_UNSTABLE
+        if self.record or last:
+            self._sample(state)
+        if state[5] < self.fall_height:
+            return REASON_FELL_OFF
+        return REASON_COMPLETED if last else None
+
+    def result(self, reason: str, wall_seconds: float) -> Result:
+        end = self.robot.getPositions()[3:6]
+        failed = reason == REASON_UNSTABLE
+        dx, dy = (math.nan, math.nan) if failed else (float(end[0] - self.start[0]), float(end[1] - self.start[1]))
+        return Result(
+            env=self.environment.name,
+            fitness=math.nan if failed else fitness_of(dx, dy),
+            dx=dx,
+            dy=dy,
+            fell_off=reason == REASON_FELL_OFF,
+            failed=failed,
+            reason=reason,
+            sim_seconds=self.steps_done * self.dt,
+            wall_seconds=wall_seconds,
+            trajectory=self._trajectory(),
+        )
+
+    def _trajectory(self) -> Trajectory:
+        """Part poses at every sample, by forward kinematics of the sampled generalised positions."""
+        final_state = self.robot.getPositions()
+        positions = np.empty((len(self.samples), len(self.bodies), 3))
+        rotations = np.empty((len(self.samples), len(self.bodies), 3, 3))
+        for index, state in enumerate(self.samples):
+            self.robot.setPositions(state)
+            for part, body in enumerate(self.bodies):
+                frame = body.getWorldTransform()
+                positions[index, part] = frame.translation()
+                rotations[index, part] = frame.rotation()
+        self.robot.setPositions(final_state)
+        return Trajectory(
+            times=np.asarray(self.sample_steps, dtype=float) * self.dt,
+            positions=positions,
+            quaternions=_quaternions_from_matrices(rotations),
+            part_names=tuple(part.name for part in self.morphology.parts),
+        )
+
+
 def simulate(
     design: Design | Morphology,
     env: Environment | str,
@@ -184,71 +296,23 @@ def simulate(
     duration_s: float = DURATION_S,
     dt: float = TIME_STEP_S,
     sample_every: int = SAMPLE_EVERY_STEPS,
+    record_trajectory: bool = True,
 ) -> Result:
-    """Walk ``design`` on ``env`` for ``duration_s`` of simulated time."""
+    """Walk ``design`` on ``env`` for ``duration_s`` of simulated time.
+
+    With ``record_trajectory=False`` (batch evolution) the trajectory holds only
+    the first and last poses.
+    """
     wall_start = time.perf_counter()
     morphology = design if isinstance(design, Morphology) else build_morphology(design)
     environment = load_environment(env) if isinstance(env, str) else env
-    robot = build_robot(morphology)
-    world = build_world(robot, build_terrain(environment), dt=dt)
-    start = np.array([*environment.start_xy_m, start_height(morphology, environment)])
-    positions = robot.getPositions()
-    positions[3:6] = start
-    robot.setPositions(positions)
-
-    controller = GaitController(morphology)
-    bodies = [robot.getBodyNode(i) for i in range(robot.getNumBodyNodes())]
-    fall_height = environment.lowest_surface_m - FALL_DEPTH_M
-    total_steps = round(duration_s / dt)
-    commands = np.zeros(robot.getNumDofs())
-    times: list[float] = []
-    sampled_positions: list[np.ndarray] = []
-    sampled_quaternions: list[np.ndarray] = []
-
-    def record(t: float) -> None:
-        frames = [body.getWorldTransform().matrix() for body in bodies]
-        times.append(t)
-        sampled_positions.append(np.array([frame[:3, 3] for frame in frames]))
-        sampled_quaternions.append(np.array([_quaternion_from_matrix(frame[:3, :3]) for frame in frames]))
-
-    record(0.0)
-    reason = REASON_COMPLETED
-    step = 0
-    while step < total_steps:
-        state = robot.getPositions()
-        commands[6:] = controller.command(step * dt, state[6:])
-        robot.setCommands(commands)
-        world.step()
-        step += 1
-        if step % sample_every == 0 or step == total_steps:
-            state = robot.getPositions()
-            speed = float(np.abs(robot.getVelocities()).max())
-            if not (np.all(np.isfinite(state)) and speed < EXPLODED_SPEED_M_S):
-                reason = REASON_UNSTABLE
-                break
-            record(step * dt)
-            if state[5] < fall_height:
-                reason = REASON_FELL_OFF
-                break
-
-    end = robot.getPositions()[3:6]
-    dx, dy = float(end[0] - start[0]), float(end[1] - start[1])
-    failed = reason == REASON_UNSTABLE
-    trajectory = Trajectory(
-        times=np.asarray(times),
-        positions=np.asarray(sampled_positions),
-        quaternions=np.asarray(sampled_quaternions),
-        part_names=tuple(part.name for part in morphology.parts),
-    )
-    return Result(
-        env=environment.name,
-        fitness=math.nan if failed else fitness_of(dx, dy),
-        dx=math.nan if failed else dx,
-        dy=math.nan if failed else dy,
-        fell_off=reason == REASON_FELL_OFF,
-        failed=failed,
-        reason=reason,
-        sim_seconds=step * dt,
-        wall_seconds=time.perf_counter() - wall_start,
-        trajectory=trajectory,
-    )
+    walk = Walk(morphology, environment, dt=dt, sample_every=sample_every, record=record_trajectory)
+    total_steps = max(1, round(duration_s / dt))
+    reason = None
+    for step in range(total_steps):
+        walk.control()
+        walk.world.step()
+        reason = walk.after_step(last=step == total_steps - 1)
+        if reason is not None:
+            break
+    return walk.result(reason or REASON_COMPLETED, time.perf_counter() - wall_start)

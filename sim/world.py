@@ -3,7 +3,12 @@
 Choices (measured, see README "Simulation choices"):
 - Collision detector: ODE. DART's own detector ignores meshes, and Bullet rests
   about 5 mm high at this scale (its collision margin); ODE and FCL collide with
-  the terrain mesh at the right height, and ODE was the faster of the two.
+  the terrain mesh at the right height and step equally fast here (within 15%,
+  either way, by environment: `evorobogami bench --physics`). ODE is kept for its
+  multi-point box-box and box-mesh contact manifolds.
+- Constraint solver: DART's default boxed LCP solver (Dantzig, PGS fallback).
+  Promoting PGS to primary (tried: dartpy exposes no solver constructors, only
+  the fallback object) stepped 4-6x slower and changed the gait's outcome.
 - Flat ground is a box (the same solid ``Environment.mesh()`` gives the
   renderer); every other terrain is that mesh, loaded through DART's URDF loader
   with a fixed root joint, the one way dartpy builds a mesh shape from a file.
@@ -127,11 +132,25 @@ def build_terrain(env: Environment) -> dart.dynamics.Skeleton:
     return terrain
 
 
-def build_world(robot: dart.dynamics.Skeleton, terrain: dart.dynamics.Skeleton, *, dt: float) -> dart.simulation.World:
+COLLISION_DETECTORS = {
+    "ode": dart.collision.OdeCollisionDetector,
+    "fcl": dart.collision.FCLCollisionDetector,
+}
+DEFAULT_DETECTOR = "ode"
+
+
+def build_world(
+    robot: dart.dynamics.Skeleton,
+    terrain: dart.dynamics.Skeleton,
+    *,
+    dt: float,
+    detector: str = DEFAULT_DETECTOR,
+) -> dart.simulation.World:
     world = dart.simulation.World()
     world.setTimeStep(dt)
     world.setGravity(np.asarray(GRAVITY))
-    world.getConstraintSolver().setCollisionDetector(dart.collision.OdeCollisionDetector())
+    solver = world.getConstraintSolver()
+    solver.setCollisionDetector(COLLISION_DETECTORS[detector]())
     world.addSkeleton(terrain)
     world.addSkeleton(robot)
     return world
