@@ -1,1 +1,27 @@
-"""study: the study config, protocol state machine, crash-safe capture log, export and replay scripts (no UI)."""
+"""study: the study config, protocol state machine, crash-safe capture log, export and replay scripts (no UI).
+
+Modules: ``config`` (StudyConfig, load_config, data/study.toml), ``participant``
+(ID validation), ``order`` (random / balanced Latin-square environment order),
+``registry`` (data-folder layout, participant numbers), ``log`` (the
+append-only, fsynced JSONL capture log), ``protocol`` (StudySession and its
+stages), ``export`` (the seed dataset for evolution), ``replay`` (replay
+scripts and the no-UI driver) and ``synthetic`` (generating synthetic
+participants' scripts with the real simulator). It knows nothing about screens.
+"""
+
+from study.config import DEFAULT_CONFIG_PATH, StudyConfig, load_config
+from study.errors import StudyError
+from study.participant import validate_participant_id
+from study.protocol import PRACTICE_ENVIRONMENT, SimulationRecord, Stage, StudySession
+
+__all__ = [
+    "DEFAULT_CONFIG_PATH",
+    "PRACTICE_ENVIRONMENT",
+    "SimulationRecord",
+    "Stage",
+    "StudyConfig",
+    "StudyError",
+    "StudySession",
+    "load_config",
+    "validate_participant_id",
+]

@@ -3,3 +3,27 @@
 
 class StudyError(Exception):
     """A bad study config, participant ID, data folder, log or replay script."""
+
+
+class ConfigError(StudyError, ValueError):
+    """The study config file or an override is malformed; the message names the key."""
+
+
+class ParticipantError(StudyError, ValueError):
+    """A participant ID is not allowed (it must never become a path)."""
+
+
+class SessionLockedError(StudyError):
+    """Another process holds this participant's session."""
+
+
+class StudyCompleteError(StudyError):
+    """The participant already finished the study and cannot redo it."""
+
+
+class ProtocolError(StudyError):
+    """An action that the protocol does not allow at this stage (or with no budget left)."""
+
+
+class ReplayScriptError(StudyError, ValueError):
+    """A replay script is malformed; the message names the step."""

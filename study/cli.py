@@ -1,0 +1,30 @@
+"""study's subcommand: `export` (the captured-designs dataset for evolution).
+
+`study` and `replay` (which run the Textual app) are tui/'s, in tui/cli.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    export = subparsers.add_parser(
+        "export", help="export the captured designs (per environment, duplicates counted once) for evolution"
+    )
+    export.add_argument("--data", default="study-data", help="study data folder (default: study-data)")
+    export.add_argument("--out", required=True, help="output JSON file, e.g. designs.json")
+    export.set_defaults(handler=run_export)
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from study.export import collect_dataset, format_summary, write_dataset
+
+    dataset, warnings = collect_dataset(args.data)
+    for warning in warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    write_dataset(dataset, args.out)
+    print(format_summary(dataset))
+    print(f"wrote {args.out}")
+    return 0

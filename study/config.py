@@ -1,0 +1,176 @@
+"""The study config: a TOML file of flat keys, with ``data/study.toml`` as the embedded default.
+
+A config file given by the researcher only needs the keys it changes; the
+others come from the default. Every value is checked here, and a bad file,
+unknown key or wrong type is a ``ConfigError`` whose message names the key.
+Relative ``data_dir`` paths are relative to the current folder (as ``--data``).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from study.errors import ConfigError
+
+DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "data" / "study.toml"
+ORDER_MODES = ("random", "latin_square")
+MAX_SIMULATION_DURATION_S = 600.0
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    consent_text: str
+    environments: tuple[str, ...]
+    order_mode: str
+    simulations_per_environment: int
+    practice_enabled: bool
+    practice_time_limit_s: float
+    min_seconds_between_simulations: float
+    simulation_duration_s: float
+    seed: int
+    data_dir: Path
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready values (for the capture log)."""
+        data = asdict(self)
+        data["environments"] = list(self.environments)
+        data["data_dir"] = str(self.data_dir)
+        return data
+
+
+CONFIG_KEYS = tuple(f.name for f in fields(StudyConfig))
+
+
+def load_config(path: str | Path | None = None, *, overrides: Mapping[str, Any] | None = None) -> StudyConfig:
+    """Read a study config (None: the embedded default), then apply ``overrides`` (key -> value)."""
+    values = _read_toml(DEFAULT_CONFIG_PATH)
+    source = str(DEFAULT_CONFIG_PATH)
+    if path is not None:
+        source = str(path)
+        values.update(_read_toml(Path(path)))
+    parsed = {key: _parse_value(key, value, source) for key, value in values.items()}
+    for key, value in (overrides or {}).items():
+        parsed[key] = _parse_value(key, value, "override")
+    missing = [key for key in CONFIG_KEYS if key not in parsed]
+    if missing:
+        raise ConfigError(f"study config {source}: key '{missing[0]}' is missing")
+    return StudyConfig(**parsed)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read study config {path}: {exc.strerror or exc}") from exc
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"study config {path}: not valid TOML ({exc})") from exc
+
+
+def _parse_value(key: str, value: Any, source: str) -> Any:
+    if key not in _PARSERS:
+        raise ConfigError(f"study config {source}: unknown key '{key}' (allowed: {', '.join(CONFIG_KEYS)})")
+    try:
+        return _PARSERS[key](value)
+    except _BadValueError as exc:
+        raise ConfigError(f"study config {source}: key '{key}' {exc}") from None
+
+
+class _BadValueError(Exception):
+    pass
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _integer(low: int | None = None) -> Callable[[Any], int]:
+    def parse(value: Any) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise _BadValueError(f"must be a whole number, got {_show(value)}")
+        if low is not None and value < low:
+            raise _BadValueError(f"must be at least {low}, got {value}")
+        return value
+
+    return parse
+
+
+def _number(low: float, high: float = math.inf, *, low_open: bool = False) -> Callable[[Any], float]:
+    def parse(value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise _BadValueError(f"must be a number, got {_show(value)}")
+        if (value <= low if low_open else value < low) or value > high:
+            bracket = "(" if low_open else "["
+            upper = "" if math.isinf(high) else f"{high:g}"
+            raise _BadValueError(f"must be in {bracket}{low:g}, {upper or 'inf'}], got {value}")
+        return float(value)
+
+    return parse
+
+
+def _boolean(value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise _BadValueError(f"must be true or false, got {_show(value)}")
+    return value
+
+
+def _text(value: Any) -> str:
+    if not isinstance(value, str):
+        raise _BadValueError(f"must be text, got {_show(value)}")
+    return value
+
+
+def _consent(value: Any) -> str:
+    text = _text(value).strip()
+    if not text:
+        raise _BadValueError("must not be empty")
+    return text
+
+
+def _order_mode(value: Any) -> str:
+    if value not in ORDER_MODES:
+        raise _BadValueError(f"must be one of {', '.join(ORDER_MODES)}, got {_show(value)}")
+    return value
+
+
+def _environments(value: Any) -> tuple[str, ...]:
+    from sim.environments import TASK_ENVIRONMENTS
+
+    if isinstance(value, str) or not isinstance(value, list | tuple) or not value:
+        raise _BadValueError(f"must be a non-empty list of environment names, got {_show(value)}")
+    for name in value:
+        if name not in TASK_ENVIRONMENTS:
+            allowed = ", ".join(TASK_ENVIRONMENTS)
+            raise _BadValueError(f"has unknown task environment {_show(name)} (allowed: {allowed})")
+    if len(set(value)) != len(value):
+        raise _BadValueError(f"lists an environment twice: {_show(value)}")
+    return tuple(value)
+
+
+def _data_dir(value: Any) -> Path:
+    if isinstance(value, Path):
+        return value
+    if not _text(value).strip():
+        raise _BadValueError("must not be empty")
+    return Path(value)
+
+
+_PARSERS: dict[str, Callable[[Any], Any]] = {
+    "consent_text": _consent,
+    "environments": _environments,
+    "order_mode": _order_mode,
+    "simulations_per_environment": _integer(1),
+    "practice_enabled": _boolean,
+    "practice_time_limit_s": _number(0.0),
+    "min_seconds_between_simulations": _number(0.0),
+    "simulation_duration_s": _number(0.0, MAX_SIMULATION_DURATION_S, low_open=True),
+    "seed": _integer(),
+    "data_dir": _data_dir,
+}

@@ -1,0 +1,130 @@
+"""Export the captured designs as the seed dataset for evolution (``evorobogami export``).
+
+Format (``format_version`` 1)::
+
+    {"format": "evorobogami-designs", "format_version": 1,
+     "environments": {"ground": [{"participant": "P01", "version": 0, "fitness": 0.081, "synthetic": false,
+                                  "design": {...design JSON...}, "genome": [53 floats]}, ...], ...},
+     "summary": {"ground": {"participants": 3, "simulations": 33, "unique_designs": 30}, ...}}
+
+Only task simulations are exported (practice is not). The paper's
+post-processing: within one participant's environment a design simulated
+again unchanged is counted once, keeping its first occurrence (the raw log keeps
+every record). "Unchanged" compares the whole design, so a design loaded back
+later and simulated again is a duplicate too; the simulator is deterministic,
+so its fitness is the same. ``fitness`` is null for a failed evaluation.
+Records are ordered by participant ID, then version.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from sim.design import GENOME_LENGTH, design_from_dict, design_to_dict, design_to_genome
+from sim.errors import DesignError
+from study.errors import StudyError
+from study.log import read_events
+from study.protocol import PRACTICE_ENVIRONMENT
+from study.registry import events_path, list_participants, participants_dir
+
+DATASET_FORMAT = "evorobogami-designs"
+DATASET_FORMAT_VERSION = 1
+
+
+def collect_dataset(data_dir: str | Path) -> tuple[dict[str, Any], list[str]]:
+    """The dataset of every participant's task designs, and warnings about bad log lines (skipped)."""
+    from sim.environments import TASK_ENVIRONMENTS
+
+    data_dir = Path(data_dir)
+    if not data_dir.is_dir():
+        raise StudyError(f"data folder {data_dir} does not exist (or is not a folder)")
+    participants = list_participants(data_dir)
+    if not participants:
+        raise StudyError(f"no participant logs in {participants_dir(data_dir)}")
+    warnings: list[str] = []
+    environments: dict[str, list[dict[str, Any]]] = {env: [] for env in TASK_ENVIRONMENTS}
+    raw_counts: dict[str, int] = dict.fromkeys(TASK_ENVIRONMENTS, 0)
+    people: dict[str, set[str]] = {env: set() for env in TASK_ENVIRONMENTS}
+    for participant in participants:
+        path = events_path(data_dir, participant)
+        events, bad_lines = read_events(path)
+        warnings += bad_lines
+        synthetic = _is_synthetic(events)
+        seen: dict[str, set[str]] = {}
+        for number, event in enumerate(events, start=1):
+            if event["event"] != "simulation" or event.get("environment") == PRACTICE_ENVIRONMENT:
+                continue
+            try:
+                record = _dataset_record(participant, event, synthetic)
+            except (KeyError, TypeError, ValueError, DesignError) as exc:
+                warnings.append(f"{path} event {number} (simulation): unreadable ({exc}), skipped")
+                continue
+            env = str(event["environment"])
+            environments.setdefault(env, [])
+            raw_counts[env] = raw_counts.get(env, 0) + 1
+            people.setdefault(env, set()).add(participant)
+            key = json.dumps(record["design"], sort_keys=True)
+            if key in seen.setdefault(env, set()):
+                continue
+            seen[env].add(key)
+            environments[env].append(record)
+    summary = {
+        env: {"participants": len(people.get(env, ())), "simulations": raw_counts.get(env, 0),
+              "unique_designs": len(records)}
+        for env, records in environments.items()
+    }
+    dataset = {"format": DATASET_FORMAT, "format_version": DATASET_FORMAT_VERSION,
+               "environments": environments, "summary": summary}
+    return dataset, warnings
+
+
+def export_dataset(data_dir: str | Path) -> dict[str, Any]:
+    """The dataset (see the module docstring); bad log lines are skipped (``collect_dataset`` lists them)."""
+    return collect_dataset(data_dir)[0]
+
+
+def write_dataset(dataset: dict[str, Any], path: str | Path) -> None:
+    """Write the dataset atomically (a temporary file renamed over ``path``)."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise StudyError(f"cannot write {path}: folder {path.parent} does not exist")
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        temporary.write_text(json.dumps(dataset, indent=1) + "\n", encoding="utf-8")
+        os.replace(temporary, path)
+    except OSError as exc:
+        temporary.unlink(missing_ok=True)
+        raise StudyError(f"cannot write {path}: {exc.strerror or exc}") from exc
+
+
+def format_summary(dataset: dict[str, Any]) -> str:
+    lines = [f"{'environment':<12} {'participants':>12} {'simulations':>12} {'unique designs':>15}"]
+    for env, row in dataset["summary"].items():
+        lines.append(f"{env:<12} {row['participants']:>12} {row['simulations']:>12} {row['unique_designs']:>15}")
+    return "\n".join(lines)
+
+
+def _is_synthetic(events: list[dict[str, Any]]) -> bool:
+    for event in events:
+        if event["event"] == "session_start" and "environment_order" in event:
+            return bool(event.get("synthetic", False))
+    return False
+
+
+def _dataset_record(participant: str, event: dict[str, Any], synthetic: bool) -> dict[str, Any]:
+    design = design_from_dict(event["design"])
+    genome = event.get("genome")
+    if not (isinstance(genome, list) and len(genome) == GENOME_LENGTH):
+        genome = design_to_genome(design).tolist()
+    fitness = event["result"].get("fitness")
+    return {
+        "participant": participant,
+        "version": int(event["version"]),
+        "fitness": float(fitness) if isinstance(fitness, int | float) and not isinstance(fitness, bool) else None,
+        "synthetic": synthetic,
+        "design": design_to_dict(design),
+        "genome": [float(g) for g in genome],
+    }

@@ -1,0 +1,155 @@
+"""The append-only capture log: one JSON event per line, ``{"event": ..., "time": ISO 8601 UTC, ...}``.
+
+Why it survives a kill -9: each append is a single ``os.write`` on a file
+opened with ``O_APPEND`` (no Python-side buffer to lose) followed by
+``os.fsync`` before ``append`` returns, and the folder is fsynced when the file
+is created, so a completed append is on disk. The one thing a crash can leave is
+a truncated last line; the reader reports it and skips it, and the next writer
+first ends that line so new events never get glued to it. Nothing is ever
+rewritten or deleted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from study.errors import StudyError
+
+EVENTS_FILE = "events.jsonl"
+
+
+def utc_now_iso() -> str:
+    """Now, as ISO 8601 UTC with microseconds (the log's timestamp form)."""
+    return datetime.now(UTC).isoformat(timespec="microseconds")
+
+
+def iso_to_epoch(text: str) -> float:
+    return datetime.fromisoformat(text).timestamp()
+
+
+def json_ready(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by None (the log is strict JSON)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_ready(v) for v in value]
+    return value
+
+
+def fsync_dir(path: Path) -> None:
+    """Make a folder's new entries durable (a new file is lost in a crash until its folder is synced)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class CaptureLog:
+    """An open append-only JSONL log. Use ``CaptureLog.open(path)``; the caller holds the participant lock."""
+
+    def __init__(self, path: Path, fd: int) -> None:
+        self.path = path
+        self._fd: int | None = fd
+
+    @classmethod
+    def open(cls, path: str | Path) -> CaptureLog:
+        path = Path(path)
+        created = not path.exists()
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise StudyError(f"cannot open capture log {path}: {exc.strerror or exc}") from exc
+        log = cls(path, fd)
+        if created:
+            fsync_dir(path.parent)
+        elif not _ends_with_newline(path):
+            log._write(b"\n", durable=True)
+        return log
+
+    def append(self, event: str, *, durable: bool = True, **fields: Any) -> dict[str, Any]:
+        """Append one event (stamped with the time now) and return it; durable: fsync before returning."""
+        return self.append_many([{"event": event, **fields}], durable=durable)[0]
+
+    def append_many(self, events: Iterable[dict[str, Any]], *, durable: bool = True) -> list[dict[str, Any]]:
+        """Append several events in one write (one fsync), so a crash keeps all or none of them."""
+        now = utc_now_iso()
+        records = [json_ready({"event": e["event"], "time": e.get("time", now), **e}) for e in events]
+        data = "".join(json.dumps(r, allow_nan=False, ensure_ascii=False) + "\n" for r in records)
+        self._write(data.encode("utf-8"), durable=durable)
+        return records
+
+    def _write(self, data: bytes, *, durable: bool) -> None:
+        if self._fd is None:
+            raise StudyError(f"capture log {self.path} is closed")
+        view = memoryview(data)
+        try:
+            while view:
+                written = os.write(self._fd, view)
+                view = view[written:]
+            if durable:
+                os.fsync(self._fd)
+        except OSError as exc:
+            raise StudyError(f"cannot write capture log {self.path}: {exc.strerror or exc}") from exc
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+def _ends_with_newline(path: Path) -> bool:
+    with path.open("rb") as handle:
+        handle.seek(0, os.SEEK_END)
+        if handle.tell() == 0:
+            return True
+        handle.seek(-1, os.SEEK_END)
+        return handle.read(1) == b"\n"
+
+
+def read_events(path: str | Path) -> tuple[list[dict[str, Any]], list[str]]:
+    """Every well-formed event of a log, in order, and one warning per bad line (skipped). No file: no events."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return [], []
+    except OSError as exc:
+        raise StudyError(f"cannot read capture log {path}: {exc.strerror or exc}") from exc
+    lines = data.split(b"\n")
+    events: list[dict[str, Any]] = []
+    warnings: list[str] = []
+    for number, raw in enumerate(lines, start=1):
+        if not raw.strip():
+            continue
+        unterminated = number == len(lines)
+        problem = _line_problem(raw)
+        if problem is None:
+            events.append(json.loads(raw))
+        elif unterminated:
+            warnings.append(f"{path} line {number}: truncated last line (a crash while writing?), skipped: {problem}")
+        else:
+            warnings.append(f"{path} line {number}: {problem}, skipped")
+    return events, warnings
+
+
+def _line_problem(raw: bytes) -> str | None:
+    try:
+        record = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        return "not UTF-8 text"
+    except json.JSONDecodeError as exc:
+        return f"not valid JSON ({exc.msg} at column {exc.colno})"
+    if not isinstance(record, dict):
+        return "not a JSON object"
+    if not isinstance(record.get("event"), str) or not isinstance(record.get("time"), str):
+        return "missing its 'event' or 'time' field"
+    return None
