@@ -13,6 +13,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 # The order here is the order in `evorobogami --help`.
 COMMAND_MODULES = ("tui.cli", "study.cli", "sim.cli", "render.cli", "evolution.cli")
@@ -32,8 +33,15 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     return tuple(classes)
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argument error is one line naming the problem (argparse's usage block is left to --help)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="evorobogami",
         description="Human-in-the-loop evolutionary robotics (EvoRobogami, GECCO 2022).",
     )

@@ -27,6 +27,7 @@ TASK_ENVIRONMENTS = ("ground", "sine", "valley")
 SURFACE_KINDS = ("flat", "sine_x", "sine_y", "profile_y")
 # Depth of the solid block under the surface: deep enough that nothing tunnels through.
 BLOCK_DEPTH_M = 0.2
+WALL_STEP_M = 1e-6
 
 
 @dataclass(frozen=True)
@@ -56,9 +57,21 @@ class Environment:
             wavelength = float(self.surface["wavelength_m"])
             heights = amplitude * np.sin(2.0 * math.pi * along / wavelength)
             return np.broadcast_to(heights, np.broadcast(x, y).shape).copy()
-        points = np.asarray(self.surface["points_m"], dtype=float)
+        points = self._profile_points()
         heights = np.interp(y, points[:, 0], points[:, 1])
         return np.broadcast_to(heights, np.broadcast(x, y).shape).copy()
+
+    def _profile_points(self) -> np.ndarray:
+        """The (y, z) profile, with the foot of each vertical wall moved 1 um towards +y.
+
+        A wall is then a very steep slope: a heightfield, and a solid whose
+        vertices stay distinct (so its mesh is watertight).
+        """
+        points = np.asarray(self.surface["points_m"], dtype=float).copy()
+        for index in range(1, len(points)):
+            if points[index, 0] <= points[index - 1, 0]:
+                points[index, 0] = points[index - 1, 0] + WALL_STEP_M
+        return points
 
     @property
     def lowest_surface_m(self) -> float:
@@ -69,7 +82,7 @@ class Environment:
         half_l, half_w = self.length_m / 2, self.width_m / 2
         kind = self.kind
         if kind == "profile_y":
-            points = np.asarray(self.surface["points_m"], dtype=float)
+            points = self._profile_points()
             ys = np.clip(points[:, 0], -half_w, half_w)
             xs = np.array([-half_l, half_l])
             return xs, ys, np.tile(points[:, 1], (2, 1))

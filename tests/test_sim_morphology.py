@@ -1,0 +1,111 @@
+"""Morphology: parts, masses, leg positions, gait groups, features; environment geometry."""
+
+import numpy as np
+import pytest
+
+from sim.design import Design, neutral_design
+from sim.environments import ENVIRONMENT_NAMES, load_environment
+from sim.errors import UnknownEnvironmentError
+from sim.morphology import build_morphology, features
+
+
+def _design(num_legs, mirrored=False, links=((4, 1.0), (4, 1.0), (4, 1.0))):
+    return Design.make(body_shape=4, body_scale=(1, 1, 1), mirrored_layout=mirrored, legs=[links] * num_legs)
+
+
+def test_neutral_parts_have_the_catalogue_sizes_and_density():
+    morphology = build_morphology(neutral_design())
+    body = morphology.parts[0]
+    assert body.size_m == pytest.approx((0.10, 0.05, 0.04))
+    assert body.mass_kg == pytest.approx(10 * 5 * 4 * 2.5 / 1000)
+    link = morphology.parts[1]
+    assert link.size_m == pytest.approx((0.01, 0.04, 0.02))
+    assert link.mass_kg == pytest.approx(1 * 4 * 2 * 2.5 / 1000)
+    assert len(morphology.parts) == 1 + 4 * 3
+    assert morphology.total_mass_kg == pytest.approx(0.5 + 12 * 0.02)
+
+
+def test_legs_hang_straight_down_from_the_middle_of_the_body_sides():
+    morphology = build_morphology(neutral_design())
+    for leg in range(4):
+        hip, *_rest, foot = morphology.joint_parts(leg)
+        hip_part, foot_part = morphology.parts[hip], morphology.parts[foot]
+        assert hip_part.rest_center_m[2] == pytest.approx(-0.01)  # top of the link at the body's mid z
+        assert foot_part.rest_center_m[0] == pytest.approx(hip_part.rest_center_m[0])
+        assert abs(hip_part.rest_center_m[1]) > 0.025  # outside the 5 cm wide body
+    assert morphology.leg_lengths_cm == pytest.approx((6.0, 6.0, 6.0, 6.0))
+
+
+def test_front_left_leg_is_at_the_front_on_the_left():
+    for num_legs in (2, 3, 4, 5, 6):
+        for mirrored in (False, True):
+            morphology = build_morphology(_design(num_legs, mirrored))
+            hips = [morphology.parts[morphology.joint_parts(leg)[0]].rest_center_m for leg in range(num_legs)]
+            left = [leg for leg in range(num_legs) if hips[leg][1] > 0]
+            assert morphology.front_left_leg in left
+            assert hips[morphology.front_left_leg][0] == max(hips[leg][0] for leg in left)
+
+
+def test_odd_layouts_mirror_which_side_has_more_legs():
+    plain, mirrored = build_morphology(_design(3)), build_morphology(_design(3, mirrored=True))
+    assert sum(side > 0 for side in plain.leg_sides) == 2
+    assert sum(side > 0 for side in mirrored.leg_sides) == 1
+    # The flag is ignored for even leg counts.
+    assert build_morphology(_design(4, True)).leg_fractions == build_morphology(_design(4)).leg_fractions
+
+
+def test_gait_groups_alternate_clockwise_from_the_front_left_leg():
+    # 4 legs (FL, BL, BR, FR): {FL, BR} / {BL, FR}, as in the reference code.
+    assert build_morphology(_design(4)).gait_groups == (0, 1, 0, 1)
+    # 6 legs (FL, ML, BL, BR, MR, FR): {FL, BL, MR} / {ML, BR, FR}, as in the reference code.
+    assert build_morphology(_design(6)).gait_groups == (0, 1, 0, 1, 0, 1)
+    # 3 legs (FL, MR, BL): clockwise FL, MR, BL -> {FL, BL} / {MR} (the paper's rule).
+    assert build_morphology(_design(3)).gait_groups == (0, 1, 0)
+
+
+def test_features_are_body_length_and_leg_length_spread_normalised():
+    assert features(neutral_design()) == pytest.approx(((10 - 5) / 18, 0.0))
+    uneven = Design.make(
+        body_shape=3, body_scale=(1.5, 1, 1), mirrored_layout=False,
+        legs=[[(7, 1.5), (7, 1.5)], [(4, 0.5), (4, 0.5)]],
+    )
+    # Body 30 cm clamps to 1; legs 30 cm and 2 cm -> std 14 cm clamps to 1.
+    assert features(uneven) == (1.0, 1.0)
+    half = Design.make(body_shape=1, body_scale=(1, 1, 1), mirrored_layout=False,
+                       legs=[[(1, 1.0), (1, 1.0)], [(1, 1.0), (6, 1.0)]])
+    # Legs 8 and 11 cm -> population std 1.5 cm.
+    assert features(half) == pytest.approx(((10 - 5) / 18, 0.15))
+
+
+@pytest.mark.parametrize("name", ENVIRONMENT_NAMES)
+def test_environment_meshes_are_closed_solids_of_the_stated_size(name):
+    env = load_environment(name)
+    mesh = env.mesh()
+    assert mesh.is_watertight
+    (x0, y0, _), (x1, y1, _) = mesh.bounds
+    assert (x1 - x0, y1 - y0) == pytest.approx((env.length_m, env.width_m))
+    # Every vertex of the top surface lies on the surface the simulator's start pose uses.
+    bottom = mesh.bounds[0][2]
+    top = mesh.vertices[mesh.vertices[:, 2] > bottom + 1e-6]
+    assert top[:, 2] == pytest.approx(env.height_at(top[:, 0], top[:, 1]), abs=1e-9)
+
+
+def test_sine_and_practice_ridges_run_across_and_along_the_walking_direction():
+    sine, practice = load_environment("sine"), load_environment("practice")
+    assert np.ptp(sine.height_at(np.linspace(0, 0.44, 50), 0.0)) == pytest.approx(0.026, abs=1e-3)
+    assert np.ptp(sine.height_at(0.1, np.linspace(-0.5, 0.5, 50))) == 0
+    assert np.ptp(practice.height_at(np.linspace(-1, 1, 50), 0.1)) == 0
+    assert np.ptp(practice.height_at(0.0, np.linspace(0, 0.38, 50))) == pytest.approx(0.05, abs=1e-3)
+
+
+def test_valley_has_a_vertical_wall_and_a_steep_slope():
+    valley = load_environment("valley")
+    assert valley.height_at(0, -0.1) == pytest.approx(0.125)
+    assert valley.height_at(0, -0.1 + 2e-6) == pytest.approx(-0.105, abs=1e-5)
+    slope = np.degrees(np.arctan((valley.height_at(0, 0.05) - valley.height_at(0, -0.05)) / 0.1))
+    assert 44 < slope < 50
+
+
+def test_unknown_environment_names_the_allowed_ones():
+    with pytest.raises(UnknownEnvironmentError, match="allowed: ground, sine, valley, practice"):
+        load_environment("moon")
