@@ -3,9 +3,8 @@
 Choices (measured, see README "Simulation choices"):
 - Collision detector: ODE. DART's own detector ignores meshes, and Bullet rests
   about 5 mm high at this scale (its collision margin); ODE and FCL collide with
-  the terrain mesh at the right height and step equally fast here (within 15%,
-  either way, by environment: `evorobogami bench --physics`). ODE is kept for its
-  multi-point box-box and box-mesh contact manifolds.
+  the terrain mesh at the right height; ODE stepped as fast or faster on every
+  environment (`evorobogami bench --physics`, figures in the README).
 - Constraint solver: DART's default boxed LCP solver (Dantzig, PGS fallback).
   Promoting PGS to primary (tried: dartpy exposes no solver constructors, only
   the fallback object) stepped 4-6x slower and changed the gait's outcome.
