@@ -1,0 +1,77 @@
+"""Previews and walking animations for the app, drawn off the UI thread.
+
+render/ keeps one reusable offscreen OpenGL context, and a GL context belongs
+to the thread that made it, so every drawing call runs on one dedicated
+thread; the app awaits it, so the UI keeps running while a picture is drawn.
+``PreviewRenderer(enabled=False)`` draws nothing (the views then show a text
+summary only), which keeps snapshot tests independent of the GPU/OSMesa.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import numpy as np
+from PIL import Image
+
+from sim.design import Design
+from sim.simulate import Result
+
+# Animation playback: the 30 s walk is shown sped up, this many frames a second.
+ANIMATION_FPS = 10.0
+
+
+def _to_image(array: np.ndarray) -> Image.Image:
+    return Image.fromarray(np.ascontiguousarray(array, dtype=np.uint8), mode="RGB")
+
+
+class PreviewRenderer:
+    """Draws design previews and walk animations as PIL images on one worker thread."""
+
+    def __init__(self, *, enabled: bool = True) -> None:
+        self.enabled = enabled
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="render") if enabled else None
+
+    async def preview(self, design: Design, env_name: str, *, width: int, height: int) -> Image.Image | None:
+        if self._executor is None:
+            return None
+        loop = asyncio.get_running_loop()
+        return await loop.run_in_executor(self._executor, _draw_preview, design, env_name, width, height)
+
+    async def animation(
+        self, result: Result, design: Design, env_name: str, *, width: int, height: int
+    ) -> list[Image.Image]:
+        if self._executor is None:
+            return []
+        loop = asyncio.get_running_loop()
+        return await loop.run_in_executor(
+            self._executor, _draw_animation, result, design, env_name, width, height
+        )
+
+    def close(self) -> None:
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _render_module() -> Any:
+    import render
+
+    return render
+
+
+def _draw_preview(design: Design, env_name: str, width: int, height: int) -> Image.Image:
+    from sim.environments import load_environment
+
+    array = _render_module().preview(design, env=load_environment(env_name), width=width, height=height)
+    return _to_image(array)
+
+
+def _draw_animation(result: Result, design: Design, env_name: str, width: int, height: int) -> list[Image.Image]:
+    from sim.environments import load_environment
+
+    frames = _render_module().animation_frames(
+        result, design, load_environment(env_name), width=width, height=height, fps=ANIMATION_FPS
+    )
+    return [_to_image(frame) for frame in frames]

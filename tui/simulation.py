@@ -1,0 +1,67 @@
+"""Simulations off the UI: one worker process, started before the app takes the terminal.
+
+A multiprocessing start inside a running Textual app fails with the spawn
+method (Textual issue 3593: Textual's stdout/stderr replacements have no file
+descriptors to pass on). So the pool uses the forkserver method and is warmed
+up (fork server and worker started) before ``App.run()``; a worker that dies
+later is replaced by the fork server, which needs no file descriptors from
+the app. dartpy holds the GIL while it steps, so a thread would freeze the UI:
+a process keeps it responsive.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+
+from sim.design import Design
+from sim.simulate import Result, simulate
+from study.errors import StudyError
+
+
+def _warm_up() -> bool:
+    return True
+
+
+def _simulate_in_worker(design: Design, env_name: str, duration_s: float) -> Result:
+    return simulate(design, env_name, duration_s=duration_s)
+
+
+class SimulationRunner:
+    """Runs ``sim.simulate`` in a worker process; ``await runner.simulate(design, env)`` from the app."""
+
+    def __init__(self, *, duration_s: float) -> None:
+        self.duration_s = duration_s
+        self._context = multiprocessing.get_context("forkserver")
+        # The fork server imports the simulator once, so a replacement worker starts warm. As with
+        # spawn, a worker imports the __main__ module: a script that uses this needs a main guard.
+        self._context.set_forkserver_preload(["sim.simulate"])
+        self._executor = self._start_executor()
+
+    def _start_executor(self) -> ProcessPoolExecutor:
+        executor = ProcessPoolExecutor(max_workers=1, mp_context=self._context)
+        executor.submit(_warm_up).result()
+        return executor
+
+    async def simulate(self, design: Design, env_name: str) -> Result:
+        """Simulate in the worker; a crashed worker is replaced and reported as a StudyError."""
+        loop = asyncio.get_running_loop()
+        try:
+            return await loop.run_in_executor(
+                self._executor, _simulate_in_worker, design, env_name, self.duration_s
+            )
+        except BrokenProcessPool as exc:
+            self._executor.shutdown(wait=False, cancel_futures=True)
+            self._executor = ProcessPoolExecutor(max_workers=1, mp_context=self._context)
+            raise StudyError("the simulator process stopped unexpectedly; nothing was recorded, try again") from exc
+
+    def close(self) -> None:
+        self._executor.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> SimulationRunner:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()

@@ -1,0 +1,1 @@
+"""The study app's widgets: allele controls, robot view, environment panel, tutorial guide."""

@@ -1,0 +1,65 @@
+"""The left-hand panel: the environment, the budget, Simulate, the last result, earlier designs, and moving on.
+
+It only shows things and posts button presses; the designer screen decides
+what they mean.
+"""
+
+from __future__ import annotations
+
+import math
+
+from textual.app import ComposeResult
+from textual.containers import Vertical
+from textual.widgets import Button, ProgressBar, Select, Static
+
+from sim.environments import load_environment
+
+LOAD_PROMPT = "Load earlier design"
+
+
+def fitness_text(result: dict) -> str:
+    """One line for a result summary: fitness and displacement in metres (or why there is none)."""
+    if result.get("failed"):
+        return f"failed run ({result.get('reason', 'unstable')})"
+    fitness = result.get("fitness")
+    if fitness is None or not math.isfinite(fitness):
+        return "no fitness"
+    fell = " (fell off)" if result.get("fell_off") else ""
+    return f"f = {fitness:+.3f} m{fell}"
+
+
+class EnvironmentPanel(Vertical):
+    def __init__(self, env_name: str, *, next_label: str, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self.env_name = env_name
+        self.next_label = next_label
+
+    def compose(self) -> ComposeResult:
+        env = load_environment(self.env_name)
+        yield Static("Environment", classes="panel-heading")
+        yield Static(env.title, id="env-name")
+        yield Static(env.description, id="env-description")
+        yield Static("", id="budget")
+        yield Button("Simulate", id="simulate", variant="primary", compact=True)
+        yield Static("", id="countdown")
+        yield ProgressBar(total=None, show_eta=False, show_percentage=False, id="sim-progress")
+        yield Static("", id="last-result")
+        yield Select[int]([], prompt=LOAD_PROMPT, allow_blank=True, compact=True, id="load")
+        yield Button(self.next_label, id="next", compact=True)
+
+    def show_budget(self, text: str) -> None:
+        self.query_one("#budget", Static).update(text)
+
+    def show_countdown(self, text: str) -> None:
+        self.query_one("#countdown", Static).update(text)
+
+    def show_last_result(self, text: str) -> None:
+        self.query_one("#last-result", Static).update(text)
+
+    def set_running(self, running: bool) -> None:
+        self.set_class(running, "-running")
+
+    def set_history(self, options: list[tuple[str, int]]) -> None:
+        load = self.query_one("#load", Select)
+        load.set_options(options)
+        load.disabled = not options

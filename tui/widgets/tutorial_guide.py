@@ -1,0 +1,132 @@
+"""The tutorial's guide: pages that explain each control and the fitness, with Back and Next.
+
+Each page names the parts of the designer it is about; the tutorial screen
+highlights them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from textual.app import ComposeResult
+from textual.containers import Horizontal, Vertical
+from textual.message import Message
+from textual.reactive import reactive
+from textual.widgets import Button, Static
+
+
+@dataclass(frozen=True)
+class GuidePage:
+    title: str
+    text: str
+    highlight: tuple[str, ...] = ()
+
+
+def guide_pages(
+    *, simulations: int, duration_s: float, min_gap_s: float, practice_limit_s: float, environments: int
+) -> tuple[GuidePage, ...]:
+    """The tutorial's pages, with this study's budget and timings."""
+    gap = f" Two simulations are at least {min_gap_s:g} s apart." if min_gap_s > 0 else ""
+    practice = f" (for up to {practice_limit_s / 60:g} minutes)" if practice_limit_s > 0 else ""
+    return (
+        GuidePage(
+            "The robot designer",
+            "You will design walking robots. This is a sample design. The middle shows the robot; it is "
+            "redrawn after each change. The body is grey, the front-left leg is marked in colour. "
+            "The robot walks towards +x (to the right in the picture).",
+            ("#robot-view",),
+        ),
+        GuidePage(
+            "The body",
+            "On the right, 'shape' picks one of 6 body boxes (sizes in cm, x×y×z). 'scale x/y/z' stretch "
+            "the body from 0.5 to 1.5 times along each axis: ←/→ moves a slider by 0.01, shift+←/→ by 0.1, "
+            "or click/drag it with the mouse.",
+            ("#allele-body_shape", "#allele-body_scale-x", "#allele-body_scale-y", "#allele-body_scale-z"),
+        ),
+        GuidePage(
+            "The legs",
+            "'legs' sets the number of legs, 2 to 6 (their places around the body are fixed). 'mirrored' "
+            "swaps the layout left-right; it only matters for 3 or 5 legs.",
+            ("#allele-num_legs", "#allele-mirrored_layout"),
+        ),
+        GuidePage(
+            "Each leg",
+            "Open a leg (Enter or click on 'Leg N') to set its number of links (2 or 3) and, per link, its "
+            "shape (7 boxes; the last number is its length in cm) and its length scale (0.5 to 1.5).",
+            ("Collapsible",),
+        ),
+        GuidePage(
+            "Simulate",
+            "On the left: the environment, the simulations you have left, and Simulate (key s). A simulation "
+            f"walks the robot for {duration_s:g} s; then you see its fitness and its walk.{gap} 'Load earlier "
+            "design' (key l) brings back any design you simulated in this environment.",
+            ("#environment-panel",),
+        ),
+        GuidePage(
+            "Fitness",
+            "Fitness f = dx - 0.5 |dy|, in metres: how far the robot walks forward (dx, along +x) minus half "
+            "of how far it drifts sideways (dy). Higher is better. A robot that falls off the edge keeps the "
+            "fitness it had when it fell.",
+            ("#last-result",),
+        ),
+        GuidePage(
+            "The task",
+            f"Next comes a practice{practice} on its own terrain with unlimited simulations. Then {environments} "
+            "environments, in an order chosen for you, each starting from the same neutral robot, with "
+            f"{simulations} simulations each (a first design and {simulations - 1} improvements). Everything "
+            "you simulate is saved. Keys: Tab moves between "
+            "controls, n moves on, ctrl+q saves and quits (you can come back with the same ID).",
+            ("#next",),
+        ),
+    )
+
+
+class TutorialGuide(Vertical):
+    page_index: reactive[int] = reactive(0, init=False)
+
+    def __init__(self, pages: tuple[GuidePage, ...], *, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self.pages = pages
+
+    class PageShown(Message):
+        def __init__(self, page: GuidePage) -> None:
+            super().__init__()
+            self.page = page
+
+    class Finished(Message):
+        """The participant pressed Next on the last page."""
+
+    def compose(self) -> ComposeResult:
+        yield Static("", id="guide-title")
+        yield Static("", id="guide-text")
+        with Horizontal(id="guide-buttons"):
+            yield Button("◀ Back", id="guide-back", compact=True)
+            yield Static("", id="guide-count")
+            yield Button("Next ▶", id="guide-next", variant="primary", compact=True)
+
+    def on_mount(self) -> None:
+        self.watch_page_index(self.page_index)
+
+    def watch_page_index(self, index: int) -> None:
+        page = self.pages[index]
+        last = index == len(self.pages) - 1
+        self.query_one("#guide-title", Static).update(page.title)
+        self.query_one("#guide-text", Static).update(page.text)
+        self.query_one("#guide-count", Static).update(f"{index + 1} / {len(self.pages)}")
+        self.query_one("#guide-back", Button).disabled = index == 0
+        self.query_one("#guide-next", Button).label = "Start practice ▶" if last else "Next ▶"
+        self.post_message(self.PageShown(page))
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        if event.button.id == "guide-back":
+            event.stop()
+            self.page_index = max(0, self.page_index - 1)
+        elif event.button.id == "guide-next":
+            event.stop()
+            self.advance()
+
+    def advance(self) -> None:
+        if self.page_index == len(self.pages) - 1:
+            self.post_message(self.Finished())
+        else:
+            self.page_index += 1
