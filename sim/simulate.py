@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from sim.design import Design
 from sim.environments import Environment, load_environment
@@ -109,53 +110,16 @@ def fitness_of(dx: float, dy: float) -> float:
 
 
 def _pose_matrices(positions: np.ndarray, quaternions: np.ndarray) -> np.ndarray:
-    w, x, y, z = (quaternions[:, i] for i in range(4))
-    matrices = np.zeros((len(positions), 4, 4))
-    matrices[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    matrices[:, 0, 1] = 2 * (x * y - z * w)
-    matrices[:, 0, 2] = 2 * (x * z + y * w)
-    matrices[:, 1, 0] = 2 * (x * y + z * w)
-    matrices[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    matrices[:, 1, 2] = 2 * (y * z - x * w)
-    matrices[:, 2, 0] = 2 * (x * z - y * w)
-    matrices[:, 2, 1] = 2 * (y * z + x * w)
-    matrices[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    matrices = np.tile(np.eye(4), (len(positions), 1, 1))
+    matrices[:, :3, :3] = Rotation.from_quat(quaternions, scalar_first=True).as_matrix()
     matrices[:, :3, 3] = positions
-    matrices[:, 3, 3] = 1.0
     return matrices
 
 
 def _quaternions_from_matrices(rotations: np.ndarray) -> np.ndarray:
     """(..., 4) unit quaternions (w, x, y, z), w >= 0, of (..., 3, 3) rotation matrices."""
-    m = rotations
-    # Each of the four candidates is accurate where its magnitude is largest (Shepperd's method).
-    squares = np.stack(
-        [
-            1 + m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2],
-            1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2],
-            1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2],
-            1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2],
-        ],
-        axis=-1,
-    )
-    best = np.argmax(squares, axis=-1)
-    root = np.sqrt(np.maximum(np.take_along_axis(squares, best[..., None], axis=-1)[..., 0], 1e-300))
-    q = np.empty((*m.shape[:-2], 4))
-    wx, wy, wz = m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]
-    xy, xz, yz = m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1]
-    candidates = [
-        (root, wx / root, wy / root, wz / root),
-        (wx / root, root, xy / root, xz / root),
-        (wy / root, xy / root, root, yz / root),
-        (wz / root, xz / root, yz / root, root),
-    ]
-    for index, candidate in enumerate(candidates):
-        chosen = best == index
-        for axis in range(4):
-            q[..., axis] = np.where(chosen, candidate[axis], q[..., axis]) if index else candidate[axis]
-    q *= 0.5
-    q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.where(q[..., :1] < 0, -q, q)
+    flat = Rotation.from_matrix(rotations.reshape(-1, 3, 3)).as_quat(canonical=True, scalar_first=True)
+    return flat.reshape((*rotations.shape[:-2], 4))
 
 
 def start_height(morphology: Morphology, env: Environment) -> float:
