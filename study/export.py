@@ -26,7 +26,7 @@ from typing import Any
 from sim.design import GENOME_LENGTH, design_from_dict, design_to_dict, design_to_genome
 from sim.errors import DesignError
 from study.errors import StudyError
-from study.log import read_events
+from study.log import read_numbered_events
 from study.protocol import PRACTICE_ENVIRONMENT
 from study.registry import events_path, list_participants, participants_dir
 
@@ -50,17 +50,18 @@ def collect_dataset(data_dir: str | Path) -> tuple[dict[str, Any], list[str]]:
     people: dict[str, set[str]] = {env: set() for env in TASK_ENVIRONMENTS}
     for participant in participants:
         path = events_path(data_dir, participant)
-        events, bad_lines = read_events(path)
+        numbered, bad_lines = read_numbered_events(path)
         warnings += bad_lines
-        synthetic = _is_synthetic(events)
+        synthetic = _is_synthetic([event for _line, event in numbered])
         seen: dict[str, set[str]] = {}
-        for number, event in enumerate(events, start=1):
+        for line, event in numbered:
             if event["event"] != "simulation" or event.get("environment") == PRACTICE_ENVIRONMENT:
                 continue
             try:
                 record = _dataset_record(participant, event, synthetic)
             except (KeyError, TypeError, ValueError, DesignError) as exc:
-                warnings.append(f"{path} event {number} (simulation): unreadable ({exc}), skipped")
+                problem = f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
+                warnings.append(f"{path} line {line} (simulation event): {problem}, skipped")
                 continue
             env = str(event["environment"])
             environments.setdefault(env, [])

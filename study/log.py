@@ -117,6 +117,12 @@ def _ends_with_newline(path: Path) -> bool:
 
 def read_events(path: str | Path) -> tuple[list[dict[str, Any]], list[str]]:
     """Every well-formed event of a log, in order, and one warning per bad line (skipped). No file: no events."""
+    numbered, warnings = read_numbered_events(path)
+    return [event for _line, event in numbered], warnings
+
+
+def read_numbered_events(path: str | Path) -> tuple[list[tuple[int, dict[str, Any]]], list[str]]:
+    """As ``read_events``, each event with its line number (for messages about its content)."""
     path = Path(path)
     try:
         data = path.read_bytes()
@@ -125,7 +131,7 @@ def read_events(path: str | Path) -> tuple[list[dict[str, Any]], list[str]]:
     except OSError as exc:
         raise StudyError(f"cannot read capture log {path}: {exc.strerror or exc}") from exc
     lines = data.split(b"\n")
-    events: list[dict[str, Any]] = []
+    events: list[tuple[int, dict[str, Any]]] = []
     warnings: list[str] = []
     for number, raw in enumerate(lines, start=1):
         if not raw.strip():
@@ -133,7 +139,7 @@ def read_events(path: str | Path) -> tuple[list[dict[str, Any]], list[str]]:
         unterminated = number == len(lines)
         problem = _line_problem(raw)
         if problem is None:
-            events.append(json.loads(raw))
+            events.append((number, json.loads(raw)))
         elif unterminated:
             warnings.append(f"{path} line {number}: truncated last line (a crash while writing?), skipped: {problem}")
         else:

@@ -32,7 +32,7 @@ from sim.design import Design, design_from_dict, design_to_dict, design_to_genom
 from sim.errors import DesignError
 from study.config import StudyConfig
 from study.errors import ProtocolError, SessionLockedError, StudyCompleteError, StudyError
-from study.log import CaptureLog, iso_to_epoch, json_ready, read_events
+from study.log import CaptureLog, iso_to_epoch, json_ready, read_numbered_events
 from study.order import environment_order
 from study.participant import validate_participant_id
 from study.registry import SESSION_LOCK, ensure_dir, events_path, participant_dir, register_participant
@@ -116,11 +116,11 @@ class StudySession:
         lock_fd = _take_session_lock(folder / SESSION_LOCK, participant_id)
         session = cls(config, participant_id, lock_fd)
         try:
-            events, session.warnings = read_events(session.log_path)
-            if any(event["event"] == "session_end" for event in events):
+            events, session.warnings = read_numbered_events(session.log_path)
+            if any(event["event"] == "session_end" for _line, event in events):
                 raise _complete_error(participant_id, folder)
-            for number, event in enumerate(events, start=1):
-                session._apply_logged(event, number)
+            for line, event in events:
+                session._apply_logged(event, line)
             session._log = CaptureLog.open(session.log_path)
             session._log_session_start(synthetic)
             if session._state.stage is Stage.TASK and not session._state.environment_open:
@@ -133,11 +133,12 @@ class StudySession:
             raise
         return session
 
-    def _apply_logged(self, event: dict[str, Any], number: int) -> None:
+    def _apply_logged(self, event: dict[str, Any], line: int) -> None:
         try:
             self._apply(event)
         except (KeyError, TypeError, ValueError, IndexError, DesignError) as exc:
-            self.warnings.append(f"{self.log_path} event {number} ({event['event']}): unreadable ({exc}), skipped")
+            problem = f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
+            self.warnings.append(f"{self.log_path} line {line} ({event['event']} event): {problem}, skipped")
 
     def _log_session_start(self, synthetic: bool) -> None:
         common = {"participant": self.participant_id, "pid": os.getpid(), "host": socket.gethostname()}
