@@ -61,7 +61,10 @@ class StudyApp(App[None]):
         self.renderer = renderer
         self.session = session
         self.synthetic = synthetic
+        self.resumed = False
         self.simulations_recorded = 0
+        self.simulation_failures = 0
+        self.last_failure = ""
 
     # ------------------------------------------------------------ stages
 
@@ -75,6 +78,7 @@ class StudyApp(App[None]):
 
     def _welcome_back(self) -> None:
         assert self.session is not None
+        self.resumed = True
         self.notify(f"Welcome back, {self.session.participant_id}: continuing where you left off.", timeout=6)
         for warning in self.session.warnings:
             self.notify(warning, severity="warning", timeout=10)
@@ -178,16 +182,21 @@ class StudyApp(App[None]):
         try:
             result = await self.runner.simulate(design, env_name)
         except StudyError as exc:
-            screen.simulation_failed(str(exc))
+            self._simulation_failed(screen, str(exc))
             return
         finished_at = utc_now_iso()
         try:
             record = self.session.record_simulation(design, result.summary(), started_at, finished_at)
         except StudyError as exc:
-            screen.simulation_failed(f"The simulation could not be saved: {exc}")
+            self._simulation_failed(screen, f"The simulation could not be saved: {exc}")
             return
         self.simulations_recorded += 1
         screen.simulation_finished(record, result)
+
+    def _simulation_failed(self, screen: DesignerScreen, message: str) -> None:
+        self.simulation_failures += 1
+        self.last_failure = message
+        screen.simulation_failed(message)
 
     @on(DesignerScreen.MoveOn)
     def _move_on(self, event: DesignerScreen.MoveOn) -> None:

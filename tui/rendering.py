@@ -3,6 +3,8 @@
 render/ keeps one reusable offscreen OpenGL context, and a GL context belongs
 to the thread that made it, so every drawing call runs on one dedicated
 thread; the app awaits it, so the UI keeps running while a picture is drawn.
+A failure to draw (``render.RenderError``, e.g. no OSMesa) is raised to
+the caller, which shows it instead of the picture; the study goes on.
 ``PreviewRenderer(enabled=False)`` draws nothing (the views then show a text
 summary only), which keeps snapshot tests independent of the GPU/OSMesa.
 """
@@ -11,7 +13,6 @@ from __future__ import annotations
 
 import asyncio
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
 
 import numpy as np
 from PIL import Image
@@ -55,23 +56,14 @@ class PreviewRenderer:
             self._executor.shutdown(wait=True, cancel_futures=True)
 
 
-def _render_module() -> Any:
+def _draw_preview(design: Design, env_name: str, width: int, height: int) -> Image.Image:
     import render
 
-    return render
-
-
-def _draw_preview(design: Design, env_name: str, width: int, height: int) -> Image.Image:
-    from sim.environments import load_environment
-
-    array = _render_module().preview(design, env=load_environment(env_name), width=width, height=height)
-    return _to_image(array)
+    return _to_image(render.preview(design, env=env_name, width=width, height=height))
 
 
 def _draw_animation(result: Result, design: Design, env_name: str, width: int, height: int) -> list[Image.Image]:
-    from sim.environments import load_environment
+    import render
 
-    frames = _render_module().animation_frames(
-        result, design, load_environment(env_name), width=width, height=height, fps=ANIMATION_FPS
-    )
+    frames = render.animation_frames(result, design, env_name, width=width, height=height, fps=ANIMATION_FPS)
     return [_to_image(frame) for frame in frames]

@@ -26,7 +26,7 @@ def _warm_up() -> bool:
 
 
 def _simulate_in_worker(design: Design, env_name: str, duration_s: float) -> Result:
-    return simulate(design, env_name, duration_s=duration_s)
+    return simulate(design, env_name, duration_s=duration_s, record_trajectory=True)
 
 
 class SimulationRunner:

@@ -23,6 +23,7 @@ from textual.screen import Screen
 from textual.timer import Timer
 from textual.widgets import Button, Footer, Header, Select
 
+from render.errors import RenderError
 from sim.design import Design, DesignError, set_allele
 from sim.simulate import Result
 from tui.rendering import PreviewRenderer
@@ -313,7 +314,13 @@ class DesignerScreen(Screen[None]):
     async def _play_walk(self, result: Result, design: Design) -> None:
         view = self.query_one(RobotView)
         width, height = view.animation_size()
-        frames = await self.renderer.animation(result, design, self.env_name, width=width, height=height)
+        view.show_render_problem("drawing the walk…")
+        try:
+            frames = await self.renderer.animation(result, design, self.env_name, width=width, height=height)
+        except RenderError as exc:
+            view.show_render_problem(f"(no animation: {exc})")
+            return
+        view.show_render_problem("")
         if design == self.design:  # not edited while the frames were drawn
             view.play(frames)
 

@@ -17,11 +17,14 @@ from textual.timer import Timer
 from textual.widgets import Static
 from textual_image.widget import Image
 
+from render.errors import RenderError
 from sim.design import Design
 from sim.morphology import build_morphology
 from tui.rendering import ANIMATION_FPS, PreviewRenderer
 
 PREVIEW_DEBOUNCE_S = 0.25
+# The last frame (with the final fitness) stays up this long before the walk starts again.
+LOOP_PAUSE_S = 1.5
 # Pixels per terminal cell assumed when choosing a render size; textual-image scales to the cells.
 CELL_PIXELS = (10, 20)
 MAX_RENDER_WIDTH = 640
@@ -83,7 +86,11 @@ class RobotView(Vertical):
 
     async def _draw_preview(self, design: Design) -> None:
         width, height = self._render_size()
-        picture = await self.renderer.preview(design, self.env_name, width=width, height=height)
+        try:
+            picture = await self.renderer.preview(design, self.env_name, width=width, height=height)
+        except RenderError as exc:
+            self.show_render_problem(f"(no picture: {exc})")
+            return
         # A newer design or an animation may have arrived while this one was drawn.
         if picture is not None and design is self._design and self._player is None:
             self.query_one("#robot-image", Image).image = picture
@@ -101,8 +108,10 @@ class RobotView(Vertical):
         self._player = self.set_interval(1.0 / ANIMATION_FPS, self._next_frame)
 
     def _next_frame(self) -> None:
-        self._frame_index = (self._frame_index + 1) % len(self._frames)
-        self.query_one("#robot-image", Image).image = self._frames[self._frame_index]
+        held = round(LOOP_PAUSE_S * ANIMATION_FPS)
+        self._frame_index = (self._frame_index + 1) % (len(self._frames) + held)
+        if self._frame_index < len(self._frames):
+            self.query_one("#robot-image", Image).image = self._frames[self._frame_index]
 
     @property
     def playing(self) -> bool:
@@ -115,3 +124,6 @@ class RobotView(Vertical):
 
     def animation_size(self) -> tuple[int, int]:
         return self._render_size()
+
+    def show_render_problem(self, text: str) -> None:
+        self.query_one("#robot-placeholder", Static).update(text)

@@ -31,9 +31,9 @@ def guide_pages(
     return (
         GuidePage(
             "The robot designer",
-            "You will design walking robots. This is a sample design. The middle shows the robot; it is "
-            "redrawn after each change. The body is grey, the front-left leg is marked in colour. "
-            "The robot walks towards +x (to the right in the picture).",
+            "You will design walking robots. This is a sample design. The middle shows the robot, seen from "
+            "its front left; it is redrawn after each change. The body is light grey, the legs dark grey, and "
+            "the front-left leg red, so you can tell which way is forward (+x).",
             ("#robot-view",),
         ),
         GuidePage(

@@ -1,0 +1,102 @@
+"""tui's subcommands: `study` (the participant app) and `replay` (scripts through the real app, headless)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    study = subparsers.add_parser(
+        "study",
+        help="run the study app for one participant (in this terminal, e.g. over SSH)",
+        description="Run the participant study app. Keys: Tab/shift+Tab move between controls, ←/→ move a "
+        "slider (shift: faster), Enter opens a list, s simulates, l loads an earlier design, n moves on, "
+        "ctrl+q saves and quits (the same ID resumes).",
+    )
+    study.add_argument("--config", metavar="FILE", help="study config TOML (default: the embedded data/study.toml)")
+    study.add_argument("--data", metavar="DIR", help="data folder (default: the config's data_dir)")
+    study.add_argument("--participant", metavar="ID", help="participant ID (skips the ID prompt)")
+    study.add_argument("--no-preview", action="store_true", help="draw no robot pictures (text summary only)")
+    study.set_defaults(handler=run_study)
+
+    replay = subparsers.add_parser(
+        "replay",
+        help="drive the real study app headless from replay scripts (writes what a live participant would)",
+    )
+    replay.add_argument("scripts", nargs="+", metavar="SCRIPT.json", help="replay script(s), run one after another")
+    replay.add_argument("--data", metavar="DIR", required=True, help="data folder to write to")
+    replay.add_argument("--config", metavar="FILE", help="study config TOML (default: the embedded data/study.toml)")
+    replay.add_argument("--no-preview", action="store_true", help="draw no pictures (faster; the data is the same)")
+    replay.set_defaults(handler=run_replay)
+
+
+def _load_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from study.config import load_config
+
+    overrides = {"data_dir": Path(args.data)} if args.data else None
+    return load_config(args.config, overrides=overrides)
+
+
+def run_study(args: argparse.Namespace) -> int:
+    # textual-image asks the terminal which image protocol it speaks when imported: before the app starts.
+    import textual_image.widget  # noqa: F401
+
+    from study.errors import StudyError
+    from study.protocol import StudySession
+    from tui.app import StudyApp
+    from tui.rendering import PreviewRenderer
+    from tui.simulation import SimulationRunner
+
+    config = _load_config(args)
+    if not (sys.stdin.isatty() and sys.stdout.isatty()):
+        raise StudyError("the study app needs a terminal (over SSH, connect with ssh -t)")
+    session = StudySession.open(config, args.participant) if args.participant is not None else None
+    renderer = PreviewRenderer(enabled=not args.no_preview)
+    app: StudyApp | None = None
+    try:
+        with SimulationRunner(duration_s=config.simulation_duration_s) as runner:
+            app = StudyApp(config, runner=runner, renderer=renderer, session=session)
+            app.run()
+    finally:
+        if app is not None and app.session is not None:
+            app.session.close()
+        elif session is not None:
+            session.close()
+        renderer.close()
+    if app.session is not None:
+        print(f"Saved: {app.session.log_path} (the same participant ID continues where this session stopped)")
+    return 0
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from study.replay import load_replay_script
+    from tui.rendering import PreviewRenderer
+    from tui.replay import replay_in_app
+    from tui.simulation import SimulationRunner
+
+    config = _load_config(args)
+    scripts = [load_replay_script(path) for path in args.scripts]  # every script checked before any runs
+    renderer = PreviewRenderer(enabled=not args.no_preview)
+    mismatched = 0
+    try:
+        with SimulationRunner(duration_s=config.simulation_duration_s) as runner:
+            for script in scripts:
+                report = asyncio.run(replay_in_app(script, config, runner=runner, renderer=renderer))
+                label = " (synthetic)" if script.synthetic else ""
+                resumed = ", resumed" if report.resumed else ""
+                print(f"{script.participant}{label}: {report.simulations} simulations saved{resumed}")
+                for env, values in report.fitness.items():
+                    shown = ", ".join("failed" if v is None else f"{v:+.3f}" for v in values)
+                    print(f"  {env}: fitness {shown}")
+                for warning in report.warnings:
+                    print(f"  warning: {warning}", file=sys.stderr)
+                for mismatch in report.mismatches:
+                    print(f"  differs from the script's expected results: {mismatch}", file=sys.stderr)
+                mismatched += bool(report.mismatches)
+    finally:
+        renderer.close()
+    return 1 if mismatched else 0
