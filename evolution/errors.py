@@ -3,3 +3,19 @@
 
 class EvolutionError(Exception):
     """A bad evolution run argument, seed dataset, campaign config or runs folder."""
+
+
+class SeedDatasetError(EvolutionError, ValueError):
+    """A design dataset (``--designs``) that cannot be read or holds too few usable designs."""
+
+
+class RunDirectoryError(EvolutionError):
+    """A run folder that is missing, already used by another run, or holds a damaged checkpoint."""
+
+
+class CampaignConfigError(EvolutionError, ValueError):
+    """A campaign (``experiment``) TOML file with a missing or bad key."""
+
+
+class AnalysisError(EvolutionError):
+    """A runs folder that holds nothing to analyse, or runs that cannot be compared."""

@@ -1,0 +1,198 @@
+"""The MAP-Elites archive: a pyribs ``GridArchive`` of 20 x 20 cells over the two design features.
+
+Features (``sim.morphology.features``), both normalised to [0, 1] and clamped:
+the body's length along x over [5, 23] cm (``BODY_LENGTH_RANGE_CM``) and the
+population standard deviation of the leg lengths over [0, 10] cm
+(``LEG_LENGTH_STD_RANGE_CM``). Cell (i, j): i along body length, j along
+leg-length spread; pyribs' integer index is ``i * 20 + j``.
+
+Insertion (pyribs' own rule, the paper's): a child enters an empty cell, or
+replaces the elite of an occupied cell when its fitness is strictly higher;
+of several children landing in one cell in the same batch only the fittest is
+considered (the first of them on a tie).
+
+Failed evaluations (the simulation blew up, fitness NaN) are discarded, never
+inserted, as the reference implementation discarded invalid robots; they are
+counted in the metrics (``failed_evaluations``).
+
+QD-score offset: ``QD_SCORE_OFFSET_M = -2`` m, subtracted from every elite's
+fitness before summing (pyribs' ``qd_score_offset``), so an elite always adds
+to the score. Fitness is bounded below by the platforms: a robot walking
+backwards falls off the back edge at most about 0.5 m (plus its own size)
+behind its start, and drifts sideways at most about half the platform's width
+(1 m on Ground), which costs 0.5 |dy|; -2 m is below anything reachable on
+Ground, Sine and Valley. The same offset makes reliability and precision
+(``evolution.analysis``) ratios of positive numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from ribs.archives import GridArchive
+
+from evolution.evaluation import Evaluation
+from sim.design import GENOME_LENGTH, design_from_genome, design_to_dict
+from sim.morphology import BODY_LENGTH_RANGE_CM, LEG_LENGTH_STD_RANGE_CM
+
+ARCHIVE_DIMS = (20, 20)
+FEATURE_RANGES = ((0.0, 1.0), (0.0, 1.0))
+FEATURE_NAMES = ("body_length", "leg_length_std")
+FEATURE_RANGES_CM = (BODY_LENGTH_RANGE_CM, LEG_LENGTH_STD_RANGE_CM)
+QD_SCORE_OFFSET_M = -2.0
+ELITE_FRACTION = 0.1
+ARCHIVE_FORMAT = "evorobogami-archive"
+ARCHIVE_FORMAT_VERSION = 1
+
+_EXTRA_FIELDS = {
+    "dx": ((), np.float64),
+    "dy": ((), np.float64),
+    "fell_off": ((), np.bool_),
+    "iteration": ((), np.int32),
+}
+
+
+def make_archive() -> GridArchive:
+    return GridArchive(
+        solution_dim=GENOME_LENGTH,
+        dims=ARCHIVE_DIMS,
+        ranges=FEATURE_RANGES,
+        qd_score_offset=QD_SCORE_OFFSET_M,
+        seed=0,
+        extra_fields=_EXTRA_FIELDS,
+    )
+
+
+@dataclass(frozen=True)
+class Insertion:
+    """What one batch did to the archive."""
+
+    evaluated: int
+    failed: int
+    improved: int  # children that replaced an elite
+    new_cells: int  # children that filled an empty cell
+
+
+def insert(archive: GridArchive, genomes: np.ndarray, evaluations: list[Evaluation], iteration: int) -> Insertion:
+    """Add a batch of evaluated genomes; failed evaluations are discarded."""
+    if len(genomes) != len(evaluations):
+        raise ValueError(f"{len(genomes)} genomes but {len(evaluations)} evaluations")
+    keep = np.array([not e.failed and math.isfinite(e.fitness) for e in evaluations], dtype=bool)
+    failed = int((~keep).sum())
+    if not keep.any():
+        return Insertion(evaluated=len(evaluations), failed=failed, improved=0, new_cells=0)
+    kept = [e for e, ok in zip(evaluations, keep, strict=True) if ok]
+    info = archive.add(
+        solution=np.asarray(genomes, dtype=float)[keep],
+        objective=np.array([e.fitness for e in kept]),
+        measures=np.array([e.features for e in kept]),
+        dx=np.array([e.dx for e in kept]),
+        dy=np.array([e.dy for e in kept]),
+        fell_off=np.array([e.fell_off for e in kept]),
+        iteration=np.full(len(kept), iteration, dtype=np.int32),
+    )
+    status = np.asarray(info["status"])
+    # pyribs gives every child that beat its cell's previous state a status; count cells, not children.
+    cells = archive.index_of(np.array([e.features for e in kept]))
+    return Insertion(
+        evaluated=len(evaluations),
+        failed=failed,
+        improved=len(np.unique(cells[status == 1])),
+        new_cells=len(np.unique(cells[status == 2])),
+    )
+
+
+def elites_by_index(archive: GridArchive) -> dict[str, np.ndarray]:
+    """The archive's contents, one row per elite, ordered by cell index (independent of insertion history)."""
+    data = archive.data()
+    order = np.argsort(data["index"], kind="stable")
+    return {name: np.asarray(values)[order] for name, values in data.items()}
+
+
+@dataclass(frozen=True)
+class ArchiveMetrics:
+    """Coverage in [0, 1]; QD-score in metres (offset -2 m per elite); fitness in metres (NaN if empty)."""
+
+    num_elites: int
+    coverage: float
+    qd_score: float
+    mean_fitness: float
+    best_fitness: float
+    elite_mean_fitness: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def elite_mean(objectives: np.ndarray, fraction: float = ELITE_FRACTION) -> float:
+    """Mean fitness of the top ``fraction`` of the elites (at least one), NaN for none."""
+    if len(objectives) == 0:
+        return math.nan
+    count = max(1, math.ceil(fraction * len(objectives)))
+    return float(np.sort(objectives)[::-1][:count].mean())
+
+
+def archive_metrics(archive: GridArchive) -> ArchiveMetrics:
+    stats = archive.stats
+    objectives = archive.data("objective")
+    empty = stats.num_elites == 0
+    return ArchiveMetrics(
+        num_elites=int(stats.num_elites),
+        coverage=float(stats.coverage),
+        qd_score=float(stats.qd_score),
+        mean_fitness=math.nan if empty else float(stats.obj_mean),
+        best_fitness=math.nan if empty else float(stats.obj_max),
+        elite_mean_fitness=elite_mean(np.asarray(objectives)),
+    )
+
+
+def cell_of(index: int) -> tuple[int, int]:
+    i, j = np.unravel_index(int(index), ARCHIVE_DIMS)
+    return int(i), int(j)
+
+
+def archive_to_json(archive: GridArchive, **header: Any) -> dict[str, Any]:
+    """Every elite with its cell, fitness, features, genome and design JSON (re-simulate or render any)."""
+    elites = elites_by_index(archive)
+    records = []
+    for row in range(len(elites["index"])):
+        genome = elites["solution"][row]
+        records.append(
+            {
+                "index": int(elites["index"][row]),
+                "cell": list(cell_of(elites["index"][row])),
+                "fitness": float(elites["objective"][row]),
+                "features": [float(v) for v in elites["measures"][row]],
+                "dx": float(elites["dx"][row]),
+                "dy": float(elites["dy"][row]),
+                "fell_off": bool(elites["fell_off"][row]),
+                "iteration": int(elites["iteration"][row]),
+                "genome": [float(v) for v in genome],
+                "design": design_to_dict(design_from_genome(genome)),
+            }
+        )
+    return {
+        "format": ARCHIVE_FORMAT,
+        "format_version": ARCHIVE_FORMAT_VERSION,
+        **header,
+        "dims": list(ARCHIVE_DIMS),
+        "feature_names": list(FEATURE_NAMES),
+        "feature_ranges": [list(r) for r in FEATURE_RANGES],
+        "feature_ranges_cm": [list(r) for r in FEATURE_RANGES_CM],
+        "qd_score_offset": QD_SCORE_OFFSET_M,
+        "metrics": archive_metrics(archive).to_dict(),
+        "elites": records,
+    }
+
+
+def fitness_grid(archive_json: dict[str, Any]) -> np.ndarray:
+    """(20, 20) fitness per cell from an ``archive_to_json`` document; NaN for empty cells."""
+    dims = tuple(archive_json.get("dims", ARCHIVE_DIMS))
+    grid = np.full(dims, np.nan)
+    for elite in archive_json["elites"]:
+        i, j = elite["cell"]
+        grid[i, j] = elite["fitness"]
+    return grid

@@ -1,0 +1,304 @@
+"""Campaigns: conditions x repeats x environments of MAP-Elites runs from one TOML file.
+
+The paper's campaign is 5 conditions (H0, H5, H15, H25, H30) x 10 repeats x 3
+environments (``data/experiments/paper.toml``); ``data/experiments/default.toml``
+is a small one that finishes in minutes on a laptop. Keys::
+
+    name = "default"
+    designs = "synthetic-designs.json"   # a design dataset, relative to this file
+    environments = ["ground", "sine", "valley"]
+    conditions = ["H0", "H5", {name = "H15", humans = 15, max_per_participant = 2}]
+    repeats = 2
+    seed = 2022                # the campaign's seed; each run's seed derives from it
+    iterations = 10
+    batch_size = 30
+    initial_population = 30
+    duration_s = 30.0
+    exclude_synthetic = false
+    workers = 2                # a local process pool ...
+    dask = "tcp://host:8786"   # ... or a Dask scheduler (not both)
+    parallel_runs = 1          # runs in flight at once (useful with a big Dask cluster)
+    out = "runs/default"       # relative to the current folder; `experiment --out` overrides
+    [variation]                # optional: crossover_probability, crossover_eta, ...
+
+A condition "H<N>" seeds N human designs with the paper's cap per participant.
+Runs go to ``OUT/ENV/CONDITION/rep-RR``; each run's seed is derived from
+(seed, environment, condition, repeat) alone, so adding a condition or an
+environment leaves the other runs' seeds unchanged. On restart, finished runs
+are skipped and interrupted ones resume from their checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import tomllib
+import zlib
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evolution.errors import CampaignConfigError, EvolutionError
+from evolution.evaluation import Evaluator, make_evaluator
+from evolution.operators import VariationParams
+from evolution.run import MAX_DURATION_S, RunConfig, is_complete, run_map_elites
+from sim.environments import ENVIRONMENT_NAMES
+
+CAMPAIGN_FILE = "campaign.json"
+_CONDITION_NAME = re.compile(r"H(\d+)")
+_KEYS = {
+    "name", "designs", "environments", "conditions", "repeats", "seed", "iterations", "batch_size",
+    "initial_population", "duration_s", "exclude_synthetic", "workers", "dask", "parallel_runs", "out", "variation",
+}
+
+
+@dataclass(frozen=True)
+class Condition:
+    name: str
+    humans: int
+    max_per_participant: int | None = None
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    name: str
+    environments: tuple[str, ...]
+    conditions: tuple[Condition, ...]
+    repeats: int
+    seed: int
+    iterations: int = 2000
+    batch_size: int = 30
+    initial_population: int = 30
+    duration_s: float = 30.0
+    designs: str | None = None
+    exclude_synthetic: bool = False
+    workers: int | None = None
+    dask: str | None = None
+    parallel_runs: int = 1
+    out: str | None = None
+    variation: VariationParams = field(default_factory=VariationParams)
+
+    def run_seed(self, env: str, condition: str, repeat: int) -> int:
+        """A stable seed per run: numpy's SeedSequence over the campaign seed and the run's names."""
+        key = (zlib.crc32(env.encode()), zlib.crc32(condition.encode()), repeat)
+        return int(np.random.SeedSequence(self.seed, spawn_key=key).generate_state(1, dtype=np.uint32)[0])
+
+    def runs(self, out_dir: Path) -> list[tuple[RunConfig, Path]]:
+        planned = []
+        for env in self.environments:
+            for condition in self.conditions:
+                for repeat in range(1, self.repeats + 1):
+                    config = RunConfig(
+                        env=env,
+                        seed=self.run_seed(env, condition.name, repeat),
+                        iterations=self.iterations,
+                        batch_size=self.batch_size,
+                        initial_population=self.initial_population,
+                        humans=condition.humans,
+                        max_per_participant=condition.max_per_participant,
+                        designs=self.designs if condition.humans else None,
+                        exclude_synthetic=self.exclude_synthetic,
+                        duration_s=self.duration_s,
+                        condition=condition.name,
+                        variation=self.variation,
+                    )
+                    planned.append((config, out_dir / env / condition.name / f"rep-{repeat:02d}"))
+        return planned
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "environments": list(self.environments),
+            "conditions": [vars(c) for c in self.conditions],
+            "repeats": self.repeats,
+            "seed": self.seed,
+            "iterations": self.iterations,
+            "batch_size": self.batch_size,
+            "initial_population": self.initial_population,
+            "duration_s": self.duration_s,
+            "designs": self.designs,
+            "exclude_synthetic": self.exclude_synthetic,
+            "variation": self.variation.to_dict(),
+        }
+
+
+def _fail(path: Path, key: str, problem: str) -> CampaignConfigError:
+    return CampaignConfigError(f"{path}: '{key}' {problem}")
+
+
+def _whole(data: dict[str, Any], key: str, path: Path, minimum: int, default: int | None = None) -> int:
+    value = data.get(key, default)
+    if value is None:
+        raise _fail(path, key, "is missing")
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise _fail(path, key, f"must be a whole number of at least {minimum}, got {value!r}")
+    return value
+
+
+def _parse_condition(item: Any, path: Path) -> Condition:
+    if isinstance(item, str):
+        match = _CONDITION_NAME.fullmatch(item)
+        if not match:
+            raise _fail(path, "conditions", f"entry {item!r} is not of the form H<number> (e.g. H25) or a table")
+        return Condition(name=item, humans=int(match.group(1)))
+    if isinstance(item, dict):
+        unknown = sorted(set(item) - {"name", "humans", "max_per_participant"})
+        if unknown:
+            raise _fail(path, "conditions", f"entry has an unknown key '{unknown[0]}'")
+        humans = _whole(item, "humans", path, 0)
+        name = item.get("name", f"H{humans}")
+        if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_-]+", name):
+            raise _fail(path, "conditions", f"name {name!r} must be letters, digits, '-' or '_'")
+        cap = item.get("max_per_participant")
+        if cap is not None:
+            cap = _whole(item, "max_per_participant", path, 1)
+        return Condition(name=name, humans=humans, max_per_participant=cap)
+    raise _fail(path, "conditions", f"entry {item!r} must be a string such as \"H5\" or a table")
+
+
+def load_campaign(path: str | Path) -> CampaignConfig:
+    """Read and check a campaign TOML file; every problem is a CampaignConfigError naming the key."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise CampaignConfigError(f"cannot read campaign config {path}: {exc.strerror or exc}") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise CampaignConfigError(f"{path}: not valid TOML ({exc})") from exc
+    unknown = sorted(set(data) - _KEYS)
+    if unknown:
+        raise _fail(path, unknown[0], f"is not a campaign key (allowed: {', '.join(sorted(_KEYS))})")
+    environments = data.get("environments", ["ground", "sine", "valley"])
+    if not isinstance(environments, list) or not environments:
+        raise _fail(path, "environments", "must be a non-empty list")
+    for env in environments:
+        if env not in ENVIRONMENT_NAMES:
+            allowed = ", ".join(ENVIRONMENT_NAMES)
+            raise _fail(path, "environments", f"has unknown environment {env!r} (allowed: {allowed})")
+    raw_conditions = data.get("conditions")
+    if not isinstance(raw_conditions, list) or not raw_conditions:
+        raise _fail(path, "conditions", "must be a non-empty list such as [\"H0\", \"H5\"]")
+    conditions = tuple(_parse_condition(item, path) for item in raw_conditions)
+    names = [c.name for c in conditions]
+    if len(set(names)) != len(names):
+        raise _fail(path, "conditions", "has the same condition name twice")
+    designs = data.get("designs")
+    if designs is not None:
+        if not isinstance(designs, str):
+            raise _fail(path, "designs", "must be a path")
+        designs = str((path.parent / designs).resolve())
+    if any(c.humans for c in conditions) and designs is None:
+        raise _fail(path, "designs", "is needed by the conditions with human designs")
+    duration = data.get("duration_s", 30.0)
+    if isinstance(duration, bool) or not isinstance(duration, int | float) or not 0 < duration <= MAX_DURATION_S:
+        raise _fail(path, "duration_s", f"must be in (0, {MAX_DURATION_S:g}] seconds, got {duration!r}")
+    workers = data.get("workers")
+    if workers is not None:
+        workers = _whole(data, "workers", path, 1)
+    dask = data.get("dask")
+    if dask is not None and (not isinstance(dask, str) or not dask):
+        raise _fail(path, "dask", "must be a scheduler address such as \"tcp://host:8786\"")
+    if dask and workers is not None:
+        raise _fail(path, "dask", "and 'workers' cannot both be set")
+    variation = data.get("variation", {})
+    if not isinstance(variation, dict):
+        raise _fail(path, "variation", "must be a table")
+    for key, value in variation.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise _fail(path, f"variation.{key}", f"must be a number, got {value!r}")
+    try:
+        variation_params = VariationParams(**variation)
+    except TypeError as exc:
+        raise _fail(path, "variation", f"has an unknown key ({exc})") from exc
+    except EvolutionError as exc:
+        raise _fail(path, "variation", str(exc)) from exc
+    out = data.get("out")
+    if out is not None and not isinstance(out, str):
+        raise _fail(path, "out", "must be a path")
+    name = data.get("name", path.stem)
+    if not isinstance(name, str):
+        raise _fail(path, "name", "must be a string")
+    exclude = data.get("exclude_synthetic", False)
+    if not isinstance(exclude, bool):
+        raise _fail(path, "exclude_synthetic", "must be true or false")
+    config = CampaignConfig(
+        name=name,
+        environments=tuple(environments),
+        conditions=conditions,
+        repeats=_whole(data, "repeats", path, 1),
+        seed=_whole(data, "seed", path, 0),
+        iterations=_whole(data, "iterations", path, 0, 2000),
+        batch_size=_whole(data, "batch_size", path, 1, 30),
+        initial_population=_whole(data, "initial_population", path, 1, 30),
+        duration_s=float(duration),
+        designs=designs,
+        exclude_synthetic=exclude,
+        workers=workers,
+        dask=dask,
+        parallel_runs=_whole(data, "parallel_runs", path, 1, 1),
+        out=out,
+        variation=variation_params,
+    )
+    try:
+        config.runs(Path("."))  # every run's own checks (e.g. humans > initial population)
+    except EvolutionError as exc:
+        raise CampaignConfigError(f"{path}: {exc}") from exc
+    return config
+
+
+@dataclass(frozen=True)
+class CampaignSummary:
+    out_dir: Path
+    run_dirs: tuple[Path, ...]
+    skipped: int
+    resumed: int
+    started: int
+
+
+def run_campaign(
+    config: CampaignConfig,
+    out_dir: str | Path,
+    *,
+    evaluator: Evaluator | None = None,
+    progress: bool = True,
+) -> CampaignSummary:
+    """Run every (environment, condition, repeat) not yet finished; see the module docstring."""
+    from tqdm import tqdm
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / CAMPAIGN_FILE).write_text(json.dumps(config.to_dict(), indent=1) + "\n", encoding="utf-8")
+    planned = config.runs(out_dir)
+    pending = [(run, path) for run, path in planned if not is_complete(path, run.iterations)]
+    resumed = sum(1 for _, path in pending if (path / "run.json").exists())
+    own_evaluator = evaluator is None
+    evaluator = evaluator or make_evaluator(workers=config.workers, dask_address=config.dask)
+    try:
+        with tqdm(total=len(planned), initial=len(planned) - len(pending), desc=f"campaign {config.name}",
+                  unit="run", disable=not progress, dynamic_ncols=True) as bar:
+            def one(item: tuple[RunConfig, Path]) -> None:
+                run, path = item
+                run_map_elites(run, path, evaluator=evaluator, resume=True,
+                               progress=progress and config.parallel_runs == 1)
+                bar.update(1)
+
+            if config.parallel_runs == 1:
+                for item in pending:
+                    one(item)
+            else:
+                with ThreadPoolExecutor(max_workers=config.parallel_runs) as pool:
+                    for future in [pool.submit(one, item) for item in pending]:
+                        future.result()
+    finally:
+        if own_evaluator:
+            evaluator.close()
+    return CampaignSummary(
+        out_dir=out_dir,
+        run_dirs=tuple(path for _, path in planned),
+        skipped=len(planned) - len(pending),
+        resumed=resumed,
+        started=len(pending) - resumed,
+    )

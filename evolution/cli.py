@@ -1,0 +1,141 @@
+"""evolution's subcommands: `evolve`, `experiment` and `analyze`."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+_RUN_OPTIONS = {
+    # option dest -> RunConfig field
+    "env": "env",
+    "seed": "seed",
+    "iterations": "iterations",
+    "batch": "batch_size",
+    "initial_population": "initial_population",
+    "humans": "humans",
+    "max_per_participant": "max_per_participant",
+    "designs": "designs",
+    "duration": "duration_s",
+}
+_RUN_DEFAULTS = {"iterations": 2000, "batch_size": 30, "initial_population": 30, "humans": 0, "duration_s": 30.0}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from sim.environments import ENVIRONMENT_NAMES
+
+    evolve = subparsers.add_parser(
+        "evolve",
+        help="run MAP-Elites seeded with human designs",
+        description="Run MAP-Elites (the paper's defaults: 30 initial designs, 2000 iterations of 30 children, "
+        "a 20x20 archive). With --resume, settings not given are read from the run folder.",
+    )
+    evolve.add_argument("--env", choices=ENVIRONMENT_NAMES, help="environment")
+    evolve.add_argument("--designs", help="design dataset: `evorobogami export` output, an original study bag or "
+                        "processed user file, or a folder of them")
+    evolve.add_argument("--humans", type=int, help="human designs in the initial population (default: 0)")
+    evolve.add_argument("--max-per-participant", type=int, dest="max_per_participant",
+                        help="at most K designs per participant (default: the paper's, H5 1, H15 2, H25/H30 3)")
+    evolve.add_argument("--exclude-synthetic", action="store_true", help="skip designs marked synthetic")
+    evolve.add_argument("--iterations", type=int, help="iterations after the initial population (default: 2000)")
+    evolve.add_argument("--batch", type=int, help="children per iteration (default: 30)")
+    evolve.add_argument("--initial-population", type=int, dest="initial_population",
+                        help="initial population size (default: 30)")
+    evolve.add_argument("--seed", type=int, help="random seed of the run")
+    evolve.add_argument("--duration", type=float, help="simulated seconds per evaluation (default: 30)")
+    evolve.add_argument("--out", required=True, help="run folder")
+    engine = evolve.add_mutually_exclusive_group()
+    engine.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    engine.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address, e.g. tcp://HOST:8786")
+    evolve.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    evolve.add_argument("--no-progress", action="store_true", help="no progress bar")
+    evolve.set_defaults(handler=run_evolve)
+
+    experiment = subparsers.add_parser("experiment", help="run a campaign: conditions x repeats x environments")
+    experiment.add_argument("config", help="campaign TOML file (e.g. data/experiments/default.toml)")
+    experiment.add_argument("--out", help="runs folder (default: the config's 'out', else runs/NAME)")
+    engine = experiment.add_mutually_exclusive_group()
+    engine.add_argument("--workers", type=int, help="local worker processes (overrides the config)")
+    engine.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address (overrides the config)")
+    experiment.add_argument("--no-progress", action="store_true", help="no progress bars")
+    experiment.set_defaults(handler=run_experiment)
+
+    analyze = subparsers.add_parser("analyze", help="report on a folder of runs: curves, box plots, tests, maps")
+    analyze.add_argument("runs", help="folder of runs (searched recursively for finished runs)")
+    analyze.add_argument("--out", required=True, help="report folder (report.md, figures/, tables/)")
+    analyze.add_argument("--skip-iterations", type=int, dest="skip_iterations",
+                         help="iterations ignored by the fitness milestones (the initial dip; default: 25 per 2000)")
+    analyze.add_argument("--no-gifs", action="store_true", help="do not re-simulate and animate the best elites")
+    analyze.set_defaults(handler=run_analyze)
+
+
+def _run_config(args: argparse.Namespace) -> Any:
+    from evolution.errors import EvolutionError
+    from evolution.run import RUN_FILE, RunConfig, read_run_config
+
+    given = {field: getattr(args, opt) for opt, field in _RUN_OPTIONS.items() if getattr(args, opt) is not None}
+    if args.exclude_synthetic:
+        given["exclude_synthetic"] = True
+    if "designs" in given:
+        given["designs"] = str(Path(given["designs"]).resolve())
+    out = Path(args.out)
+    if args.resume and (out / RUN_FILE).exists():
+        values = read_run_config(out).to_dict()
+    else:
+        for option, field in (("--env", "env"), ("--seed", "seed")):
+            if field not in given:
+                raise EvolutionError(f"{option} is required (unless --resume continues a run)")
+        values = dict(_RUN_DEFAULTS)
+    values.update(given)
+    return RunConfig.from_dict(values)
+
+
+def run_evolve(args: argparse.Namespace) -> int:
+    from evolution.evaluation import make_evaluator
+    from evolution.run import run_map_elites
+
+    config = _run_config(args)
+    with make_evaluator(workers=args.workers, dask_address=args.dask) as evaluator:
+        print(f"evolve: {config.env} {config.label} seed {config.seed}, {config.iterations} iterations of "
+              f"{config.batch_size}, evaluations on {evaluator.description}, into {args.out}")
+        result = run_map_elites(config, args.out, evaluator=evaluator, resume=args.resume,
+                                progress=not args.no_progress)
+    metrics = result.metrics
+    print(
+        f"{config.env} {config.label}: {result.iteration} iterations, {result.evaluations} evaluations "
+        f"({result.failed_evaluations} failed, discarded); coverage {metrics.coverage:.1%}, "
+        f"QD-score {metrics.qd_score:.3f}, mean fitness {metrics.mean_fitness:.4f} m, "
+        f"best {metrics.best_fitness:.4f} m; archive in {Path(args.out) / 'archive.json'}"
+    )
+    return 0
+
+
+def run_experiment(args: argparse.Namespace) -> int:
+    from evolution.campaign import load_campaign, run_campaign
+    from evolution.evaluation import make_evaluator
+
+    config = load_campaign(args.config)
+    out = Path(args.out or config.out or Path("runs") / config.name)
+    if args.workers is not None or args.dask:
+        workers, dask = args.workers, args.dask
+    else:
+        workers, dask = config.workers, config.dask
+    runs = len(config.environments) * len(config.conditions) * config.repeats
+    with make_evaluator(workers=workers, dask_address=dask) as evaluator:
+        print(f"experiment {config.name}: {runs} runs ({len(config.environments)} environments x "
+              f"{len(config.conditions)} conditions x {config.repeats} repeats) into {out}, "
+              f"evaluations on {evaluator.description}")
+        summary = run_campaign(config, out, evaluator=evaluator, progress=not args.no_progress)
+    print(f"experiment {config.name}: {summary.started} runs started, {summary.resumed} resumed, "
+          f"{summary.skipped} already finished; analyse with: evorobogami analyze {out} --out REPORT_DIR")
+    return 0
+
+
+def run_analyze(args: argparse.Namespace) -> int:
+    from evolution.analysis.report import build_report
+
+    report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs)
+    print(f"analyze: {report.runs} runs, {len(report.files)} files; report in {report.report_path}")
+    for note in report.notes:
+        print(f"note: {note}")
+    return 0

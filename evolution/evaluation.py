@@ -1,0 +1,187 @@
+"""Evaluation back-ends: one genome -> (fitness, features), in this process, a process pool or on Dask.
+
+Every back-end returns the evaluations in the order of the genomes it was
+given, and no randomness lives in the workers (the simulator is deterministic,
+and all random draws happen in the run's process), so a run's archive is the
+same whatever the back-end or the number of workers.
+
+- ``SerialEvaluator``: this process, one genome after the other.
+- ``ProcessPoolEvaluator``: ``concurrent.futures.ProcessPoolExecutor`` with
+  the ``forkserver`` start method (a clean server process that has imported
+  the simulator once; workers fork from it, never from a parent that holds
+  threads). The batch is cut into chunks of about a quarter of a batch per
+  worker, so that a slow robot does not hold back a whole half batch.
+- ``DaskEvaluator``: an existing ``dask.distributed`` scheduler
+  (``tcp://HOST:8786``); one task per genome, gathered in submission order.
+  Its workers need this project installed (``pip install -e .``).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from evolution.errors import EvolutionError
+
+CHUNKS_PER_WORKER = 4
+DASK_CONNECT_TIMEOUT_S = 20
+
+
+@dataclass(frozen=True, slots=True)
+class Evaluation:
+    """What MAP-Elites keeps of one simulation. fitness, dx, dy in metres; NaN when ``failed``."""
+
+    fitness: float
+    features: tuple[float, float]
+    dx: float
+    dy: float
+    fell_off: bool
+    failed: bool
+    reason: str
+    wall_seconds: float
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["features"] = list(self.features)
+        for key in ("fitness", "dx", "dy"):
+            if not math.isfinite(data[key]):
+                data[key] = None
+        return data
+
+
+def evaluate_genome(genome: Sequence[float] | np.ndarray, env: str, duration_s: float) -> Evaluation:
+    """Decode, measure the two features and simulate one genome (runs in a worker)."""
+    from sim.design import design_from_genome
+    from sim.morphology import features
+    from sim.simulate import simulate
+
+    design = design_from_genome(np.asarray(genome, dtype=float))
+    result = simulate(design, env, duration_s=duration_s, record_trajectory=False)
+    return Evaluation(
+        fitness=float(result.fitness),
+        features=features(design),
+        dx=float(result.dx),
+        dy=float(result.dy),
+        fell_off=bool(result.fell_off),
+        failed=bool(result.failed),
+        reason=result.reason,
+        wall_seconds=float(result.wall_seconds),
+    )
+
+
+def evaluate_chunk(genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
+    return [evaluate_genome(genome, env, duration_s) for genome in genomes]
+
+
+class Evaluator(Protocol):
+    """Evaluates a batch of genomes, in order. A context manager; ``close`` frees its workers."""
+
+    description: str
+    workers: int
+
+    def evaluate(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]: ...
+
+    def close(self) -> None: ...
+
+    def __enter__(self) -> Evaluator: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+
+class _ClosingContext:
+    def __enter__(self) -> Any:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        pass
+
+
+class SerialEvaluator(_ClosingContext):
+    description = "this process"
+    workers = 1
+
+    def evaluate(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
+        return evaluate_chunk(np.asarray(genomes, dtype=float), env, duration_s)
+
+
+class ProcessPoolEvaluator(_ClosingContext):
+    def __init__(self, workers: int) -> None:
+        if workers < 1:
+            raise EvolutionError(f"--workers must be at least 1, got {workers}")
+        self.workers = workers
+        self.description = f"process pool of {workers} worker{'s' if workers > 1 else ''}"
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(["sim.simulate", "evolution.evaluation"])
+        self._executor = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+
+    def evaluate(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
+        genomes = np.asarray(genomes, dtype=float)
+        if len(genomes) == 0:
+            return []
+        chunk = max(1, math.ceil(len(genomes) / (self.workers * CHUNKS_PER_WORKER)))
+        chunks = [genomes[start : start + chunk] for start in range(0, len(genomes), chunk)]
+        futures = [self._executor.submit(evaluate_chunk, part, env, duration_s) for part in chunks]
+        return [evaluation for future in futures for evaluation in future.result()]
+
+    def close(self) -> None:
+        self._executor.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskEvaluator(_ClosingContext):
+    """Evaluations on a running Dask scheduler, or on a given ``distributed.Client``."""
+
+    def __init__(self, address: str | None = None, *, client: Any = None) -> None:
+        from distributed import Client
+
+        if client is None:
+            if not address:
+                raise EvolutionError("--dask needs a scheduler address such as tcp://HOST:8786")
+            try:
+                client = Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise EvolutionError(f"cannot connect to the Dask scheduler at {address}: {exc}") from exc
+            self._owns_client = True
+        else:
+            self._owns_client = False
+        self._client = client
+        self.workers = max(1, sum(client.nthreads().values()))
+        self.description = f"Dask scheduler {client.scheduler.address} ({self.workers} worker threads)"
+
+    def evaluate(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
+        rows = list(np.asarray(genomes, dtype=float))
+        if not rows:
+            return []
+        futures = self._client.map(evaluate_genome, rows, env=env, duration_s=duration_s, pure=False)
+        return list(self._client.gather(futures))
+
+    def close(self) -> None:
+        if self._owns_client:
+            self._client.close()
+
+
+def make_evaluator(*, workers: int | None = None, dask_address: str | None = None) -> Evaluator:
+    """The back-end the options ask for: Dask if an address is given, else a pool of ``workers``."""
+    if dask_address and workers is not None:
+        raise EvolutionError("give either --workers or --dask, not both")
+    if dask_address:
+        return DaskEvaluator(dask_address)
+    count = default_workers() if workers is None else workers
+    if count < 1:
+        raise EvolutionError(f"--workers must be at least 1, got {count}")
+    if count == 1:
+        return SerialEvaluator()
+    return ProcessPoolEvaluator(count)
+
+
+def default_workers() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
