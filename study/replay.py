@@ -232,7 +232,29 @@ def _with_expected(script: ReplayScript, expected: Any) -> ReplayScript:
 
 
 def save_replay_script(script: ReplayScript, path: str | Path) -> None:
-    Path(path).write_text(json.dumps(script.to_json(), indent=1) + "\n", encoding="utf-8")
+    """Write a script as JSON with one step per line (easy to read and diff)."""
+    data = script.to_json()
+
+    def steps(items: list[dict[str, Any]], indent: str) -> str:
+        if not items:
+            return "[]"
+        return "[\n" + ",\n".join(indent + "  " + json.dumps(item) for item in items) + "\n" + indent + "]"
+
+    lines = []
+    for key, value in data.items():
+        if key == "practice":
+            text = steps(value, " ")
+        elif key == "environments":
+            text = "{\n" + ",\n".join(f"  {json.dumps(env)}: {steps(items, '  ')}" for env, items in value.items())
+            text += "\n }"
+        elif key == "expected":
+            fitness = ",\n".join(f"   {json.dumps(env)}: {json.dumps(v)}" for env, v in value["fitness"].items())
+            text = (f'{{"simulation_duration_s": {json.dumps(value["simulation_duration_s"])}, "fitness": {{\n'
+                    f"{fitness}\n }}}}")
+        else:
+            text = json.dumps(value)
+        lines.append(f" {json.dumps(key)}: {text}")
+    Path(path).write_text("{\n" + ",\n".join(lines) + "\n}\n", encoding="utf-8")
 
 
 # ---------------------------------------------------------------- the no-UI driver
