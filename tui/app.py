@@ -180,7 +180,7 @@ class StudyApp(App[None]):
         assert self.session is not None
         started_at = utc_now_iso()
         try:
-            result = await self.runner.simulate(design, env_name)
+            result = await self.runner.simulate(design, env_name, duration_s=self.config.simulation_duration_s)
         except StudyError as exc:
             self._simulation_failed(screen, str(exc))
             return

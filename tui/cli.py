@@ -44,19 +44,22 @@ def run_study(args: argparse.Namespace) -> int:
     import textual_image.widget  # noqa: F401
 
     from study.errors import StudyError
+    from study.participant import validate_participant_id
     from study.protocol import StudySession
     from tui.app import StudyApp
     from tui.rendering import PreviewRenderer
     from tui.simulation import SimulationRunner
 
     config = _load_config(args)
+    if args.participant is not None:
+        validate_participant_id(args.participant)
     if not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise StudyError("the study app needs a terminal (over SSH, connect with ssh -t)")
     session = StudySession.open(config, args.participant) if args.participant is not None else None
     renderer = PreviewRenderer(enabled=not args.no_preview)
     app: StudyApp | None = None
     try:
-        with SimulationRunner(duration_s=config.simulation_duration_s) as runner:
+        with SimulationRunner() as runner:
             app = StudyApp(config, runner=runner, renderer=renderer, session=session)
             app.run()
     finally:
@@ -83,7 +86,7 @@ def run_replay(args: argparse.Namespace) -> int:
     renderer = PreviewRenderer(enabled=not args.no_preview)
     mismatched = 0
     try:
-        with SimulationRunner(duration_s=config.simulation_duration_s) as runner:
+        with SimulationRunner() as runner:
             for script in scripts:
                 report = asyncio.run(replay_in_app(script, config, runner=runner, renderer=renderer))
                 label = " (synthetic)" if script.synthetic else ""

@@ -32,8 +32,7 @@ def _simulate_in_worker(design: Design, env_name: str, duration_s: float) -> Res
 class SimulationRunner:
     """Runs ``sim.simulate`` in a worker process; ``await runner.simulate(design, env)`` from the app."""
 
-    def __init__(self, *, duration_s: float) -> None:
-        self.duration_s = duration_s
+    def __init__(self) -> None:
         self._context = multiprocessing.get_context("forkserver")
         # The fork server imports the simulator once, so a replacement worker starts warm. As with
         # spawn, a worker imports the __main__ module: a script that uses this needs a main guard.
@@ -45,13 +44,11 @@ class SimulationRunner:
         executor.submit(_warm_up).result()
         return executor
 
-    async def simulate(self, design: Design, env_name: str) -> Result:
+    async def simulate(self, design: Design, env_name: str, *, duration_s: float) -> Result:
         """Simulate in the worker; a crashed worker is replaced and reported as a StudyError."""
         loop = asyncio.get_running_loop()
         try:
-            return await loop.run_in_executor(
-                self._executor, _simulate_in_worker, design, env_name, self.duration_s
-            )
+            return await loop.run_in_executor(self._executor, _simulate_in_worker, design, env_name, duration_s)
         except BrokenProcessPool as exc:
             self._executor.shutdown(wait=False, cancel_futures=True)
             self._executor = ProcessPoolExecutor(max_workers=1, mp_context=self._context)

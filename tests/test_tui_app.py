@@ -1,0 +1,332 @@
+"""The study app through Textual's Pilot: the whole protocol, bad IDs, resume, controls, replay, CLI errors.
+
+Real parts throughout: the real app headless, the real simulator in the app's
+worker process (0.5 s simulations), the real capture log. Pictures are off
+(``PreviewRenderer(enabled=False)``) except in the one test that checks the
+walk is played.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+import json
+from pathlib import Path
+
+import pytest
+from textual.widgets import Button, Input, Select, Static
+
+from sim.design import get_allele, neutral_design
+from study.config import load_config
+from study.errors import StudyError
+from study.log import read_events
+from study.protocol import Stage, StudySession
+from study.replay import load_replay_script, run_replay_headless
+from tui.app import StudyApp
+from tui.rendering import PreviewRenderer
+from tui.replay import replay_in_app
+from tui.screens.confirm import ConfirmScreen
+from tui.screens.designer import DesignerScreen
+from tui.screens.finish import FinishScreen
+from tui.screens.tutorial import TutorialScreen
+from tui.screens.welcome import WelcomeScreen
+from tui.simulation import SimulationRunner
+from tui.widgets.allele_controls import AlleleSlider
+from tui.widgets.robot_view import RobotView
+
+DEMO_SCRIPT = Path(__file__).resolve().parent.parent / "data" / "replays" / "demo.json"
+SIM_SECONDS = 0.5
+
+
+def run_async(test):
+    """Run an async test with asyncio.run (the project has no pytest async plugin)."""
+
+    @functools.wraps(test)
+    def wrapper(*args, **kwargs):
+        return asyncio.run(test(*args, **kwargs))
+
+    return wrapper
+
+
+@pytest.fixture(scope="module")
+def runner():
+    with SimulationRunner() as pool:
+        yield pool
+
+
+def small_config(data_dir: Path, **overrides):
+    values = {
+        "data_dir": data_dir, "simulation_duration_s": SIM_SECONDS, "min_seconds_between_simulations": 0,
+        "simulations_per_environment": 2, "practice_time_limit_s": 0,
+    }
+    values.update(overrides)
+    return load_config(overrides=values)
+
+
+def make_app(config, runner, session=None, renderer=None) -> StudyApp:
+    return StudyApp(config, runner=runner, renderer=renderer or PreviewRenderer(enabled=False), session=session)
+
+
+async def wait_for(pilot, condition, timeout_s: float = 30.0) -> None:
+    for _ in range(int(timeout_s / 0.02)):
+        if condition():
+            return
+        await pilot.pause(0.02)
+    raise AssertionError("condition not met in time")
+
+
+async def type_id(pilot, participant: str) -> None:
+    field = pilot.app.screen.query_one("#participant-id", Input)
+    field.value = ""
+    await pilot.click("#participant-id")
+    await pilot.press(*participant)
+
+
+async def simulate(pilot) -> None:
+    app = pilot.app
+    before = app.simulations_recorded
+    await pilot.press("s")
+    await wait_for(pilot, lambda: app.simulations_recorded > before and not app.screen.running)
+
+
+def error_text(screen) -> str:
+    return str(screen.query_one("#participant-error", Static).render())
+
+
+# ---------------------------------------------------------------- the protocol
+
+
+@run_async
+async def test_whole_protocol_writes_every_step(tmp_path, runner):
+    config = small_config(tmp_path)
+    app = make_app(config, runner)
+    async with app.run_test(size=(80, 24)) as pilot:
+        assert isinstance(app.screen, WelcomeScreen)
+        assert config.consent_text.splitlines()[0] in str(app.screen.query_one("#consent-text", Static).render())
+        await type_id(pilot, "P01")
+        await pilot.click("#accept")
+        await wait_for(pilot, lambda: isinstance(app.screen, TutorialScreen))
+        while isinstance(app.screen, TutorialScreen):  # page through; "]" on the last page starts the practice
+            await pilot.press("right_square_bracket")
+            await pilot.pause()
+        await wait_for(pilot, lambda: isinstance(app.screen, DesignerScreen) and app.screen.mode == "practice")
+        session = app.session
+        assert session.stage is Stage.PRACTICE
+
+        await simulate(pilot)
+        await simulate(pilot)
+        assert len(session.history("practice")) == 2  # unlimited in practice
+        await pilot.press("n")
+        await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))
+        await pilot.press("y")
+        await wait_for(pilot, lambda: isinstance(app.screen, DesignerScreen) and app.screen.mode == "task")
+
+        seen = []
+        for index, env in enumerate(session.environment_order):
+            screen = app.screen
+            assert screen.env_name == env == session.current_environment
+            seen.append(env)
+            assert "Simulations left: 2 of 2" in str(screen.query_one("#budget", Static).render())
+            assert screen.design == neutral_design()
+            await simulate(pilot)
+            await simulate(pilot)
+            assert "Simulations left: 0 of 2" in str(screen.query_one("#budget", Static).render())
+            assert screen.query_one("#simulate", Button).disabled
+            await pilot.press("s")  # refused: budget spent
+            await pilot.pause()
+            assert len(session.history(env)) == 2
+            label = "Finish the study" if index == len(session.environment_order) - 1 else "Next environment"
+            assert str(screen.query_one("#next", Button).label) == label
+            await pilot.click("#next")  # budget spent: no confirm dialog
+            await wait_for(pilot, lambda s=screen: app.screen is not s)
+        assert set(seen) == {"ground", "sine", "valley"}
+        assert isinstance(app.screen, FinishScreen)
+        summary = str(app.screen.query_one("#finish-summary", Static).render())
+        assert str(session.log_path) in summary and summary.count("2 simulations") == 3
+        await pilot.click("#finish-quit")
+
+    events, warnings = read_events(tmp_path / "participants" / "P01" / "events.jsonl")
+    assert warnings == []
+    kinds = [e["event"] for e in events]
+    assert kinds[:4] == ["session_start", "consent", "tutorial_end", "practice_start"]
+    assert kinds.count("simulation") == 2 + 3 * 2 and kinds.count("environment_start") == 3
+    assert kinds[-2:] == ["session_end", "session_close"]
+    sims = [e for e in events if e["event"] == "simulation"]
+    assert [e["environment"] for e in sims] == ["practice"] * 2 + [env for env in seen for _ in range(2)]
+    for event in sims:
+        assert len(event["genome"]) == 53 and event["design"]["schema_version"] == 1
+        assert event["result"]["sim_seconds"] == pytest.approx(SIM_SECONDS)
+    with pytest.raises(StudyError, match="complete"):
+        StudySession.open(config, "P01")
+
+
+@run_async
+async def test_bad_ids_get_their_message_on_screen(tmp_path, runner):
+    config = small_config(tmp_path)
+    holder = StudySession.open(config, "busy")  # another process's session, as far as the app can tell
+    app = make_app(config, runner)
+    try:
+        async with app.run_test(size=(80, 24)) as pilot:
+            for bad, message in [("", "empty"), ("../etc", "'.'"), ("a b", "' '"), ("x" * 65, "at most 64")]:
+                await type_id(pilot, bad)
+                await pilot.click("#accept")
+                await pilot.pause()
+                assert isinstance(app.screen, WelcomeScreen)
+                assert message in error_text(app.screen)
+            await type_id(pilot, "busy")
+            await pilot.click("#accept")
+            await pilot.pause()
+            assert isinstance(app.screen, WelcomeScreen) and "already running" in error_text(app.screen)
+            assert app.session is None
+            await type_id(pilot, "P-02_b")
+            await pilot.press("enter")
+            await pilot.click("#accept")
+            await wait_for(pilot, lambda: isinstance(app.screen, TutorialScreen))
+            await pilot.pause(0.1)
+    finally:
+        holder.close()
+    assert not (tmp_path / "participants" / "..").resolve().joinpath("etc").exists()
+
+
+@run_async
+async def test_resume_same_environment_budget_and_design(tmp_path, runner):
+    config = small_config(tmp_path, simulations_per_environment=4)
+    session = StudySession.open(config, "P03")
+    app = make_app(config, runner, session=session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.click("#accept")
+        await wait_for(pilot, lambda: isinstance(app.screen, TutorialScreen))
+        await pilot.press("n")
+        await wait_for(pilot, lambda: isinstance(app.screen, DesignerScreen) and app.screen.mode == "practice")
+        await pilot.click("#next")
+        await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))
+        await pilot.click("#confirm-yes")
+        await wait_for(pilot, lambda: isinstance(app.screen, DesignerScreen) and app.screen.mode == "task")
+        first_env = app.screen.env_name
+        await simulate(pilot)
+        app.screen.query_one("#allele-num_legs", Select).value = 6
+        await wait_for(pilot, lambda: app.screen.design.num_legs == 6)
+        await simulate(pilot)
+        app.screen.query_one("#allele-body_scale-x", AlleleSlider).value = 130
+        await wait_for(pilot, lambda: app.screen.design.body_scale[0] == 1.3)
+        edited = app.screen.design
+        await pilot.press("ctrl+q")  # quits at once: the pending edit is saved first
+    assert session._lock_fd is None  # the app closed (and unlocked) the session
+
+    again = StudySession.open(config, "P03")
+    assert again.stage is Stage.TASK and again.current_environment == first_env
+    assert again.remaining_simulations == 2 and again.current_design == edited
+    app = make_app(config, runner, session=again)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.pause()
+        screen = app.screen
+        assert isinstance(screen, DesignerScreen) and screen.env_name == first_env
+        assert "Simulations left: 2 of 4" in str(screen.query_one("#budget", Static).render())
+        assert screen.design == edited and get_allele(screen.design, "num_legs") == 6
+        assert app.resumed
+        await pilot.press("ctrl+q")
+
+
+@run_async
+async def test_keyboard_and_mouse_edit_the_design(tmp_path, runner):
+    config = small_config(tmp_path)
+    session = StudySession.open(config, "P04")
+    session.accept_consent()
+    session.finish_tutorial()
+    app = make_app(config, runner, session=session)
+    async with app.run_test(size=(100, 32)) as pilot:
+        screen = app.screen
+        assert isinstance(screen, DesignerScreen)
+        slider = screen.query_one("#allele-body_scale-y", AlleleSlider)
+        slider.focus()
+        await pilot.press("right", "right", "shift+right")
+        await wait_for(pilot, lambda: screen.design.body_scale[1] == 1.12)
+        assert str(screen.query_one("#allele-body_scale-y-value", Static).render()) == "1.12"
+        await pilot.click("#allele-body_scale-z", offset=(0, 0))  # the slider's left end
+        await wait_for(pilot, lambda: screen.design.body_scale[2] == 0.5)
+        shape = screen.query_one("#allele-body_shape", Select)
+        shape.focus()
+        await pilot.press("enter", "down", "enter")
+        await wait_for(pilot, lambda: screen.design.body_shape == 5)
+        legs = screen.query_one("#allele-num_legs", Select)
+        legs.focus()
+        await pilot.press("enter", "up", "up", "enter")  # 4 -> 2 legs: the leg groups are rebuilt
+        await wait_for(pilot, lambda: screen.design.num_legs == 2 and len(screen.query("Collapsible")) == 2)
+        await pilot.pause(0.6)  # the edit log's debounce
+        await simulate(pilot)
+    record = session.history("practice")[0]
+    assert record.design.body_scale == (1.0, 1.12, 0.5) and record.design.body_shape == 5
+    assert record.design.num_legs == 2
+
+
+@run_async
+async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner):
+    config = small_config(tmp_path, simulation_duration_s=1.0)
+    session = StudySession.open(config, "P05")
+    session.accept_consent()
+    session.finish_tutorial()
+    renderer = PreviewRenderer()
+    app = make_app(config, runner, session=session, renderer=renderer)
+    try:
+        async with app.run_test(size=(80, 24)) as pilot:
+            view = app.screen.query_one(RobotView)
+            image = view.query_one("#robot-image")
+            await wait_for(pilot, lambda: image.image is not None)  # the preview arrived
+            await simulate(pilot)
+            assert len(session.history("practice")) == 1  # saved before the walk is drawn
+            await wait_for(pilot, lambda: view.playing)
+            first = image.image
+            await wait_for(pilot, lambda: image.image is not first, timeout_s=5)  # frames are swapped
+            assert "f = " in str(app.screen.query_one("#last-result", Static).render())
+    finally:
+        renderer.close()
+
+
+# ---------------------------------------------------------------- replay
+
+
+@run_async
+async def test_replay_of_demo_writes_what_the_headless_driver_writes(tmp_path, runner):
+    script = load_replay_script(DEMO_SCRIPT)
+    config = load_config(overrides={"data_dir": tmp_path / "app", "simulation_duration_s": SIM_SECONDS})
+    report = await replay_in_app(script, config, runner=runner, renderer=PreviewRenderer(enabled=False))
+    headless = run_replay_headless(
+        script, load_config(overrides={"data_dir": tmp_path / "headless", "simulation_duration_s": SIM_SECONDS})
+    )
+    assert report.fitness == {env: values for env, values in headless.fitness.items() if env != "practice"}
+    assert report.simulations == sum(script.simulations(env) for env in ("practice", "ground", "sine", "valley"))
+
+    def simulations(folder: Path) -> list[tuple]:
+        events, warnings = read_events(folder / "participants" / "demo" / "events.jsonl")
+        assert warnings == []
+        return [(e["environment"], e["version"], json.dumps(e["design"]), e["genome"], e["result"]["fitness"])
+                for e in events if e["event"] == "simulation"]
+
+    assert simulations(tmp_path / "app") == simulations(tmp_path / "headless")
+    events, _ = read_events(tmp_path / "app" / "participants" / "demo" / "events.jsonl")
+    start = events[0]
+    assert start["event"] == "session_start" and start["synthetic"] is True
+    assert [e["event"] for e in events][-2:] == ["session_end", "session_close"]
+
+
+# ---------------------------------------------------------------- CLI
+
+
+def run_cli(*argv: str) -> int:
+    from evorobogami.cli import main
+
+    return main(list(argv))
+
+
+def test_cli_errors_are_one_line(tmp_path, capsys):
+    assert run_cli("replay", str(tmp_path / "missing.json"), "--data", str(tmp_path)) == 2
+    assert "cannot read replay script" in capsys.readouterr().err
+    assert run_cli("study", "--participant", "../x", "--data", str(tmp_path)) == 2
+    err = capsys.readouterr().err
+    assert "only letters, digits" in err and err.count("\n") == 1
+    bad = tmp_path / "bad.toml"
+    bad.write_text("simulations_per_environment = 0\n")
+    assert run_cli("study", "--config", str(bad), "--participant", "P01") == 2
+    assert "simulations_per_environment" in capsys.readouterr().err
+    assert run_cli("study", "--data", str(tmp_path), "--participant", "P01") == 2  # pytest's stdin is no terminal
+    assert "needs a terminal" in capsys.readouterr().err
