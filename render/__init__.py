@@ -1,1 +1,41 @@
-"""render: offscreen pictures of robots (preview PNG, walk GIF, mesh export) through OSMesa."""
+"""render: offscreen pictures of robots (preview PNG, walk GIF, mesh export) through OSMesa.
+
+Owns the scenes built from what sim/ produces (morphology, environment mesh,
+trajectory), the one reusable offscreen OpenGL context per process
+(``render.context``), the still preview (``render.stills``), the walk
+animation (``render.animation``) and the mesh export (``render.mesh_export``).
+Reads sim/, never the reverse.
+
+The public functions are importable from here; the OpenGL stack loads only
+when one of them is first used, so importing render (or its CLI) stays cheap
+and works without libOSMesa::
+
+    from render import preview, preview_png_bytes, animate, animation_frames, save_animation, export_mesh
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from render.errors import OSMesaUnavailableError, RenderError
+
+_PUBLIC = {
+    "preview": "render.stills",
+    "preview_png_bytes": "render.stills",
+    "animate": "render.animation",
+    "animation_frames": "render.animation",
+    "save_animation": "render.animation",
+    "frame_count": "render.animation",
+    "export_mesh": "render.mesh_export",
+    "offscreen_context": "render.context",
+}
+
+__all__ = ["OSMesaUnavailableError", "RenderError", *_PUBLIC]
+
+
+def __getattr__(name: str) -> Any:
+    module = _PUBLIC.get(name)
+    if module is None:
+        raise AttributeError(f"module 'render' has no attribute '{name}'")
+    return getattr(importlib.import_module(module), name)

@@ -3,3 +3,7 @@
 
 class RenderError(Exception):
     """A rendering request that cannot be met (missing OSMesa, bad output path...)."""
+
+
+class OSMesaUnavailableError(RenderError):
+    """The offscreen OpenGL library (OSMesa) cannot be loaded or used."""

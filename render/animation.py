@@ -1,0 +1,214 @@
+"""The walk of a simulation result as an animated GIF, sped up, with time and fitness overlaid.
+
+Frame k shows simulated time ``k * speedup / fps`` (the trajectory sample
+nearest to it), from 0 up to the end of the run, so a 30 s run at 3x and
+10 fps has ``frame_count(30, 3, 10) == 101`` frames, 100 ms each, with the last
+frame held for ``FINAL_HOLD_MS`` so the final fitness can be read. The scene is
+built once per animation and only its poses change per frame. The camera looks
+from a fixed direction (the robot's left, a little ahead) at the body's
+centre, smoothed over ``CAMERA_SMOOTHING_S`` so the gait's bounce does not
+shake the picture.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from render.errors import RenderError
+from render.files import write_output
+from render.stills import resolve_environment, resolve_morphology
+from sim.design import Design
+from sim.environments import Environment
+from sim.simulate import Result, fitness_of
+
+DEFAULT_SPEEDUP = 3.0
+DEFAULT_FPS = 10.0
+FINAL_HOLD_MS = 1500
+CAMERA_AZIMUTH_DEG = 65.0
+CAMERA_ELEVATION_DEG = 24.0
+CAMERA_FRAMING = 1.8  # the robot's bounding sphere fills 1/1.8 of the view: room to see the floor move
+CAMERA_SMOOTHING_S = 1.0
+MAX_FRAMES = 2000
+PALETTE_SAMPLE_FRAMES = 6
+MAX_SAMPLE_GAP_S = 1.0
+
+
+def frame_count(duration_s: float, speedup: float, fps: float) -> int:
+    """Frames for ``duration_s`` of simulated time: one every ``speedup / fps`` s, both ends included."""
+    return math.floor(duration_s * fps / speedup + 1e-9) + 1
+
+
+def frame_sample_indices(times: np.ndarray, speedup: float, fps: float) -> np.ndarray:
+    """Trajectory sample shown by each frame: the one nearest to the frame's simulated time."""
+    frame_times = np.arange(frame_count(float(times[-1]), speedup, fps)) * (speedup / fps)
+    after = np.clip(np.searchsorted(times, frame_times), 1, len(times) - 1)
+    before = after - 1
+    nearer_before = (frame_times - times[before]) <= (times[after] - frame_times)
+    return np.where(nearer_before, before, after)
+
+
+def _check_rates(speedup: float, fps: float) -> None:
+    if not (math.isfinite(speedup) and speedup > 0):
+        raise RenderError(f"speedup must be a positive number, got {speedup}")
+    if not (math.isfinite(fps) and 0 < fps <= 50):
+        raise RenderError(f"fps must be in (0, 50], got {fps}")
+
+
+def _smoothed_path(times: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """(T, 3) moving average of ``positions`` over a window of ``CAMERA_SMOOTHING_S``, clamped at the ends."""
+    step = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
+    half = max(0, round(CAMERA_SMOOTHING_S / step / 2))
+    padded = np.concatenate(
+        [np.repeat(positions[:1], half, axis=0), positions, np.repeat(positions[-1:], half, axis=0)]
+    )
+    kernel = np.ones(2 * half + 1) / (2 * half + 1)
+    return np.column_stack([np.convolve(padded[:, axis], kernel, mode="valid") for axis in range(3)])
+
+
+def _caption(result: Result, time_s: float, body_start: np.ndarray, body_now: np.ndarray, speedup: float) -> str:
+    top = f"t {time_s:5.1f} s  ({speedup:g}x)"
+    if result.failed:
+        return f"{top}\nfailed evaluation ({result.reason})"
+    fitness = fitness_of(float(body_now[0] - body_start[0]), float(body_now[1] - body_start[1]))
+    note = "  fell off" if result.fell_off and time_s >= result.sim_seconds - 1e-9 else ""
+    return f"{top}\nfitness {fitness:+.3f} m{note}"
+
+
+def _draw_caption(image: np.ndarray, text: str) -> np.ndarray:
+    """White text on a darkened box in the top-left corner (a stroked outline costs 4x as much to draw)."""
+    from PIL import Image, ImageDraw
+
+    font = _caption_font(image.shape[0])
+    margin = max(2, font.size // 3)
+    origin = (margin * 2, margin)
+    measure = ImageDraw.Draw(Image.new("RGB", (1, 1)))
+    left, top, right, bottom = measure.multiline_textbbox(origin, text, font=font, spacing=margin)
+    shaded = image.copy()
+    box = shaded[max(0, top - margin) : bottom + margin, max(0, left - margin) : right + margin]
+    box >>= 1
+    picture = Image.fromarray(shaded)
+    ImageDraw.Draw(picture).multiline_text(origin, text, font=font, fill=(255, 255, 255), spacing=margin)
+    return np.asarray(picture)
+
+
+@functools.cache
+def _caption_font(image_height: int) -> Any:
+    from PIL import ImageFont
+
+    return ImageFont.load_default(size=max(9, round(image_height / 18)))
+
+
+def animation_frames(
+    result: Result,
+    design: Design,
+    env: Environment | str | None = None,
+    *,
+    width: int = 320,
+    height: int = 240,
+    speedup: float = DEFAULT_SPEEDUP,
+    fps: float = DEFAULT_FPS,
+) -> list[np.ndarray]:
+    """The walk as (height, width, 3) uint8 RGB frames; ``frame_count(last sample time, speedup, fps)`` of them.
+
+    ``env`` defaults to the result's own environment; it must be the one that was simulated.
+    """
+    from render.context import offscreen_context
+    from render.robot_mesh import box_corners
+    from render.scene import RobotScene, framing_distance
+
+    _check_rates(speedup, fps)
+    morphology = resolve_morphology(design)
+    environment = resolve_environment(result.env if env is None else env)
+    if environment.name != result.env:
+        raise RenderError(f"the result was simulated on '{result.env}', not on '{environment.name}'")
+    trajectory = result.trajectory
+    if trajectory.positions.shape[1] != len(morphology.parts):
+        raise RenderError(
+            f"the result has {trajectory.positions.shape[1]} parts but the design builds {len(morphology.parts)}: "
+            "animate a result with the design that produced it"
+        )
+    if len(trajectory.times) > 1 and float(np.diff(trajectory.times).max()) > MAX_SAMPLE_GAP_S:
+        raise RenderError(
+            "the result's trajectory was not recorded (samples more than 1 s apart): simulate with "
+            "record_trajectory=True to animate it"
+        )
+    samples = frame_sample_indices(trajectory.times, speedup, fps)
+    if len(samples) > MAX_FRAMES:
+        raise RenderError(f"{len(samples)} frames is too many (at most {MAX_FRAMES}): raise speedup or lower fps")
+
+    start = trajectory.transforms(0)
+    corners = box_corners(morphology, start)
+    radius = float(np.linalg.norm(corners - corners.mean(axis=0), axis=1).max())
+    distance = framing_distance(radius * CAMERA_FRAMING, width / height)
+    body_path = trajectory.positions[:, 0, :]
+    camera_path = _smoothed_path(trajectory.times, body_path)
+
+    scene = RobotScene(morphology, environment, width=width, height=height)
+    frames = []
+    with offscreen_context().held():
+        for sample in samples:
+            scene.set_part_transforms(trajectory.transforms(int(sample)))
+            scene.aim_camera(camera_path[sample], distance, CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG)
+            caption = _caption(result, float(trajectory.times[sample]), body_path[0], body_path[sample], speedup)
+            frames.append(_draw_caption(scene.render(), caption))
+    return frames
+
+
+def gif_bytes(frames: list[np.ndarray], fps: float) -> bytes:
+    """Frames as a looping GIF, ``1000 / fps`` ms each, the last held ``FINAL_HOLD_MS``.
+
+    One palette for the whole GIF, taken from ``PALETTE_SAMPLE_FRAMES`` frames
+    spread over it: a palette per frame (what imageio's writer does) makes the
+    floor shimmer, and quantising against a fixed palette is about 5x faster.
+    """
+    from PIL import Image
+
+    if not frames:
+        raise RenderError("no frames to encode")
+    picks = np.linspace(0, len(frames) - 1, min(PALETTE_SAMPLE_FRAMES, len(frames))).round().astype(int)
+    palette = Image.fromarray(np.concatenate([frames[i] for i in picks])).quantize(
+        colors=255, method=Image.Quantize.MEDIANCUT
+    )
+    images = [Image.fromarray(frame).quantize(palette=palette, dither=Image.Dither.NONE) for frame in frames]
+    frame_ms = round(1000.0 / fps)
+    durations = [frame_ms] * (len(images) - 1) + [max(frame_ms, FINAL_HOLD_MS)]
+    buffer = io.BytesIO()
+    images[0].save(buffer, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0)
+    return buffer.getvalue()
+
+
+def animate(
+    result: Result,
+    design: Design,
+    env: Environment | str | None = None,
+    *,
+    width: int = 320,
+    height: int = 240,
+    speedup: float = DEFAULT_SPEEDUP,
+    fps: float = DEFAULT_FPS,
+) -> bytes:
+    """The walk as GIF bytes (see ``animation_frames``)."""
+    frames = animation_frames(result, design, env, width=width, height=height, speedup=speedup, fps=fps)
+    return gif_bytes(frames, fps)
+
+
+def save_animation(
+    result: Result,
+    design: Design,
+    env: Environment | str | None,
+    path: str | Path,
+    *,
+    width: int = 320,
+    height: int = 240,
+    speedup: float = DEFAULT_SPEEDUP,
+    fps: float = DEFAULT_FPS,
+) -> Path:
+    """Write the walk GIF to ``path`` (which should end in .gif); returns the path."""
+    data = animate(result, design, env, width=width, height=height, speedup=speedup, fps=fps)
+    return write_output(path, data)

@@ -1,0 +1,80 @@
+"""render's subcommand: `render DESIGN.json --env ENV --out FILE` (.png preview, .gif walk, .glb/.stl mesh)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from sim.design import Design
+
+OUTPUT_KINDS = {".png": "preview", ".gif": "walk animation", ".glb": "mesh", ".stl": "mesh"}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from sim.environments import ENVIRONMENT_NAMES
+
+    render = subparsers.add_parser(
+        "render",
+        help="draw a design: a preview (.png), its simulated walk (.gif) or its mesh (.glb, .stl)",
+        description="Draw a design offscreen (OSMesa). The output's suffix picks what is drawn: .png a still "
+        "preview, .gif a simulation of the walk animated, .glb or .stl the robot's mesh.",
+    )
+    render.add_argument("design", help="design JSON file")
+    render.add_argument("--env", choices=ENVIRONMENT_NAMES, default="ground", help="environment (default: ground)")
+    render.add_argument("--out", required=True, help="output file: .png, .gif, .glb or .stl")
+    render.add_argument("--duration", type=float, default=None, help="simulated seconds for a .gif (default: 30)")
+    render.add_argument("--width", type=int, default=320, help="image width in pixels (default: 320)")
+    render.add_argument("--height", type=int, default=240, help="image height in pixels (default: 240)")
+    render.add_argument("--speedup", type=float, default=None, help="playback speed-up of a .gif (default: 3)")
+    render.add_argument("--fps", type=float, default=None, help="frames per second of a .gif (default: 10)")
+    render.set_defaults(handler=run_render)
+
+
+def run_render(args: argparse.Namespace) -> int:
+    from render.errors import RenderError
+
+    out = Path(args.out)
+    suffix = out.suffix.lower()
+    if suffix not in OUTPUT_KINDS:
+        raise RenderError(f"--out must end in {', '.join(OUTPUT_KINDS)} (got '{out.name}')")
+    if args.duration is not None and suffix != ".gif":
+        raise RenderError("--duration only applies to a .gif")
+    if not out.parent.is_dir():
+        raise RenderError(f"cannot write {out}: folder {out.parent} does not exist")
+
+    from sim.design import load_design
+
+    design = load_design(args.design)
+    if suffix in (".glb", ".stl"):
+        from render.mesh_export import export_mesh
+
+        export_mesh(design, out)
+        print(f"wrote {out} (mesh)")
+        return 0
+    if suffix == ".png":
+        from render.files import write_output
+        from render.stills import preview_png_bytes
+
+        write_output(out, preview_png_bytes(design, env=args.env, width=args.width, height=args.height))
+        print(f"wrote {out} (preview on {args.env}, {args.width}x{args.height})")
+        return 0
+    return _render_walk(args, design, out)
+
+
+def _render_walk(args: argparse.Namespace, design: Design, out: Path) -> int:
+    from render.animation import DEFAULT_FPS, DEFAULT_SPEEDUP, save_animation
+    from render.errors import RenderError
+    from sim.simulate import DURATION_S, simulate
+
+    duration = DURATION_S if args.duration is None else args.duration
+    if not 0 < duration <= 600:
+        raise RenderError(f"--duration must be in (0, 600] seconds, got {duration}")
+    result = simulate(design, args.env, duration_s=duration)
+    speedup = DEFAULT_SPEEDUP if args.speedup is None else args.speedup
+    fps = DEFAULT_FPS if args.fps is None else args.fps
+    save_animation(result, design, args.env, out, width=args.width, height=args.height, speedup=speedup, fps=fps)
+    outcome = f"failed evaluation ({result.reason})" if result.failed else f"fitness {result.fitness:.4f} m"
+    print(f"wrote {out} (walk on {args.env}, {result.sim_seconds:.1f} s simulated, {outcome})")
+    return 0

@@ -1,0 +1,177 @@
+"""A pyrender scene of one robot on one environment, built once and re-posed per frame.
+
+The terrain is ``Environment.mesh()``, the very solid the simulator collides
+with, drawn with a checker texture (``CHECKER_SQUARE_M`` squares) so motion
+over it is visible. Part poses come from sim (``rest_pose_transforms`` or
+``Trajectory.transforms``); the camera looks at a target from a fixed
+direction (azimuth from +x towards +y, elevation above the horizon).
+
+Lighting is computed here, per face, and drawn with pyrender's unlit (FLAT)
+shader: a sun plus ambient light, Lambert, in sRGB. pyrender's lit shader
+costs llvmpipe about 10 ms of CPU a 320x240 frame against 1.5 ms for the
+unlit one, and flat boxes need nothing more. What that saves buys 2x2
+supersampling (``SUPERSAMPLE``), so edges are smooth.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+from PIL import Image
+
+from render.context import MAX_SIZE_PX, check_size, load_osmesa_library, offscreen_context
+from render.errors import RenderError
+from render.robot_mesh import part_boxes, part_colors_srgb
+from sim.environments import Environment
+from sim.morphology import Morphology
+
+# pyrender imports OpenGL.GL at import time, which fails obscurely without libOSMesa: check first.
+load_osmesa_library()
+
+import pyrender  # noqa: E402
+from pyrender.constants import GLTF, RenderFlags  # noqa: E402
+
+CHECKER_SQUARE_M = 0.10
+CHECKER_SRGB = ((222, 215, 198), (170, 162, 146))
+SKY_SRGB = (200, 222, 242)
+# Light arrives from above, from the robot's left and a little ahead, so the faces a camera sees differ in shade.
+TO_SUN = np.array([0.2, 0.5, 1.0]) / np.linalg.norm([0.2, 0.5, 1.0])
+AMBIENT = 0.45
+DIFFUSE = 0.58
+FIELD_OF_VIEW_DEG = 40.0
+SUPERSAMPLE = 2
+MAX_IMAGE_PX = MAX_SIZE_PX // SUPERSAMPLE
+_CHECKER_TEXTURE_PX = 64
+
+
+def shade(normals: np.ndarray) -> np.ndarray:
+    """(N,) brightness in [0, 1] of faces with unit ``normals`` (N, 3) under the sun and ambient light."""
+    return np.clip(AMBIENT + DIFFUSE * np.clip(normals @ TO_SUN, 0.0, None), 0.0, 1.0)
+
+
+def look_at_pose(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """(4, 4) camera-to-world pose at ``eye`` looking at ``target``, +z up (OpenGL camera: looks down -z)."""
+    forward = target - eye
+    forward = forward / np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right = right / np.linalg.norm(right)
+    up = np.cross(right, forward)
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = right, up, -forward, eye
+    return pose
+
+
+def view_direction(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
+    """Unit vector from the target towards the camera."""
+    az, el = math.radians(azimuth_deg), math.radians(elevation_deg)
+    return np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+
+
+def framing_distance(radius_m: float, aspect: float) -> float:
+    """Distance at which a sphere of ``radius_m`` just fits the narrower field of view."""
+    half_y = math.radians(FIELD_OF_VIEW_DEG) / 2
+    half_x = math.atan(math.tan(half_y) * aspect)
+    return radius_m / math.sin(min(half_x, half_y))
+
+
+def _checker_texture() -> pyrender.Texture:
+    half = _CHECKER_TEXTURE_PX // 2
+    cells = np.add.outer(np.arange(_CHECKER_TEXTURE_PX) // half, np.arange(_CHECKER_TEXTURE_PX) // half) % 2
+    image = np.asarray(CHECKER_SRGB, dtype=np.uint8)[cells]
+    sampler = pyrender.Sampler(
+        magFilter=GLTF.NEAREST, minFilter=GLTF.LINEAR_MIPMAP_LINEAR, wrapS=GLTF.REPEAT, wrapT=GLTF.REPEAT
+    )
+    return pyrender.Texture(source=image, source_channels="RGB", sampler=sampler)
+
+
+def _unlit_material(texture: pyrender.Texture | None = None) -> pyrender.MetallicRoughnessMaterial:
+    return pyrender.MetallicRoughnessMaterial(baseColorFactor=(1.0, 1.0, 1.0, 1.0), baseColorTexture=texture)
+
+
+def _with_alpha(rgb: np.ndarray) -> np.ndarray:
+    return np.column_stack([rgb, np.ones(len(rgb))])
+
+
+@functools.cache
+def environment_mesh(env: Environment) -> pyrender.Mesh:
+    """The terrain solid, flat-shaded, with the checker projected from above (one texture tile = 2x2 squares)."""
+    solid = env.mesh()
+    positions = solid.vertices[solid.faces].reshape(-1, 3)
+    brightness = np.repeat(shade(solid.face_normals), 3)
+    primitive = pyrender.Primitive(
+        positions=positions,
+        texcoord_0=positions[:, :2] / (2 * CHECKER_SQUARE_M),
+        color_0=_with_alpha(np.repeat(brightness[:, None], 3, axis=1)),
+        material=_unlit_material(_checker_texture()),
+    )
+    return pyrender.Mesh(primitives=[primitive], name=f"environment:{env.name}")
+
+
+class RobotScene:
+    """A robot on its environment and a camera; pose parts and camera, then render.
+
+    The robot is one mesh, rebuilt from the part poses at each
+    ``set_part_transforms``: one draw call rather than one per part, each of
+    which costs pyrender about 1 ms of Python, while uploading a few hundred
+    vertices costs well under that.
+    """
+
+    def __init__(self, morphology: Morphology, env: Environment, *, width: int, height: int) -> None:
+        check_size(width, height, MAX_IMAGE_PX)
+        self.morphology = morphology
+        self.width, self.height = width, height
+        self.scene = pyrender.Scene(bg_color=(*(np.asarray(SKY_SRGB) / 255.0), 1.0))
+        self.scene.add(environment_mesh(env))
+        boxes = part_boxes(morphology)
+        # Unshared vertices, three per triangle, so every face keeps its own normal and shade.
+        self._local_positions = np.stack([box.vertices[box.faces].reshape(-1, 3) for box in boxes])
+        self._local_normals = np.stack([np.repeat(box.face_normals, 3, axis=0) for box in boxes])
+        colors = np.asarray(part_colors_srgb(morphology), dtype=float) / 255.0
+        self._vertex_colors = np.repeat(colors, self._local_positions.shape[1], axis=0)
+        self._robot_material = _unlit_material()
+        self._robot_node: pyrender.Node | None = None
+        camera = pyrender.PerspectiveCamera(
+            yfov=math.radians(FIELD_OF_VIEW_DEG), aspectRatio=width / height, znear=0.01, zfar=50.0
+        )
+        self.camera_node = self.scene.add(camera)
+
+    def set_part_transforms(self, transforms: np.ndarray) -> None:
+        """Place every part: ``transforms`` (P, 4, 4), world frame, metres."""
+        transforms = np.asarray(transforms, dtype=float)
+        if transforms.shape != (len(self.morphology.parts), 4, 4):
+            raise RenderError(f"expected {len(self.morphology.parts)} part transforms, got shape {transforms.shape}")
+        rotations, translations = transforms[:, :3, :3], transforms[:, :3, 3]
+        positions = np.einsum("pij,pvj->pvi", rotations, self._local_positions) + translations[:, None, :]
+        normals = np.einsum("pij,pvj->pvi", rotations, self._local_normals).reshape(-1, 3)
+        primitive = pyrender.Primitive(
+            positions=positions.reshape(-1, 3),
+            color_0=_with_alpha(self._vertex_colors * shade(normals)[:, None]),
+            material=self._robot_material,
+        )
+        if self._robot_node is not None:
+            self.scene.remove_node(self._robot_node)
+        self._robot_node = self.scene.add(pyrender.Mesh(primitives=[primitive], name="robot"))
+
+    def aim_camera(self, target: np.ndarray, distance_m: float, azimuth_deg: float, elevation_deg: float) -> None:
+        target = np.asarray(target, dtype=float)
+        eye = target + distance_m * view_direction(azimuth_deg, elevation_deg)
+        self.scene.set_pose(self.camera_node, look_at_pose(eye, target))
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """(N, 2) pixel (column, row) of world ``points`` (N, 3) in the current view (row 0 at the top)."""
+        camera = self.camera_node.camera
+        view = np.linalg.inv(self.scene.get_pose(self.camera_node))
+        projection = camera.get_projection_matrix(self.width, self.height)
+        homogeneous = np.column_stack([points, np.ones(len(points))]) @ (projection @ view).T
+        ndc = homogeneous[:, :2] / homogeneous[:, 3:4]
+        return np.column_stack([(ndc[:, 0] + 1) / 2 * self.width, (1 - ndc[:, 1]) / 2 * self.height])
+
+    def render(self) -> np.ndarray:
+        """(height, width, 3) uint8 RGB, drawn at ``SUPERSAMPLE`` times the size in the shared context, averaged."""
+        big = offscreen_context().render(
+            self.scene, self.width * SUPERSAMPLE, self.height * SUPERSAMPLE, int(RenderFlags.FLAT)
+        )
+        # Pillow's box reduction: the exact rounded mean of each block, several times faster than numpy here.
+        return np.asarray(Image.fromarray(big).reduce(SUPERSAMPLE))

@@ -1,0 +1,75 @@
+"""Still pictures: a three-quarter preview of a design standing at its start pose.
+
+The camera looks from the robot's front-left (where the red leg is) and a
+little above, framing the whole robot.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sim.design import Design
+from sim.environments import Environment, load_environment
+from sim.morphology import Morphology, build_morphology
+
+if TYPE_CHECKING:
+    from render.scene import RobotScene
+
+PREVIEW_AZIMUTH_DEG = 40.0
+PREVIEW_ELEVATION_DEG = 28.0
+PREVIEW_MARGIN = 1.05
+DEFAULT_ENVIRONMENT = "ground"
+
+
+def resolve_environment(env: Environment | str | None) -> Environment:
+    """An environment from its name; None is the flat ground."""
+    if env is None:
+        return load_environment(DEFAULT_ENVIRONMENT)
+    return load_environment(env) if isinstance(env, str) else env
+
+
+def resolve_morphology(design: Design | Morphology) -> Morphology:
+    return design if isinstance(design, Morphology) else build_morphology(design)
+
+
+def preview_scene(
+    design: Design | Morphology, *, env: Environment | str | None = None, width: int = 320, height: int = 240
+) -> RobotScene:
+    """The preview's scene, posed and framed, not yet drawn (``preview`` draws it)."""
+    from render.robot_mesh import box_corners
+    from render.scene import RobotScene, framing_distance
+    from sim.simulate import rest_pose_transforms
+
+    morphology = resolve_morphology(design)
+    environment = resolve_environment(env)
+    scene = RobotScene(morphology, environment, width=width, height=height)
+    transforms = rest_pose_transforms(morphology, environment)
+    scene.set_part_transforms(transforms)
+    corners = box_corners(morphology, transforms)
+    target = (corners.min(axis=0) + corners.max(axis=0)) / 2
+    radius = float(np.linalg.norm(corners - target, axis=1).max())
+    distance = framing_distance(radius, width / height) * PREVIEW_MARGIN
+    scene.aim_camera(target, distance, PREVIEW_AZIMUTH_DEG, PREVIEW_ELEVATION_DEG)
+    return scene
+
+
+def preview(
+    design: Design | Morphology, *, env: Environment | str | None = None, width: int = 320, height: int = 240
+) -> np.ndarray:
+    """(height, width, 3) uint8 RGB: the design at its start pose on ``env`` (default: flat ground)."""
+    return preview_scene(design, env=env, width=width, height=height).render()
+
+
+def preview_png_bytes(
+    design: Design | Morphology, *, env: Environment | str | None = None, width: int = 320, height: int = 240
+) -> bytes:
+    """``preview`` encoded as PNG."""
+    return png_bytes(preview(design, env=env, width=width, height=height))
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    import imageio.v3 as iio
+
+    return bytes(iio.imwrite("<bytes>", image, extension=".png"))

@@ -1,0 +1,263 @@
+"""The offscreen renderer: previews, walk GIFs, mesh export, the shared context, the CLI, missing OSMesa."""
+
+from __future__ import annotations
+
+import io
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+import trimesh
+
+from evorobogami.cli import main
+from render import animate, animation_frames, export_mesh, frame_count, preview, preview_png_bytes
+from render.errors import RenderError
+from render.scene import RobotScene
+from render.stills import preview_scene
+from sim.design import load_design, neutral_design
+from sim.environments import ENVIRONMENT_NAMES, load_environment
+from sim.morphology import build_morphology
+from sim.simulate import rest_pose_transforms, simulate
+
+REPO = Path(__file__).resolve().parent.parent
+NEUTRAL_JSON = REPO / "data" / "designs" / "neutral.json"
+TUTORIAL_JSON = REPO / "data" / "designs" / "tutorial.json"
+DESIGNS = {"neutral": neutral_design(), "tutorial": load_design(TUTORIAL_JSON)}
+
+
+def red_mask(image: np.ndarray) -> np.ndarray:
+    rgb = image.astype(int)
+    return (rgb[..., 0] > 140) & (rgb[..., 1] < 90) & (rgb[..., 2] < 90)
+
+
+def centroid(mask: np.ndarray) -> np.ndarray:
+    rows, columns = np.nonzero(mask)
+    return np.array([columns.mean(), rows.mean()])
+
+
+@pytest.fixture(scope="module")
+def short_walk():
+    design = neutral_design()
+    return design, simulate(design, "ground", duration_s=2.0)
+
+
+@pytest.mark.parametrize("env", ENVIRONMENT_NAMES)
+def test_preview_is_an_rgb_picture_with_robot_and_floor(env):
+    image = preview(neutral_design(), env=env)
+    assert image.shape == (240, 320, 3) and image.dtype == np.uint8
+    colours = np.unique(image.reshape(-1, 3), axis=0)
+    assert len(colours) > 50, "a blank or flat image"
+    assert image.std() > 20
+
+
+@pytest.mark.parametrize("name", sorted(DESIGNS))
+def test_red_pixels_are_on_the_front_left_leg_in_the_preview(name):
+    morphology = build_morphology(DESIGNS[name])
+    scene = preview_scene(morphology)
+    red = red_mask(scene.render())
+    assert red.sum() > 100, "the front-left leg is not drawn red"
+    # Where each leg's links land in this camera; the red blob must sit on the front-left one.
+    transforms = rest_pose_transforms(morphology, load_environment("ground"))
+    leg_centres = [
+        transforms[morphology.joint_parts(leg), :3, 3].mean(axis=0) for leg in range(morphology.design.num_legs)
+    ]
+    projected = scene.project(np.asarray(leg_centres))
+    nearest = int(np.argmin(np.linalg.norm(projected - centroid(red), axis=1)))
+    assert nearest == morphology.front_left_leg
+
+
+@pytest.mark.parametrize("name", sorted(DESIGNS))
+def test_red_pixels_are_front_left_seen_from_above(name):
+    # Camera above the body, behind it: +x (forward) is up in the image and +y (left) is to the left.
+    morphology = build_morphology(DESIGNS[name])
+    env = load_environment("ground")
+    transforms = rest_pose_transforms(morphology, env)
+    scene = RobotScene(morphology, env, width=240, height=240)
+    scene.set_part_transforms(transforms)
+    scene.aim_camera(transforms[0, :3, 3], 0.6, azimuth_deg=180.0, elevation_deg=89.0)
+    red = red_mask(scene.render())
+    assert red.sum() > 20
+    column, row = centroid(red)
+    assert column < 120 and row < 120, f"red centroid at ({column:.0f}, {row:.0f}), not in the upper-left quadrant"
+    assert not red[:, 120:].any(), "red pixels on the robot's right side"
+
+
+def test_preview_png_bytes_is_a_png_of_the_preview_and_is_deterministic():
+    data = preview_png_bytes(neutral_design(), env="sine")
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert np.array_equal(iio.imread(data), preview(neutral_design(), env="sine"))
+    assert preview_png_bytes(neutral_design(), env="sine") == data
+
+
+def test_context_is_shared_resized_and_usable_from_a_worker_thread():
+    from render.context import offscreen_context
+
+    design = neutral_design()
+    big = preview(design, width=320, height=240)
+    small = preview(design, width=160, height=120)
+    assert small.shape == (120, 160, 3)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        from_threads = list(pool.map(lambda _: preview(design, width=320, height=240), range(3)))
+    assert all(np.array_equal(image, big) for image in from_threads)
+    assert offscreen_context() is offscreen_context()
+
+
+def test_gif_has_the_expected_frames_and_opens_with_imageio(short_walk):
+    design, result = short_walk
+    data = animate(result, design, "ground", speedup=1.0, fps=5.0)
+    frames = iio.imread(data, index=None)
+    expected = frame_count(float(result.trajectory.times[-1]), 1.0, 5.0)
+    assert expected == 11  # 0, 0.2, ..., 2.0 s
+    assert frames.shape[0] == expected and frames.shape[1:3] == (240, 320)
+    assert not np.array_equal(frames[0], frames[-1]), "the robot and the caption should change over the walk"
+    assert red_mask(frames[0][..., :3]).any()
+
+
+def test_default_gif_shows_thirty_seconds_three_times_faster():
+    assert frame_count(30.0, 3.0, 10.0) == 101  # 10 s of GIF, both ends included
+
+
+def test_animating_the_same_result_twice_gives_identical_bytes(short_walk):
+    design, result = short_walk
+    first = animate(result, design, "ground")
+    assert animate(result, design, "ground") == first
+    again = simulate(design, "ground", duration_s=2.0)
+    assert animate(again, design, "ground") == first
+
+
+def test_animation_frames_match_the_gif_frame_count_and_size(short_walk):
+    design, result = short_walk
+    frames = animation_frames(result, design, width=160, height=120)
+    assert len(frames) == frame_count(2.0, 3.0, 10.0) == 7
+    assert all(frame.shape == (120, 160, 3) and frame.dtype == np.uint8 for frame in frames)
+
+
+def test_animation_refuses_a_result_from_another_environment_or_design(short_walk):
+    design, result = short_walk
+    other = DESIGNS["tutorial"]
+    assert len(build_morphology(other).parts) != len(build_morphology(design).parts)
+    with pytest.raises(RenderError, match="simulated on 'ground'"):
+        animate(result, design, "sine")
+    with pytest.raises(RenderError, match="parts"):
+        animate(result, other, "ground")
+    with pytest.raises(RenderError, match="fps"):
+        animate(result, design, "ground", fps=0)
+
+
+def test_animation_refuses_a_result_without_a_recorded_trajectory():
+    design = neutral_design()
+    result = simulate(design, "ground", duration_s=2.0, record_trajectory=False)
+    with pytest.raises(RenderError, match="record_trajectory"):
+        animate(result, design, "ground")
+
+
+@pytest.mark.parametrize("name", sorted(DESIGNS))
+def test_glb_export_loads_back_with_one_node_per_part(tmp_path, name):
+    morphology = build_morphology(DESIGNS[name])
+    path = export_mesh(DESIGNS[name], tmp_path / "robot.glb")
+    scene = trimesh.load(path)
+    assert isinstance(scene, trimesh.Scene)
+    assert sorted(scene.geometry) == sorted(part.name for part in morphology.parts)
+    assert len(scene.graph.nodes_geometry) == len(morphology.parts)
+    body = scene.geometry["body"]
+    assert np.allclose(body.extents, morphology.parts[0].size_m)
+
+
+@pytest.mark.parametrize("name", sorted(DESIGNS))
+def test_stl_export_is_one_mesh_of_every_part(tmp_path, name):
+    morphology = build_morphology(DESIGNS[name])
+    path = export_mesh(DESIGNS[name], tmp_path / "robot.stl")
+    mesh = trimesh.load(path)
+    assert isinstance(mesh, trimesh.Trimesh)
+    assert len(mesh.faces) == 12 * len(morphology.parts)  # a box is 12 triangles
+    lowest = min(part.rest_center_m[2] - part.size_m[2] / 2 for part in morphology.parts)
+    assert mesh.bounds[0][2] == pytest.approx(lowest)
+
+
+def test_export_refuses_other_suffixes(tmp_path):
+    with pytest.raises(RenderError, match=r"\.glb or \.stl"):
+        export_mesh(neutral_design(), tmp_path / "robot.obj")
+
+
+def test_cli_writes_png_and_mesh(tmp_path, capsys):
+    png, glb = tmp_path / "robot.png", tmp_path / "robot.glb"
+    assert main(["render", str(NEUTRAL_JSON), "--env", "valley", "--out", str(png)]) == 0
+    assert iio.imread(png).shape == (240, 320, 3)
+    assert main(["render", str(NEUTRAL_JSON), "--out", str(glb)]) == 0
+    assert len(trimesh.load(glb).geometry) == len(build_morphology(neutral_design()).parts)
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_cli_simulates_then_animates_a_gif(tmp_path):
+    gif = tmp_path / "walk.gif"
+    assert main(["render", str(NEUTRAL_JSON), "--out", str(gif), "--duration", "1.5", "--width", "160",
+                 "--height", "120"]) == 0
+    frames = iio.imread(gif, index=None)
+    assert frames.shape[:3] == (frame_count(1.5, 3.0, 10.0), 120, 160)
+
+
+@pytest.mark.parametrize(
+    ("out", "message"),
+    [("robot.jpg", "--out must end in"), ("missing/robot.png", "does not exist"), ("robot", "--out must end in")],
+)
+def test_cli_bad_output_is_one_line_and_exit_2(tmp_path, capsys, out, message):
+    assert main(["render", str(NEUTRAL_JSON), "--out", str(tmp_path / out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def unloadable_osmesa_dir(folder: Path) -> Path:
+    """A folder where every name PyOpenGL's loader tries for OSMesa is a file the dynamic loader rejects.
+
+    PyOpenGL (3.1.10) dlopens libOSMesa.so, then libOSMesa.so.9 down to .so.0;
+    with this folder first on LD_LIBRARY_PATH each attempt fails exactly as
+    when the library is not installed, and PyOpenGL is left with no library.
+    """
+    folder.mkdir()
+    for suffix in ["", *(f".{version}" for version in range(10))]:
+        (folder / f"libOSMesa.so{suffix}").write_bytes(b"")
+    return folder
+
+
+def run_without_osmesa(tmp_path: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    env = {"PATH": "/usr/bin:/bin", "LD_LIBRARY_PATH": str(unloadable_osmesa_dir(tmp_path / "no-osmesa"))}
+    return subprocess.run(
+        [sys.executable, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=120, check=False
+    )
+
+
+def test_missing_osmesa_is_one_line_naming_the_package_from_the_cli(tmp_path):
+    completed = run_without_osmesa(
+        tmp_path, "-m", "evorobogami.cli", "render", str(NEUTRAL_JSON), "--out", str(tmp_path / "robot.png")
+    )
+    assert completed.returncode == 2
+    lines = completed.stderr.strip().splitlines()
+    assert len(lines) == 1, completed.stderr
+    assert "libosmesa6" in lines[0] and "apt-get install libosmesa6" in lines[0]
+    assert not (tmp_path / "robot.png").exists()
+
+
+def test_missing_osmesa_raises_render_error_from_the_library(tmp_path):
+    script = (
+        "from render import preview, OSMesaUnavailableError\n"
+        "from sim.design import neutral_design\n"
+        "try:\n    preview(neutral_design())\n"
+        "except OSMesaUnavailableError as exc:\n    print('caught:', exc)\n"
+    )
+    completed = run_without_osmesa(tmp_path, "-c", script)
+    assert completed.returncode == 0, completed.stderr
+    assert completed.stdout.startswith("caught:") and "libosmesa6" in completed.stdout
+
+
+def test_mesh_export_works_without_osmesa(tmp_path):
+    script = (
+        "from render import export_mesh\nfrom sim.design import neutral_design\n"
+        f"export_mesh(neutral_design(), {str(tmp_path / 'r.stl')!r})\n"
+    )
+    completed = run_without_osmesa(tmp_path, "-c", script)
+    assert completed.returncode == 0, completed.stderr
+    assert len(trimesh.load(io.BytesIO((tmp_path / "r.stl").read_bytes()), file_type="stl").faces) > 0
