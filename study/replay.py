@@ -294,7 +294,7 @@ def run_replay_headless(
     """
     simulate_fn = simulate_fn or simulate_summary
     config = dataclasses.replace(config, min_seconds_between_simulations=0.0)
-    _check_script_fits(script, config)
+    check_script_fits(script, config)
     session = StudySession.open(config, script.participant, synthetic=script.synthetic)
     report = ReplayReport(participant=script.participant, resumed=session.stage is not Stage.WELCOME,
                           warnings=list(session.warnings))
@@ -311,13 +311,14 @@ def run_replay_headless(
             assert env is not None
             _run_phase(session, script.environments[env], simulate_fn, config, report, on_record)
             session.next_environment()
-        _check_expected(script, config, report)
+        check_expected(script, config, report)
     finally:
         session.close()
     return report
 
 
-def _check_script_fits(script: ReplayScript, config: StudyConfig) -> None:
+def check_script_fits(script: ReplayScript, config: StudyConfig) -> None:
+    """ReplayScriptError unless the script has steps for every environment of the config, within budget."""
     missing = [env for env in config.environments if env not in script.environments]
     if missing:
         raise ReplayScriptError(f"replay script for {script.participant} has no steps for environment {missing[0]!r}")
@@ -363,7 +364,8 @@ def _run_phase(
     report.fitness[env] = [record.fitness for record in session.history(env)]
 
 
-def _check_expected(script: ReplayScript, config: StudyConfig, report: ReplayReport) -> None:
+def check_expected(script: ReplayScript, config: StudyConfig, report: ReplayReport) -> None:
+    """Add to ``report.mismatches`` every fitness that differs from the script's ``expected`` (same duration only)."""
     if script.expected_duration_s is None or not math.isclose(script.expected_duration_s, config.simulation_duration_s):
         return
     for env, expected in script.expected_fitness.items():
@@ -374,3 +376,8 @@ def _check_expected(script: ReplayScript, config: StudyConfig, report: ReplayRep
             )
             if not same:
                 report.mismatches.append(f"{env} version {version}: expected fitness {want}, got {have}")
+
+
+# tui/replay.py imported these under their first, private names.
+_check_script_fits = check_script_fits
+_check_expected = check_expected
