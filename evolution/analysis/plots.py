@@ -1,0 +1,96 @@
+"""The report's figures (matplotlib, Agg backend): curves, box plots and archive heatmaps."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from evolution.analysis.runs import RunRecord
+from evolution.archive import FEATURE_RANGES_CM
+
+CURVES = (
+    ("mean_fitness", "mean fitness (m)"),
+    ("elite_mean_fitness", "elite (top 10%) mean fitness (m)"),
+    ("best_fitness", "best fitness (m)"),
+    ("qd_score", "QD-score (offset -2 m)"),
+    ("coverage", "coverage"),
+)
+BOXES = (
+    ("qd_score", "QD-score"),
+    ("global_performance", "global performance (m)"),
+    ("reliability", "reliability"),
+    ("precision", "precision"),
+)
+DPI = 110
+
+
+def _colours(conditions: Sequence[str]) -> dict[str, tuple[float, ...]]:
+    palette = plt.get_cmap("tab10")
+    return {name: palette(k % 10) for k, name in enumerate(conditions)}
+
+
+def plot_curves(groups: dict[str, list[RunRecord]], env: str, path: Path) -> None:
+    """Each metric over iterations: the mean over repeats, shaded +- one standard deviation."""
+    colours = _colours(list(groups))
+    figure, axes = plt.subplots(2, 3, figsize=(15, 8), constrained_layout=True)
+    for axis, (column, label) in zip(axes.flat, CURVES, strict=False):
+        for condition, records in groups.items():
+            length = min(len(r.metrics[column]) for r in records)
+            values = np.array([r.metrics[column][:length] for r in records])
+            iterations = records[0].metrics["iteration"][:length]
+            mean, spread = values.mean(axis=0), values.std(axis=0)
+            axis.plot(iterations, mean, color=colours[condition], label=f"{condition} (n={len(records)})")
+            axis.fill_between(iterations, mean - spread, mean + spread, color=colours[condition], alpha=0.2,
+                              linewidth=0)
+        axis.set_xlabel("iteration")
+        axis.set_ylabel(label)
+        axis.grid(alpha=0.3)
+    axes.flat[0].legend(loc="best", fontsize="small")
+    axes.flat[-1].axis("off")
+    figure.suptitle(f"{env.title()}: archive metrics over iterations (mean and +-1 std over repeats)")
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+
+
+def plot_boxes(values: dict[str, dict[str, list[float]]], conditions: Sequence[str], env: str, path: Path) -> None:
+    """Box plots of the final archives' measures per condition; ``values[measure][condition]``."""
+    figure, axes = plt.subplots(1, len(BOXES), figsize=(4 * len(BOXES), 4), constrained_layout=True)
+    for axis, (measure, label) in zip(axes, BOXES, strict=True):
+        data = [[v for v in values[measure][c] if np.isfinite(v)] for c in conditions]
+        axis.boxplot(data, tick_labels=list(conditions), medianprops={"color": "red"}, sym="+")
+        axis.set_title(label)
+        axis.grid(alpha=0.3, axis="y")
+    figure.suptitle(f"{env.title()}: final archives")
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+
+
+def plot_heatmaps(grids: dict[str, np.ndarray], titles: dict[str, str], env: str, path: Path) -> None:
+    """Fitness per cell, one panel per grid, on one colour scale; x body length, y leg-length spread (cm)."""
+    finite = [g[np.isfinite(g)] for g in grids.values() if np.isfinite(g).any()]
+    low = min(float(v.min()) for v in finite) if finite else 0.0
+    high = max(float(v.max()) for v in finite) if finite else 1.0
+    (x_lo, x_hi), (y_lo, y_hi) = FEATURE_RANGES_CM
+    count = len(grids)
+    figure, axes = plt.subplots(1, count, figsize=(3.6 * count + 1, 3.8), constrained_layout=True, squeeze=False)
+    image = None
+    for axis, (name, grid) in zip(axes[0], grids.items(), strict=True):
+        image = axis.imshow(
+            np.ma.masked_invalid(grid.T), origin="lower", extent=(x_lo, x_hi, y_lo, y_hi), aspect="auto",
+            vmin=low, vmax=high, cmap="viridis", interpolation="nearest",
+        )
+        axis.set_title(titles.get(name, name), fontsize="small")
+        axis.set_xlabel("body length (cm)")
+        axis.set_ylabel("leg length std (cm)")
+    if image is not None:
+        figure.colorbar(image, ax=axes[0].tolist(), label="fitness (m)")
+    figure.suptitle(f"{env.title()}: archive maps")
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)

@@ -1,0 +1,105 @@
+"""Finding and loading finished runs under a folder, grouped by environment and condition."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evolution.archive import fitness_grid
+from evolution.campaign import CAMPAIGN_FILE
+from evolution.errors import AnalysisError, EvolutionError
+from evolution.run import ARCHIVE_FILE, RUN_FILE, RunConfig, is_complete, read_metrics, read_run_config
+
+
+@dataclass
+class RunRecord:
+    path: Path
+    config: RunConfig
+    metrics: dict[str, np.ndarray]
+    archive: dict[str, Any]
+    grid: np.ndarray  # (20, 20) fitness per cell, NaN where empty
+
+    @property
+    def env(self) -> str:
+        return self.config.env
+
+    @property
+    def condition(self) -> str:
+        return self.config.label
+
+    def final(self, column: str) -> float:
+        return float(self.metrics[column][-1])
+
+
+@dataclass
+class RunSet:
+    runs_dir: Path
+    records: list[RunRecord]
+    incomplete: list[Path]
+    condition_order: list[str]
+
+    @property
+    def environments(self) -> list[str]:
+        order = ["ground", "sine", "valley", "practice"]
+        return sorted({r.env for r in self.records}, key=lambda e: (order.index(e) if e in order else 99, e))
+
+    def by_condition(self, env: str) -> dict[str, list[RunRecord]]:
+        groups: dict[str, list[RunRecord]] = defaultdict(list)
+        for record in self.records:
+            if record.env == env:
+                groups[record.condition].append(record)
+        return {name: sorted(groups[name], key=lambda r: r.config.seed) for name in self.condition_order
+                if name in groups}
+
+
+def _load_record(folder: Path) -> RunRecord:
+    config = read_run_config(folder)
+    path = folder / ARCHIVE_FILE
+    try:
+        archive = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise AnalysisError(f"{path}: cannot read the final archive ({exc})") from exc
+    return RunRecord(path=folder, config=config, metrics=read_metrics(folder), archive=archive,
+                     grid=fitness_grid(archive))
+
+
+def _condition_order(runs_dir: Path, records: list[RunRecord]) -> list[str]:
+    names = {r.condition for r in records}
+    order: list[str] = []
+    campaign = runs_dir / CAMPAIGN_FILE
+    if campaign.exists():
+        try:
+            order = [c["name"] for c in json.loads(campaign.read_text(encoding="utf-8"))["conditions"]]
+        except (OSError, json.JSONDecodeError, KeyError, TypeError):
+            order = []
+    humans = {r.condition: r.config.humans for r in records}
+    rest = sorted(names - set(order), key=lambda name: (humans[name], name))
+    return [name for name in order if name in names] + rest
+
+
+def load_runs(runs_dir: str | Path) -> RunSet:
+    """Every finished run (``run.json`` and a final ``archive.json``) anywhere under ``runs_dir``."""
+    runs_dir = Path(runs_dir)
+    if not runs_dir.is_dir():
+        raise AnalysisError(f"runs folder {runs_dir} does not exist")
+    records, incomplete = [], []
+    for run_file in sorted(runs_dir.rglob(RUN_FILE)):
+        folder = run_file.parent
+        try:
+            config = read_run_config(folder)
+        except EvolutionError:
+            incomplete.append(folder)
+            continue
+        if is_complete(folder, config.iterations):
+            records.append(_load_record(folder))
+        else:
+            incomplete.append(folder)
+    if not records:
+        raise AnalysisError(f"{runs_dir} holds no finished runs (a run folder has run.json and a final archive.json)")
+    return RunSet(runs_dir=runs_dir, records=records, incomplete=incomplete,
+                  condition_order=_condition_order(runs_dir, records))
