@@ -11,18 +11,26 @@ when one of them is first used, so importing render (or its CLI) stays cheap
 and works without libOSMesa::
 
     from render import preview, preview_png_bytes, animate, animation_frames, save_animation, export_mesh
+
+``warm_up()`` creates the context and compiles its shaders ahead of the first picture.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
 from typing import Any
 
 from render.errors import OSMesaUnavailableError, RenderError
 
+# Before anything in the process imports OpenGL or starts Mesa, unless the user chose otherwise (see render.context).
+os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+os.environ.setdefault("LP_NUM_THREADS", "0")
+
 _PUBLIC = {
     "preview": "render.stills",
     "preview_png_bytes": "render.stills",
+    "warm_up": "render.stills",
     "animate": "render.animation",
     "animation_frames": "render.animation",
     "save_animation": "render.animation",

@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     import pyrender
 
 PLATFORM = "osmesa"
+RASTERISER_THREADS = "0"  # llvmpipe: rasterise on the calling thread
 MISSING_OSMESA_MESSAGE = (
     "the OSMesa offscreen OpenGL library (libOSMesa.so) could not be loaded: "
     "install the Debian package libosmesa6 (sudo apt-get install libosmesa6)"
@@ -36,7 +37,15 @@ MAX_SIZE_PX = 4096
 
 
 def select_osmesa_platform() -> None:
-    """Point PyOpenGL at OSMesa before it picks a platform, or say why it cannot be."""
+    """Point PyOpenGL at OSMesa before it picks a platform, or say why it cannot be.
+
+    Also asks llvmpipe (Mesa's software rasteriser) to draw on the calling
+    thread, unless the user set ``LP_NUM_THREADS``: its worker threads do not
+    survive ``fork``, so a worker process forked after its parent had drawn
+    would hang on its first picture; and for these unlit scenes one thread
+    measured as fast as two on this 2-core machine.
+    """
+    os.environ.setdefault("LP_NUM_THREADS", RASTERISER_THREADS)
     chosen = os.environ.setdefault("PYOPENGL_PLATFORM", PLATFORM)
     if chosen != PLATFORM:
         raise RenderError(

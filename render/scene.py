@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 
 import numpy as np
 from PIL import Image
@@ -94,9 +95,17 @@ def _with_alpha(rgb: np.ndarray) -> np.ndarray:
     return np.column_stack([rgb, np.ones(len(rgb))])
 
 
-@functools.cache
 def environment_mesh(env: Environment) -> pyrender.Mesh:
-    """The terrain solid, flat-shaded, with the checker projected from above (one texture tile = 2x2 squares)."""
+    """The terrain solid, flat-shaded, with the checker projected from above (one texture tile = 2x2 squares).
+
+    Cached per process: a mesh remembers the GL context it was uploaded to, and
+    a forked child has a context of its own.
+    """
+    return _environment_mesh(env, os.getpid())
+
+
+@functools.cache
+def _environment_mesh(env: Environment, pid: int) -> pyrender.Mesh:
     solid = env.mesh()
     positions = solid.vertices[solid.faces].reshape(-1, 3)
     brightness = np.repeat(shade(solid.face_normals), 3)

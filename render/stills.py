@@ -69,6 +69,16 @@ def preview_png_bytes(
     return png_bytes(preview(design, env=env, width=width, height=height))
 
 
+def warm_up() -> None:
+    """Create the offscreen context and compile its shaders now (about 0.5 s), so the first real preview is fast.
+
+    Worth calling once from a worker thread when an app starts.
+    """
+    from sim.design import neutral_design
+
+    preview(neutral_design(), width=16, height=16)
+
+
 def png_bytes(image: np.ndarray) -> bytes:
     import imageio.v3 as iio
 

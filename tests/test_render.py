@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
+import math
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -93,17 +95,32 @@ def test_preview_png_bytes_is_a_png_of_the_preview_and_is_deterministic():
     assert preview_png_bytes(neutral_design(), env="sine") == data
 
 
-def test_context_is_shared_resized_and_usable_from_a_worker_thread():
+def test_context_is_shared_resized_and_usable_from_worker_threads():
     from render.context import offscreen_context
 
     design = neutral_design()
-    big = preview(design, width=320, height=240)
-    small = preview(design, width=160, height=120)
-    assert small.shape == (120, 160, 3)
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        from_threads = list(pool.map(lambda _: preview(design, width=320, height=240), range(3)))
-    assert all(np.array_equal(image, big) for image in from_threads)
+    sizes = [(320, 240), (160, 120), (200, 300), (320, 240)]
+    one_by_one = [preview(design, width=w, height=h) for w, h in sizes]
+    assert [image.shape for image in one_by_one] == [(h, w, 3) for w, h in sizes]
+    assert np.array_equal(one_by_one[0], one_by_one[-1]), "resizing the context changed the picture"
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        concurrent = list(pool.map(lambda size: preview(design, width=size[0], height=size[1]), sizes * 2))
+    assert all(np.array_equal(a, b) for a, b in zip(concurrent, one_by_one * 2, strict=True))
     assert offscreen_context() is offscreen_context()
+
+
+def _sine_preview(_: int) -> np.ndarray:
+    return preview(neutral_design(), env="sine")
+
+
+def test_a_process_forked_after_drawing_draws_the_same_picture():
+    # llvmpipe's rasteriser threads do not survive fork; render/ rasterises on the calling thread so this works.
+    import multiprocessing
+
+    parent = _sine_preview(0)
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        child = pool.map_async(_sine_preview, [0]).get(timeout=60)[0]
+    assert np.array_equal(child, parent)
 
 
 def test_gif_has_the_expected_frames_and_opens_with_imageio(short_walk):
@@ -134,6 +151,18 @@ def test_animation_frames_match_the_gif_frame_count_and_size(short_walk):
     frames = animation_frames(result, design, width=160, height=120)
     assert len(frames) == frame_count(2.0, 3.0, 10.0) == 7
     assert all(frame.shape == (120, 160, 3) and frame.dtype == np.uint8 for frame in frames)
+
+
+def test_a_failed_evaluation_is_animated_and_says_so(short_walk):
+    design, result = short_walk
+    failed = dataclasses.replace(
+        result, failed=True, reason="unstable", fitness=math.nan, dx=math.nan, dy=math.nan
+    )
+    normal, broken = animation_frames(result, design), animation_frames(failed, design)
+    assert len(broken) == len(normal)
+    caption = (slice(0, 40), slice(0, 160))
+    assert not np.array_equal(broken[0][caption], normal[0][caption])
+    assert np.array_equal(broken[0][60:], normal[0][60:]), "only the caption should differ"
 
 
 def test_animation_refuses_a_result_from_another_environment_or_design(short_walk):
