@@ -172,7 +172,6 @@ class DesignerScreen(Screen[None]):
         next_button.disabled = self.running
         spent = self.mode == MODE_TASK and self.session is not None and not self.session.can_simulate
         next_button.variant = "success" if spent else "default"
-        self.query_one(AlleleControls).disabled = self.running
         left = self.practice_seconds_left()
         if left is not None and left <= 0 and not self.running:
             self._practice_time_over()

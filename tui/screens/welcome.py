@@ -7,11 +7,8 @@ is in use in another process, or has finished the study) with ``show_error``.
 
 from __future__ import annotations
 
-from typing import ClassVar
-
 from textual import on
 from textual.app import ComposeResult
-from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.message import Message
 from textual.screen import Screen
@@ -21,8 +18,13 @@ from study.errors import StudyError
 from study.participant import validate_participant_id
 
 
+def reflow(text: str) -> str:
+    """Join the hard-wrapped lines of each paragraph (a TOML string keeps its line breaks) so it wraps to the width."""
+    paragraphs = [" ".join(line.strip() for line in block.splitlines()) for block in text.strip().split("\n\n")]
+    return "\n\n".join(paragraphs)
+
+
 class WelcomeScreen(Screen[None]):
-    BINDINGS: ClassVar[list[BindingType]] = [Binding("ctrl+a", "accept", "I agree: start")]
 
     class Accepted(Message):
         """The participant (``participant_id``) read the consent text and agreed."""
@@ -48,7 +50,7 @@ class WelcomeScreen(Screen[None]):
                     yield Static(self.fixed_participant_id, id="participant-fixed")
             yield Static("", id="participant-error")
             with VerticalScroll(id="consent"):
-                yield Static(self.consent_text, id="consent-text")
+                yield Static(reflow(self.consent_text), id="consent-text")
             yield Button("I agree: start", id="accept", variant="primary", compact=True)
         yield Footer()
 
