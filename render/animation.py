@@ -120,7 +120,7 @@ def animation_frames(
     """
     from render.context import offscreen_context
     from render.robot_mesh import box_corners
-    from render.scene import RobotScene, framing_distance
+    from render.scene import RobotScene, framing_distance, unoccluded_elevation
 
     _check_rates(speedup, fps)
     morphology = resolve_morphology(design)
@@ -148,13 +148,16 @@ def animation_frames(
     distance = framing_distance(radius * CAMERA_FRAMING, width / height)
     body_path = trajectory.positions[:, 0, :]
     camera_path = _smoothed_path(trajectory.times, body_path)
+    # One elevation for the whole walk, high enough to see every part's centre at every frame: a steady camera.
+    part_centres = trajectory.positions[samples].reshape(-1, 3)
+    elevation = unoccluded_elevation(environment, part_centres, distance, CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG)
 
     scene = RobotScene(morphology, environment, width=width, height=height)
     frames = []
     with offscreen_context().held():
         for sample in samples:
             scene.set_part_transforms(trajectory.transforms(int(sample)))
-            scene.aim_camera(camera_path[sample], distance, CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG)
+            scene.aim_camera(camera_path[sample], distance, CAMERA_AZIMUTH_DEG, elevation)
             caption = _caption(result, float(trajectory.times[sample]), body_path[0], body_path[sample], speedup)
             frames.append(_draw_caption(scene.render(), caption))
     return frames

@@ -39,8 +39,11 @@ def run_render(args: argparse.Namespace) -> int:
     suffix = out.suffix.lower()
     if suffix not in OUTPUT_KINDS:
         raise RenderError(f"--out must end in {', '.join(OUTPUT_KINDS)} (got '{out.name}')")
-    if args.duration is not None and suffix != ".gif":
-        raise RenderError("--duration only applies to a .gif")
+    walk_options = {"--duration": args.duration, "--speedup": args.speedup, "--fps": args.fps}
+    given = [name for name, value in walk_options.items() if value is not None]
+    if given and suffix != ".gif":
+        verb = "applies" if len(given) == 1 else "apply"
+        raise RenderError(f"{' and '.join(given)} {verb} only to a .gif")
     if not out.parent.is_dir():
         raise RenderError(f"cannot write {out}: folder {out.parent} does not exist")
 

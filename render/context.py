@@ -7,7 +7,8 @@ context is resized in place when a call asks for another size, never rebuilt.
 
 ``PYOPENGL_PLATFORM`` is set to ``osmesa`` before OpenGL is first imported,
 unless the user has set it (to anything else, which is refused: only OSMesa is
-wired here).
+wired here), and ``LP_NUM_THREADS`` to 0 (see ``select_osmesa_platform``).
+A process forked after drawing makes a context of its own on first use.
 """
 
 from __future__ import annotations

@@ -43,6 +43,9 @@ AMBIENT = 0.45
 DIFFUSE = 0.58
 FIELD_OF_VIEW_DEG = 40.0
 SUPERSAMPLE = 2
+SIGHT_CLEARANCE_M = 0.005
+ELEVATION_STEP_DEG = 4.0
+MAX_ELEVATION_DEG = 80.0
 MAX_IMAGE_PX = MAX_SIZE_PX // SUPERSAMPLE
 _CHECKER_TEXTURE_PX = 64
 
@@ -75,6 +78,25 @@ def framing_distance(radius_m: float, aspect: float) -> float:
     half_y = math.radians(FIELD_OF_VIEW_DEG) / 2
     half_x = math.atan(math.tan(half_y) * aspect)
     return radius_m / math.sin(min(half_x, half_y))
+
+
+def unoccluded_elevation(
+    env: Environment, targets: np.ndarray, distance_m: float, azimuth_deg: float, elevation_deg: float
+) -> float:
+    """The lowest elevation, from ``elevation_deg`` up in steps, at which the terrain hides none of ``targets``.
+
+    In the Valley, a camera low over the 49 degree slope would see only the
+    slope once the robot is down in the V; this raises it just enough.
+    """
+    along = np.linspace(0.05, 1.0, 24) * distance_m
+    targets = np.atleast_2d(np.asarray(targets, dtype=float))
+    elevation = elevation_deg
+    while elevation < MAX_ELEVATION_DEG:
+        rays = targets[:, None, :] + along[None, :, None] * view_direction(azimuth_deg, elevation)
+        if np.all(rays[..., 2] > env.height_at(rays[..., 0], rays[..., 1]) + SIGHT_CLEARANCE_M):
+            break
+        elevation += ELEVATION_STEP_DEG
+    return min(elevation, MAX_ELEVATION_DEG)
 
 
 def _checker_texture() -> pyrender.Texture:

@@ -39,7 +39,7 @@ def preview_scene(
 ) -> RobotScene:
     """The preview's scene, posed and framed, not yet drawn (``preview`` draws it)."""
     from render.robot_mesh import box_corners
-    from render.scene import RobotScene, framing_distance
+    from render.scene import RobotScene, framing_distance, unoccluded_elevation
     from sim.simulate import rest_pose_transforms
 
     morphology = resolve_morphology(design)
@@ -51,7 +51,8 @@ def preview_scene(
     target = (corners.min(axis=0) + corners.max(axis=0)) / 2
     radius = float(np.linalg.norm(corners - target, axis=1).max())
     distance = framing_distance(radius, width / height) * PREVIEW_MARGIN
-    scene.aim_camera(target, distance, PREVIEW_AZIMUTH_DEG, PREVIEW_ELEVATION_DEG)
+    elevation = unoccluded_elevation(environment, corners, distance, PREVIEW_AZIMUTH_DEG, PREVIEW_ELEVATION_DEG)
+    scene.aim_camera(target, distance, PREVIEW_AZIMUTH_DEG, elevation)
     return scene
 
 

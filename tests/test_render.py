@@ -88,6 +88,21 @@ def test_red_pixels_are_front_left_seen_from_above(name):
     assert not red[:, 120:].any(), "red pixels on the robot's right side"
 
 
+def test_camera_rises_above_the_valley_slope_to_see_a_robot_down_in_the_v():
+    from render.scene import unoccluded_elevation, view_direction
+
+    valley, ground = load_environment("valley"), load_environment("ground")
+    bottom_of_v = np.array([0.0, -0.08, float(valley.height_at(0.0, -0.08)) + 0.03])
+    low = 24.0
+    sight = bottom_of_v + np.linspace(0.05, 0.4, 30)[:, None] * view_direction(65.0, low)
+    assert (sight[:, 2] < valley.height_at(sight[:, 0], sight[:, 1])).any(), "the slope should hide it from low down"
+    raised = unoccluded_elevation(valley, bottom_of_v, 0.4, 65.0, low)
+    assert raised > 40.0
+    sight = bottom_of_v + np.linspace(0.05, 0.4, 30)[:, None] * view_direction(65.0, raised)
+    assert (sight[:, 2] > valley.height_at(sight[:, 0], sight[:, 1])).all()
+    assert unoccluded_elevation(ground, np.array([0.0, 0.0, 0.05]), 0.4, 65.0, low) == low
+
+
 def test_preview_png_bytes_is_a_png_of_the_preview_and_is_deterministic():
     data = preview_png_bytes(neutral_design(), env="sine")
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
