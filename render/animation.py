@@ -5,9 +5,11 @@ nearest to it), from 0 up to the end of the run, so a 30 s run at 3x and
 10 fps has ``frame_count(30, 3, 10) == 101`` frames, 100 ms each, with the last
 frame held for ``FINAL_HOLD_MS`` so the final fitness can be read. The scene is
 built once per animation and only its poses change per frame. The camera looks
-from a fixed direction (the robot's left, a little ahead) at the body's
-centre, smoothed over ``CAMERA_SMOOTHING_S`` so the gait's bounce does not
-shake the picture.
+from a fixed direction (the robot's left, a little ahead; raised where the
+terrain would hide a part, as in the Valley) at the body's centre, smoothed
+over ``CAMERA_SMOOTHING_S`` so the gait's bounce does not shake the picture.
+The caption gives the simulated time and the fitness so far (the paper's
+dx - 0.5 |dy| of the body), which at the last frame is the result's fitness.
 """
 
 from __future__ import annotations

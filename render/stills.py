@@ -1,7 +1,8 @@
 """Still pictures: a three-quarter preview of a design standing at its start pose.
 
 The camera looks from the robot's front-left (where the red leg is) and a
-little above, framing the whole robot.
+little above (higher where the terrain would hide a part), framing the whole
+robot. Without an environment the robot stands on the flat Ground.
 """
 
 from __future__ import annotations

@@ -149,6 +149,15 @@ def test_gif_has_the_expected_frames_and_opens_with_imageio(short_walk):
     assert red_mask(frames[0][..., :3]).any()
 
 
+def test_last_caption_gives_the_results_fitness(short_walk):
+    from render.animation import _caption
+
+    _, result = short_walk
+    body = result.trajectory.positions[:, 0, :]
+    caption = _caption(result, float(result.trajectory.times[-1]), body[0], body[-1], 3.0)
+    assert caption.splitlines() == ["t   2.0 s  (3x)", f"fitness {result.fitness:+.3f} m"]
+
+
 def test_default_gif_shows_thirty_seconds_three_times_faster():
     assert frame_count(30.0, 3.0, 10.0) == 101  # 10 s of GIF, both ends included
 
