@@ -19,7 +19,7 @@ from textual.widgets import Button, Input, Select, Static
 from sim.design import get_allele, neutral_design
 from study.config import load_config
 from study.errors import StudyError
-from study.log import read_events
+from study.log import iso_to_epoch, read_events
 from study.protocol import Stage, StudySession
 from study.replay import load_replay_script, run_replay_headless
 from tui.app import StudyApp
@@ -280,6 +280,60 @@ async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner):
             assert "f = " in str(app.screen.query_one("#last-result", Static).render())
     finally:
         renderer.close()
+
+
+@run_async
+async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner):
+    config = small_config(tmp_path, min_seconds_between_simulations=1.5)
+    session = StudySession.open(config, "P06")
+    session.accept_consent()
+    session.finish_tutorial()
+    app = make_app(config, runner, session=session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        screen = app.screen
+        await simulate(pilot)
+        await pilot.pause(0.6)  # the countdown ticks every 0.5 s
+        assert "next simulation in" in str(screen.query_one("#countdown", Static).render())
+        assert screen.query_one("#simulate", Button).disabled
+        await pilot.press("s")  # refused while counting down
+        await pilot.pause()
+        assert len(session.history("practice")) == 1
+        await wait_for(pilot, lambda: not screen.query_one("#simulate", Button).disabled, timeout_s=5)
+        assert str(screen.query_one("#countdown", Static).render()).strip() == ""
+        await simulate(pilot)
+    first, second = session.history("practice")
+    assert iso_to_epoch(second.started_at) - iso_to_epoch(first.finished_at) >= 1.5
+
+
+@run_async
+async def test_practice_time_limit_moves_on_to_the_task(tmp_path, runner):
+    config = small_config(tmp_path, practice_time_limit_s=1.0)
+    session = StudySession.open(config, "P07")
+    session.accept_consent()
+    session.finish_tutorial()
+    app = make_app(config, runner, session=session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        assert "time left 0:01" in str(app.screen.query_one("#budget", Static).render())
+        await wait_for(pilot, lambda: isinstance(app.screen, DesignerScreen) and app.screen.mode == "task", 5)
+        assert session.stage is Stage.TASK
+        await pilot.press("ctrl+q")
+
+
+@run_async
+async def test_back_after_the_practice_time_ran_out_goes_to_the_task(tmp_path, runner):
+    config = small_config(tmp_path, practice_time_limit_s=0.2)
+    session = StudySession.open(config, "P08")
+    session.accept_consent()
+    session.finish_tutorial()
+    await asyncio.sleep(0.3)
+    app = make_app(config, runner, session=session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.pause()
+        assert isinstance(app.screen, DesignerScreen) and app.screen.mode == "task"
+        await pilot.pause(0.2)
+        await pilot.press("ctrl+q")
+    events, _ = read_events(session.log_path)
+    assert [e["event"] for e in events].count("practice_end") == 1
 
 
 # ---------------------------------------------------------------- replay

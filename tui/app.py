@@ -111,6 +111,11 @@ class StudyApp(App[None]):
 
     def show_stage(self) -> None:
         """Show the screen of the session's stage, replacing the previous stage's screen."""
+        session = self.session
+        if session is not None and session.stage is Stage.PRACTICE and session.practice_seconds_left() == 0:
+            # Back after the practice time ran out (e.g. reconnected late): straight on to the task.
+            self.notify("Practice time is over: the task starts now.", timeout=10)
+            session.finish_practice()
         screen = self.stage_screen()
         if len(self.screen_stack) > 1:
             self.switch_screen(screen)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -53,7 +54,8 @@ def run_study(args: argparse.Namespace) -> int:
     config = _load_config(args)
     if args.participant is not None:
         validate_participant_id(args.participant)
-    if not (sys.stdin.isatty() and sys.stdout.isatty()):
+    # textual-serve runs the app over pipes with its web driver (it sets TEXTUAL_DRIVER); anything else needs a tty.
+    if not os.environ.get("TEXTUAL_DRIVER") and not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise StudyError("the study app needs a terminal (over SSH, connect with ssh -t)")
     session = StudySession.open(config, args.participant) if args.participant is not None else None
     renderer = PreviewRenderer(enabled=not args.no_preview)

@@ -12,6 +12,7 @@ summary only), which keeps snapshot tests independent of the GPU/OSMesa.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -34,6 +35,9 @@ class PreviewRenderer:
     def __init__(self, *, enabled: bool = True) -> None:
         self.enabled = enabled
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="render") if enabled else None
+        if self._executor is not None:
+            # The context and its shaders take about 0.5 s: make them while the participant reads the welcome.
+            self._executor.submit(_warm_up)
 
     async def preview(self, design: Design, env_name: str, *, width: int, height: int) -> Image.Image | None:
         if self._executor is None:
@@ -54,6 +58,14 @@ class PreviewRenderer:
     def close(self) -> None:
         if self._executor is not None:
             self._executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _warm_up() -> None:
+    import render
+
+    # A failure here is reported by the first real drawing, where the participant sees it.
+    with contextlib.suppress(render.RenderError):
+        render.warm_up()
 
 
 def _draw_preview(design: Design, env_name: str, width: int, height: int) -> Image.Image:

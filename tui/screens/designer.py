@@ -134,7 +134,13 @@ class DesignerScreen(Screen[None]):
         self.refresh_history()
         self.refresh_status()
         if self._needs_clock():
-            self._status_timer = self.set_interval(STATUS_TICK_S, self.refresh_status)
+            self._status_timer = self.set_interval(STATUS_TICK_S, self._tick)
+
+    def _tick(self) -> None:
+        self.refresh_status()
+        left = self.practice_seconds_left()
+        if left is not None and left <= 0 and not self.running:
+            self._practice_time_over()
 
     def _subtitle(self) -> str:
         if self.mode == MODE_TUTORIAL:
@@ -172,9 +178,6 @@ class DesignerScreen(Screen[None]):
         next_button.disabled = self.running
         spent = self.mode == MODE_TASK and self.session is not None and not self.session.can_simulate
         next_button.variant = "success" if spent else "default"
-        left = self.practice_seconds_left()
-        if left is not None and left <= 0 and not self.running:
-            self._practice_time_over()
 
     def _budget_text(self) -> str:
         if self.mode == MODE_TUTORIAL:

@@ -10,12 +10,15 @@ renderer.
 
 from __future__ import annotations
 
+import sys
+
 from PIL import Image as PILImage
 from textual.app import ComposeResult
 from textual.containers import Vertical
 from textual.timer import Timer
 from textual.widgets import Static
-from textual_image.widget import Image
+from textual_image.widget import HalfcellImage
+from textual_image.widget import Image as TerminalImage
 
 from render.errors import RenderError
 from sim.design import Design
@@ -28,6 +31,12 @@ LOOP_PAUSE_S = 1.5
 # Pixels per terminal cell assumed when choosing a render size; textual-image scales to the cells.
 CELL_PIXELS = (10, 20)
 MAX_RENDER_WIDTH = 640
+
+
+def image_widget_class() -> type[TerminalImage | HalfcellImage]:
+    """The best image protocol of a real terminal, else coloured half blocks (textual-serve's browser terminal)."""
+    stdout = sys.__stdout__
+    return TerminalImage if stdout is not None and stdout.isatty() else HalfcellImage
 
 
 def design_summary(design: Design) -> str:
@@ -52,7 +61,8 @@ class RobotView(Vertical):
         self._player: Timer | None = None
 
     def compose(self) -> ComposeResult:
-        yield Image(id="robot-image")
+        self._image = image_widget_class()(id="robot-image")
+        yield self._image
         yield Static(
             "" if self.renderer.enabled else "(preview drawing is off)", id="robot-placeholder"
         )
@@ -72,7 +82,7 @@ class RobotView(Vertical):
         self._debounce = self.set_timer(PREVIEW_DEBOUNCE_S, self._request_preview)
 
     def _render_size(self) -> tuple[int, int]:
-        image = self.query_one("#robot-image", Image)
+        image = self._image
         width = max(image.content_size.width, 8) * CELL_PIXELS[0]
         height = max(image.content_size.height, 4) * CELL_PIXELS[1]
         if width > MAX_RENDER_WIDTH:
@@ -93,7 +103,7 @@ class RobotView(Vertical):
             return
         # A newer design or an animation may have arrived while this one was drawn.
         if picture is not None and design is self._design and self._player is None:
-            self.query_one("#robot-image", Image).image = picture
+            self._image.image = picture
 
     # ------------------------------------------------------------ animation
 
@@ -104,14 +114,14 @@ class RobotView(Vertical):
             return
         self._frames = frames
         self._frame_index = 0
-        self.query_one("#robot-image", Image).image = frames[0]
+        self._image.image = frames[0]
         self._player = self.set_interval(1.0 / ANIMATION_FPS, self._next_frame)
 
     def _next_frame(self) -> None:
         held = round(LOOP_PAUSE_S * ANIMATION_FPS)
         self._frame_index = (self._frame_index + 1) % (len(self._frames) + held)
         if self._frame_index < len(self._frames):
-            self.query_one("#robot-image", Image).image = self._frames[self._frame_index]
+            self._image.image = self._frames[self._frame_index]
 
     @property
     def playing(self) -> bool:
