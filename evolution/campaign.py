@@ -206,13 +206,15 @@ def load_campaign(path: str | Path) -> CampaignConfig:
     variation = data.get("variation", {})
     if not isinstance(variation, dict):
         raise _fail(path, "variation", "must be a table")
+    allowed_variation = set(VariationParams().to_dict())
     for key, value in variation.items():
+        if key not in allowed_variation:
+            allowed = ", ".join(sorted(allowed_variation))
+            raise _fail(path, f"variation.{key}", f"is not a variation key (allowed: {allowed})")
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise _fail(path, f"variation.{key}", f"must be a number, got {value!r}")
     try:
-        variation_params = VariationParams(**variation)
-    except TypeError as exc:
-        raise _fail(path, "variation", f"has an unknown key ({exc})") from exc
+        variation_params = VariationParams(**{key: float(value) for key, value in variation.items()})
     except EvolutionError as exc:
         raise _fail(path, "variation", str(exc)) from exc
     out = data.get("out")

@@ -23,6 +23,7 @@ import multiprocessing
 import os
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol
 
@@ -130,8 +131,14 @@ class ProcessPoolEvaluator(_ClosingContext):
             return []
         chunk = max(1, math.ceil(len(genomes) / (self.workers * CHUNKS_PER_WORKER)))
         chunks = [genomes[start : start + chunk] for start in range(0, len(genomes), chunk)]
-        futures = [self._executor.submit(evaluate_chunk, part, env, duration_s) for part in chunks]
-        return [evaluation for future in futures for evaluation in future.result()]
+        try:
+            futures = [self._executor.submit(evaluate_chunk, part, env, duration_s) for part in chunks]
+            return [evaluation for future in futures for evaluation in future.result()]
+        except BrokenProcessPool as exc:
+            raise EvolutionError(
+                "a worker process died during an evaluation (out of memory, or killed); the run's checkpoint is "
+                "intact: continue it with --resume"
+            ) from exc
 
     def close(self) -> None:
         self._executor.shutdown(wait=True, cancel_futures=True)
@@ -161,8 +168,15 @@ class DaskEvaluator(_ClosingContext):
         rows = list(np.asarray(genomes, dtype=float))
         if not rows:
             return []
+        from distributed.scheduler import KilledWorker
+
         futures = self._client.map(evaluate_genome, rows, env=env, duration_s=duration_s, pure=False)
-        return list(self._client.gather(futures))
+        try:
+            return list(self._client.gather(futures))
+        except (KilledWorker, OSError) as exc:
+            raise EvolutionError(
+                f"the Dask cluster lost an evaluation ({exc}); the checkpoint is intact: continue with --resume"
+            ) from exc
 
     def close(self) -> None:
         if self._owns_client:

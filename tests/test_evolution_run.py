@@ -228,3 +228,20 @@ def test_cli_refuses_to_overwrite_or_change_a_run(tmp_path: Path, capsys):
     assert "seed=1, not 2" in capsys.readouterr().err
     assert cli_main(["evolve", "--out", str(tmp_path / "fresh"), "--no-progress"]) == 2
     assert "--env is required" in capsys.readouterr().err
+
+
+def test_a_dead_worker_process_is_one_clear_error():
+    import threading
+
+    from evolution.errors import EvolutionError
+    from evolution.operators import random_genomes
+
+    genomes = random_genomes(10, np.random.default_rng(0))
+    with ProcessPoolEvaluator(1) as pool:
+        pool.evaluate(genomes[:1], "ground", 0.5)
+        worker = next(iter(pool._executor._processes))
+        killer = threading.Timer(0.2, os.kill, (worker, signal.SIGKILL))
+        killer.start()
+        with pytest.raises(EvolutionError, match="worker process died"):
+            pool.evaluate(genomes, "ground", 5.0)
+        killer.join()

@@ -1,0 +1,132 @@
+"""Campaign configs and runs: conditions x repeats x environments, finished runs skipped on restart."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from evolution.campaign import load_campaign, run_campaign
+from evolution.errors import CampaignConfigError
+from evolution.evaluation import SerialEvaluator
+from evorobogami.cli import main as cli_main
+from sim.design import design_from_genome, design_to_dict
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def write_dataset(path: Path, participants: int = 3, versions: int = 2, envs=("ground", "sine")) -> Path:
+    """An export-format dataset with assigned fitness values (test input, not results)."""
+    rng = np.random.default_rng(42)
+    environments = {}
+    for env in envs:
+        environments[env] = [
+            {"participant": f"P{p:02d}", "version": v, "fitness": float(rng.normal(0.05, 0.05)), "synthetic": False,
+             "design": design_to_dict(design_from_genome(rng.random(53)))}
+            for p in range(participants) for v in range(versions)
+        ]
+    path.write_text(json.dumps({"format": "evorobogami-designs", "format_version": 1, "environments": environments}))
+    return path
+
+
+def write_config(folder: Path, body: str) -> Path:
+    path = folder / "campaign.toml"
+    path.write_text(body)
+    return path
+
+
+TINY = """
+name = "tiny"
+designs = "designs.json"
+environments = ["ground"]
+conditions = ["H0", {name = "H2", humans = 2}]
+repeats = 2
+seed = 7
+iterations = 2
+batch_size = 4
+initial_population = 6
+duration_s = 0.5
+workers = 1
+"""
+
+
+def test_shipped_configs_load():
+    default = load_campaign(REPO / "data/experiments/default.toml")
+    paper = load_campaign(REPO / "data/experiments/paper.toml")
+    assert [c.name for c in paper.conditions] == ["H0", "H5", "H15", "H25", "H30"]
+    assert (paper.repeats, paper.iterations, paper.batch_size, paper.initial_population, paper.duration_s) == (
+        10, 2000, 30, 30, 30.0)
+    assert paper.environments == ("ground", "sine", "valley")
+    assert default.iterations < paper.iterations and default.duration_s < paper.duration_s
+    assert Path(default.designs).exists()
+
+
+def test_run_seeds_are_stable_and_distinct(tmp_path: Path):
+    write_dataset(tmp_path / "designs.json")
+    config = load_campaign(write_config(tmp_path, TINY))
+    seeds = [run.seed for run, _ in config.runs(tmp_path)]
+    assert len(set(seeds)) == len(seeds) == 4
+    assert config.run_seed("ground", "H0", 1) == seeds[0]
+    more = load_campaign(write_config(tmp_path, TINY.replace('["ground"]', '["sine", "ground"]')))
+    assert set(seeds) <= {run.seed for run, _ in more.runs(tmp_path)}
+
+
+def test_campaign_runs_then_skips_finished_runs_and_resumes_unfinished(tmp_path: Path):
+    write_dataset(tmp_path / "designs.json")
+    config = load_campaign(write_config(tmp_path, TINY))
+    out = tmp_path / "runs"
+    summary = run_campaign(config, out, evaluator=SerialEvaluator(), progress=False)
+    assert (summary.started, summary.resumed, summary.skipped) == (4, 0, 0)
+    assert sorted(p.relative_to(out).as_posix() for p in summary.run_dirs) == [
+        "ground/H0/rep-01", "ground/H0/rep-02", "ground/H2/rep-01", "ground/H2/rep-02"]
+    seeds = json.loads((out / "ground/H2/rep-01/seeds.json").read_text())
+    assert [p["origin"] for p in seeds["population"]] == ["human"] * 2 + ["random"] * 4
+    before = {p: (p / "archive.json").read_bytes() for p in summary.run_dirs}
+
+    again = run_campaign(config, out, evaluator=SerialEvaluator(), progress=False)
+    assert (again.started, again.resumed, again.skipped) == (0, 0, 4)
+
+    unfinished = out / "ground/H0/rep-02"
+    (unfinished / "archive.json").unlink()
+    third = run_campaign(config, out, evaluator=SerialEvaluator(), progress=False)
+    assert (third.started, third.resumed, third.skipped) == (0, 1, 3)
+    assert {p: (p / "archive.json").read_bytes() for p in summary.run_dirs} == before
+
+
+def test_experiment_cli(tmp_path: Path, capsys):
+    write_dataset(tmp_path / "designs.json")
+    config = write_config(tmp_path, TINY.replace("repeats = 2", "repeats = 1"))
+    assert cli_main(["experiment", str(config), "--out", str(tmp_path / "runs"), "--no-progress"]) == 0
+    assert "2 runs started, 0 resumed, 0 already finished" in capsys.readouterr().out
+    assert cli_main(["experiment", str(config), "--out", str(tmp_path / "runs"), "--no-progress"]) == 0
+    assert "0 runs started, 0 resumed, 2 already finished" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (("conditions = [\"H0\", {name = \"H2\", humans = 2}]", "conditions = [\"X5\"]"), "not of the form H<number>"),
+        (("conditions = [\"H0\", {name = \"H2\", humans = 2}]", "conditions = []"), "'conditions' must be a non-empty"),
+        (("repeats = 2", "repeats = 0"), "'repeats' must be a whole number of at least 1"),
+        (("repeats = 2", "repeats = 2\ncolour = 3"), "'colour' is not a campaign key"),
+        (("environments = [\"ground\"]", "environments = [\"moon\"]"), "unknown environment 'moon'"),
+        (("designs = \"designs.json\"", ""), "'designs' is needed"),
+        (("workers = 1", "workers = 1\ndask = \"tcp://127.0.0.1:8786\""), "cannot both be set"),
+        (("duration_s = 0.5", "duration_s = -1"), "'duration_s' must be in"),
+        (("initial_population = 6", "initial_population = 1"), "more than the initial population"),
+        (("workers = 1", "workers = 1\n[variation]\ncrossover_probability = 2.0"), "must be in [0, 1]"),
+        (("workers = 1", "workers = 1\n[variation]\nspeed = 2.0"), "'variation.speed' is not a variation key"),
+        (("name = \"tiny\"", "name = [1"), "not valid TOML"),
+    ],
+)
+def test_bad_configs_name_the_key(tmp_path: Path, capsys, change, message):
+    write_dataset(tmp_path / "designs.json")
+    path = write_config(tmp_path, TINY.replace(*change))
+    with pytest.raises(CampaignConfigError) as caught:
+        load_campaign(path)
+    assert message in str(caught.value)
+    assert cli_main(["experiment", str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("evorobogami experiment: error:") and "\n" not in err
