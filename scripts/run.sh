@@ -6,4 +6,4 @@ cd "$ROOT"
 if [ "$#" -gt 0 ]; then
   exec evorobogami "$@"
 fi
-exec evorobogami simulate data/designs/neutral.json --env ground
+exec evorobogami study
