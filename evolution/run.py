@@ -312,17 +312,17 @@ class _Run:
 
     def start(self) -> RunState:
         config = self.config
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        _write_json(self.out_dir / RUN_FILE, {"format": RUN_FORMAT, "format_version": FORMAT_VERSION,
-                                              "config": config.to_dict()})
-        rng = np.random.default_rng(config.seed)
         humans = []
-        if config.humans:
+        if config.humans:  # a bad dataset fails before the run folder is made
             designs = load_designs(config.designs)  # type: ignore[arg-type]
             humans = select_humans(
                 designs, config.env, config.humans, config.cap, exclude_synthetic=config.exclude_synthetic
             )
+        rng = np.random.default_rng(config.seed)
         genomes, origins = initial_population(humans, config.initial_population, rng)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        _write_json(self.out_dir / RUN_FILE, {"format": RUN_FORMAT, "format_version": FORMAT_VERSION,
+                                              "config": config.to_dict()})
         _write_json(
             self.out_dir / SEEDS_FILE,
             {"env": config.env, "humans": config.humans, "max_per_participant": config.cap,

@@ -214,6 +214,7 @@ def test_cli_errors_are_one_line_and_exit_2(tmp_path: Path, capsys, extra, messa
     assert cli_main(args) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("evorobogami evolve: error:") and message in err and "\n" not in err
+    assert not (tmp_path / "r").exists()  # nothing half-made to trip over on the next try
 
 
 def test_cli_refuses_to_overwrite_or_change_a_run(tmp_path: Path, capsys):
