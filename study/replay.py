@@ -330,6 +330,23 @@ def check_script_fits(script: ReplayScript, config: StudyConfig) -> None:
             )
 
 
+def steps_after_simulations(steps: tuple[ReplayStep, ...], done: int) -> tuple[ReplayStep, ...]:
+    """The steps still to run when ``done`` of the phase's simulations are already in the log.
+
+    Resuming skips everything up to and including the ``done``-th simulate step:
+    the design those steps built is the last saved one.
+    """
+    if done == 0:
+        return steps
+    simulated = 0
+    for index, step in enumerate(steps):
+        if step.kind == "simulate":
+            simulated += 1
+            if simulated == done:
+                return steps[index + 1 :]
+    return ()
+
+
 def _run_phase(
     session: StudySession,
     steps: tuple[ReplayStep, ...],
@@ -343,14 +360,7 @@ def _run_phase(
     history = session.history(env)
     done = len(history)
     design = history[-1].design if history else neutral_design()
-    simulated = 0
-    for step in steps:
-        if step.kind == "simulate":
-            simulated += 1
-            if simulated <= done:
-                continue
-        elif simulated < done:
-            continue
+    for step in steps_after_simulations(steps, done):
         if step.kind == "simulate":
             started_at = utc_now_iso()
             summary = dict(simulate_fn(design, env, config.simulation_duration_s))
@@ -377,7 +387,3 @@ def check_expected(script: ReplayScript, config: StudyConfig, report: ReplayRepo
             if not same:
                 report.mismatches.append(f"{env} version {version}: expected fitness {want}, got {have}")
 
-
-# tui/replay.py imported these under their first, private names.
-_check_script_fits = check_script_fits
-_check_expected = check_expected

@@ -28,7 +28,14 @@ from sim.design import Design, allele_paths, get_allele, neutral_design
 from study.config import StudyConfig
 from study.errors import ReplayScriptError, StudyError
 from study.protocol import Stage
-from study.replay import ReplayReport, ReplayScript, ReplayStep, _check_expected, _check_script_fits
+from study.replay import (
+    ReplayReport,
+    ReplayScript,
+    ReplayStep,
+    check_expected,
+    check_script_fits,
+    steps_after_simulations,
+)
 from tui.app import StudyApp
 from tui.rendering import PreviewRenderer
 from tui.screens.confirm import ConfirmScreen
@@ -140,14 +147,7 @@ class ReplayDriver:
                 await self.load(screen, history[-1].version)
             else:
                 await self.set_design(screen, start)
-        simulated = 0
-        for step in steps:
-            if step.kind == "simulate":
-                simulated += 1
-                if simulated <= done:
-                    continue
-            elif simulated < done:
-                continue
+        for step in steps_after_simulations(steps, done):
             if step.kind == "set":
                 for path, value in step.assignments:
                     await self.set_control(screen, path, value)
@@ -222,10 +222,10 @@ async def replay_in_app(
 ) -> ReplayReport:
     """Run ``script`` through a headless StudyApp and return what it saved (study.replay.ReplayReport)."""
     config = dataclasses.replace(config, min_seconds_between_simulations=0.0)
-    _check_script_fits(script, config)
+    check_script_fits(script, config)
     app = StudyApp(config, runner=runner, renderer=renderer, synthetic=script.synthetic)
     async with app.run_test(size=size) as pilot:
         report = await ReplayDriver(app, pilot, script).run()
-    _check_expected(script, config, report)
+    check_expected(script, config, report)
     return report
 
