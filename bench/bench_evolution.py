@@ -6,7 +6,10 @@
    simulations, evaluated by a process pool of 1 and of 2 workers (each pool
    warmed up first, so process start-up is not counted), and in this process.
    The results must be identical across back-ends; the speedup is 2 workers
-   over 1 (target: at least 1.8x on 2 free cores).
+   over 1 (target: at least 1.8x on 2 free cores). Each line also says how
+   much CPU time the simulations got out of the worker count's cores (from
+   each evaluation's ``cpu_seconds``): on a machine shared with other work the
+   workers get less than 100% and the speedup drops with it.
 2. The algorithm's own time per iteration: a MAP-Elites run whose evaluator
    returns instantly (seeded random fitness and features, so the archive fills
    up to 400 elites and the checkpoint is at its largest), timing everything
@@ -70,7 +73,10 @@ def throughput(env: str, count: int, duration_s: float) -> dict[str, float]:
             reference = fitness
         assert np.array_equal(np.array(fitness), np.array(reference), equal_nan=True), f"{name} differs"
         rates[name] = count / seconds
-        print(f"  {name:>10}: {count} evaluations in {seconds:6.2f} s = {rates[name]:6.2f} evaluations/s")
+        # CPU time the simulations got over the cores they could have had: below 100% means other load.
+        share = sum(r.cpu_seconds for r in results) / (seconds * evaluator.workers)
+        print(f"  {name:>10}: {count} evaluations in {seconds:6.2f} s = {rates[name]:6.2f} evaluations/s "
+              f"(simulations got {share:.0%} of {evaluator.workers} core{'s' if evaluator.workers > 1 else ''})")
     return rates
 
 

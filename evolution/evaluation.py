@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -47,6 +48,7 @@ class Evaluation:
     failed: bool
     reason: str
     wall_seconds: float
+    cpu_seconds: float = 0.0  # CPU time of the worker process for this evaluation
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
@@ -63,6 +65,7 @@ def evaluate_genome(genome: Sequence[float] | np.ndarray, env: str, duration_s: 
     from sim.morphology import features
     from sim.simulate import simulate
 
+    cpu_start = time.process_time()
     design = design_from_genome(np.asarray(genome, dtype=float))
     result = simulate(design, env, duration_s=duration_s, record_trajectory=False)
     return Evaluation(
@@ -74,6 +77,7 @@ def evaluate_genome(genome: Sequence[float] | np.ndarray, env: str, duration_s: 
         failed=bool(result.failed),
         reason=result.reason,
         wall_seconds=float(result.wall_seconds),
+        cpu_seconds=time.process_time() - cpu_start,
     )
 
 
