@@ -197,6 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--proposals", type=int, default=5, help="simulated proposals per version (default: 5)")
     parser.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default: 30)")
     args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
     for number in range(1, args.count + 1):
         participant = f"synthetic-{number:02d}"
         started = time.perf_counter()
