@@ -425,3 +425,42 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert "simulations_per_environment" in capsys.readouterr().err
     assert run_cli("study", "--data", str(tmp_path), "--participant", "P01") == 2  # pytest's stdin is no terminal
     assert "needs a terminal" in capsys.readouterr().err
+
+
+def test_concurrent_replays_of_two_participants_keep_separate_whole_logs(tmp_path):
+    """Two `evorobogami replay` processes at once on one data folder, as two SSH participants would be."""
+    import subprocess
+    import sys
+
+    config_file = tmp_path / "short.toml"
+    config_file.write_text(f"simulation_duration_s = {SIM_SECONDS}\n")
+    second_script = tmp_path / "demo-b.json"
+    second_script.write_text(DEMO_SCRIPT.read_text().replace('"participant": "demo"', '"participant": "demo-b"'))
+    scripts = {"demo": DEMO_SCRIPT, "demo-b": second_script}
+    processes = {
+        name: subprocess.Popen(
+            [sys.executable, "-m", "evorobogami.cli", "replay", str(script), "--data", str(tmp_path / "app"),
+             "--config", str(config_file), "--no-preview"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )
+        for name, script in scripts.items()
+    }
+    for name, process in processes.items():
+        _, stderr = process.communicate(timeout=300)
+        assert process.returncode == 0, f"{name}: {stderr}"
+
+    for name, script in scripts.items():
+        events, warnings = read_events(tmp_path / "app" / "participants" / name / "events.jsonl")
+        assert warnings == []
+        assert {e["participant"] for e in events if e["event"] == "session_start"} == {name}
+        assert [e["event"] for e in events][-2:] == ["session_end", "session_close"]
+        headless = tmp_path / f"headless-{name}"
+        run_replay_headless(load_replay_script(script),
+                            load_config(overrides={"data_dir": headless, "simulation_duration_s": SIM_SECONDS}))
+        expected, _ = read_events(headless / "participants" / name / "events.jsonl")
+
+        def simulations(log: list[dict]) -> list[tuple]:
+            return [(e["environment"], e["version"], e["genome"], e["result"]["fitness"])
+                    for e in log if e["event"] == "simulation"]
+
+        assert simulations(events) == simulations(expected)
