@@ -83,6 +83,8 @@ def _run_config(args: argparse.Namespace) -> Any:
         values = read_run_config(out).to_dict()
     else:
         for option, field in (("--env", "env"), ("--seed", "seed")):
+            if field not in given and args.resume:
+                raise EvolutionError(f"no run to resume in {out} ({RUN_FILE} is missing); give {option} to start one")
             if field not in given:
                 raise EvolutionError(f"{option} is required (unless --resume continues a run)")
         values = dict(_RUN_DEFAULTS)
