@@ -15,7 +15,8 @@ fi
 if ! "$PYTHON" -c 'import ensurepip, venv' 2>/dev/null; then
   need_apt+=("python3-venv")
 fi
-if ! ldconfig -p 2>/dev/null | grep -q 'libOSMesa\.so'; then
+# ctypes asks /sbin/ldconfig by its full path, which a non-root PATH may lack.
+if ! "$PYTHON" -c 'import ctypes.util, sys; sys.exit(ctypes.util.find_library("OSMesa") is None)'; then
   need_apt+=("libosmesa6")
 fi
 if [ ${#need_apt[@]} -gt 0 ]; then
@@ -33,9 +34,14 @@ stamp="$VENV/.evorobogami-installed"
 wanted="$(cat "$ROOT/requirements/constraints.txt" "$ROOT/pyproject.toml" | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$wanted" ]; then
   [ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
-  "$VENV/bin/python" -m pip install -q --disable-pip-version-check --upgrade pip
-  "$VENV/bin/python" -m pip install -q --disable-pip-version-check \
-    -c "$ROOT/requirements/constraints.txt" -e "$ROOT[dev]"
+  echo "Installing the pinned dependencies into $VENV (log: $VENV/install.log)" >&2
+  if ! { "$VENV/bin/python" -m pip install --disable-pip-version-check --upgrade pip &&
+         "$VENV/bin/python" -m pip install --disable-pip-version-check \
+           -c "$ROOT/requirements/constraints.txt" -e "$ROOT[dev]"; } > "$VENV/install.log" 2>&1; then
+    tail -n 20 "$VENV/install.log" >&2
+    echo "Installing the dependencies failed; the whole log is $VENV/install.log" >&2
+    exit 1
+  fi
   echo "$wanted" > "$stamp"
 fi
 export PYOPENGL_PLATFORM=osmesa
