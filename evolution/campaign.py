@@ -69,10 +69,11 @@ class CampaignConfig:
     conditions: tuple[Condition, ...]
     repeats: int
     seed: int
-    iterations: int = 2000
-    batch_size: int = 30
-    initial_population: int = 30
-    duration_s: float = 30.0
+    # The paper's defaults live in RunConfig; a campaign only changes what its file says.
+    iterations: int = RunConfig.iterations
+    batch_size: int = RunConfig.batch_size
+    initial_population: int = RunConfig.initial_population
+    duration_s: float = RunConfig.duration_s
     designs: str | None = None
     exclude_synthetic: bool = False
     workers: int | None = None
