@@ -210,9 +210,10 @@ class Walk:
         speed = float(np.abs(self.robot.getVelocities()).max())
         if not (np.all(np.isfinite(state)) and speed < EXPLODED_SPEED_M_S):
             return REASON_UNSTABLE
-        if self.record or last:
+        fell_off = state[5] < self.fall_height
+        if self.record or last or fell_off:
             self._sample(state)
-        if state[5] < self.fall_height:
+        if fell_off:
             return REASON_FELL_OFF
         return REASON_COMPLETED if last else None
 
