@@ -1,0 +1,53 @@
+"""Study-app responsiveness: the longest event-loop pause while a 30 s simulation runs and its walk is drawn.
+
+`python bench/bench_tui_latency.py`: the real app headless (Pilot) at 80x24, the
+real simulator in the app's worker process, real previews; a timer ticks every
+10 ms and the longest gap between ticks is printed for each phase.
+"""
+
+import asyncio
+import tempfile
+import time
+
+from study.config import load_config
+from study.protocol import StudySession
+from tui.app import StudyApp
+from tui.rendering import PreviewRenderer
+from tui.simulation import SimulationRunner
+
+
+async def measure(runner: SimulationRunner) -> None:
+    config = load_config(overrides={"data_dir": tempfile.mkdtemp(), "min_seconds_between_simulations": 0})
+    session = StudySession.open(config, "latency")
+    session.accept_consent()
+    session.finish_tutorial()
+    app = StudyApp(config, runner=runner, renderer=PreviewRenderer(), session=session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.pause(1.5)
+        gaps: list[float] = []
+        last = [time.perf_counter()]
+
+        def tick() -> None:
+            now = time.perf_counter()
+            gaps.append(now - last[0])
+            last[0] = now
+
+        app.set_interval(0.01, tick)
+        started = time.perf_counter()
+        await pilot.press("s")
+        while app.simulations_recorded == 0:
+            await asyncio.sleep(0.005)
+        print(f"simulation (30 s simulated): {time.perf_counter() - started:.2f} s, "
+              f"longest event-loop pause {max(gaps) * 1000:.0f} ms")
+        gaps.clear()
+        started = time.perf_counter()
+        while not app.screen.query_one("RobotView").playing:
+            await asyncio.sleep(0.005)
+        print(f"drawing the walk's frames: {time.perf_counter() - started:.2f} s, "
+              f"longest event-loop pause {max(gaps) * 1000:.0f} ms")
+        await pilot.press("ctrl+q")
+
+
+if __name__ == "__main__":
+    with SimulationRunner() as simulation_runner:
+        asyncio.run(measure(simulation_runner))
