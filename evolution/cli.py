@@ -18,7 +18,6 @@ _RUN_OPTIONS = {
     "designs": "designs",
     "duration": "duration_s",
 }
-_RUN_DEFAULTS = {"iterations": 2000, "batch_size": 30, "initial_population": 30, "humans": 0, "duration_s": 30.0}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -87,7 +86,7 @@ def _run_config(args: argparse.Namespace) -> Any:
                 raise EvolutionError(f"no run to resume in {out} ({RUN_FILE} is missing); give {option} to start one")
             if field not in given:
                 raise EvolutionError(f"{option} is required (unless --resume continues a run)")
-        values = dict(_RUN_DEFAULTS)
+        values = {}  # RunConfig supplies the paper's defaults
     values.update(given)
     return RunConfig.from_dict(values)
 
