@@ -62,15 +62,16 @@ class Evaluation:
 def evaluate_genome(genome: Sequence[float] | np.ndarray, env: str, duration_s: float) -> Evaluation:
     """Decode, measure the two features and simulate one genome (runs in a worker)."""
     from sim.design import design_from_genome
-    from sim.morphology import features
+    from sim.morphology import build_morphology, features
     from sim.simulate import simulate
 
     cpu_start = time.process_time()
     design = design_from_genome(np.asarray(genome, dtype=float))
-    result = simulate(design, env, duration_s=duration_s, record_trajectory=False)
+    morphology = build_morphology(design)
+    result = simulate(morphology, env, duration_s=duration_s, record_trajectory=False)
     return Evaluation(
         fitness=float(result.fitness),
-        features=features(design),
+        features=features(morphology),
         dx=float(result.dx),
         dy=float(result.dy),
         fell_off=bool(result.fell_off),

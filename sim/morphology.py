@@ -171,9 +171,9 @@ def build_morphology(design: Design) -> Morphology:
     )
 
 
-def features(design: Design) -> tuple[float, float]:
+def features(design: Design | Morphology) -> tuple[float, float]:
     """The two MAP-Elites features, normalised to [0, 1]: body length, leg-length std."""
-    morphology = build_morphology(design)
+    morphology = design if isinstance(design, Morphology) else build_morphology(design)
     return normalise_features(morphology.body_length_cm, float(np.std(morphology.leg_lengths_cm)))
 
 
