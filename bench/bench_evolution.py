@@ -30,10 +30,9 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-
-from evolution.evaluation import Evaluation, ProcessPoolEvaluator, SerialEvaluator
-from evolution.operators import random_genomes
-from evolution.run import RunConfig, read_metrics, run_map_elites
+from evorobogami.evolution.evaluation import Evaluation, ProcessPoolEvaluator, SerialEvaluator
+from evorobogami.evolution.operators import random_genomes
+from evorobogami.evolution.run import RunConfig, read_metrics, run_map_elites
 
 
 class InstantEvaluator(SerialEvaluator):

@@ -9,11 +9,11 @@ import asyncio
 import tempfile
 import time
 
-from study.config import load_config
-from study.protocol import StudySession
-from tui.app import StudyApp
-from tui.rendering import PreviewRenderer
-from tui.simulation import SimulationRunner
+from evorobogami.study.config import load_config
+from evorobogami.study.protocol import StudySession
+from evorobogami.tui.app import StudyApp
+from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.simulation import SimulationRunner
 
 
 async def measure(runner: SimulationRunner) -> None:

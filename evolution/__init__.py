@@ -12,10 +12,10 @@ It uses sim/, and render/ only for the report's GIFs.
 
 Public API::
 
-    from evolution.run import RunConfig, run_map_elites       # one run into a folder
-    from evolution.campaign import load_campaign, run_campaign  # a campaign
-    from evolution.analysis.report import build_report        # a report on a runs folder
-    from evolution.seeding import load_designs, select_humans   # seed datasets
+    from evorobogami.evolution.run import RunConfig, run_map_elites       # one run into a folder
+    from evorobogami.evolution.campaign import load_campaign, run_campaign  # a campaign
+    from evorobogami.evolution.analysis.report import build_report        # a report on a runs folder
+    from evorobogami.evolution.seeding import load_designs, select_humans   # seed datasets
 
 The modules import pyribs and DEAP when they are first used, not here, so the
 CLI's ``--help`` stays fast.

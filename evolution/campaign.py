@@ -40,12 +40,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from evolution.errors import CampaignConfigError, EvolutionError
-from evolution.evaluation import Evaluator, make_evaluator
-from evolution.operators import VariationParams
-from evolution.run import MAX_DURATION_S, RunConfig, is_complete, run_map_elites
-from sim.environments import ENVIRONMENT_NAMES
+from evorobogami.evolution.errors import CampaignConfigError, EvolutionError
+from evorobogami.evolution.evaluation import Evaluator, make_evaluator
+from evorobogami.evolution.operators import VariationParams
+from evorobogami.evolution.run import MAX_DURATION_S, RunConfig, is_complete, run_map_elites
+from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
 CAMPAIGN_FILE = "campaign.json"
 _CONDITION_NAME = re.compile(r"H(\d+)")

@@ -21,7 +21,7 @@ _RUN_OPTIONS = {
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from sim.environments import ENVIRONMENT_NAMES
+    from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
     evolve = subparsers.add_parser(
         "evolve",
@@ -69,8 +69,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run_config(args: argparse.Namespace) -> Any:
-    from evolution.errors import EvolutionError
-    from evolution.run import RUN_FILE, RunConfig, read_run_config
+    from evorobogami.evolution.errors import EvolutionError
+    from evorobogami.evolution.run import RUN_FILE, RunConfig, read_run_config
 
     given = {field: getattr(args, opt) for opt, field in _RUN_OPTIONS.items() if getattr(args, opt) is not None}
     if args.exclude_synthetic:
@@ -92,8 +92,8 @@ def _run_config(args: argparse.Namespace) -> Any:
 
 
 def run_evolve(args: argparse.Namespace) -> int:
-    from evolution.evaluation import make_evaluator
-    from evolution.run import run_map_elites
+    from evorobogami.evolution.evaluation import make_evaluator
+    from evorobogami.evolution.run import run_map_elites
 
     config = _run_config(args)
     with make_evaluator(workers=args.workers, dask_address=args.dask) as evaluator:
@@ -112,8 +112,8 @@ def run_evolve(args: argparse.Namespace) -> int:
 
 
 def run_experiment(args: argparse.Namespace) -> int:
-    from evolution.campaign import load_campaign, run_campaign
-    from evolution.evaluation import make_evaluator
+    from evorobogami.evolution.campaign import load_campaign, run_campaign
+    from evorobogami.evolution.evaluation import make_evaluator
 
     config = load_campaign(args.config)
     out = Path(args.out or config.out or Path("runs") / config.name)
@@ -133,7 +133,7 @@ def run_experiment(args: argparse.Namespace) -> int:
 
 
 def run_analyze(args: argparse.Namespace) -> int:
-    from evolution.analysis.report import build_report
+    from evorobogami.evolution.analysis.report import build_report
 
     report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs)
     print(f"analyze: {report.runs} runs, {len(report.files)} files; report in {report.report_path}")

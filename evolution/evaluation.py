@@ -29,8 +29,7 @@ from dataclasses import asdict, dataclass
 from typing import Any, Protocol
 
 import numpy as np
-
-from evolution.errors import EvolutionError
+from evorobogami.evolution.errors import EvolutionError
 
 CHUNKS_PER_WORKER = 4
 DASK_CONNECT_TIMEOUT_S = 20
@@ -61,9 +60,9 @@ class Evaluation:
 
 def evaluate_genome(genome: Sequence[float] | np.ndarray, env: str, duration_s: float) -> Evaluation:
     """Decode, measure the two features and simulate one genome (runs in a worker)."""
-    from sim.design import design_from_genome
-    from sim.morphology import build_morphology, features
-    from sim.simulate import simulate
+    from evorobogami.sim.design import design_from_genome
+    from evorobogami.sim.morphology import build_morphology, features
+    from evorobogami.sim.simulate import simulate
 
     cpu_start = time.process_time()
     design = design_from_genome(np.asarray(genome, dtype=float))
@@ -127,7 +126,7 @@ class ProcessPoolEvaluator(_ClosingContext):
         self.workers = workers
         self.description = f"process pool of {workers} worker{'s' if workers > 1 else ''}"
         context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload(["sim.simulate", "evolution.evaluation"])
+        context.set_forkserver_preload(["evorobogami.sim.simulate", "evorobogami.evolution.evaluation"])
         self._executor = ProcessPoolExecutor(max_workers=workers, mp_context=context)
 
     def evaluate(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:

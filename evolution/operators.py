@@ -27,9 +27,8 @@ from typing import Any
 
 import numpy as np
 from deap import tools
-
-from evolution.errors import EvolutionError
-from sim.design import GENOME_LENGTH
+from evorobogami.evolution.errors import EvolutionError
+from evorobogami.sim.design import GENOME_LENGTH
 
 GENE_LOW, GENE_HIGH = 0.0, 1.0
 

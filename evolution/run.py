@@ -40,14 +40,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from evorobogami.evolution.archive import (
+    ArchiveMetrics,
+    archive_metrics,
+    archive_to_json,
+    elites_by_index,
+    insert,
+    make_archive,
+)
+from evorobogami.evolution.errors import EvolutionError, RunDirectoryError
+from evorobogami.evolution.evaluation import Evaluator, SerialEvaluator
+from evorobogami.evolution.operators import VariationParams, make_children
+from evorobogami.evolution.seeding import default_cap, initial_population, load_designs, select_humans
+from evorobogami.sim.environments import ENVIRONMENT_NAMES
 from ribs.archives import GridArchive
-
-from evolution.archive import ArchiveMetrics, archive_metrics, archive_to_json, elites_by_index, insert, make_archive
-from evolution.errors import EvolutionError, RunDirectoryError
-from evolution.evaluation import Evaluator, SerialEvaluator
-from evolution.operators import VariationParams, make_children
-from evolution.seeding import default_cap, initial_population, load_designs, select_humans
-from sim.environments import ENVIRONMENT_NAMES
 
 RUN_FILE = "run.json"
 SEEDS_FILE = "seeds.json"

@@ -50,12 +50,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from evolution.errors import SeedDatasetError
-from evolution.operators import random_genomes
-from sim.design import GENOME_LENGTH, design_from_dict, design_from_genome, design_to_genome
-from sim.environments import ENVIRONMENT_NAMES
-from sim.errors import DesignError
+from evorobogami.evolution.errors import SeedDatasetError
+from evorobogami.evolution.operators import random_genomes
+from evorobogami.sim.design import GENOME_LENGTH, design_from_dict, design_from_genome, design_to_genome
+from evorobogami.sim.environments import ENVIRONMENT_NAMES
+from evorobogami.sim.errors import DesignError
 
 EXPORT_FORMAT = "evorobogami-designs"
 EXPORT_FORMAT_VERSION = 1

@@ -15,13 +15,21 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
+from evorobogami import __version__
+
 # The order here is the order in `evorobogami --help`.
-COMMAND_MODULES = ("tui.cli", "study.cli", "sim.cli", "render.cli", "evolution.cli")
+COMMAND_MODULES = (
+    "evorobogami.tui.cli",
+    "evorobogami.study.cli",
+    "evorobogami.sim.cli",
+    "evorobogami.render.cli",
+    "evorobogami.evolution.cli",
+)
 ERROR_CLASSES = (
-    ("sim.errors", "SimError"),
-    ("render.errors", "RenderError"),
-    ("study.errors", "StudyError"),
-    ("evolution.errors", "EvolutionError"),
+    ("evorobogami.sim.errors", "SimError"),
+    ("evorobogami.render.errors", "RenderError"),
+    ("evorobogami.study.errors", "StudyError"),
+    ("evorobogami.evolution.errors", "EvolutionError"),
 )
 
 
@@ -45,15 +53,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog="evorobogami",
         description="Human-in-the-loop evolutionary robotics (EvoRobogami, GECCO 2022).",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module_name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name != module_name:
-                raise
-            continue
-        module.register(subparsers)
+        importlib.import_module(module_name).register(subparsers)
     return parser
 
 

@@ -10,7 +10,7 @@ The public functions are importable from here; the OpenGL stack loads only
 when one of them is first used, so importing render (or its CLI) stays cheap
 and works without libOSMesa::
 
-    from render import preview, preview_png_bytes, animate, animation_frames, save_animation, export_mesh
+    from evorobogami.render import preview, preview_png_bytes, animate, animation_frames, save_animation, export_mesh
 
 ``warm_up()`` creates the context and compiles its shaders ahead of the first picture.
 """
@@ -21,22 +21,22 @@ import importlib
 import os
 from typing import Any
 
-from render.errors import OSMesaUnavailableError, RenderError
+from evorobogami.render.errors import OSMesaUnavailableError, RenderError
 
 # Before anything in the process imports OpenGL or starts Mesa, unless the user chose otherwise (see render.context).
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 os.environ.setdefault("LP_NUM_THREADS", "0")
 
 _PUBLIC = {
-    "preview": "render.stills",
-    "preview_png_bytes": "render.stills",
-    "warm_up": "render.stills",
-    "animate": "render.animation",
-    "animation_frames": "render.animation",
-    "save_animation": "render.animation",
-    "frame_count": "render.animation",
-    "export_mesh": "render.mesh_export",
-    "offscreen_context": "render.context",
+    "preview": "evorobogami.render.stills",
+    "preview_png_bytes": "evorobogami.render.stills",
+    "warm_up": "evorobogami.render.stills",
+    "animate": "evorobogami.render.animation",
+    "animation_frames": "evorobogami.render.animation",
+    "save_animation": "evorobogami.render.animation",
+    "frame_count": "evorobogami.render.animation",
+    "export_mesh": "evorobogami.render.mesh_export",
+    "offscreen_context": "evorobogami.render.context",
 }
 
 __all__ = ["OSMesaUnavailableError", "RenderError", *_PUBLIC]

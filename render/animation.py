@@ -21,13 +21,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from render.errors import RenderError
-from render.files import write_output
-from render.stills import resolve_environment, resolve_morphology
-from sim.design import Design
-from sim.environments import Environment
-from sim.simulate import Result, fitness_of
+from evorobogami.render.errors import RenderError
+from evorobogami.render.files import write_output
+from evorobogami.render.stills import resolve_environment, resolve_morphology
+from evorobogami.sim.design import Design
+from evorobogami.sim.environments import Environment
+from evorobogami.sim.simulate import Result, fitness_of
 
 DEFAULT_SPEEDUP = 3.0
 DEFAULT_FPS = 10.0
@@ -120,9 +119,9 @@ def animation_frames(
 
     ``env`` defaults to the result's own environment; it must be the one that was simulated.
     """
-    from render.context import offscreen_context
-    from render.robot_mesh import box_corners
-    from render.scene import RobotScene, framing_distance, unoccluded_elevation
+    from evorobogami.render.context import offscreen_context
+    from evorobogami.render.robot_mesh import box_corners
+    from evorobogami.render.scene import RobotScene, framing_distance, unoccluded_elevation
 
     _check_rates(speedup, fps)
     morphology = resolve_morphology(design)

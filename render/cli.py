@@ -7,13 +7,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from sim.design import Design
+    from evorobogami.sim.design import Design
 
 OUTPUT_KINDS = {".png": "preview", ".gif": "walk animation", ".glb": "mesh", ".stl": "mesh"}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from sim.environments import ENVIRONMENT_NAMES
+    from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
     render = subparsers.add_parser(
         "render",
@@ -33,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_render(args: argparse.Namespace) -> int:
-    from render.errors import RenderError
+    from evorobogami.render.errors import RenderError
 
     out = Path(args.out)
     suffix = out.suffix.lower()
@@ -47,18 +47,18 @@ def run_render(args: argparse.Namespace) -> int:
     if not out.parent.is_dir():
         raise RenderError(f"cannot write {out}: folder {out.parent} does not exist")
 
-    from sim.design import load_design
+    from evorobogami.sim.design import load_design
 
     design = load_design(args.design)
     if suffix in (".glb", ".stl"):
-        from render.mesh_export import export_mesh
+        from evorobogami.render.mesh_export import export_mesh
 
         export_mesh(design, out)
         print(f"wrote {out} (mesh)")
         return 0
     if suffix == ".png":
-        from render.files import write_output
-        from render.stills import preview_png_bytes
+        from evorobogami.render.files import write_output
+        from evorobogami.render.stills import preview_png_bytes
 
         write_output(out, preview_png_bytes(design, env=args.env, width=args.width, height=args.height))
         print(f"wrote {out} (preview on {args.env}, {args.width}x{args.height})")
@@ -67,9 +67,9 @@ def run_render(args: argparse.Namespace) -> int:
 
 
 def _render_walk(args: argparse.Namespace, design: Design, out: Path) -> int:
-    from render.animation import DEFAULT_FPS, DEFAULT_SPEEDUP, save_animation
-    from render.errors import RenderError
-    from sim.simulate import DURATION_S, simulate
+    from evorobogami.render.animation import DEFAULT_FPS, DEFAULT_SPEEDUP, save_animation
+    from evorobogami.render.errors import RenderError
+    from evorobogami.sim.simulate import DURATION_S, simulate
 
     duration = DURATION_S if args.duration is None else args.duration
     if not 0 < duration <= 600:

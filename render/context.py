@@ -22,8 +22,7 @@ from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-
-from render.errors import OSMesaUnavailableError, RenderError
+from evorobogami.render.errors import OSMesaUnavailableError, RenderError
 
 if TYPE_CHECKING:
     import pyrender

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from render.errors import RenderError
+from evorobogami.render.errors import RenderError
 
 
 def write_output(path: str | Path, data: bytes) -> Path:

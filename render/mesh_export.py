@@ -10,20 +10,19 @@ from __future__ import annotations
 from pathlib import Path
 
 import trimesh
-
-from render.errors import RenderError
-from render.files import write_output
-from render.robot_mesh import part_boxes, part_colors_srgb
-from render.stills import resolve_morphology
-from sim.design import Design
-from sim.morphology import Morphology
+from evorobogami.render.errors import RenderError
+from evorobogami.render.files import write_output
+from evorobogami.render.robot_mesh import part_boxes, part_colors_srgb
+from evorobogami.render.stills import resolve_morphology
+from evorobogami.sim.design import Design
+from evorobogami.sim.morphology import Morphology
 
 MESH_SUFFIXES = (".glb", ".stl")
 
 
 def robot_scene(design: Design | Morphology) -> trimesh.Scene:
     """A trimesh scene with one named, coloured box per rigid part, posed at the start (body at the origin)."""
-    from sim.simulate import rest_pose_transforms
+    from evorobogami.sim.simulate import rest_pose_transforms
 
     morphology = resolve_morphology(design)
     scene = trimesh.Scene()

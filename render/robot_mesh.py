@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
-
-from sim.morphology import Morphology
+from evorobogami.sim.morphology import Morphology
 
 # sRGB, 0-255. The paper draws the front-left leg red so a robot's heading can be read at a glance.
 PART_COLORS_SRGB: dict[str, tuple[int, int, int]] = {

@@ -20,13 +20,12 @@ import math
 import os
 
 import numpy as np
+from evorobogami.render.context import MAX_SIZE_PX, check_size, load_osmesa_library, offscreen_context
+from evorobogami.render.errors import RenderError
+from evorobogami.render.robot_mesh import part_boxes, part_colors_srgb
+from evorobogami.sim.environments import Environment
+from evorobogami.sim.morphology import Morphology
 from PIL import Image
-
-from render.context import MAX_SIZE_PX, check_size, load_osmesa_library, offscreen_context
-from render.errors import RenderError
-from render.robot_mesh import part_boxes, part_colors_srgb
-from sim.environments import Environment
-from sim.morphology import Morphology
 
 # pyrender imports OpenGL.GL at import time, which fails obscurely without libOSMesa: check first.
 load_osmesa_library()

@@ -10,13 +10,12 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-
-from sim.design import Design
-from sim.environments import Environment, load_environment
-from sim.morphology import Morphology, build_morphology
+from evorobogami.sim.design import Design
+from evorobogami.sim.environments import Environment, load_environment
+from evorobogami.sim.morphology import Morphology, build_morphology
 
 if TYPE_CHECKING:
-    from render.scene import RobotScene
+    from evorobogami.render.scene import RobotScene
 
 PREVIEW_AZIMUTH_DEG = 40.0
 PREVIEW_ELEVATION_DEG = 28.0
@@ -39,9 +38,9 @@ def preview_scene(
     design: Design | Morphology, *, env: Environment | str | None = None, width: int = 320, height: int = 240
 ) -> RobotScene:
     """The preview's scene, posed and framed, not yet drawn (``preview`` draws it)."""
-    from render.robot_mesh import box_corners
-    from render.scene import RobotScene, framing_distance, unoccluded_elevation
-    from sim.simulate import rest_pose_transforms
+    from evorobogami.render.robot_mesh import box_corners
+    from evorobogami.render.scene import RobotScene, framing_distance, unoccluded_elevation
+    from evorobogami.sim.simulate import rest_pose_transforms
 
     morphology = resolve_morphology(design)
     environment = resolve_environment(env)
@@ -76,7 +75,7 @@ def warm_up() -> None:
 
     Worth calling once from a worker thread when an app starts.
     """
-    from sim.design import neutral_design
+    from evorobogami.sim.design import neutral_design
 
     preview(neutral_design(), width=16, height=16)
 

@@ -7,7 +7,7 @@ renderer reads too), the gait controller and ``simulate(design, env) -> Result``
 It imports no other EvoRobogami package.
 """
 
-from sim.design import (
+from evorobogami.sim.design import (
     GENOME_LENGTH,
     SCHEMA_VERSION,
     Design,
@@ -21,10 +21,10 @@ from sim.design import (
     neutral_design,
     save_design,
 )
-from sim.environments import ENVIRONMENT_NAMES, Environment, load_environment
-from sim.errors import DesignError, SimulationError, UnknownEnvironmentError
-from sim.morphology import Morphology, build_morphology, features
-from sim.simulate import Result, simulate
+from evorobogami.sim.environments import ENVIRONMENT_NAMES, Environment, load_environment
+from evorobogami.sim.errors import DesignError, SimulationError, UnknownEnvironmentError
+from evorobogami.sim.morphology import Morphology, build_morphology, features
+from evorobogami.sim.simulate import Result, simulate
 
 __all__ = [
     "ENVIRONMENT_NAMES",

@@ -13,11 +13,11 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 
-from sim.design import neutral_design
-from sim.environments import ENVIRONMENT_NAMES, load_environment
-from sim.morphology import build_morphology
-from sim.simulate import DURATION_S, SAMPLE_EVERY_STEPS, TIME_STEP_S, Walk
-from sim.world import COLLISION_DETECTORS
+from evorobogami.sim.design import neutral_design
+from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
+from evorobogami.sim.morphology import build_morphology
+from evorobogami.sim.simulate import DURATION_S, SAMPLE_EVERY_STEPS, TIME_STEP_S, Walk
+from evorobogami.sim.world import COLLISION_DETECTORS
 
 
 def measure(env_name: str, physics: dict[str, str] | None = None) -> dict[str, float]:

@@ -7,7 +7,7 @@ import json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from sim.environments import ENVIRONMENT_NAMES
+    from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
     simulate = subparsers.add_parser("simulate", help="simulate a design and print its fitness")
     simulate.add_argument("design", help="design JSON file")
@@ -24,9 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_simulate(args: argparse.Namespace) -> int:
-    from sim.design import load_design
-    from sim.errors import SimError
-    from sim.simulate import DURATION_S, simulate
+    from evorobogami.sim.design import load_design
+    from evorobogami.sim.errors import SimError
+    from evorobogami.sim.simulate import DURATION_S, simulate
 
     design = load_design(args.design)
     duration = DURATION_S if args.duration is None else args.duration
@@ -44,10 +44,10 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 
 def run_bench(args: argparse.Namespace) -> int:
-    from sim.bench import print_benchmark
+    from evorobogami.sim.bench import print_benchmark
 
     if args.repeats < 1:
-        from sim.errors import SimError
+        from evorobogami.sim.errors import SimError
 
         raise SimError(f"--repeats must be at least 1, got {args.repeats}")
     print_benchmark(environments=args.env, repeats=args.repeats, physics_choices=args.physics)

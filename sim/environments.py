@@ -13,15 +13,15 @@ import functools
 import math
 import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import trimesh
+from evorobogami.sim.errors import UnknownEnvironmentError
 
-from sim.errors import UnknownEnvironmentError
+from evorobogami import data_file
 
-DATA_DIR = Path(__file__).resolve().parent.parent / "data" / "environments"
+DATA_DIR = data_file("environments")
 ENVIRONMENT_NAMES = ("ground", "sine", "valley", "practice")
 TASK_ENVIRONMENTS = ("ground", "sine", "valley")
 SURFACE_KINDS = ("flat", "sine_x", "sine_y", "profile_y")

@@ -21,7 +21,7 @@ joint torque limit (sim.world.JOINT_TORQUE_LIMIT_NM).
 
 from __future__ import annotations
 
-from sim.morphology import Morphology
+from evorobogami.sim.morphology import Morphology
 
 STILL = {2: (-0.4, 0.8), 3: (-0.4, 0.5, 0.4)}
 FORWARD = {2: (-0.9, 1.3), 3: (-1.2, 0.8, 0.4)}

@@ -23,9 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from sim.design import Design
-from sim.parts import BODY_SHAPES_CM, LINK_SHAPES_CM, box_mass_kg, cm_to_m
+from evorobogami.sim.design import Design
+from evorobogami.sim.parts import BODY_SHAPES_CM, LINK_SHAPES_CM, box_mass_kg, cm_to_m
 
 LEG_POSITIONS: dict[int, tuple[float, ...]] = {
     2: (0.25, 0.75),

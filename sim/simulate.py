@@ -19,13 +19,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from evorobogami.sim.design import Design
+from evorobogami.sim.environments import Environment, load_environment
+from evorobogami.sim.gait import GaitController
+from evorobogami.sim.morphology import Morphology, build_morphology
+from evorobogami.sim.world import build_robot, build_terrain, build_world
 from scipy.spatial.transform import Rotation
-
-from sim.design import Design
-from sim.environments import Environment, load_environment
-from sim.gait import GaitController
-from sim.morphology import Morphology, build_morphology
-from sim.world import build_robot, build_terrain, build_world
 
 DURATION_S = 30.0
 TIME_STEP_S = 0.005

@@ -29,9 +29,8 @@ from pathlib import Path
 
 import dartpy as dart
 import numpy as np
-
-from sim.environments import BLOCK_DEPTH_M, Environment
-from sim.morphology import Morphology
+from evorobogami.sim.environments import BLOCK_DEPTH_M, Environment
+from evorobogami.sim.morphology import Morphology
 
 JOINT_TORQUE_LIMIT_NM = 2.0  # about a 20 kg.cm hobby servo; the heaviest body on 2 legs sags but stays up
 FRICTION = 2.0  # the reference's Chrono ground friction (1.9-2.0)

@@ -9,10 +9,10 @@ scripts and the no-UI driver) and ``synthetic`` (generating synthetic
 participants' scripts with the real simulator). It knows nothing about screens.
 """
 
-from study.config import DEFAULT_CONFIG_PATH, StudyConfig, load_config
-from study.errors import StudyError
-from study.participant import validate_participant_id
-from study.protocol import PRACTICE_ENVIRONMENT, SimulationRecord, Stage, StudySession
+from evorobogami.study.config import DEFAULT_CONFIG_PATH, StudyConfig, load_config
+from evorobogami.study.errors import StudyError
+from evorobogami.study.participant import validate_participant_id
+from evorobogami.study.protocol import PRACTICE_ENVIRONMENT, SimulationRecord, Stage, StudySession
 
 __all__ = [
     "DEFAULT_CONFIG_PATH",

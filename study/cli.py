@@ -19,7 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    from study.export import collect_dataset, format_summary, write_dataset
+    from evorobogami.study.export import collect_dataset, format_summary, write_dataset
 
     dataset, warnings = collect_dataset(args.data)
     for warning in warnings:

@@ -15,9 +15,11 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from study.errors import ConfigError
+from evorobogami.study.errors import ConfigError
 
-DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "data" / "study.toml"
+from evorobogami import data_file
+
+DEFAULT_CONFIG_PATH = data_file("study.toml")
 ORDER_MODES = ("random", "latin_square")
 MAX_SIMULATION_DURATION_S = 600.0
 
@@ -141,7 +143,7 @@ def _order_mode(value: Any) -> str:
 
 
 def _environments(value: Any) -> tuple[str, ...]:
-    from sim.environments import TASK_ENVIRONMENTS
+    from evorobogami.sim.environments import TASK_ENVIRONMENTS
 
     if isinstance(value, str) or not isinstance(value, list | tuple) or not value:
         raise _BadValueError(f"must be a non-empty list of environment names, got {_show(value)}")

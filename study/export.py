@@ -23,12 +23,12 @@ import os
 from pathlib import Path
 from typing import Any
 
-from sim.design import GENOME_LENGTH, design_from_dict, design_to_dict, design_to_genome
-from sim.errors import DesignError
-from study.errors import StudyError
-from study.log import read_numbered_events
-from study.protocol import PRACTICE_ENVIRONMENT
-from study.registry import events_path, list_participants, participants_dir
+from evorobogami.sim.design import GENOME_LENGTH, design_from_dict, design_to_dict, design_to_genome
+from evorobogami.sim.errors import DesignError
+from evorobogami.study.errors import StudyError
+from evorobogami.study.log import read_numbered_events
+from evorobogami.study.protocol import PRACTICE_ENVIRONMENT
+from evorobogami.study.registry import events_path, list_participants, participants_dir
 
 DATASET_FORMAT = "evorobogami-designs"
 DATASET_FORMAT_VERSION = 1
@@ -36,7 +36,7 @@ DATASET_FORMAT_VERSION = 1
 
 def collect_dataset(data_dir: str | Path) -> tuple[dict[str, Any], list[str]]:
     """The dataset of every participant's task designs, and warnings about bad log lines (skipped)."""
-    from sim.environments import TASK_ENVIRONMENTS
+    from evorobogami.sim.environments import TASK_ENVIRONMENTS
 
     data_dir = Path(data_dir)
     if not data_dir.is_dir():

@@ -19,7 +19,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from study.errors import StudyError
+from evorobogami.study.errors import StudyError
 
 EVENTS_FILE = "events.jsonl"
 

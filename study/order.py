@@ -19,7 +19,7 @@ import hashlib
 import random
 from collections.abc import Sequence
 
-from study.errors import ConfigError
+from evorobogami.study.errors import ConfigError
 
 
 def random_order(environments: Sequence[str], *, seed: int, participant_id: str) -> tuple[str, ...]:

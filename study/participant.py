@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 
-from study.errors import ParticipantError
+from evorobogami.study.errors import ParticipantError
 
 MAX_ID_LENGTH = 64
 _ID_PATTERN = re.compile(rf"[A-Za-z0-9_-]{{1,{MAX_ID_LENGTH}}}")

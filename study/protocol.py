@@ -28,17 +28,26 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from sim.design import Design, design_from_dict, design_to_dict, design_to_genome, load_design, neutral_design
-from sim.errors import DesignError
-from study.config import StudyConfig
-from study.errors import ProtocolError, SessionLockedError, StudyCompleteError, StudyError
-from study.log import CaptureLog, iso_to_epoch, json_ready, read_numbered_events
-from study.order import environment_order
-from study.participant import validate_participant_id
-from study.registry import SESSION_LOCK, ensure_dir, events_path, participant_dir, register_participant
+from evorobogami.sim.design import (
+    Design,
+    design_from_dict,
+    design_to_dict,
+    design_to_genome,
+    load_design,
+    neutral_design,
+)
+from evorobogami.sim.errors import DesignError
+from evorobogami.study.config import StudyConfig
+from evorobogami.study.errors import ProtocolError, SessionLockedError, StudyCompleteError, StudyError
+from evorobogami.study.log import CaptureLog, iso_to_epoch, json_ready, read_numbered_events
+from evorobogami.study.order import environment_order
+from evorobogami.study.participant import validate_participant_id
+from evorobogami.study.registry import SESSION_LOCK, ensure_dir, events_path, participant_dir, register_participant
+
+from evorobogami import data_file
 
 PRACTICE_ENVIRONMENT = "practice"
-TUTORIAL_DESIGN_PATH = Path(__file__).resolve().parent.parent / "data" / "designs" / "tutorial.json"
+TUTORIAL_DESIGN_PATH = data_file("designs", "tutorial.json")
 
 
 class Stage(enum.Enum):

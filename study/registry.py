@@ -17,8 +17,8 @@ import fcntl
 import os
 from pathlib import Path
 
-from study.errors import StudyError
-from study.log import EVENTS_FILE, CaptureLog, fsync_dir, read_events
+from evorobogami.study.errors import StudyError
+from evorobogami.study.log import EVENTS_FILE, CaptureLog, fsync_dir, read_events
 
 REGISTRY_FILE = "registry.jsonl"
 REGISTRY_LOCK = "registry.lock"

@@ -35,13 +35,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sim.design import Design, neutral_design, set_allele
-from sim.errors import DesignError
-from study.config import StudyConfig
-from study.errors import ReplayScriptError, StudyError
-from study.log import utc_now_iso
-from study.participant import validate_participant_id
-from study.protocol import PRACTICE_ENVIRONMENT, SimulationRecord, Stage, StudySession
+from evorobogami.sim.design import Design, neutral_design, set_allele
+from evorobogami.sim.errors import DesignError
+from evorobogami.study.config import StudyConfig
+from evorobogami.study.errors import ReplayScriptError, StudyError
+from evorobogami.study.log import utc_now_iso
+from evorobogami.study.participant import validate_participant_id
+from evorobogami.study.protocol import PRACTICE_ENVIRONMENT, SimulationRecord, Stage, StudySession
 
 REPLAY_FORMAT = "evorobogami-replay"
 REPLAY_FORMAT_VERSION = 1
@@ -117,7 +117,7 @@ def load_replay_script(path: str | Path) -> ReplayScript:
 
 
 def replay_script_from_dict(data: Any) -> ReplayScript:
-    from sim.environments import TASK_ENVIRONMENTS
+    from evorobogami.sim.environments import TASK_ENVIRONMENTS
 
     if not isinstance(data, dict):
         raise ReplayScriptError("expected a JSON object")
@@ -262,7 +262,7 @@ def save_replay_script(script: ReplayScript, path: str | Path) -> None:
 
 def simulate_summary(design: Design, environment: str, duration_s: float) -> dict[str, Any]:
     """The real simulator, as a SimulateFn: ``sim.simulate(...).summary()``."""
-    from sim.simulate import simulate
+    from evorobogami.sim.simulate import simulate
 
     return simulate(design, environment, duration_s=duration_s).summary()
 

@@ -16,7 +16,7 @@ people commit to a design). So its saved fitness never goes down.
 Run once to (re)make the shipped scripts (costs about ``11 * proposals``
 simulations per environment and participant)::
 
-    .venv/bin/python -m study.synthetic --out data/replays --count 3 --seed 1
+    .venv/bin/python -m evorobogami.study.synthetic --out data/replays --count 3 --seed 1
 """
 
 from __future__ import annotations
@@ -30,8 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from sim.design import (
+from evorobogami.sim.design import (
     BODY_SHAPE_IDS,
     LINK_SHAPE_IDS,
     Design,
@@ -40,8 +39,8 @@ from sim.design import (
     neutral_design,
     set_allele,
 )
-from sim.parts import LEG_COUNTS, LINK_COUNTS, SCALE_RANGE
-from study.replay import ReplayScript, ReplayStep, SimulateFn, save_replay_script, simulate_summary
+from evorobogami.sim.parts import LEG_COUNTS, LINK_COUNTS, SCALE_RANGE
+from evorobogami.study.replay import ReplayScript, ReplayStep, SimulateFn, save_replay_script, simulate_summary
 
 SCALE_STEP = 0.05
 
@@ -190,7 +189,7 @@ def generate_synthetic_script(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m study.synthetic", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m evorobogami.study.synthetic", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("data/replays"), help="folder for synthetic-NN.json")
     parser.add_argument("--count", type=int, default=3, help="how many participants (default: 3)")
     parser.add_argument("--seed", type=int, default=1)

@@ -8,10 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from PIL import Image
-from test_evolution_campaign import write_config, write_dataset
-
-from evolution.analysis.measures import (
+from evorobogami.evolution.analysis.measures import (
     best_per_cell,
     coverage_milestones,
     default_skip,
@@ -19,13 +16,16 @@ from evolution.analysis.measures import (
     precision,
     reliability,
 )
-from evolution.analysis.report import build_report
-from evolution.analysis.runs import RunRecord, load_runs
-from evolution.analysis.stats import compare, difference_cell, direction, matrix_markdown, symbol_cell
-from evolution.campaign import load_campaign, run_campaign
-from evolution.errors import AnalysisError
-from evolution.evaluation import SerialEvaluator
-from evolution.run import RunConfig
+from evorobogami.evolution.analysis.report import build_report
+from evorobogami.evolution.analysis.runs import RunRecord, load_runs
+from evorobogami.evolution.analysis.stats import compare, difference_cell, direction, matrix_markdown, symbol_cell
+from evorobogami.evolution.campaign import load_campaign, run_campaign
+from evorobogami.evolution.errors import AnalysisError
+from evorobogami.evolution.evaluation import SerialEvaluator
+from evorobogami.evolution.run import RunConfig
+from PIL import Image
+from test_evolution_campaign import write_config, write_dataset
+
 from evorobogami.cli import main as cli_main
 
 

@@ -6,8 +6,7 @@ import math
 
 import numpy as np
 import pytest
-
-from evolution.archive import (
+from evorobogami.evolution.archive import (
     ARCHIVE_DIMS,
     QD_SCORE_OFFSET_M,
     archive_metrics,
@@ -18,8 +17,8 @@ from evolution.archive import (
     insert,
     make_archive,
 )
-from evolution.evaluation import Evaluation
-from sim.design import GENOME_LENGTH, design_from_dict, design_from_genome
+from evorobogami.evolution.evaluation import Evaluation
+from evorobogami.sim.design import GENOME_LENGTH, design_from_dict, design_from_genome
 
 
 def _evaluation(fitness: float, features: tuple[float, float], failed: bool = False) -> Evaluation:

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from evorobogami.evolution.campaign import load_campaign, run_campaign
+from evorobogami.evolution.errors import CampaignConfigError
+from evorobogami.evolution.evaluation import SerialEvaluator
+from evorobogami.sim.design import design_from_genome, design_to_dict
 
-from evolution.campaign import load_campaign, run_campaign
-from evolution.errors import CampaignConfigError
-from evolution.evaluation import SerialEvaluator
 from evorobogami.cli import main as cli_main
-from sim.design import design_from_genome, design_to_dict
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from evorobogami.evolution.archive import elites_by_index
+from evorobogami.evolution.evaluation import DaskEvaluator, ProcessPoolEvaluator, SerialEvaluator
+from evorobogami.evolution.run import ARCHIVE_FILE, METRIC_COLUMNS, RunConfig, read_metrics, run_map_elites
+from evorobogami.sim.design import design_from_dict, design_from_genome, design_to_dict, design_to_genome
 
-from evolution.archive import elites_by_index
-from evolution.evaluation import DaskEvaluator, ProcessPoolEvaluator, SerialEvaluator
-from evolution.run import ARCHIVE_FILE, METRIC_COLUMNS, RunConfig, read_metrics, run_map_elites
 from evorobogami.cli import main as cli_main
-from sim.design import design_from_dict, design_from_genome, design_to_dict, design_to_genome
 
 TIMING_COLUMNS = ("eval_seconds", "wall_seconds")
 SMALL = {"env": "ground", "seed": 11, "batch_size": 4, "initial_population": 6, "duration_s": 0.5}
@@ -68,7 +68,7 @@ def test_metrics_file_and_final_archive(reference: Path):
 
 
 def test_an_elite_simulates_again_to_its_archived_fitness(reference: Path):
-    from sim.simulate import simulate
+    from evorobogami.sim.simulate import simulate
 
     elite = max(json.loads((reference / ARCHIVE_FILE).read_text())["elites"], key=lambda e: e["fitness"])
     result = simulate(design_from_dict(elite["design"]), "ground", duration_s=0.5)
@@ -234,8 +234,8 @@ def test_cli_refuses_to_overwrite_or_change_a_run(tmp_path: Path, capsys):
 def test_a_dead_worker_process_is_one_clear_error():
     import threading
 
-    from evolution.errors import EvolutionError
-    from evolution.operators import random_genomes
+    from evorobogami.evolution.errors import EvolutionError
+    from evorobogami.evolution.operators import random_genomes
 
     genomes = random_genomes(10, np.random.default_rng(0))
     with ProcessPoolEvaluator(1) as pool:

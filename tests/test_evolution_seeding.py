@@ -8,9 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from evolution.errors import SeedDatasetError
-from evolution.seeding import (
+from evorobogami.evolution.errors import SeedDatasetError
+from evorobogami.evolution.seeding import (
     HumanDesign,
     default_cap,
     initial_population,
@@ -18,7 +17,7 @@ from evolution.seeding import (
     original_env_name,
     select_humans,
 )
-from sim.design import design_from_genome, design_to_dict, design_to_genome, neutral_design
+from evorobogami.sim.design import design_from_genome, design_to_dict, design_to_genome, neutral_design
 
 
 def _human(participant: str, version: int, fitness: float, env: str = "ground", synthetic: bool = False):

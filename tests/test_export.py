@@ -8,15 +8,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from sim.design import design_from_dict, design_to_genome, neutral_design, set_allele
-from sim.simulate import simulate
-from study.config import StudyConfig, load_config
-from study.errors import StudyError
-from study.export import collect_dataset, export_dataset, write_dataset
-from study.log import utc_now_iso
-from study.protocol import StudySession
-from study.replay import replay_script_from_dict, run_replay_headless
+from evorobogami.sim.design import design_from_dict, design_to_genome, neutral_design, set_allele
+from evorobogami.sim.simulate import simulate
+from evorobogami.study.config import StudyConfig, load_config
+from evorobogami.study.errors import StudyError
+from evorobogami.study.export import collect_dataset, export_dataset, write_dataset
+from evorobogami.study.log import utc_now_iso
+from evorobogami.study.protocol import StudySession
+from evorobogami.study.replay import replay_script_from_dict, run_replay_headless
 
 ROOT = Path(__file__).resolve().parent.parent
 EVOROBOGAMI = ROOT / ".venv" / "bin" / "evorobogami"

@@ -14,16 +14,16 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 import trimesh
+from evorobogami.render import animate, animation_frames, export_mesh, frame_count, preview, preview_png_bytes
+from evorobogami.render.errors import RenderError
+from evorobogami.render.scene import RobotScene
+from evorobogami.render.stills import preview_scene
+from evorobogami.sim.design import load_design, neutral_design
+from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
+from evorobogami.sim.morphology import build_morphology
+from evorobogami.sim.simulate import rest_pose_transforms, simulate
 
 from evorobogami.cli import main
-from render import animate, animation_frames, export_mesh, frame_count, preview, preview_png_bytes
-from render.errors import RenderError
-from render.scene import RobotScene
-from render.stills import preview_scene
-from sim.design import load_design, neutral_design
-from sim.environments import ENVIRONMENT_NAMES, load_environment
-from sim.morphology import build_morphology
-from sim.simulate import rest_pose_transforms, simulate
 
 REPO = Path(__file__).resolve().parent.parent
 NEUTRAL_JSON = REPO / "data" / "designs" / "neutral.json"
@@ -89,7 +89,7 @@ def test_red_pixels_are_front_left_seen_from_above(name):
 
 
 def test_camera_rises_above_the_valley_slope_to_see_a_robot_down_in_the_v():
-    from render.scene import unoccluded_elevation, view_direction
+    from evorobogami.render.scene import unoccluded_elevation, view_direction
 
     valley, ground = load_environment("valley"), load_environment("ground")
     bottom_of_v = np.array([0.0, -0.08, float(valley.height_at(0.0, -0.08)) + 0.03])
@@ -111,7 +111,7 @@ def test_preview_png_bytes_is_a_png_of_the_preview_and_is_deterministic():
 
 
 def test_context_is_shared_resized_and_usable_from_worker_threads():
-    from render.context import offscreen_context
+    from evorobogami.render.context import offscreen_context
 
     design = neutral_design()
     sizes = [(320, 240), (160, 120), (200, 300), (320, 240)]
@@ -150,7 +150,7 @@ def test_gif_has_the_expected_frames_and_opens_with_imageio(short_walk):
 
 
 def test_last_caption_gives_the_results_fitness(short_walk):
-    from render.animation import _caption
+    from evorobogami.render.animation import _caption
 
     _, result = short_walk
     body = result.trajectory.positions[:, 0, :]

@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-
-from sim.design import Design, neutral_design
-from sim.environments import ENVIRONMENT_NAMES, load_environment
-from sim.errors import UnknownEnvironmentError
-from sim.morphology import build_morphology, features
+from evorobogami.sim.design import Design, neutral_design
+from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
+from evorobogami.sim.errors import UnknownEnvironmentError
+from evorobogami.sim.morphology import build_morphology, features
 
 
 def _design(num_legs, mirrored=False, links=((4, 1.0), (4, 1.0), (4, 1.0))):

@@ -9,11 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from sim.design import neutral_design
-from sim.environments import load_environment
-from sim.morphology import build_morphology
-from sim.simulate import (
+from evorobogami.sim.design import neutral_design
+from evorobogami.sim.environments import load_environment
+from evorobogami.sim.morphology import build_morphology
+from evorobogami.sim.simulate import (
     REASON_COMPLETED,
     REASON_FELL_OFF,
     REASON_UNSTABLE,

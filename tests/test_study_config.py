@@ -5,10 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
-from study.config import DEFAULT_CONFIG_PATH, load_config
-from study.errors import ConfigError, ParticipantError, StudyError
-from study.participant import validate_participant_id
+from evorobogami.study.config import DEFAULT_CONFIG_PATH, load_config
+from evorobogami.study.errors import ConfigError, ParticipantError, StudyError
+from evorobogami.study.participant import validate_participant_id
 
 
 def test_embedded_default_has_the_papers_protocol() -> None:

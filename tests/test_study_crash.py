@@ -12,21 +12,20 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from sim.design import design_from_dict
-from study.config import StudyConfig, load_config
-from study.errors import SessionLockedError
-from study.log import read_events
-from study.protocol import Stage, StudySession
-from study.registry import REGISTRY_FILE, events_path
-from study.replay import replay_script_from_dict, run_replay_headless
+from evorobogami.sim.design import design_from_dict
+from evorobogami.study.config import StudyConfig, load_config
+from evorobogami.study.errors import SessionLockedError
+from evorobogami.study.log import read_events
+from evorobogami.study.protocol import Stage, StudySession
+from evorobogami.study.registry import REGISTRY_FILE, events_path
+from evorobogami.study.replay import replay_script_from_dict, run_replay_headless
 
 ROOT = Path(__file__).resolve().parent.parent
 BUDGET = 5
 CHILD_REPLAY = """
 import json, sys
-from study.config import load_config
-from study.replay import load_replay_script, run_replay_headless
+from evorobogami.study.config import load_config
+from evorobogami.study.replay import load_replay_script, run_replay_headless
 args = json.loads(sys.argv[1])
 report = run_replay_headless(
     load_replay_script(args["script"]), load_config(overrides=args["overrides"]),
@@ -36,8 +35,8 @@ print("done", report.simulations, flush=True)
 """
 CHILD_HOLD = """
 import json, sys, time
-from study.config import load_config
-from study.protocol import StudySession
+from evorobogami.study.config import load_config
+from evorobogami.study.protocol import StudySession
 args = json.loads(sys.argv[1])
 session = StudySession.open(load_config(overrides=args["overrides"]), args["participant"])
 session.accept_consent()

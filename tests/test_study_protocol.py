@@ -8,14 +8,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from sim.design import design_from_dict, load_design, neutral_design, set_allele
-from sim.simulate import simulate
-from study.config import StudyConfig, load_config
-from study.errors import ProtocolError, SessionLockedError, StudyCompleteError
-from study.log import read_events, utc_now_iso
-from study.order import balanced_latin_square, random_order
-from study.protocol import PRACTICE_ENVIRONMENT, TUTORIAL_DESIGN_PATH, Stage, StudySession
+from evorobogami.sim.design import design_from_dict, load_design, neutral_design, set_allele
+from evorobogami.sim.simulate import simulate
+from evorobogami.study.config import StudyConfig, load_config
+from evorobogami.study.errors import ProtocolError, SessionLockedError, StudyCompleteError
+from evorobogami.study.log import read_events, utc_now_iso
+from evorobogami.study.order import balanced_latin_square, random_order
+from evorobogami.study.protocol import PRACTICE_ENVIRONMENT, TUTORIAL_DESIGN_PATH, Stage, StudySession
 
 DURATION_S = 0.5
 
@@ -128,7 +127,7 @@ def test_min_gap_counts_from_the_end_of_the_last_simulation(tmp_path: Path) -> N
         session.finish_tutorial()
         assert session.seconds_until_next_simulation() == 0.0
         record = simulate_now(session)
-        from study.log import iso_to_epoch
+        from evorobogami.study.log import iso_to_epoch
 
         finished = iso_to_epoch(record.finished_at)
         assert session.seconds_until_next_simulation(now=finished + 5) == pytest.approx(15.0)

@@ -8,14 +8,18 @@ from typing import Any
 
 import numpy as np
 import pytest
-
-from sim.design import design_from_dict, design_from_genome, neutral_design, set_allele
-from study.config import StudyConfig, load_config
-from study.errors import ReplayScriptError
-from study.log import read_events
-from study.registry import events_path
-from study.replay import load_replay_script, replay_script_from_dict, run_replay_headless, save_replay_script
-from study.synthetic import design_assignments, generate_synthetic_script
+from evorobogami.sim.design import design_from_dict, design_from_genome, neutral_design, set_allele
+from evorobogami.study.config import StudyConfig, load_config
+from evorobogami.study.errors import ReplayScriptError
+from evorobogami.study.log import read_events
+from evorobogami.study.registry import events_path
+from evorobogami.study.replay import (
+    load_replay_script,
+    replay_script_from_dict,
+    run_replay_headless,
+    save_replay_script,
+)
+from evorobogami.study.synthetic import design_assignments, generate_synthetic_script
 
 REPLAYS = Path(__file__).resolve().parent.parent / "data" / "replays"
 

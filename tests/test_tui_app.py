@@ -14,25 +14,24 @@ import json
 from pathlib import Path
 
 import pytest
+from evorobogami.sim.design import get_allele, neutral_design
+from evorobogami.study.config import load_config
+from evorobogami.study.errors import StudyError
+from evorobogami.study.log import iso_to_epoch, read_events
+from evorobogami.study.protocol import Stage, StudySession
+from evorobogami.study.replay import load_replay_script, run_replay_headless
+from evorobogami.tui.app import StudyApp
+from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.replay import replay_in_app
+from evorobogami.tui.screens.confirm import ConfirmScreen
+from evorobogami.tui.screens.designer import DesignerScreen
+from evorobogami.tui.screens.finish import FinishScreen
+from evorobogami.tui.screens.tutorial import TutorialScreen
+from evorobogami.tui.screens.welcome import WelcomeScreen
+from evorobogami.tui.simulation import SimulationRunner
+from evorobogami.tui.widgets.allele_controls import AlleleSlider
+from evorobogami.tui.widgets.robot_view import RobotView
 from textual.widgets import Button, Input, Select, Static
-
-from sim.design import get_allele, neutral_design
-from study.config import load_config
-from study.errors import StudyError
-from study.log import iso_to_epoch, read_events
-from study.protocol import Stage, StudySession
-from study.replay import load_replay_script, run_replay_headless
-from tui.app import StudyApp
-from tui.rendering import PreviewRenderer
-from tui.replay import replay_in_app
-from tui.screens.confirm import ConfirmScreen
-from tui.screens.designer import DesignerScreen
-from tui.screens.finish import FinishScreen
-from tui.screens.tutorial import TutorialScreen
-from tui.screens.welcome import WelcomeScreen
-from tui.simulation import SimulationRunner
-from tui.widgets.allele_controls import AlleleSlider
-from tui.widgets.robot_view import RobotView
 
 DEMO_SCRIPT = Path(__file__).resolve().parent.parent / "data" / "replays" / "demo.json"
 SIM_SECONDS = 0.5

@@ -12,12 +12,11 @@ checking the differences in the report.
 from __future__ import annotations
 
 import pytest
-
-from study.config import load_config
-from study.protocol import StudySession
-from tui.app import StudyApp
-from tui.rendering import PreviewRenderer
-from tui.simulation import SimulationRunner
+from evorobogami.study.config import load_config
+from evorobogami.study.protocol import StudySession
+from evorobogami.tui.app import StudyApp
+from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.simulation import SimulationRunner
 
 PARTICIPANT = "snap-01"
 

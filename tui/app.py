@@ -13,23 +13,22 @@ from __future__ import annotations
 from pathlib import Path
 from typing import ClassVar
 
+from evorobogami.sim.design import Design
+from evorobogami.study.config import StudyConfig
+from evorobogami.study.errors import StudyError
+from evorobogami.study.log import utc_now_iso
+from evorobogami.study.protocol import PRACTICE_ENVIRONMENT, Stage, StudySession
+from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.screens.designer import MODE_PRACTICE, MODE_TASK, DesignerScreen
+from evorobogami.tui.screens.finish import FinishScreen, saved_summary
+from evorobogami.tui.screens.tutorial import TutorialScreen
+from evorobogami.tui.screens.welcome import WelcomeScreen
+from evorobogami.tui.simulation import SimulationRunner
+from evorobogami.tui.widgets.tutorial_guide import guide_pages
 from textual import on
 from textual.app import App
 from textual.binding import Binding, BindingType
 from textual.screen import Screen
-
-from sim.design import Design
-from study.config import StudyConfig
-from study.errors import StudyError
-from study.log import utc_now_iso
-from study.protocol import PRACTICE_ENVIRONMENT, Stage, StudySession
-from tui.rendering import PreviewRenderer
-from tui.screens.designer import MODE_PRACTICE, MODE_TASK, DesignerScreen
-from tui.screens.finish import FinishScreen, saved_summary
-from tui.screens.tutorial import TutorialScreen
-from tui.screens.welcome import WelcomeScreen
-from tui.simulation import SimulationRunner
-from tui.widgets.tutorial_guide import guide_pages
 
 
 class StudyApp(App[None]):

@@ -34,7 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _load_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
-    from study.config import load_config
+    from evorobogami.study.config import load_config
 
     overrides = {"data_dir": Path(args.data)} if args.data else None
     return load_config(args.config, overrides=overrides)
@@ -43,13 +43,12 @@ def _load_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 def run_study(args: argparse.Namespace) -> int:
     # textual-image asks the terminal which image protocol it speaks when imported: before the app starts.
     import textual_image.widget  # noqa: F401
-
-    from study.errors import StudyError
-    from study.participant import validate_participant_id
-    from study.protocol import StudySession
-    from tui.app import StudyApp
-    from tui.rendering import PreviewRenderer
-    from tui.simulation import SimulationRunner
+    from evorobogami.study.errors import StudyError
+    from evorobogami.study.participant import validate_participant_id
+    from evorobogami.study.protocol import StudySession
+    from evorobogami.tui.app import StudyApp
+    from evorobogami.tui.rendering import PreviewRenderer
+    from evorobogami.tui.simulation import SimulationRunner
 
     config = _load_config(args)
     if args.participant is not None:
@@ -78,10 +77,10 @@ def run_study(args: argparse.Namespace) -> int:
 def run_replay(args: argparse.Namespace) -> int:
     import asyncio
 
-    from study.replay import load_replay_script
-    from tui.rendering import PreviewRenderer
-    from tui.replay import replay_in_app
-    from tui.simulation import SimulationRunner
+    from evorobogami.study.replay import load_replay_script
+    from evorobogami.tui.rendering import PreviewRenderer
+    from evorobogami.tui.replay import replay_in_app
+    from evorobogami.tui.simulation import SimulationRunner
 
     config = _load_config(args)
     scripts = [load_replay_script(path) for path in args.scripts]  # every script checked before any runs

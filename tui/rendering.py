@@ -16,10 +16,9 @@ import contextlib
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
+from evorobogami.sim.design import Design
+from evorobogami.sim.simulate import Result
 from PIL import Image
-
-from sim.design import Design
-from sim.simulate import Result
 
 # Animation playback: the 30 s walk is shown sped up, this many frames a second.
 ANIMATION_FPS = 10.0
@@ -61,7 +60,7 @@ class PreviewRenderer:
 
 
 def _warm_up() -> None:
-    import render
+    from evorobogami import render
 
     # A failure here is reported by the first real drawing, where the participant sees it.
     with contextlib.suppress(render.RenderError):
@@ -69,13 +68,13 @@ def _warm_up() -> None:
 
 
 def _draw_preview(design: Design, env_name: str, width: int, height: int) -> Image.Image:
-    import render
+    from evorobogami import render
 
     return _to_image(render.preview(design, env=env_name, width=width, height=height))
 
 
 def _draw_animation(result: Result, design: Design, env_name: str, width: int, height: int) -> list[Image.Image]:
-    import render
+    from evorobogami import render
 
     frames = render.animation_frames(result, design, env_name, width=width, height=height, fps=ANIMATION_FPS)
     return [_to_image(frame) for frame in frames]

@@ -21,14 +21,11 @@ import math
 import time
 from typing import Any
 
-from textual.pilot import Pilot
-from textual.widgets import Checkbox, Input, Select, Static
-
-from sim.design import Design, allele_paths, get_allele, neutral_design
-from study.config import StudyConfig
-from study.errors import ReplayScriptError, StudyError
-from study.protocol import Stage
-from study.replay import (
+from evorobogami.sim.design import Design, allele_paths, get_allele, neutral_design
+from evorobogami.study.config import StudyConfig
+from evorobogami.study.errors import ReplayScriptError, StudyError
+from evorobogami.study.protocol import Stage
+from evorobogami.study.replay import (
     ReplayReport,
     ReplayScript,
     ReplayStep,
@@ -36,15 +33,22 @@ from study.replay import (
     check_script_fits,
     steps_after_simulations,
 )
-from tui.app import StudyApp
-from tui.rendering import PreviewRenderer
-from tui.screens.confirm import ConfirmScreen
-from tui.screens.designer import DesignerScreen
-from tui.screens.finish import FinishScreen
-from tui.screens.tutorial import TutorialScreen
-from tui.screens.welcome import WelcomeScreen
-from tui.simulation import SimulationRunner
-from tui.widgets.allele_controls import SCALE_STEPS_PER_UNIT, AlleleSlider, allele_widget_id, scale_to_slider
+from evorobogami.tui.app import StudyApp
+from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.screens.confirm import ConfirmScreen
+from evorobogami.tui.screens.designer import DesignerScreen
+from evorobogami.tui.screens.finish import FinishScreen
+from evorobogami.tui.screens.tutorial import TutorialScreen
+from evorobogami.tui.screens.welcome import WelcomeScreen
+from evorobogami.tui.simulation import SimulationRunner
+from evorobogami.tui.widgets.allele_controls import (
+    SCALE_STEPS_PER_UNIT,
+    AlleleSlider,
+    allele_widget_id,
+    scale_to_slider,
+)
+from textual.pilot import Pilot
+from textual.widgets import Checkbox, Input, Select, Static
 
 # Big enough that every button of the left panel is on screen (Pilot clicks where a widget is drawn).
 REPLAY_TERMINAL_SIZE = (120, 40)

@@ -16,9 +16,9 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
-from sim.design import Design
-from sim.simulate import Result, simulate
-from study.errors import StudyError
+from evorobogami.sim.design import Design
+from evorobogami.sim.simulate import Result, simulate
+from evorobogami.study.errors import StudyError
 
 
 def _warm_up() -> bool:
@@ -36,7 +36,7 @@ class SimulationRunner:
         self._context = multiprocessing.get_context("forkserver")
         # The fork server imports the simulator once, so a replacement worker starts warm. As with
         # spawn, a worker imports the __main__ module: a script that uses this needs a main guard.
-        self._context.set_forkserver_preload(["sim.simulate"])
+        self._context.set_forkserver_preload(["evorobogami.sim.simulate"])
         self._executor = self._start_executor()
 
     def _start_executor(self) -> ProcessPoolExecutor:

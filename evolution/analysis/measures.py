@@ -22,9 +22,8 @@ import math
 from collections.abc import Iterable, Sequence
 
 import numpy as np
-
-from evolution.analysis.runs import RunRecord
-from evolution.archive import QD_SCORE_OFFSET_M
+from evorobogami.evolution.analysis.runs import RunRecord
+from evorobogami.evolution.archive import QD_SCORE_OFFSET_M
 
 MILESTONE_LEVELS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 PAPER_SKIP_ITERATIONS, PAPER_ITERATIONS = 25, 2000

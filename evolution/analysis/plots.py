@@ -11,9 +11,8 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
-
-from evolution.analysis.runs import RunRecord
-from evolution.archive import FEATURE_RANGES_CM
+from evorobogami.evolution.analysis.runs import RunRecord
+from evorobogami.evolution.archive import FEATURE_RANGES_CM
 
 CURVES = (
     ("mean_fitness", "mean fitness (m)"),

@@ -25,9 +25,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from evolution.analysis import plots
-from evolution.analysis.measures import (
+from evorobogami.evolution.analysis import plots
+from evorobogami.evolution.analysis.measures import (
     FINAL_MEASURES,
     MILESTONE_LEVELS,
     best_per_cell,
@@ -36,10 +35,10 @@ from evolution.analysis.measures import (
     final_measures,
     fitness_milestones,
 )
-from evolution.analysis.runs import RunRecord, RunSet, load_runs
-from evolution.analysis.stats import compare, difference_cell, matrix_markdown, symbol_cell
-from evolution.archive import QD_SCORE_OFFSET_M
-from evolution.errors import AnalysisError
+from evorobogami.evolution.analysis.runs import RunRecord, RunSet, load_runs
+from evorobogami.evolution.analysis.stats import compare, difference_cell, matrix_markdown, symbol_cell
+from evorobogami.evolution.archive import QD_SCORE_OFFSET_M
+from evorobogami.evolution.errors import AnalysisError
 
 REPORT_FILE = "report.md"
 
@@ -263,16 +262,16 @@ class _EnvironmentSection:
                        "run's duration (simulate the design file with `evorobogami simulate`).", ""]
 
     def _gif(self, condition: str, record: RunRecord, elite: dict[str, Any]) -> str:
-        from render.errors import RenderError
-        from sim.design import design_from_dict
-        from sim.simulate import simulate
+        from evorobogami.render.errors import RenderError
+        from evorobogami.sim.design import design_from_dict
+        from evorobogami.sim.simulate import simulate
 
         design = design_from_dict(elite["design"])
         result = simulate(design, self.env, duration_s=record.config.duration_s)
         path = self.out / "gifs" / f"{self.env}-{condition}.gif"
         path.parent.mkdir(parents=True, exist_ok=True)
         try:
-            import render
+            from evorobogami import render
 
             render.save_animation(result, design, self.env, path)
         except (RenderError, ImportError, AttributeError) as exc:

@@ -9,11 +9,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from evolution.archive import fitness_grid
-from evolution.campaign import CAMPAIGN_FILE
-from evolution.errors import AnalysisError, EvolutionError
-from evolution.run import ARCHIVE_FILE, RUN_FILE, RunConfig, is_complete, read_metrics, read_run_config
+from evorobogami.evolution.archive import fitness_grid
+from evorobogami.evolution.campaign import CAMPAIGN_FILE
+from evorobogami.evolution.errors import AnalysisError, EvolutionError
+from evorobogami.evolution.run import ARCHIVE_FILE, RUN_FILE, RunConfig, is_complete, read_metrics, read_run_config
 
 
 @dataclass

@@ -14,6 +14,14 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, ClassVar
 
+from evorobogami.render.errors import RenderError
+from evorobogami.sim.design import Design, DesignError, set_allele
+from evorobogami.sim.simulate import Result
+from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.screens.confirm import ConfirmScreen
+from evorobogami.tui.widgets.allele_controls import AlleleControls
+from evorobogami.tui.widgets.environment_panel import EnvironmentPanel, fitness_text
+from evorobogami.tui.widgets.robot_view import RobotView
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
@@ -23,17 +31,8 @@ from textual.screen import Screen
 from textual.timer import Timer
 from textual.widgets import Button, Footer, Header, Select
 
-from render.errors import RenderError
-from sim.design import Design, DesignError, set_allele
-from sim.simulate import Result
-from tui.rendering import PreviewRenderer
-from tui.screens.confirm import ConfirmScreen
-from tui.widgets.allele_controls import AlleleControls
-from tui.widgets.environment_panel import EnvironmentPanel, fitness_text
-from tui.widgets.robot_view import RobotView
-
 if TYPE_CHECKING:
-    from study.protocol import SimulationRecord, StudySession
+    from evorobogami.study.protocol import SimulationRecord, StudySession
 
 # Edits are logged (for resume) once the participant pauses, not on every slider tick.
 DESIGN_LOG_DEBOUNCE_S = 0.5

@@ -5,16 +5,15 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, ClassVar
 
+from evorobogami.sim.environments import load_environment
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Vertical
 from textual.screen import Screen
 from textual.widgets import Button, Footer, Header, Static
 
-from sim.environments import load_environment
-
 if TYPE_CHECKING:
-    from study.protocol import StudySession
+    from evorobogami.study.protocol import StudySession
 
 
 def saved_summary(session: StudySession, log_path: str) -> str:

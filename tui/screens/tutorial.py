@@ -8,19 +8,18 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+from evorobogami.sim.design import Design
+from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.screens.designer import MODE_TUTORIAL, DesignerScreen
+from evorobogami.tui.widgets.allele_controls import AlleleControls
+from evorobogami.tui.widgets.environment_panel import EnvironmentPanel
+from evorobogami.tui.widgets.robot_view import RobotView
+from evorobogami.tui.widgets.tutorial_guide import GuidePage, TutorialGuide
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal
 from textual.widgets import Footer, Header
-
-from sim.design import Design
-from tui.rendering import PreviewRenderer
-from tui.screens.designer import MODE_TUTORIAL, DesignerScreen
-from tui.widgets.allele_controls import AlleleControls
-from tui.widgets.environment_panel import EnvironmentPanel
-from tui.widgets.robot_view import RobotView
-from tui.widgets.tutorial_guide import GuidePage, TutorialGuide
 
 HIGHLIGHT_CLASS = "-tutorial-highlight"
 

@@ -7,15 +7,14 @@ is in use in another process, or has finished the study) with ``show_error``.
 
 from __future__ import annotations
 
+from evorobogami.study.errors import StudyError
+from evorobogami.study.participant import validate_participant_id
 from textual import on
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.message import Message
 from textual.screen import Screen
 from textual.widgets import Button, Footer, Header, Input, Label, Static
-
-from study.errors import StudyError
-from study.participant import validate_participant_id
 
 
 def reflow(text: str) -> str:

@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import math
 
+from evorobogami.sim.environments import load_environment
 from textual.app import ComposeResult
 from textual.containers import Vertical
 from textual.widgets import Button, ProgressBar, Select, Static
-
-from sim.environments import load_environment
 
 LOAD_PROMPT = "Load earlier design"
 

@@ -12,6 +12,10 @@ from __future__ import annotations
 
 import sys
 
+from evorobogami.render.errors import RenderError
+from evorobogami.sim.design import Design
+from evorobogami.sim.morphology import build_morphology
+from evorobogami.tui.rendering import ANIMATION_FPS, PreviewRenderer
 from PIL import Image as PILImage
 from textual.app import ComposeResult
 from textual.containers import Vertical
@@ -19,11 +23,6 @@ from textual.timer import Timer
 from textual.widgets import Static
 from textual_image.widget import HalfcellImage
 from textual_image.widget import Image as TerminalImage
-
-from render.errors import RenderError
-from sim.design import Design
-from sim.morphology import build_morphology
-from tui.rendering import ANIMATION_FPS, PreviewRenderer
 
 PREVIEW_DEBOUNCE_S = 0.25
 # The last frame (with the final fitness) stays up this long before the walk starts again.
