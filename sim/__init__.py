@@ -25,6 +25,7 @@ from evorobogami.sim.environments import ENVIRONMENT_NAMES, Environment, load_en
 from evorobogami.sim.errors import DesignError, SimulationError, UnknownEnvironmentError
 from evorobogami.sim.morphology import Morphology, build_morphology, features
 from evorobogami.sim.simulate import Result, simulate
+from evorobogami.sim.summary import ResultSummary
 
 __all__ = [
     "ENVIRONMENT_NAMES",
@@ -37,6 +38,7 @@ __all__ = [
     "Link",
     "Morphology",
     "Result",
+    "ResultSummary",
     "SimulationError",
     "UnknownEnvironmentError",
     "build_morphology",

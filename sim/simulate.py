@@ -16,13 +16,13 @@ import io
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from evorobogami.sim.design import Design
 from evorobogami.sim.environments import Environment, load_environment
 from evorobogami.sim.gait import GaitController
 from evorobogami.sim.morphology import Morphology, build_morphology
+from evorobogami.sim.summary import ResultSummary
 from evorobogami.sim.world import build_robot, build_terrain, build_world
 from scipy.spatial.transform import Rotation
 
@@ -85,22 +85,9 @@ class Result:
     wall_seconds: float
     trajectory: Trajectory = field(repr=False)
 
-    def summary(self) -> dict[str, Any]:
-        """JSON-ready fields (no trajectory); NaN becomes null."""
-        def finite(value: float) -> float | None:
-            return value if math.isfinite(value) else None
-
-        return {
-            "env": self.env,
-            "fitness": finite(self.fitness),
-            "dx": finite(self.dx),
-            "dy": finite(self.dy),
-            "fell_off": self.fell_off,
-            "failed": self.failed,
-            "reason": self.reason,
-            "sim_seconds": self.sim_seconds,
-            "wall_seconds": self.wall_seconds,
-        }
+    def summary(self) -> ResultSummary:
+        """The result without its trajectory, as it crosses package boundaries (NaN becomes None)."""
+        return ResultSummary.of(self)
 
 
 def fitness_of(dx: float, dy: float) -> float:

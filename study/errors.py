@@ -1,5 +1,9 @@
 """Errors a user can cause in study/, with a message meant for a person."""
 
+from __future__ import annotations
+
+from datetime import datetime
+
 
 class StudyError(Exception):
     """A bad study config, participant ID, data folder, log or replay script."""
@@ -13,8 +17,19 @@ class ParticipantError(StudyError, ValueError):
     """A participant ID is not allowed (it must never become a path)."""
 
 
+class LogFormatError(StudyError):
+    """A capture log written in a format version this code cannot read."""
+
+
 class SessionLockedError(StudyError):
-    """Another process holds this participant's session."""
+    """Another process holds this participant's session: ``pid`` and ``since`` (aware datetime) if known."""
+
+    def __init__(self, message: str, *, participant_id: str, pid: int | None = None,
+                 since: datetime | None = None) -> None:
+        super().__init__(message)
+        self.participant_id = participant_id
+        self.pid = pid
+        self.since = since
 
 
 class StudyCompleteError(StudyError):

@@ -13,6 +13,10 @@ again unchanged is counted once, keeping its first occurrence (the raw log keeps
 every record). "Unchanged" compares the whole design, so a design loaded back
 later and simulated again is a duplicate too; the simulator is deterministic,
 so its fitness is the same. ``fitness`` is null for a failed evaluation.
+Every line is read through ``study.events`` (the session's own parser): a
+damaged simulation record, such as a hand-edited ``"fitness": "high"``, is
+reported with its line number and skipped, never exported as null; a
+missing genome is recomputed from the design, as the session does.
 Records are ordered by participant ID, then version.
 """
 
@@ -23,11 +27,10 @@ import os
 from pathlib import Path
 from typing import Any
 
-from evorobogami.sim.design import GENOME_LENGTH, design_from_dict, design_to_dict, design_to_genome
-from evorobogami.sim.errors import DesignError
+from evorobogami.sim.design import design_to_dict
 from evorobogami.study.errors import StudyError
-from evorobogami.study.log import read_numbered_events
-from evorobogami.study.protocol import PRACTICE_ENVIRONMENT
+from evorobogami.study.events import PRACTICE_ENVIRONMENT, Event, SessionStart, SimulationRecord
+from evorobogami.study.log import read_log
 from evorobogami.study.registry import events_path, list_participants, participants_dir
 
 DATASET_FORMAT = "evorobogami-designs"
@@ -49,21 +52,16 @@ def collect_dataset(data_dir: str | Path) -> tuple[dict[str, Any], list[str]]:
     raw_counts: dict[str, int] = dict.fromkeys(TASK_ENVIRONMENTS, 0)
     people: dict[str, set[str]] = {env: set() for env in TASK_ENVIRONMENTS}
     for participant in participants:
-        path = events_path(data_dir, participant)
-        numbered, bad_lines = read_numbered_events(path)
-        warnings += bad_lines
-        synthetic = _is_synthetic([event for _line, event in numbered])
+        contents = read_log(events_path(data_dir, participant))
+        warnings += contents.warnings
+        events = [event for _line, event in contents.events]
+        synthetic = _is_synthetic(events)
         seen: dict[str, set[str]] = {}
-        for line, event in numbered:
-            if event["event"] != "simulation" or event.get("environment") == PRACTICE_ENVIRONMENT:
+        for event in events:
+            if not isinstance(event, SimulationRecord) or event.environment == PRACTICE_ENVIRONMENT:
                 continue
-            try:
-                record = _dataset_record(participant, event, synthetic)
-            except (KeyError, TypeError, ValueError, DesignError) as exc:
-                problem = f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
-                warnings.append(f"{path} line {line} (simulation event): {problem}, skipped")
-                continue
-            env = str(event["environment"])
+            record = _dataset_record(participant, event, synthetic)
+            env = event.environment
             environments.setdefault(env, [])
             raw_counts[env] = raw_counts.get(env, 0) + 1
             people.setdefault(env, set()).add(participant)
@@ -108,24 +106,19 @@ def format_summary(dataset: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _is_synthetic(events: list[dict[str, Any]]) -> bool:
+def _is_synthetic(events: list[Event]) -> bool:
     for event in events:
-        if event["event"] == "session_start" and "environment_order" in event:
-            return bool(event.get("synthetic", False))
+        if isinstance(event, SessionStart) and not event.resumed:
+            return event.synthetic
     return False
 
 
-def _dataset_record(participant: str, event: dict[str, Any], synthetic: bool) -> dict[str, Any]:
-    design = design_from_dict(event["design"])
-    genome = event.get("genome")
-    if not (isinstance(genome, list) and len(genome) == GENOME_LENGTH):
-        genome = design_to_genome(design).tolist()
-    fitness = event["result"].get("fitness")
+def _dataset_record(participant: str, event: SimulationRecord, synthetic: bool) -> dict[str, Any]:
     return {
         "participant": participant,
-        "version": int(event["version"]),
-        "fitness": float(fitness) if isinstance(fitness, int | float) and not isinstance(fitness, bool) else None,
+        "version": event.version,
+        "fitness": event.fitness,
         "synthetic": synthetic,
-        "design": design_to_dict(design),
-        "genome": [float(g) for g in genome],
+        "design": design_to_dict(event.design),
+        "genome": list(event.genome),
     }

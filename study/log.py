@@ -15,11 +15,13 @@ import json
 import math
 import os
 from collections.abc import Iterable
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from evorobogami.study.errors import StudyError
+from evorobogami.study.errors import LogFormatError, StudyError
+from evorobogami.study.events import Event, format_version_problem, parse_event
 
 EVENTS_FILE = "events.jsonl"
 
@@ -75,17 +77,19 @@ class CaptureLog:
             log._write(b"\n", durable=True)
         return log
 
-    def append(self, event: str, *, durable: bool = True, **fields: Any) -> dict[str, Any]:
-        """Append one event (stamped with the time now) and return it; durable: fsync before returning."""
-        return self.append_many([{"event": event, **fields}], durable=durable)[0]
+    def append(self, event: Event, *, durable: bool = True) -> Event:
+        """Append one event (stamped with the time now unless it has one) and return it; durable: fsync first."""
+        return self.append_many([event], durable=durable)[0]
 
-    def append_many(self, events: Iterable[dict[str, Any]], *, durable: bool = True) -> list[dict[str, Any]]:
+    def append_many(self, events: Iterable[Event], *, durable: bool = True) -> list[Event]:
         """Append several events in one write (one fsync), so a crash keeps all or none of them."""
         now = utc_now_iso()
-        records = [json_ready({"event": e["event"], "time": e.get("time", now), **e}) for e in events]
-        data = "".join(json.dumps(r, allow_nan=False, ensure_ascii=False) + "\n" for r in records)
+        stamped = [event.stamped(now) for event in events]
+        data = "".join(
+            json.dumps(json_ready(event.to_json()), allow_nan=False, ensure_ascii=False) + "\n" for event in stamped
+        )
         self._write(data.encode("utf-8"), durable=durable)
-        return records
+        return stamped
 
     def _write(self, data: bytes, *, durable: bool) -> None:
         if self._fd is None:
@@ -159,3 +163,32 @@ def _line_problem(raw: bytes) -> str | None:
     if not isinstance(record.get("event"), str) or not isinstance(record.get("time"), str):
         return "missing its 'event' or 'time' field"
     return None
+
+
+@dataclass
+class LogContents:
+    """A log's events, typed and in order, each with its line number, and one warning per line skipped."""
+
+    events: list[tuple[int, Event]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
+def read_log(path: str | Path) -> LogContents:
+    """Every event of a capture log (or registry) through ``events.parse_event``; damaged lines are skipped.
+
+    LogFormatError if a ``session_start`` names a format version this code cannot read (nothing is half-read).
+    """
+    path = Path(path)
+    numbered, warnings = read_numbered_events(path)
+    contents = LogContents(warnings=warnings)
+    for line, data in numbered:
+        try:
+            event = parse_event(data)
+        except ValueError as exc:  # EventError and DesignError name the field
+            contents.warnings.append(f"{path} line {line} ({data['event']} event): {exc}, skipped")
+            continue
+        problem = format_version_problem(event)
+        if problem is not None:
+            raise LogFormatError(f"capture log {path} line {line}: {problem}")
+        contents.events.append((line, event))
+    return contents

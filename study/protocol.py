@@ -18,35 +18,45 @@ from __future__ import annotations
 
 import contextlib
 import enum
-import fcntl
 import os
+import signal
 import socket
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import Any
 
-from evorobogami.sim.design import (
-    Design,
-    design_from_dict,
-    design_to_dict,
-    design_to_genome,
-    load_design,
-    neutral_design,
-)
-from evorobogami.sim.errors import DesignError
+from evorobogami.sim.design import Design, design_to_genome, load_design, neutral_design
+from evorobogami.sim.summary import ResultSummary
+from evorobogami.study import lock
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import ProtocolError, SessionLockedError, StudyCompleteError, StudyError
-from evorobogami.study.log import CaptureLog, iso_to_epoch, json_ready, read_numbered_events
+from evorobogami.study.events import (
+    PRACTICE_ENVIRONMENT,
+    Consent,
+    DesignEdit,
+    EnvironmentEnd,
+    EnvironmentStart,
+    Event,
+    PracticeEnd,
+    PracticeStart,
+    SessionClose,
+    SessionEnd,
+    SessionStart,
+    SimulationRecord,
+    TutorialEnd,
+)
+from evorobogami.study.lock import LockHolder
+from evorobogami.study.log import CaptureLog, iso_to_epoch, read_log
 from evorobogami.study.order import environment_order
 from evorobogami.study.participant import validate_participant_id
 from evorobogami.study.registry import SESSION_LOCK, ensure_dir, events_path, participant_dir, register_participant
 
 from evorobogami import data_file
 
-PRACTICE_ENVIRONMENT = "practice"
+__all__ = ["PRACTICE_ENVIRONMENT", "LockHolder", "SimulationRecord", "Stage", "StudySession",
+           "session_lock_holder", "take_over_session"]
 TUTORIAL_DESIGN_PATH = data_file("designs", "tutorial.json")
 
 
@@ -56,25 +66,6 @@ class Stage(enum.Enum):
     PRACTICE = "practice"
     TASK = "task"
     FINISHED = "finished"
-
-
-@dataclass
-class SimulationRecord:
-    """One saved simulation: version counts from 0 within its environment (practice included)."""
-
-    environment: str
-    version: int
-    design: Design
-    genome: list[float]
-    result: dict[str, Any]
-    started_at: str
-    finished_at: str
-
-    @property
-    def fitness(self) -> float | None:
-        """Fitness in metres; None for a failed evaluation."""
-        value = self.result.get("fitness")
-        return float(value) if isinstance(value, int | float) else None
 
 
 @dataclass
@@ -89,7 +80,17 @@ class _State:
     current_design: Design | None = None
     budgets: dict[str, int] = field(default_factory=dict)
     history: dict[str, list[SimulationRecord]] = field(default_factory=dict)
-    practice_started_at: float | None = None
+    # The practice clock counts connected time only: seconds used in earlier connections, and since when
+    # this connection has been practising (None: not practising, or not connected).
+    practice_used_s: float = 0.0
+    practice_connected_since: float | None = None
+    last_event_epoch: float | None = None
+
+    def pause_practice_clock(self, at_epoch: float | None) -> None:
+        """Stop the practice clock at ``at_epoch`` (a close, the end of practice, or a connection's last event)."""
+        if self.practice_connected_since is not None and at_epoch is not None:
+            self.practice_used_s += max(at_epoch - self.practice_connected_since, 0.0)
+        self.practice_connected_since = None
 
 
 class StudySession:
@@ -125,10 +126,11 @@ class StudySession:
         lock_fd = _take_session_lock(folder / SESSION_LOCK, participant_id)
         session = cls(config, participant_id, lock_fd)
         try:
-            events, session.warnings = read_numbered_events(session.log_path)
-            if any(event["event"] == "session_end" for _line, event in events):
+            contents = read_log(session.log_path)
+            session.warnings = contents.warnings
+            if any(isinstance(event, SessionEnd) for _line, event in contents.events):
                 raise _complete_error(participant_id, folder)
-            for line, event in events:
+            for line, event in contents.events:
                 session._apply_logged(event, line)
             session._log = CaptureLog.open(session.log_path)
             session._log_session_start(synthetic)
@@ -142,17 +144,26 @@ class StudySession:
             raise
         return session
 
-    def _apply_logged(self, event: dict[str, Any], line: int) -> None:
+    def _apply_logged(self, event: Event, line: int) -> None:
+        """Apply one event read back from the log; one that does not fit the state so far is reported and skipped."""
         try:
-            self._apply(event)
-        except (KeyError, TypeError, ValueError, IndexError, DesignError) as exc:
-            problem = f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
-            self.warnings.append(f"{self.log_path} line {line} ({event['event']} event): {problem}, skipped")
+            self._check_fits(event)
+        except ValueError as exc:
+            self.warnings.append(f"{self.log_path} line {line} ({event.KIND} event): {exc}, skipped")
+            return
+        self._apply(event)
+
+    def _check_fits(self, event: Event) -> None:
+        order = self._state.environment_order
+        if isinstance(event, EnvironmentStart) and order is not None and (
+            event.index >= len(order) or order[event.index] != event.environment
+        ):
+            raise ValueError(f"environment {event.environment!r} is not number {event.index} of the order")
 
     def _log_session_start(self, synthetic: bool) -> None:
         common = {"participant": self.participant_id, "pid": os.getpid(), "host": socket.gethostname()}
         if self._state.environment_order is not None:
-            self._record([{"event": "session_start", "resumed": True, "stage": self._state.stage.value, **common}])
+            self._record([SessionStart(resumed=True, stage=self._state.stage.value, **common)])
             return
         number = register_participant(self.config.data_dir, self.participant_id)
         order = environment_order(
@@ -161,11 +172,10 @@ class StudySession:
         )
         config = self.config.to_json()
         del config["consent_text"]  # logged in full with the consent event
-        self._record([{
-            "event": "session_start", "resumed": False, **common, "participant_number": number,
-            "environment_order": list(order), "order_mode": self.config.order_mode, "synthetic": synthetic,
-            "config": config,
-        }])
+        self._record([SessionStart(
+            resumed=False, **common, participant_number=number, environment_order=tuple(order),
+            order_mode=self.config.order_mode, synthetic=synthetic, config=config,
+        )])
 
     # ------------------------------------------------------------ state
 
@@ -238,28 +248,35 @@ class StudySession:
         records = self._state.history.get(env)
         if not records:
             return 0.0
-        elapsed = (time.time() if now is None else now) - iso_to_epoch(records[-1].finished_at)
+        elapsed = (time.time() if now is None else now) - records[-1].finished_epoch
         return max(gap - elapsed, 0.0)
 
     def practice_seconds_left(self, now: float | None = None) -> float | None:
-        """Practice time left (wall clock since it started, across reconnects); None: no limit or not practising."""
+        """Practice time left, counting connected time only (across reconnects); None: no limit or not practising.
+
+        A connection's time ends at its ``session_close``, or, when it ended without one (kill -9), at its last
+        event: the time a participant was disconnected is never charged to them.
+        """
+        state = self._state
         limit = self.config.practice_time_limit_s
-        started = self._state.practice_started_at
-        if self._state.stage is not Stage.PRACTICE or limit <= 0 or started is None:
+        if state.stage is not Stage.PRACTICE or limit <= 0:
             return None
-        return max(limit - ((time.time() if now is None else now) - started), 0.0)
+        used = state.practice_used_s
+        if state.practice_connected_since is not None:
+            used += max((time.time() if now is None else now) - state.practice_connected_since, 0.0)
+        return max(limit - used, 0.0)
 
     # ------------------------------------------------------------ actions
 
     def accept_consent(self) -> None:
         self._require(Stage.WELCOME, "accept consent")
-        self._record([{"event": "consent", "consent_text": self.config.consent_text}])
+        self._record([Consent(consent_text=self.config.consent_text)])
 
     def finish_tutorial(self) -> None:
         self._require(Stage.TUTORIAL, "finish the tutorial")
-        events: list[dict[str, Any]] = [{"event": "tutorial_end"}]
+        events: list[Event] = [TutorialEnd()]
         if self.config.practice_enabled:
-            events.append({"event": "practice_start", "time_limit_s": self.config.practice_time_limit_s})
+            events.append(PracticeStart(time_limit_s=self.config.practice_time_limit_s))
         else:
             events.append(self._environment_start_event(0))
         self._record(events)
@@ -267,7 +284,7 @@ class StudySession:
     def finish_practice(self) -> None:
         self._require(Stage.PRACTICE, "finish practice")
         self._record([
-            {"event": "practice_end", "simulations": len(self._state.history.get(PRACTICE_ENVIRONMENT, []))},
+            PracticeEnd(simulations=len(self._state.history.get(PRACTICE_ENVIRONMENT, []))),
             self._environment_start_event(0),
         ])
 
@@ -276,10 +293,11 @@ class StudySession:
         self._require(Stage.TASK, "move to the next environment")
         state = self._state
         env = state.current_environment
-        end = {
-            "event": "environment_end", "environment": env, "index": state.environment_index,
-            "simulations": len(state.history.get(env or "", [])), "unused_budget": self.remaining_simulations,
-        }
+        assert env is not None
+        end = EnvironmentEnd(
+            environment=env, index=state.environment_index, simulations=len(state.history.get(env, [])),
+            unused_budget=self.remaining_simulations,
+        )
         self._record([end, *self._after_environment_events()])
 
     def set_design(self, design: Design) -> None:
@@ -291,8 +309,7 @@ class StudySession:
         if design == self.current_design:
             return
         self._record(
-            [{"event": "design_edit", "stage": self._state.stage.value,
-              "environment": self._state.current_environment, "design": design_to_dict(design)}],
+            [DesignEdit(stage=self._state.stage.value, environment=self._state.current_environment, design=design)],
             durable=False,
         )
 
@@ -308,12 +325,12 @@ class StudySession:
         return design
 
     def record_simulation(
-        self, design: Design, result_summary: dict[str, Any], started_at: str, finished_at: str
+        self, design: Design, result: ResultSummary, started_at: str, finished_at: str
     ) -> SimulationRecord:
         """Save one simulation (durably, before returning) and make its design the current one.
 
         In TASK it uses one unit of the environment's budget (ProtocolError when none is left);
-        in PRACTICE it is unlimited. ``result_summary`` is ``sim.Result.summary()``.
+        in PRACTICE it is unlimited. ``result`` is ``sim.Result.summary()``.
         """
         with self._mutex:
             stage = self._state.stage
@@ -323,9 +340,8 @@ class StudySession:
                 raise ProtocolError(f"no simulations left in {self._state.current_environment}")
             if not isinstance(design, Design):
                 raise StudyError(f"record_simulation expects a Design, got {type(design).__name__}")
-            if not isinstance(result_summary, dict):
-                kind = type(result_summary).__name__
-                raise StudyError(f"record_simulation expects a result summary dict, got {kind}")
+            if not isinstance(result, ResultSummary):
+                raise StudyError(f"record_simulation expects a ResultSummary, got {type(result).__name__}")
             for name, stamp in (("started_at", started_at), ("finished_at", finished_at)):
                 try:
                     iso_to_epoch(stamp)
@@ -333,12 +349,11 @@ class StudySession:
                     raise StudyError(f"record_simulation: {name} must be an ISO 8601 time, got {stamp!r}") from None
             env = self._state.current_environment
             assert env is not None
-            self._record([{
-                "event": "simulation", "stage": stage.value, "environment": env,
-                "version": len(self._state.history.get(env, [])),
-                "design": design_to_dict(design), "genome": design_to_genome(design).tolist(),
-                "result": json_ready(result_summary), "started_at": started_at, "finished_at": finished_at,
-            }])
+            self._record([SimulationRecord(
+                stage=stage.value, environment=env, version=len(self._state.history.get(env, [])), design=design,
+                genome=tuple(float(g) for g in design_to_genome(design)), result=result,
+                started_at=started_at, finished_at=finished_at,
+            )])
             return self._state.history[env][-1]
 
     def close(self) -> None:
@@ -347,7 +362,7 @@ class StudySession:
             if self._log is not None and self._lock_fd is not None:
                 # Nothing of the participant's work is in this event: the lock is released even if it fails.
                 with contextlib.suppress(StudyError):
-                    self._record([{"event": "session_close", "stage": self._state.stage.value}])
+                    self._record([SessionClose(stage=self._state.stage.value)])
             self._release()
 
     def __enter__(self) -> StudySession:
@@ -362,91 +377,143 @@ class StudySession:
         if self._state.stage is not stage:
             raise ProtocolError(f"cannot {action} at the {self._state.stage.value} stage (only at {stage.value})")
 
-    def _environment_start_event(self, index: int) -> dict[str, Any]:
-        return {
-            "event": "environment_start", "environment": self.environment_order[index], "index": index,
-            "budget": self.config.simulations_per_environment,
-        }
+    def _environment_start_event(self, index: int) -> EnvironmentStart:
+        return EnvironmentStart(
+            environment=self.environment_order[index], index=index, budget=self.config.simulations_per_environment,
+        )
 
-    def _after_environment_events(self, index: int | None = None) -> list[dict[str, Any]]:
+    def _after_environment_events(self, index: int | None = None) -> list[Event]:
         index = self._state.environment_index if index is None else index
         if index + 1 < len(self.environment_order):
             return [self._environment_start_event(index + 1)]
-        return [{"event": "session_end"}]
+        return [SessionEnd()]
 
-    def _record(self, events: list[dict[str, Any]], *, durable: bool = True) -> None:
+    def _record(self, events: list[Event], *, durable: bool = True) -> None:
         with self._mutex:
             if self._log is None:
                 raise StudyError(f"session for {self.participant_id} is closed")
             for record in self._log.append_many(events, durable=durable):
                 self._apply(record)
 
-    def _apply(self, event: dict[str, Any]) -> None:
+    def _apply(self, event: Event) -> None:
         """Change the state as one logged event says (the single code path for live actions and resume)."""
         state = self._state
-        kind = event["event"]
-        if kind == "session_start":
-            if state.environment_order is None and "environment_order" in event:
-                state.environment_order = tuple(str(name) for name in event["environment_order"])
-                state.participant_number = int(event["participant_number"])
-                state.synthetic = bool(event.get("synthetic", False))
-        elif kind == "consent":
-            state.stage = Stage.TUTORIAL
-        elif kind == "practice_start":
-            state.stage = Stage.PRACTICE
-            state.current_environment = PRACTICE_ENVIRONMENT
-            state.current_design = neutral_design()
-            state.practice_started_at = iso_to_epoch(event["time"])
-        elif kind == "environment_start":
-            state.stage = Stage.TASK
-            state.environment_index = int(event["index"])
-            state.current_environment = str(event["environment"])
-            state.budgets[state.current_environment] = int(event["budget"])
-            state.environment_open = True
-            state.current_design = neutral_design()
-        elif kind == "design_edit":
-            if event.get("environment") == state.current_environment:
-                state.current_design = design_from_dict(event["design"])
-        elif kind == "simulation":
-            env = str(event["environment"])
-            record = SimulationRecord(
-                environment=env, version=int(event["version"]), design=design_from_dict(event["design"]),
-                genome=[float(g) for g in event["genome"]], result=dict(event["result"]),
-                started_at=str(event["started_at"]), finished_at=str(event["finished_at"]),
-            )
-            state.history.setdefault(env, []).append(record)
-            if env == state.current_environment:
-                state.current_design = record.design
-        elif kind == "environment_end":
-            state.environment_open = False
-        elif kind == "session_end":
-            state.stage = Stage.FINISHED
-            state.current_environment = None
-            state.environment_open = False
-        # tutorial_end, practice_end, session_close and unknown events carry no state.
+        match event:
+            case SessionStart():
+                if state.environment_order is None and not event.resumed:
+                    state.environment_order = event.environment_order
+                    state.participant_number = event.participant_number
+                    state.synthetic = event.synthetic
+                # A new connection: the previous one, if it ended without a close, ended at its last event.
+                state.pause_practice_clock(state.last_event_epoch)
+                if state.stage is Stage.PRACTICE:
+                    state.practice_connected_since = event.epoch
+            case Consent():
+                state.stage = Stage.TUTORIAL
+            case PracticeStart():
+                state.stage = Stage.PRACTICE
+                state.current_environment = PRACTICE_ENVIRONMENT
+                state.current_design = neutral_design()
+                state.practice_used_s = 0.0
+                state.practice_connected_since = event.epoch
+            case PracticeEnd():
+                state.pause_practice_clock(event.epoch)
+            case EnvironmentStart():
+                state.pause_practice_clock(event.epoch)
+                state.stage = Stage.TASK
+                state.environment_index = event.index
+                state.current_environment = event.environment
+                state.budgets[event.environment] = event.budget
+                state.environment_open = True
+                state.current_design = neutral_design()
+            case DesignEdit():
+                if event.environment == state.current_environment:
+                    state.current_design = event.design
+            case SimulationRecord():
+                state.history.setdefault(event.environment, []).append(event)
+                if event.environment == state.current_environment:
+                    state.current_design = event.design
+            case EnvironmentEnd():
+                state.environment_open = False
+            case SessionEnd():
+                state.stage = Stage.FINISHED
+                state.current_environment = None
+                state.environment_open = False
+            case SessionClose():
+                state.pause_practice_clock(event.epoch)
+            # tutorial_end and registry events carry no state.
+        state.last_event_epoch = event.epoch
 
     def _release(self) -> None:
         if self._log is not None:
             self._log.close()
             self._log = None
         if self._lock_fd is not None:
-            os.close(self._lock_fd)  # closing the descriptor drops the flock
+            lock.release(self._lock_fd)
             self._lock_fd = None
 
 
 def _take_session_lock(path: Path, participant_id: str) -> int:
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError as exc:
-        raise StudyError(f"cannot create lock file {path}: {exc.strerror or exc}") from exc
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
-        raise SessionLockedError(
-            f"participant {participant_id} is already running in another process; close that session first"
-        ) from None
+    fd = lock.acquire(path)
+    if fd is None:
+        raise _locked_error(participant_id, lock.holder(path))
     return fd
+
+
+def _locked_error(participant_id: str, holder: LockHolder | None) -> SessionLockedError:
+    since = "" if holder is None or holder.since is None else f" since {holder.since.astimezone():%H:%M}"
+    process = "" if holder is None or holder.pid is None else f" (process {holder.pid})"
+    return SessionLockedError(
+        f"{participant_id} is open in another connection{since}{process}; close that one first or take it over",
+        participant_id=participant_id, pid=None if holder is None else holder.pid,
+        since=None if holder is None else holder.since,
+    )
+
+
+def session_lock_holder(config: StudyConfig, participant_id: str) -> LockHolder | None:
+    """Who has this participant open right now (None: nobody), without taking the lock or creating anything.
+
+    For the welcome screen: checked as soon as the ID is entered, before consent.
+    """
+    participant_id = validate_participant_id(participant_id)
+    return lock.holder(participant_dir(config.data_dir, participant_id) / SESSION_LOCK)
+
+
+def take_over_session(
+    config: StudyConfig, participant_id: str, *, timeout_s: float = 10.0, synthetic: bool = False
+) -> StudySession:
+    """Open this participant's session here, asking the process that holds it to end first.
+
+    The holder (a process on this host whose pid is in the lock file and alive) is sent SIGTERM, so it can
+    save and exit; this waits up to ``timeout_s`` for its lock to be released, then opens the session.
+    SessionLockedError (with the holder's pid and since) if the holder cannot be signalled or does not let go.
+    """
+    participant_id = validate_participant_id(participant_id)
+    path = participant_dir(config.data_dir, participant_id) / SESSION_LOCK
+    holder = lock.holder(path)
+    if holder is not None:
+        if not holder.alive():
+            raise _locked_error(participant_id, holder)
+        try:
+            os.kill(holder.pid, signal.SIGTERM)  # type: ignore[arg-type]  # alive() means pid is known
+        except ProcessLookupError:
+            pass  # it ended by itself meanwhile
+        except PermissionError as exc:
+            raise SessionLockedError(
+                f"{participant_id} is open in another connection run by another user (process {holder.pid}); "
+                "it cannot be taken over from here", participant_id=participant_id, pid=holder.pid,
+                since=holder.since,
+            ) from exc
+        deadline = time.monotonic() + timeout_s
+        while lock.holder(path) is not None:
+            if time.monotonic() > deadline:
+                error = _locked_error(participant_id, holder)
+                raise SessionLockedError(
+                    f"{error} (it did not close within {timeout_s:g} s of being asked to)",
+                    participant_id=participant_id, pid=holder.pid, since=holder.since,
+                )
+            time.sleep(0.05)
+    return StudySession.open(config, participant_id, synthetic=synthetic)
 
 
 def _complete_error(participant_id: str, folder: Path) -> StudyCompleteError:

@@ -9,16 +9,21 @@ Layout of a data folder::
 
 Numbers start at 1 and are never reused; a participant registered twice
 (a crash between registering and the first log line) keeps the first number.
+A registry that was deleted or damaged is completed from the participants'
+logs (their first ``session_start`` records the number) before a new number
+is handed out.
 """
 
 from __future__ import annotations
 
 import fcntl
 import os
+from collections.abc import Iterable
 from pathlib import Path
 
 from evorobogami.study.errors import StudyError
-from evorobogami.study.log import EVENTS_FILE, CaptureLog, fsync_dir, read_events
+from evorobogami.study.events import Registered, SessionStart
+from evorobogami.study.log import EVENTS_FILE, CaptureLog, fsync_dir, read_log
 
 REGISTRY_FILE = "registry.jsonl"
 REGISTRY_LOCK = "registry.lock"
@@ -58,27 +63,66 @@ def ensure_dir(path: Path) -> None:
 
 
 def register_participant(data_dir: Path, participant_id: str) -> int:
-    """This participant's number (1-based, order of first registration); registers them if new."""
+    """This participant's number (1-based, order of first registration); registers them if new.
+
+    A number is never handed out twice, even when registry.jsonl was deleted or has damaged lines: the
+    numbers already recorded in participants' first ``session_start`` events are added back to the
+    registry (as ``"rebuilt": true`` lines, appended), and a new number is above every number known and
+    above the registry's line count (a damaged line may have held any number up to it).
+    """
     data_dir = Path(data_dir)
     ensure_dir(data_dir)
+    registry = data_dir / REGISTRY_FILE
     lock_fd = os.open(data_dir / REGISTRY_LOCK, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         fcntl.flock(lock_fd, fcntl.LOCK_EX)
-        events, _warnings = read_events(data_dir / REGISTRY_FILE)
-        numbers = {e.get("participant"): e.get("number") for e in events if e["event"] == "registered"}
-        known = numbers.get(participant_id)
-        if isinstance(known, int):
-            return known
-        taken = [n for n in numbers.values() if isinstance(n, int)]
-        number = max(taken, default=0) + 1
-        log = CaptureLog.open(data_dir / REGISTRY_FILE)
-        try:
-            log.append("registered", participant=participant_id, number=number)
-        finally:
-            log.close()
-        return number
+        contents = read_log(registry)
+        numbers: dict[str, int] = {}
+        for _line, event in contents.events:
+            if isinstance(event, Registered):
+                numbers.setdefault(event.participant, event.number)
+        recovered = [
+            Registered(participant=other, number=number, rebuilt=True)
+            for other, number in _numbers_in_logs(data_dir, skip=numbers.keys()).items()
+        ]
+        for event in recovered:
+            numbers[event.participant] = event.number
+        new: list[Registered] = []
+        if participant_id not in numbers:
+            floor = max(_line_count(registry), max(numbers.values(), default=0))
+            new.append(Registered(participant=participant_id, number=floor + 1))
+        if recovered or new:
+            log = CaptureLog.open(registry)
+            try:
+                log.append_many([*recovered, *new])
+            finally:
+                log.close()
+        return numbers[participant_id] if participant_id in numbers else new[0].number
     finally:
         os.close(lock_fd)
+
+
+def _numbers_in_logs(data_dir: Path, *, skip: Iterable[str]) -> dict[str, int]:
+    """Participant numbers recorded in the first ``session_start`` of each log not in ``skip``."""
+    skipped = set(skip)
+    found: dict[str, int] = {}
+    for other in list_participants(data_dir):
+        if other in skipped:
+            continue
+        for _line, event in read_log(events_path(data_dir, other)).events:
+            if isinstance(event, SessionStart) and not event.resumed and event.participant_number is not None:
+                found[other] = event.participant_number
+                break
+    return found
+
+
+def _line_count(path: Path) -> int:
+    try:
+        return sum(1 for line in path.read_bytes().split(b"\n") if line.strip())
+    except FileNotFoundError:
+        return 0
+    except OSError as exc:
+        raise StudyError(f"cannot read participant registry {path}: {exc.strerror or exc}") from exc
 
 
 def list_participants(data_dir: Path) -> list[str]:

@@ -20,9 +20,16 @@ that duration; a replay at the same duration checks it.
 
 ``load_replay_script`` checks everything that does not depend on the study
 config by a dry run from the neutral design (every path, value and load
-version), so a bad script fails before anything is logged. The Textual app
-replays the same scripts through Pilot (tui/); ``run_replay_headless`` drives a
-``StudySession`` directly, for tests, data generation and benchmarks.
+version), so a bad script fails before anything is logged.
+
+One driver, ``drive_replay``, walks a script (the stages, the resume rule, the
+report) through a small ``ReplayActions`` interface with two implementations:
+``SessionActions`` here calls the ``StudySession`` directly
+(``run_replay_headless``: tests, data generation, benchmarks), and tui/replay.py
+presses the real app's controls through Textual's Pilot. What is saved and
+reported is therefore the same by construction; only the number of
+``design_edit`` events differs (the app logs an edit when the participant
+pauses, the session actions once per ``set`` step).
 """
 
 from __future__ import annotations
@@ -30,13 +37,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Coroutine
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from evorobogami.sim.design import Design, neutral_design, set_allele
 from evorobogami.sim.errors import DesignError
+from evorobogami.sim.summary import ResultSummary
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import ReplayScriptError, StudyError
 from evorobogami.study.log import utc_now_iso
@@ -49,7 +57,7 @@ STEP_KINDS = ("set", "load", "simulate")
 _TOP_KEYS = {"format", "format_version", "participant", "synthetic", "description", "practice", "environments",
              "expected"}
 
-SimulateFn = Callable[[Design, str, float], Mapping[str, Any]]
+SimulateFn = Callable[[Design, str, float], ResultSummary]
 
 
 @dataclass(frozen=True)
@@ -257,10 +265,189 @@ def save_replay_script(script: ReplayScript, path: str | Path) -> None:
     Path(path).write_text("{\n" + ",\n".join(lines) + "\n}\n", encoding="utf-8")
 
 
-# ---------------------------------------------------------------- the no-UI driver
+# ---------------------------------------------------------------- the driver
 
 
-def simulate_summary(design: Design, environment: str, duration_s: float) -> dict[str, Any]:
+class ReplayActions(Protocol):
+    """How the replay driver acts on the study: ``SessionActions`` calls the session, tui.replay presses the app's
+    controls through Pilot. The driver decides what to do; an implementation only does it and waits until done."""
+
+    @property
+    def session(self) -> StudySession:
+        """The participant's open session (after ``start``)."""
+        ...
+
+    async def start(self) -> bool:
+        """Open the participant's session (giving consent if it asks for it); True if it resumed an earlier one."""
+        ...
+
+    def current_design(self) -> Design:
+        """The design being edited now."""
+        ...
+
+    async def finish_tutorial(self) -> None: ...
+
+    async def show_design(self, design: Design, version: int | None) -> None:
+        """Make ``design`` the one being edited (``version``: it is that earlier design here, so load it)."""
+        ...
+
+    async def set_alleles(self, assignments: tuple[tuple[str, Any], ...]) -> None: ...
+
+    async def load(self, version: int) -> None: ...
+
+    async def simulate(self) -> SimulationRecord:
+        """Simulate the current design; return its record once it is saved (fsynced)."""
+        ...
+
+    async def move_on(self) -> None:
+        """Leave the practice or the current environment (confirming if asked)."""
+        ...
+
+    async def finish(self) -> None:
+        """The study is finished: leave (close the finish screen)."""
+        ...
+
+
+async def drive_replay(
+    script: ReplayScript,
+    config: StudyConfig,
+    actions: ReplayActions,
+    *,
+    on_record: Callable[[SimulationRecord], None] | None = None,
+) -> ReplayReport:
+    """Walk the protocol from ``script`` through ``actions``; the one walker for both ways of acting.
+
+    A participant who was interrupted resumes: the steps up to their last saved simulation in the current
+    environment are skipped and the rest replayed from that design, so the log ends up as if the run had
+    never stopped. Each simulation's design is checked against the script's. ``on_record`` is called after
+    each saved (fsynced) simulation.
+    """
+    resumed = await actions.start()
+    session = actions.session
+    report = ReplayReport(participant=script.participant, resumed=resumed, warnings=list(session.warnings))
+    if session.stage is Stage.TUTORIAL:
+        await actions.finish_tutorial()
+    if session.stage is Stage.PRACTICE:
+        await _run_phase(script, script.practice, actions, report, on_record)
+        await actions.move_on()
+    while session.stage is Stage.TASK:
+        env = session.current_environment
+        assert env is not None
+        await _run_phase(script, script.environments[env], actions, report, on_record)
+        await actions.move_on()
+    await actions.finish()
+    check_expected(script, config, report)
+    return report
+
+
+async def _run_phase(
+    script: ReplayScript,
+    steps: tuple[ReplayStep, ...],
+    actions: ReplayActions,
+    report: ReplayReport,
+    on_record: Callable[[SimulationRecord], None] | None,
+) -> None:
+    session = actions.session
+    env = session.current_environment
+    assert env is not None
+    history = session.history(env)
+    design = history[-1].design if history else neutral_design()
+    if actions.current_design() != design:
+        await actions.show_design(design, history[-1].version if history else None)
+    for number, step in enumerate(steps_after_simulations(steps, len(history)), start=1):
+        if step.kind == "simulate":
+            record = await actions.simulate()
+            if record.design != design:
+                raise StudyError(f"replay {script.participant}: {env} v{record.version} simulated another design "
+                                 "than the script's")
+            report.simulations += 1
+            if on_record is not None:
+                on_record(record)
+            continue
+        design = apply_step_to_design(step, design, [r.design for r in session.history(env)])
+        if step.kind == "set":
+            await actions.set_alleles(step.assignments)
+        else:
+            assert step.version is not None
+            await actions.load(step.version)
+        if actions.current_design() != design:
+            raise StudyError(f"replay {script.participant}: {env} step {number} left another design than the "
+                             "script's")
+    report.fitness[env] = [record.fitness for record in session.history(env)]
+
+
+class SessionActions:
+    """``ReplayActions`` on a StudySession directly, with no UI (tests, data generation, benchmarks)."""
+
+    def __init__(self, script: ReplayScript, config: StudyConfig, simulate_fn: SimulateFn) -> None:
+        self.script = script
+        self.config = config
+        self.simulate_fn = simulate_fn
+        self._session: StudySession | None = None
+
+    @property
+    def session(self) -> StudySession:
+        assert self._session is not None, "start() first"
+        return self._session
+
+    async def start(self) -> bool:
+        self._session = StudySession.open(self.config, self.script.participant, synthetic=self.script.synthetic)
+        resumed = self._session.stage is not Stage.WELCOME
+        if not resumed:
+            self._session.accept_consent()
+        return resumed
+
+    def current_design(self) -> Design:
+        return self.session.current_design
+
+    async def finish_tutorial(self) -> None:
+        self.session.finish_tutorial()
+
+    async def show_design(self, design: Design, version: int | None) -> None:
+        if version is None:
+            self.session.set_design(design)
+        else:
+            self.session.load_earlier_design(version)
+
+    async def set_alleles(self, assignments: tuple[tuple[str, Any], ...]) -> None:
+        design = self.session.current_design
+        for path, value in assignments:
+            design = set_allele(design, path, value)
+        self.session.set_design(design)
+
+    async def load(self, version: int) -> None:
+        self.session.load_earlier_design(version)
+
+    async def simulate(self) -> SimulationRecord:
+        session = self.session
+        design, env = session.current_design, session.current_environment
+        assert env is not None
+        started_at = utc_now_iso()
+        summary = self.simulate_fn(design, env, self.config.simulation_duration_s)
+        return session.record_simulation(design, summary, started_at, utc_now_iso())
+
+    async def move_on(self) -> None:
+        if self.session.stage is Stage.PRACTICE:
+            self.session.finish_practice()
+        else:
+            self.session.next_environment()
+
+    async def finish(self) -> None:
+        pass
+
+    def close(self) -> None:
+        if self._session is not None:
+            self._session.close()
+
+
+def replay_config(script: ReplayScript, config: StudyConfig) -> StudyConfig:
+    """The config a replay runs under: no wait between simulations; ReplayScriptError if the script does not fit."""
+    config = dataclasses.replace(config, min_seconds_between_simulations=0.0)
+    check_script_fits(script, config)
+    return config
+
+
+def simulate_summary(design: Design, environment: str, duration_s: float) -> ResultSummary:
     """The real simulator, as a SimulateFn: ``sim.simulate(...).summary()``."""
     from evorobogami.sim.simulate import simulate
 
@@ -284,37 +471,26 @@ def run_replay_headless(
     *,
     on_record: Callable[[SimulationRecord], None] | None = None,
 ) -> ReplayReport:
-    """Drive a StudySession through the whole protocol from a script, with NO UI.
+    """``drive_replay`` with ``SessionActions``: the whole protocol from a script with NO UI.
 
-    Runs with ``min_seconds_between_simulations = 0``. A participant who was
-    interrupted resumes: the steps up to their last saved simulation in the
-    current environment are skipped and the rest replayed from that design, so
-    the log ends up as if the run had never stopped. ``on_record`` is called
-    after each saved (fsynced) simulation.
+    Runs with ``min_seconds_between_simulations = 0``. Callable with or without a running event loop
+    (the session actions never wait on anything, so the driver runs to completion in one step).
     """
-    simulate_fn = simulate_fn or simulate_summary
-    config = dataclasses.replace(config, min_seconds_between_simulations=0.0)
-    check_script_fits(script, config)
-    session = StudySession.open(config, script.participant, synthetic=script.synthetic)
-    report = ReplayReport(participant=script.participant, resumed=session.stage is not Stage.WELCOME,
-                          warnings=list(session.warnings))
+    config = replay_config(script, config)
+    actions = SessionActions(script, config, simulate_fn or simulate_summary)
     try:
-        if session.stage is Stage.WELCOME:
-            session.accept_consent()
-        if session.stage is Stage.TUTORIAL:
-            session.finish_tutorial()
-        if session.stage is Stage.PRACTICE:
-            _run_phase(session, script.practice, simulate_fn, config, report, on_record)
-            session.finish_practice()
-        while session.stage is Stage.TASK:
-            env = session.current_environment
-            assert env is not None
-            _run_phase(session, script.environments[env], simulate_fn, config, report, on_record)
-            session.next_environment()
-        check_expected(script, config, report)
+        return _run_without_loop(drive_replay(script, config, actions, on_record=on_record))
     finally:
-        session.close()
-    return report
+        actions.close()
+
+
+def _run_without_loop(coroutine: Coroutine[Any, Any, ReplayReport]) -> ReplayReport:
+    try:
+        coroutine.send(None)
+    except StopIteration as done:
+        return done.value
+    coroutine.close()
+    raise RuntimeError("the headless replay waited on something; SessionActions must not await")
 
 
 def check_script_fits(script: ReplayScript, config: StudyConfig) -> None:
@@ -347,33 +523,6 @@ def steps_after_simulations(steps: tuple[ReplayStep, ...], done: int) -> tuple[R
     return ()
 
 
-def _run_phase(
-    session: StudySession,
-    steps: tuple[ReplayStep, ...],
-    simulate_fn: SimulateFn,
-    config: StudyConfig,
-    report: ReplayReport,
-    on_record: Callable[[SimulationRecord], None] | None,
-) -> None:
-    env = session.current_environment
-    assert env is not None
-    history = session.history(env)
-    done = len(history)
-    design = history[-1].design if history else neutral_design()
-    for step in steps_after_simulations(steps, done):
-        if step.kind == "simulate":
-            started_at = utc_now_iso()
-            summary = dict(simulate_fn(design, env, config.simulation_duration_s))
-            record = session.record_simulation(design, summary, started_at, utc_now_iso())
-            report.simulations += 1
-            if on_record is not None:
-                on_record(record)
-        else:
-            design = apply_step_to_design(step, design, [r.design for r in session.history(env)])
-            session.set_design(design)
-    report.fitness[env] = [record.fitness for record in session.history(env)]
-
-
 def check_expected(script: ReplayScript, config: StudyConfig, report: ReplayReport) -> None:
     """Add to ``report.mismatches`` every fitness that differs from the script's ``expected`` (same duration only)."""
     if script.expected_duration_s is None or not math.isclose(script.expected_duration_s, config.simulation_duration_s):
@@ -386,4 +535,3 @@ def check_expected(script: ReplayScript, config: StudyConfig, report: ReplayRepo
             )
             if not same:
                 report.mismatches.append(f"{env} version {version}: expected fitness {want}, got {have}")
-

@@ -40,6 +40,7 @@ from evorobogami.sim.design import (
     set_allele,
 )
 from evorobogami.sim.parts import LEG_COUNTS, LINK_COUNTS, SCALE_RANGE
+from evorobogami.sim.summary import ResultSummary
 from evorobogami.study.replay import ReplayScript, ReplayStep, SimulateFn, save_replay_script, simulate_summary
 
 SCALE_STEP = 0.05
@@ -110,9 +111,8 @@ def _apply_to_every_leg(design: Design, path: str, value: Any) -> Design:
     return design
 
 
-def _score(summary: dict[str, Any]) -> float:
-    fitness = summary.get("fitness")
-    return float(fitness) if isinstance(fitness, int | float) and math.isfinite(fitness) else -math.inf
+def _score(summary: ResultSummary) -> float:
+    return -math.inf if summary.fitness is None else summary.fitness
 
 
 def _rng_for(seed: int, participant: str, environment: str) -> np.random.Generator:
@@ -137,7 +137,7 @@ def climb_environment(
         best_design, best_summary = design, None
         for _ in range(proposals):
             candidate = propose_edit(design, rng)
-            summary = dict(simulate_fn(candidate, environment, duration_s))
+            summary = simulate_fn(candidate, environment, duration_s)
             if best_summary is None or _score(summary) > _score(best_summary):
                 best_design, best_summary = candidate, summary
         assert best_summary is not None
@@ -146,7 +146,7 @@ def climb_environment(
             if assignments:
                 steps.append(ReplayStep("set", assignments=assignments))
             design, score = best_design, _score(best_summary)
-            fitness.append(best_summary.get("fitness"))
+            fitness.append(best_summary.fitness)
         else:
             fitness.append(fitness[-1])  # the current design again: the simulator is deterministic
         steps.append(ReplayStep("simulate"))

@@ -109,7 +109,7 @@ def test_an_exploding_state_ends_the_run_as_a_failed_evaluation():
     assert reason == REASON_UNSTABLE
     result = walk.result(reason, wall_seconds=0.0)
     assert result.failed and math.isnan(result.fitness)
-    summary = result.summary()
+    summary = result.summary().to_json()
     assert summary["fitness"] is None and summary["reason"] == "unstable"
     json.dumps(summary, allow_nan=False)
 

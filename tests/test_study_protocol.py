@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +16,13 @@ from evorobogami.study.config import StudyConfig, load_config
 from evorobogami.study.errors import ProtocolError, SessionLockedError, StudyCompleteError
 from evorobogami.study.log import read_events, utc_now_iso
 from evorobogami.study.order import balanced_latin_square, random_order
-from evorobogami.study.protocol import PRACTICE_ENVIRONMENT, TUTORIAL_DESIGN_PATH, Stage, StudySession
+from evorobogami.study.protocol import (
+    PRACTICE_ENVIRONMENT,
+    TUTORIAL_DESIGN_PATH,
+    Stage,
+    StudySession,
+    session_lock_holder,
+)
 
 DURATION_S = 0.5
 
@@ -65,7 +73,7 @@ def test_whole_protocol_end_to_end(tmp_path: Path) -> None:
         assert session.remaining_simulations == session.environment_budget == 3
         first = simulate_now(session)
         assert (first.environment, first.version) == (env, 0)
-        assert first.genome == [0.5] * 53
+        assert first.genome == (0.5,) * 53
         session.set_design(set_allele(session.current_design, "num_legs", 6))
         second = simulate_now(session)
         assert second.version == 1 and second.design.num_legs == 6
@@ -110,7 +118,7 @@ def test_actions_out_of_stage_are_refused(tmp_path: Path) -> None:
         with pytest.raises(ProtocolError, match="cannot finish the tutorial at the welcome stage"):
             session.finish_tutorial()
         with pytest.raises(ProtocolError, match="not at the welcome stage"):
-            session.record_simulation(neutral_design(), {"fitness": 0.0}, utc_now_iso(), utc_now_iso())
+            session.record_simulation(neutral_design(), simulate(neutral_design(), "ground", duration_s=0.1).summary(), utc_now_iso(), utc_now_iso())
         with pytest.raises(ProtocolError, match="cannot edit the design at the welcome stage"):
             session.set_design(neutral_design())
         session.accept_consent()
@@ -230,10 +238,17 @@ def test_same_participant_twice_is_refused(tmp_path: Path) -> None:
     config = make_config(tmp_path)
     with StudySession.open(config, "P08") as session:
         session.accept_consent()
-        with pytest.raises(SessionLockedError, match="participant P08 is already running in another process"):
+        with pytest.raises(SessionLockedError, match="P08 is open in another connection since ") as caught:
             StudySession.open(config, "P08")
+        assert caught.value.pid == os.getpid() and caught.value.participant_id == "P08"
+        assert caught.value.since is not None and abs(caught.value.since.timestamp() - time.time()) < 60
+        holder = session_lock_holder(config, "P08")
+        assert holder is not None and holder.pid == os.getpid() and holder.since == caught.value.since
+    assert session_lock_holder(config, "P08") is None
     with StudySession.open(config, "P08") as session:
         assert session.stage is Stage.TUTORIAL
+    assert session_lock_holder(config, "nobody-yet") is None
+    assert not (tmp_path / "participants" / "nobody-yet").exists()  # checking creates nothing
 
 
 def test_corrupted_and_truncated_lines_are_reported_and_skipped(tmp_path: Path) -> None:

@@ -304,8 +304,8 @@ class DesignerScreen(Screen[None]):
         """Called by the app once the record is on disk: show the fitness, then the walk."""
         self.running = False
         self._last_result = f"Last: {record_label(record)}"
-        if record.result.get("dx") is not None:
-            self._last_result += f"\ndx {record.result['dx']:+.3f} dy {record.result['dy']:+.3f}"
+        if record.result.dx is not None and record.result.dy is not None:
+            self._last_result += f"\ndx {record.result.dx:+.3f} dy {record.result.dy:+.3f}"
         self.refresh_status()
         self.refresh_history()
         self.notify(f"{self.env_name.capitalize()} v{record.version}: {fitness_text(record.result)}")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING, ClassVar
 
 from evorobogami.sim.environments import load_environment
@@ -20,8 +19,7 @@ def saved_summary(session: StudySession, log_path: str) -> str:
     lines = [f"Your designs and results are saved in {log_path}."]
     for env_name in session.environment_order:
         records = session.history(env_name)
-        fitnesses = [r.result.get("fitness") for r in records]
-        finite = [f for f in fitnesses if f is not None and math.isfinite(f)]
+        finite = [r.fitness for r in records if r.fitness is not None]
         best = f", best fitness {max(finite):+.3f} m" if finite else ""
         count = len(records)
         lines.append(f"  {load_environment(env_name).title}: {count} simulation{'s' if count != 1 else ''}{best}")

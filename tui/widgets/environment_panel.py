@@ -6,9 +6,8 @@ what they mean.
 
 from __future__ import annotations
 
-import math
-
 from evorobogami.sim.environments import load_environment
+from evorobogami.sim.summary import ResultSummary
 from textual.app import ComposeResult
 from textual.containers import Vertical
 from textual.widgets import Button, ProgressBar, Select, Static
@@ -16,15 +15,14 @@ from textual.widgets import Button, ProgressBar, Select, Static
 LOAD_PROMPT = "Load earlier design"
 
 
-def fitness_text(result: dict) -> str:
+def fitness_text(result: ResultSummary) -> str:
     """One line for a result summary: fitness and displacement in metres (or why there is none)."""
-    if result.get("failed"):
-        return f"failed run ({result.get('reason', 'unstable')})"
-    fitness = result.get("fitness")
-    if fitness is None or not math.isfinite(fitness):
+    if result.failed:
+        return f"failed run ({result.reason})"
+    if result.fitness is None:
         return "no fitness"
-    fell = " (fell off)" if result.get("fell_off") else ""
-    return f"f = {fitness:+.3f} m{fell}"
+    fell = " (fell off)" if result.fell_off else ""
+    return f"f = {result.fitness:+.3f} m{fell}"
 
 
 class EnvironmentPanel(Vertical):

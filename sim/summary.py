@@ -1,0 +1,104 @@
+"""``ResultSummary``: what is kept of a simulation's ``Result`` (no trajectory), with its JSON form.
+
+This is the form a result crosses package boundaries in: the study's capture
+log stores ``to_json()``, the app and the export read it back with
+``from_json``. Not-a-number (a failed evaluation's fitness) is None here and
+null in JSON, so the JSON is strict.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from evorobogami.sim.simulate import Result
+
+_NUMBERS = ("fitness", "dx", "dy")
+
+
+@dataclass(frozen=True, slots=True)
+class ResultSummary:
+    """A simulation's outcome. fitness, dx, dy in metres (None: not finite, a failed run); times in seconds."""
+
+    env: str
+    fitness: float | None
+    dx: float | None
+    dy: float | None
+    fell_off: bool
+    failed: bool
+    reason: str
+    sim_seconds: float
+    wall_seconds: float
+
+    @classmethod
+    def of(cls, result: Result) -> ResultSummary:
+        return cls(
+            env=result.env, fitness=_finite(result.fitness), dx=_finite(result.dx), dy=_finite(result.dy),
+            fell_off=bool(result.fell_off), failed=bool(result.failed), reason=str(result.reason),
+            sim_seconds=float(result.sim_seconds), wall_seconds=float(result.wall_seconds),
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "env": self.env, "fitness": self.fitness, "dx": self.dx, "dy": self.dy, "fell_off": self.fell_off,
+            "failed": self.failed, "reason": self.reason, "sim_seconds": self.sim_seconds,
+            "wall_seconds": self.wall_seconds,
+        }
+
+    @classmethod
+    def from_json(cls, data: Any) -> ResultSummary:
+        """The summary a ``to_json`` wrote; ValueError naming the field for anything else (e.g. fitness "high")."""
+        if not isinstance(data, dict):
+            raise ValueError(f"result: expected an object, got {type(data).__name__}")
+        numbers = {name: _number_or_none(data, name) for name in _NUMBERS}
+        return cls(
+            env=_text(data, "env"), **numbers, fell_off=_flag(data, "fell_off"), failed=_flag(data, "failed"),
+            reason=_text(data, "reason"), sim_seconds=_seconds(data, "sim_seconds"),
+            wall_seconds=_seconds(data, "wall_seconds"),
+        )
+
+
+def _finite(value: float | None) -> float | None:
+    return value if value is not None and math.isfinite(value) else None
+
+
+def _field(data: dict[str, Any], name: str) -> Any:
+    if name not in data:
+        raise ValueError(f"result field '{name}': missing")
+    return data[name]
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _number_or_none(data: dict[str, Any], name: str) -> float | None:
+    value = _field(data, name)
+    if value is None:
+        return None
+    if not _is_number(value):
+        raise ValueError(f"result field '{name}': {value!r} is not a number (or null for a failed run)")
+    return float(value)
+
+
+def _seconds(data: dict[str, Any], name: str) -> float:
+    value = _field(data, name)
+    if not _is_number(value) or value < 0:
+        raise ValueError(f"result field '{name}': {value!r} is not a number of seconds")
+    return float(value)
+
+
+def _flag(data: dict[str, Any], name: str) -> bool:
+    value = _field(data, name)
+    if not isinstance(value, bool):
+        raise ValueError(f"result field '{name}': {value!r} is not true or false")
+    return value
+
+
+def _text(data: dict[str, Any], name: str) -> str:
+    value = _field(data, name)
+    if not isinstance(value, str):
+        raise ValueError(f"result field '{name}': {value!r} is not text")
+    return value

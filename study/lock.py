@@ -1,0 +1,121 @@
+"""The participant's session lock: an flock on ``session.lock`` that also says who holds it and since when.
+
+The holder writes ``{"pid": ..., "host": ..., "since": ISO 8601 UTC}`` into the
+file right after it takes the flock (and empties it on release), so another
+connection with the same ID can say "P07 is open in another connection since
+16:40" and, on request, ask that process to end (``protocol.take_over_session``).
+The flock is the truth about whether the session is held; the file's content
+only says by whom. The lock goes with its process, however it ends.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import socket
+import time
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+
+from evorobogami.study.errors import StudyError
+
+# A probe holds the flock (shared) for microseconds; an opener retries for this long before saying "locked".
+_LOCK_RETRY_S = 0.25
+# A holder writes its pid just after taking the flock; a probe waits this long for it.
+_HOLDER_WRITE_WAIT_S = 1.0
+
+
+@dataclass(frozen=True)
+class LockHolder:
+    """The process that holds a participant's session; ``since``: an aware datetime. None: not known (not written)."""
+
+    pid: int | None
+    host: str | None
+    since: datetime | None
+
+    @property
+    def on_this_host(self) -> bool:
+        return self.host == socket.gethostname()
+
+    def alive(self) -> bool:
+        """Whether that process still exists (and is one this user may signal). False on another host."""
+        if self.pid is None or not self.on_this_host:
+            return False
+        try:
+            os.kill(self.pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+
+def acquire(path: Path) -> int | None:
+    """The descriptor holding ``path``'s flock (and our pid written in it), or None if another process holds it."""
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise StudyError(f"cannot create lock file {path}: {exc.strerror or exc}") from exc
+    deadline = time.monotonic() + _LOCK_RETRY_S
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            break
+        except BlockingIOError:
+            if time.monotonic() > deadline:
+                os.close(fd)
+                return None
+            time.sleep(0.02)
+    since = datetime.now().astimezone().isoformat(timespec="seconds")
+    record = json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": since}).encode()
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, record + b"\n", 0)
+    except OSError:
+        pass  # who holds it is only for messages; the flock is what counts
+    return fd
+
+
+def release(fd: int) -> None:
+    """Empty the holder record and drop the flock (closing the descriptor drops it)."""
+    with contextlib.suppress(OSError):
+        os.ftruncate(fd, 0)
+    os.close(fd)
+
+
+def holder(path: Path) -> LockHolder | None:
+    """Who holds ``path``'s flock, without taking it; None if nobody does (or the file does not exist)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        raise StudyError(f"cannot read lock file {path}: {exc.strerror or exc}") from exc
+    try:
+        deadline = time.monotonic() + _HOLDER_WRITE_WAIT_S
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                pass
+            else:
+                return None  # nobody holds it (the shared probe is dropped when fd closes)
+            found = _read_holder(path)
+            if found is not None and found.alive():
+                return found
+            if time.monotonic() > deadline:
+                return found or LockHolder(pid=None, host=None, since=None)
+            time.sleep(0.02)  # the holder has the flock but has not written its pid yet
+    finally:
+        os.close(fd)
+
+
+def _read_holder(path: Path) -> LockHolder | None:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return LockHolder(pid=int(data["pid"]), host=str(data["host"]), since=datetime.fromisoformat(data["since"]))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
