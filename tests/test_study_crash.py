@@ -16,7 +16,7 @@ from evorobogami.sim.design import design_from_dict
 from evorobogami.study.config import StudyConfig, load_config
 from evorobogami.study.errors import SessionLockedError
 from evorobogami.study.log import read_events
-from evorobogami.study.protocol import Stage, StudySession
+from evorobogami.study.protocol import Stage, StudySession, session_lock_holder, take_over_session
 from evorobogami.study.registry import REGISTRY_FILE, events_path
 from evorobogami.study.replay import replay_script_from_dict, run_replay_headless
 
@@ -32,6 +32,21 @@ report = run_replay_headless(
     on_record=lambda r: print("recorded", r.environment, r.version, flush=True),
 )
 print("done", report.simulations, flush=True)
+"""
+CHILD_HOLD_GRACEFUL = """
+import json, signal, sys, time
+from evorobogami.study.config import load_config
+from evorobogami.study.protocol import StudySession
+args = json.loads(sys.argv[1])
+session = StudySession.open(load_config(overrides=args["overrides"]), args["participant"])
+def end(signum, frame):
+    session.close()  # saves (logs session_close) and lets the lock go
+    print("closed", flush=True)
+    sys.exit(0)
+signal.signal(signal.SIGTERM, end)
+session.accept_consent()
+print("open", flush=True)
+time.sleep(60)
 """
 CHILD_HOLD = """
 import json, sys, time
@@ -171,8 +186,11 @@ def test_same_participant_in_two_processes(tmp_path: Path) -> None:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "open"
         with pytest.raises(SessionLockedError) as caught:
             StudySession.open(config_of(data_dir), "P03")
+        since = caught.value.since
+        assert caught.value.pid == holder.pid and since is not None
         assert str(caught.value) == (
-            "participant P03 is already running in another process; close that session first"
+            f"P03 is open in another connection since {since.astimezone():%H:%M} (process {holder.pid}); "
+            "close that one first or take it over"
         )
     finally:
         holder.kill()
@@ -205,3 +223,44 @@ def test_several_participants_at_once(tmp_path: Path, reference: dict) -> None:
     registry, warnings = read_events(data_dir / REGISTRY_FILE)
     assert warnings == [] and sorted(e["number"] for e in registry) == [1, 2, 3]
     assert sorted(os.listdir(data_dir / "participants")) == names
+
+
+@pytest.mark.parametrize("graceful", [True, False])
+def test_take_over_ends_the_other_connection_and_continues_here(tmp_path: Path, graceful: bool) -> None:
+    data_dir = tmp_path / "data"
+    config = config_of(data_dir)
+    assert session_lock_holder(config, "P04") is None
+    code = CHILD_HOLD_GRACEFUL if graceful else CHILD_HOLD
+    holder = start_child(code, {"participant": "P04", "overrides": overrides(data_dir)})
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "open"
+        found = session_lock_holder(config, "P04")  # what the welcome screen asks right after the ID
+        assert found is not None and found.pid == holder.pid and found.alive()
+        assert found.since is not None and abs(found.since.timestamp() - time.time()) < 60
+        with take_over_session(config, "P04", timeout_s=20) as session:
+            assert holder.wait(timeout=5) == (0 if graceful else -signal.SIGTERM)
+            assert session.stage is Stage.TUTORIAL  # where the other connection was
+            assert session_lock_holder(config, "P04").pid == os.getpid()
+    finally:
+        if holder.poll() is None:
+            holder.kill()
+        holder.wait(timeout=30)
+    kinds = [e["event"] for e in read_events(events_path(data_dir, "P04"))[0]]
+    closes = ["session_close"] if graceful else []
+    assert kinds == ["session_start", "consent", *closes, "session_start", "session_close"]
+
+
+def test_take_over_refuses_a_holder_it_cannot_end(tmp_path: Path) -> None:
+    data_dir = tmp_path / "data"
+    holder = start_child(CHILD_HOLD_GRACEFUL.replace("signal.signal(signal.SIGTERM, end)",
+                                                     "signal.signal(signal.SIGTERM, signal.SIG_IGN)"),
+                         {"participant": "P05", "overrides": overrides(data_dir)})
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "open"
+        with pytest.raises(SessionLockedError, match=r"did not close within 1 s of being asked to") as caught:
+            take_over_session(config_of(data_dir), "P05", timeout_s=1)
+        assert caught.value.pid == holder.pid
+        assert holder.poll() is None  # still running: nothing else was done to it
+    finally:
+        holder.kill()
+        holder.wait(timeout=30)

@@ -118,7 +118,8 @@ def test_actions_out_of_stage_are_refused(tmp_path: Path) -> None:
         with pytest.raises(ProtocolError, match="cannot finish the tutorial at the welcome stage"):
             session.finish_tutorial()
         with pytest.raises(ProtocolError, match="not at the welcome stage"):
-            session.record_simulation(neutral_design(), simulate(neutral_design(), "ground", duration_s=0.1).summary(), utc_now_iso(), utc_now_iso())
+            summary = simulate(neutral_design(), "ground", duration_s=0.1).summary()
+            session.record_simulation(neutral_design(), summary, utc_now_iso(), utc_now_iso())
         with pytest.raises(ProtocolError, match="cannot edit the design at the welcome stage"):
             session.set_design(neutral_design())
         session.accept_consent()

@@ -346,7 +346,7 @@ async def test_replay_of_demo_writes_what_the_headless_driver_writes(tmp_path, r
     headless = run_replay_headless(
         script, load_config(overrides={"data_dir": tmp_path / "headless", "simulation_duration_s": SIM_SECONDS})
     )
-    assert report.fitness == {env: values for env, values in headless.fitness.items() if env != "practice"}
+    assert report.fitness == headless.fitness and set(report.fitness) == {"practice", "ground", "sine", "valley"}
     assert report.simulations == sum(script.simulations(env) for env in ("practice", "ground", "sine", "valley"))
 
     def simulations(folder: Path) -> list[tuple]:

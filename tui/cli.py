@@ -30,6 +30,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay.add_argument("--data", metavar="DIR", required=True, help="data folder to write to")
     replay.add_argument("--config", metavar="FILE", help="study config TOML (default: the embedded data/study.toml)")
     replay.add_argument("--no-preview", action="store_true", help="draw no pictures (faster; the data is the same)")
+    replay.add_argument(
+        "--step-timeout", type=float, metavar="S",
+        help="give up when one step makes no progress for S seconds (a hang; default 300 + 20 x the simulation "
+        "duration); a busy machine only makes a replay slower",
+    )
     replay.set_defaults(handler=run_replay)
 
 
@@ -77,11 +82,14 @@ def run_study(args: argparse.Namespace) -> int:
 def run_replay(args: argparse.Namespace) -> int:
     import asyncio
 
+    from evorobogami.study.errors import StudyError
     from evorobogami.study.replay import load_replay_script
     from evorobogami.tui.rendering import PreviewRenderer
     from evorobogami.tui.replay import replay_in_app
     from evorobogami.tui.simulation import SimulationRunner
 
+    if args.step_timeout is not None and not (0 < args.step_timeout < float("inf")):
+        raise StudyError(f"--step-timeout must be a positive number of seconds, got {args.step_timeout:g}")
     config = _load_config(args)
     scripts = [load_replay_script(path) for path in args.scripts]  # every script checked before any runs
     renderer = PreviewRenderer(enabled=not args.no_preview)
@@ -89,7 +97,8 @@ def run_replay(args: argparse.Namespace) -> int:
     try:
         with SimulationRunner() as runner:
             for script in scripts:
-                report = asyncio.run(replay_in_app(script, config, runner=runner, renderer=renderer))
+                report = asyncio.run(replay_in_app(script, config, runner=runner, renderer=renderer,
+                                                   step_timeout_s=args.step_timeout))
                 label = " (synthetic)" if script.synthetic else ""
                 resumed = ", resumed" if report.resumed else ""
                 print(f"{script.participant}{label}: {report.simulations} simulations saved{resumed}")

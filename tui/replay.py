@@ -1,38 +1,34 @@
 """Replay a participant script through the real app, headless, with Textual's Pilot.
 
-The driver does what a participant does: types the ID and clicks "I agree",
-pages through the tutorial, moves the allele controls, picks an earlier
-design from the load list, clicks Simulate and waits for the result, clicks
-the button that moves on (and answers the confirm dialog). Everything is
-saved by the app through study/, so the log is exactly what a live session
-writes (design edits are logged when the participant pauses, so a fast
-script logs fewer of them than a slow human would). Scripts run with
-``min_seconds_between_simulations = 0``.
+``study.replay.drive_replay`` walks the script (stages, the resume rule, the
+report); ``PilotActions`` here is how it acts: it does what a participant
+does, typing the ID and clicking "I agree", paging through the tutorial,
+moving the allele controls, picking an earlier design from the load list,
+clicking Simulate, clicking the button that moves on (and answering the
+confirm dialog). Everything is saved by the app through study/, so the log is
+what a live session writes (design edits are logged when the participant
+pauses, so a fast script logs fewer of them than a slow human would). Scripts
+run with ``min_seconds_between_simulations = 0``.
 
-A participant who was interrupted resumes like ``study.replay.run_replay_headless``:
-the steps up to their last saved simulation in the current environment are
-skipped, and the rest are replayed from that design.
+Every wait is for something the app does (a screen pushed, a simulation's
+record saved, the screen showing its result), checked as the app runs, not a
+fixed time per step: a busy machine only makes a replay slower. One generous
+guard, ``step_timeout_s``, stops a replay that makes no progress at all (a
+real hang); its message says what the app was doing and for how long.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
-from evorobogami.sim.design import Design, allele_paths, get_allele, neutral_design
+from evorobogami.sim.design import Design, allele_paths, get_allele
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import ReplayScriptError, StudyError
-from evorobogami.study.protocol import Stage
-from evorobogami.study.replay import (
-    ReplayReport,
-    ReplayScript,
-    ReplayStep,
-    check_expected,
-    check_script_fits,
-    steps_after_simulations,
-)
+from evorobogami.study.protocol import SimulationRecord, StudySession
+from evorobogami.study.replay import ReplayReport, ReplayScript, drive_replay, replay_config
 from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.screens.confirm import ConfirmScreen
@@ -52,116 +48,152 @@ from textual.widgets import Checkbox, Input, Select, Static
 
 # Big enough that every button of the left panel is on screen (Pilot clicks where a widget is drawn).
 REPLAY_TERMINAL_SIZE = (120, 40)
-# How long one UI step may take before the replay gives up (a simulation gets its duration on top).
-STEP_TIMEOUT_S = 30.0
+# How often a wait looks at the app again.
+POLL_S = 0.02
 
 
-class ReplayDriver:
-    def __init__(self, app: StudyApp, pilot: Pilot[None], script: ReplayScript) -> None:
+def default_step_timeout_s(simulation_duration_s: float) -> float:
+    """The guard against a hang: 5 minutes, plus 20 s per simulated second (a 30 s walk: 15 minutes)."""
+    return 300.0 + 20.0 * simulation_duration_s
+
+
+class ReplayStalledError(StudyError):
+    """A replay step made no progress within the guard; the message says what the app was doing."""
+
+
+class PilotActions:
+    """``study.replay.ReplayActions`` through the real app's controls (Pilot clicks and keys)."""
+
+    def __init__(self, app: StudyApp, pilot: Pilot[None], script: ReplayScript, *, step_timeout_s: float) -> None:
         self.app = app
         self.pilot = pilot
         self.script = script
+        self.step_timeout_s = step_timeout_s
+        self._simulation_since: float | None = None
 
     @property
-    def session(self) -> Any:
+    def session(self) -> StudySession:
         assert self.app.session is not None
         return self.app.session
 
-    async def wait_until(self, condition: Any, what: str, timeout_s: float = STEP_TIMEOUT_S) -> None:
-        deadline = time.monotonic() + timeout_s
+    # ------------------------------------------------------------ waiting
+
+    async def wait_until(self, condition: Callable[[], Any], what: str) -> None:
+        """Let the app run until ``condition()`` holds; ReplayStalledError after ``step_timeout_s`` without it."""
+        started = time.monotonic()
         while not condition():
-            if time.monotonic() > deadline:
-                raise StudyError(f"replay {self.script.participant}: timed out waiting for {what}")
-            await self.pilot.pause(0.02)
+            self._guard(started, what)
+            await self.pilot.pause(POLL_S)
+
+    def _guard(self, started: float, what: str) -> None:
+        waited = time.monotonic() - started
+        if waited > self.step_timeout_s:
+            raise ReplayStalledError(
+                f"replay {self.script.participant}: no progress for {waited:.0f} s waiting for {what} "
+                f"(--step-timeout {self.step_timeout_s:g} s); the app: {self.describe_app()}"
+            )
+
+    def describe_app(self) -> str:
+        """What the app is doing now: its screen, the simulation in flight (and for how long), its workers."""
+        screen = self.app.screen
+        parts = [f"screen {type(screen).__name__}"]
+        if isinstance(screen, DesignerScreen):
+            if screen.running and self._simulation_since is not None:
+                running = time.monotonic() - self._simulation_since
+                parts.append(f"simulation in {screen.env_name} running for {running:.0f} s")
+            else:
+                parts.append("no simulation running")
+        workers = [f"{worker.name or worker.group} {worker.state.name.lower()}" for worker in self.app.workers]
+        parts.append(f"workers: {', '.join(workers) if workers else 'none'}")
+        parts.append(f"{self.app.simulations_recorded} simulations saved by this app")
+        if self.app.simulation_failures:
+            parts.append(f"last failure: {self.app.last_failure}")
+        return "; ".join(parts)
 
     # ------------------------------------------------------------ the protocol
 
-    async def run(self) -> ReplayReport:
-        await self.wait_until(lambda: isinstance(self.app.screen, WelcomeScreen | DesignerScreen | FinishScreen),
-                              "the first screen")
-        if isinstance(self.app.screen, WelcomeScreen):
-            await self.welcome()
-        report = ReplayReport(participant=self.script.participant, resumed=self.app.resumed,
-                              warnings=list(self.session.warnings))
-        if isinstance(self.app.screen, TutorialScreen):
-            await self.tutorial()
-        if self.session.stage is Stage.PRACTICE:
-            await self.phase(self.script.practice)
-            await self.move_on()
-        while self.session.stage is Stage.TASK:
-            env = self.session.current_environment
-            await self.phase(self.script.environments[env])
-            report.fitness[env] = [record.fitness for record in self.session.history(env)]
-            await self.move_on()
-        report.simulations = self.app.simulations_recorded
-        await self.wait_until(lambda: isinstance(self.app.screen, FinishScreen), "the finish screen")
-        await self.pilot.click("#finish-quit")
-        return report
-
-    async def welcome(self) -> None:
+    async def start(self) -> bool:
+        await self.wait_until(lambda: isinstance(self.app.screen, WelcomeScreen | DesignerScreen | FinishScreen
+                                                 | TutorialScreen), "the first screen")
         screen = self.app.screen
-        if screen.query("#participant-id"):
-            await self.pilot.click("#participant-id")
-            await self.pilot.press(*self.script.participant)
-            await self.wait_until(lambda: screen.query_one("#participant-id", Input).value == self.script.participant,
-                                  "the participant ID to be typed")
-        await self.pilot.click("#accept")
-        await self.wait_until(lambda: self.app.screen is not screen or self._welcome_error(screen), "the session")
-        if self.app.screen is screen:
-            raise StudyError(f"replay {self.script.participant}: {self._welcome_error(screen)}")
+        if isinstance(screen, WelcomeScreen):
+            if screen.query("#participant-id"):
+                await self.pilot.click("#participant-id")
+                await self.pilot.press(*self.script.participant)
+                await self.wait_until(
+                    lambda: screen.query_one("#participant-id", Input).value == self.script.participant,
+                    "the participant ID to be typed",
+                )
+            await self.pilot.click("#accept")
+            await self.wait_until(lambda: self.app.screen is not screen or self._welcome_error(screen),
+                                  "the session to open")
+            if self.app.screen is screen:
+                raise StudyError(f"replay {self.script.participant}: {self._welcome_error(screen)}")
+        return self.app.resumed
 
     @staticmethod
     def _welcome_error(screen: Any) -> str:
         return str(screen.query_one("#participant-error", Static).render()).strip()
 
-    async def tutorial(self) -> None:
+    def current_design(self) -> Design:
         screen = self.app.screen
-        while self.app.screen is screen:
+        return screen.design if isinstance(screen, DesignerScreen) else self.session.current_design
+
+    async def finish_tutorial(self) -> None:
+        await self.wait_until(lambda: isinstance(self.app.screen, TutorialScreen) and self.app.screen.is_mounted,
+                              "the tutorial")
+        screen = self.app.screen
+        started = time.monotonic()
+        while self.app.screen is screen:  # one page per click; the last click starts the practice
+            self._guard(started, "the tutorial to end")
             await self.pilot.click("#guide-next")
             await self.pilot.pause()
 
     async def move_on(self) -> None:
-        screen = self.designer()
+        screen = await self.designer()
         await self.wait_until(lambda: not screen.running, "the simulation to finish")
+        where = (self.session.stage, self.session.environment_index)
         await self.pilot.click("#next")
-        await self.wait_until(lambda: self.app.screen is not screen, "the next screen")
+        await self.wait_until(lambda: self.app.screen is not screen, "the confirm dialog or the next screen")
         if isinstance(self.app.screen, ConfirmScreen):
             await self.pilot.click("#confirm-yes")
-            await self.wait_until(lambda: self.app.screen is not screen and not isinstance(
-                self.app.screen, ConfirmScreen), "the next stage")
+        await self.wait_until(
+            lambda: (self.session.stage, self.session.environment_index) != where and self.app.screen is not screen
+            and not isinstance(self.app.screen, ConfirmScreen),
+            "the next stage's screen",
+        )
 
-    def designer(self) -> DesignerScreen:
+    async def finish(self) -> None:
+        await self.wait_until(lambda: isinstance(self.app.screen, FinishScreen) and self.app.screen.is_mounted,
+                              "the finish screen")
+        await self.pilot.click("#finish-quit")
+
+    async def designer(self) -> DesignerScreen:
+        """The designer screen, once its controls are there."""
+        await self.wait_until(lambda: isinstance(self.app.screen, DesignerScreen), "the designer screen")
         screen = self.app.screen
-        if not isinstance(screen, DesignerScreen):
-            raise StudyError(f"replay {self.script.participant}: expected the designer, got {type(screen).__name__}")
+        assert isinstance(screen, DesignerScreen)
+        await self.wait_until(lambda: screen.is_mounted and bool(screen.query(AlleleSlider)), "the designer's controls")
         return screen
 
     # ------------------------------------------------------------ one environment
 
-    async def phase(self, steps: tuple[ReplayStep, ...]) -> None:
-        screen = self.designer()
-        await self.wait_until(lambda: screen.is_mounted and screen.query(AlleleSlider), "the designer")
-        env = screen.env_name
-        history = self.session.history(env)
-        done = len(history)
-        # Resume from the design the headless driver would resume from.
-        start = history[-1].design if history else neutral_design()
-        if screen.design != start:
-            if history:
-                await self.load(screen, history[-1].version)
-            else:
-                await self.set_design(screen, start)
-        for step in steps_after_simulations(steps, done):
-            if step.kind == "set":
-                for path, value in step.assignments:
-                    await self.set_control(screen, path, value)
-            elif step.kind == "load":
-                assert step.version is not None
-                await self.load(screen, step.version)
-            else:
-                await self.simulate(screen)
+    async def show_design(self, design: Design, version: int | None) -> None:
+        if version is not None:
+            await self.load(version)
+            return
+        # Every control to ``design``: the number of legs and links first, so that their controls exist.
+        paths = allele_paths(design)
+        structural = [p for p in paths if p.endswith("num_legs") or p.endswith("num_links")]
+        await self.set_alleles(tuple((p, get_allele(design, p)) for p in structural + [
+            p for p in paths if p not in structural]))
 
-    async def set_control(self, screen: DesignerScreen, path: str, value: Any) -> None:
+    async def set_alleles(self, assignments: tuple[tuple[str, Any], ...]) -> None:
+        screen = await self.designer()
+        for path, value in assignments:
+            await self._set_control(screen, path, value)
+
+    async def _set_control(self, screen: DesignerScreen, path: str, value: Any) -> None:
         if path not in allele_paths(screen.design):
             raise ReplayScriptError(f"replay {self.script.participant}: no control for '{path}' in this design")
         if get_allele(screen.design, path) == value:
@@ -185,14 +217,8 @@ class ReplayDriver:
         )
         await self.pilot.pause()
 
-    async def set_design(self, screen: DesignerScreen, design: Design) -> None:
-        """Move every control to ``design`` (the number of legs and links first, so the controls exist)."""
-        paths = allele_paths(design)
-        structural = [p for p in paths if p.endswith("num_legs") or p.endswith("num_links")]
-        for path in structural + [p for p in paths if p not in structural]:
-            await self.set_control(screen, path, get_allele(design, path))
-
-    async def load(self, screen: DesignerScreen, version: int) -> None:
+    async def load(self, version: int) -> None:
+        screen = await self.designer()
         records = self.session.history(screen.env_name)
         if version >= len(records):
             raise ReplayScriptError(f"replay {self.script.participant}: no earlier design v{version} to load")
@@ -202,18 +228,22 @@ class ReplayDriver:
         await self.wait_until(lambda: screen.design == target, f"design v{version} to load")
         await self.pilot.pause()
 
-    async def simulate(self, screen: DesignerScreen) -> None:
+    async def simulate(self) -> SimulationRecord:
+        screen = await self.designer()
         before = self.app.simulations_recorded
         failures = self.app.simulation_failures
+        await self.wait_until(lambda: not screen.running, "the previous simulation to finish")
+        self._simulation_since = time.monotonic()
         await self.pilot.click("#simulate")
-        timeout = STEP_TIMEOUT_S + 20 * self.app.config.simulation_duration_s
         await self.wait_until(
             lambda: self.app.simulations_recorded > before or self.app.simulation_failures > failures,
-            "the simulation", timeout_s=timeout,
+            "the simulation's record to be saved",
         )
         if self.app.simulation_failures > failures:
             raise StudyError(f"replay {self.script.participant}: simulation failed: {self.app.last_failure}")
-        await self.wait_until(lambda: not screen.running, "the result")
+        await self.wait_until(lambda: not screen.running, "the screen to show the result")
+        self._simulation_since = None
+        return self.session.history(screen.env_name)[-1]
 
 
 async def replay_in_app(
@@ -223,13 +253,14 @@ async def replay_in_app(
     runner: SimulationRunner,
     renderer: PreviewRenderer,
     size: tuple[int, int] = REPLAY_TERMINAL_SIZE,
+    step_timeout_s: float | None = None,
 ) -> ReplayReport:
-    """Run ``script`` through a headless StudyApp and return what it saved (study.replay.ReplayReport)."""
-    config = dataclasses.replace(config, min_seconds_between_simulations=0.0)
-    check_script_fits(script, config)
+    """Run ``script`` through a headless StudyApp and return what it saved (study.replay.ReplayReport).
+
+    ``step_timeout_s``: the guard against a hang (default ``default_step_timeout_s`` of the walk's duration).
+    """
+    config = replay_config(script, config)
+    timeout = default_step_timeout_s(config.simulation_duration_s) if step_timeout_s is None else step_timeout_s
     app = StudyApp(config, runner=runner, renderer=renderer, synthetic=script.synthetic)
     async with app.run_test(size=size) as pilot:
-        report = await ReplayDriver(app, pilot, script).run()
-    check_expected(script, config, report)
-    return report
-
+        return await drive_replay(script, config, PilotActions(app, pilot, script, step_timeout_s=timeout))
