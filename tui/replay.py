@@ -43,6 +43,7 @@ from evorobogami.tui.widgets.allele_controls import (
     allele_widget_id,
     scale_to_slider,
 )
+from evorobogami.tui.widgets.tutorial_guide import TutorialGuide
 from textual.pilot import Pilot
 from textual.widgets import Checkbox, Input, Select, Static
 
@@ -143,11 +144,12 @@ class PilotActions:
         await self.wait_until(lambda: isinstance(self.app.screen, TutorialScreen) and self.app.screen.is_mounted,
                               "the tutorial")
         screen = self.app.screen
-        started = time.monotonic()
+        guide = screen.query_one(TutorialGuide)
         while self.app.screen is screen:  # one page per click; the last click starts the practice
-            self._guard(started, "the tutorial to end")
+            page = guide.page_index
             await self.pilot.click("#guide-next")
-            await self.pilot.pause()
+            await self.wait_until(lambda: self.app.screen is not screen or guide.page_index != page,  # noqa: B023
+                                  f"tutorial page {page + 2}")
 
     async def move_on(self) -> None:
         screen = await self.designer()

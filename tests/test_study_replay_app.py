@@ -1,0 +1,82 @@
+"""The replay through the real app (Pilot) on a busy machine, and its guard against a real hang (issue 15).
+
+Real parts: the Textual app headless, the simulator in the app's worker process, the capture log, and real
+CPU-bound processes that keep every core busy while the replay runs.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from evorobogami.study.config import load_config
+from evorobogami.study.log import read_events
+from evorobogami.study.replay import load_replay_script, replay_script_from_dict, run_replay_headless
+from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.replay import ReplayStalledError, default_step_timeout_s, replay_in_app
+from evorobogami.tui.simulation import SimulationRunner
+
+DEMO_SCRIPT = Path(__file__).resolve().parent.parent / "data" / "replays" / "demo.json"
+SIM_SECONDS = 0.5
+# Each burner ends by itself after this long, should the test die before it stops them.
+BURN_LIMIT_S = 600
+BURN = "import time\nend = time.monotonic() + {limit}\nwhile time.monotonic() < end:\n    pass\n"
+
+
+def simulations(log: Path) -> list[tuple]:
+    events, warnings = read_events(log)
+    assert warnings == []
+    return [(e["environment"], e["version"], json.dumps(e["design"]), e["genome"], e["result"]["fitness"])
+            for e in events if e["event"] == "simulation"]
+
+
+def test_a_replay_on_a_busy_machine_saves_what_a_quiet_run_saves(tmp_path: Path) -> None:
+    script = load_replay_script(DEMO_SCRIPT)
+    burners = [subprocess.Popen([sys.executable, "-c", BURN.format(limit=BURN_LIMIT_S)])
+               for _ in range(os.cpu_count() or 2)]
+    try:
+        with SimulationRunner() as runner:
+            config = load_config(overrides={"data_dir": tmp_path / "busy", "simulation_duration_s": SIM_SECONDS})
+            report = asyncio.run(replay_in_app(script, config, runner=runner, renderer=PreviewRenderer(enabled=False)))
+        assert all(burner.poll() is None for burner in burners)  # the cores were busy all along
+    finally:
+        for burner in burners:
+            burner.kill()
+            burner.wait(timeout=30)
+    quiet = run_replay_headless(
+        script, load_config(overrides={"data_dir": tmp_path / "quiet", "simulation_duration_s": SIM_SECONDS}))
+    assert report.mismatches == [] and report.fitness == quiet.fitness
+    assert report.simulations == quiet.simulations == 10
+    busy_log = simulations(tmp_path / "busy" / "participants" / "demo" / "events.jsonl")
+    assert busy_log == simulations(tmp_path / "quiet" / "participants" / "demo" / "events.jsonl")
+
+
+def test_the_guard_says_what_the_app_was_doing(tmp_path: Path) -> None:
+    script = replay_script_from_dict({
+        "format": "evorobogami-replay", "format_version": 1, "participant": "slow", "practice": [{"simulate": True}],
+        "environments": {"ground": [], "sine": [], "valley": []},
+    })
+    # A long walk and a short guard: the guard fires while the simulation runs.
+    config = load_config(overrides={"data_dir": tmp_path, "simulation_duration_s": 120.0})
+    with SimulationRunner() as runner, pytest.raises(ReplayStalledError) as caught:
+        asyncio.run(replay_in_app(script, config, runner=runner, renderer=PreviewRenderer(enabled=False),
+                                  step_timeout_s=4.0))
+    assert re.fullmatch(
+        r"replay slow: no progress for \d+ s waiting for the simulation's record to be saved \(--step-timeout 4 s\); "
+        r"the app: screen DesignerScreen; simulation in practice running for \d+ s; workers: simulation running; "
+        r"0 simulations saved by this app", str(caught.value)), str(caught.value)
+    assert default_step_timeout_s(30.0) == 900.0
+
+
+def test_cli_refuses_a_step_timeout_that_is_not_positive(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from evorobogami.cli import main
+
+    assert main(["replay", str(DEMO_SCRIPT), "--data", str(tmp_path), "--step-timeout", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--step-timeout must be a positive number of seconds, got 0" in err
