@@ -37,7 +37,10 @@ import numpy as np
 from evorobogami.sim.errors import DesignError
 from evorobogami.sim.parts import BODY_SHAPES_CM, LEG_COUNTS, LINK_COUNTS, LINK_SHAPES_CM, SCALE_RANGE
 
+from evorobogami.files import MIB, read_user_json
+
 SCHEMA_VERSION = 1
+MAX_DESIGN_FILE_BYTES = MIB  # a design is a few hundred bytes; refuse anything bigger before reading it
 GENOME_LENGTH = 53
 MAX_USED_GENES = 6 + max(LEG_COUNTS) * (1 + 2 * max(LINK_COUNTS))
 
@@ -213,16 +216,8 @@ def design_to_dict(design: Design) -> dict[str, Any]:
 
 
 def load_design(path: str | Path) -> Design:
-    """Read a design JSON file; every problem (missing file, bad JSON, bad field) is a DesignError."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DesignError(f"cannot read design file {path}: {exc.strerror or exc}") from exc
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise DesignError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from exc
+    """Read a design JSON file; every problem (not a file, too big, not UTF-8, bad JSON, bad field) is a DesignError."""
+    data = read_user_json(path, what="design file", max_bytes=MAX_DESIGN_FILE_BYTES, error=DesignError)
     try:
         return design_from_dict(data)
     except DesignError as exc:

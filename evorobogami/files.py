@@ -1,0 +1,195 @@
+"""One helper per file job shared by every package: reading a file a user hands over, atomic writes, NaN to None.
+
+Reading a user file (a design, a study config, a replay script, a design
+dataset, a campaign TOML) can fail in many ways that are the user's doing: the
+path is a folder, a FIFO or a device (reading it would block or never end), the
+file is huge, it is not UTF-8 (UTF-16 with a BOM, random bytes), it is not
+JSON/TOML, or it is nested so deeply that the parser recurses out. Each of
+these becomes the caller's package error (``error``) with one line naming the
+file and the problem, so a CLI prints that line and exits 2. ``sim`` may use
+this module: it belongs to the top-level package, not to another product
+package, and imports nothing of theirs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import secrets
+import stat
+import tomllib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ErrorFactory = Callable[[str], Exception]
+
+KIB = 1024
+MIB = 1024 * KIB
+
+_BOMS = (
+    (b"\xff\xfe\x00\x00", "UTF-32"),
+    (b"\x00\x00\xfe\xff", "UTF-32"),
+    (b"\xff\xfe", "UTF-16"),
+    (b"\xfe\xff", "UTF-16"),
+)
+
+
+def _size_text(size: int) -> str:
+    if size >= MIB:
+        return f"{size / MIB:.1f} MB"
+    if size >= KIB:
+        return f"{size / KIB:.0f} KB"
+    return f"{size} bytes"
+
+
+def _file_kind(mode: int) -> str:
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "not a regular file"
+
+
+def read_user_bytes(path: str | Path, *, what: str, max_bytes: int, error: ErrorFactory) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes``; anything else raises ``error(one line)``.
+
+    The file's kind is checked before it is opened (opening a FIFO waits for a
+    writer, a device may never end), and its size before it is read whole.
+    """
+    path = Path(path)
+    try:
+        info = os.stat(path)
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from exc
+    except ValueError as exc:  # an embedded NUL byte in the path
+        raise error(f"cannot read {what} {path!r}: {exc}") from exc
+    if not stat.S_ISREG(info.st_mode):
+        raise error(f"cannot read {what} {path}: it is {_file_kind(info.st_mode)}, not a file")
+    if info.st_size > max_bytes:
+        raise error(f"{what} {path} is {_size_text(info.st_size)}, over the limit of {_size_text(max_bytes)}")
+    try:
+        # O_NONBLOCK: if a FIFO was swapped in after the stat, opening it does not wait for a writer.
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from exc
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise error(f"cannot read {what} {path}: it is not a regular file")
+        with os.fdopen(fd, "rb", closefd=False) as handle:
+            data = handle.read(max_bytes + 1)  # one byte more tells a file that grew past the limit
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from exc
+    finally:
+        os.close(fd)
+    if len(data) > max_bytes:
+        raise error(f"{what} {path} is over the limit of {_size_text(max_bytes)}")
+    return data
+
+
+def decode_user_text(data: bytes, *, where: str, error: ErrorFactory) -> str:
+    """UTF-8 text (a leading UTF-8 BOM is dropped); ``where`` starts the one-line message."""
+    for bom, encoding in _BOMS:
+        if data.startswith(bom):
+            raise error(f"{where}: {encoding} text, not UTF-8 (save it as UTF-8)")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise error(f"{where}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})") from exc
+
+
+def read_user_text(path: str | Path, *, what: str, max_bytes: int, error: ErrorFactory) -> str:
+    """The UTF-8 text of a user's file (see ``read_user_bytes``); every problem is ``error(one line)``."""
+    data = read_user_bytes(path, what=what, max_bytes=max_bytes, error=error)
+    return decode_user_text(data, where=f"{what} {path}", error=error)
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def parse_user_json(text: str, *, where: str, error: ErrorFactory) -> Any:
+    """Strict JSON (no NaN or Infinity) from a user's text; ``where`` starts the one-line message."""
+    try:
+        return json.loads(text, parse_constant=_refuse_constant)
+    except json.JSONDecodeError as exc:
+        raise error(f"{where}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from exc
+    except RecursionError as exc:
+        raise error(f"{where}: not valid JSON (nested too deeply)") from exc
+    except ValueError as exc:  # NaN/Infinity, or an integer with more digits than Python converts
+        raise error(f"{where}: not valid JSON ({exc})") from exc
+
+
+def read_user_json(path: str | Path, *, what: str, max_bytes: int, error: ErrorFactory) -> Any:
+    """The parsed JSON of a user's file; not a file, too big, not UTF-8, not JSON, too deep: ``error``."""
+    text = read_user_text(path, what=what, max_bytes=max_bytes, error=error)
+    return parse_user_json(text, where=f"{what} {path}", error=error)
+
+
+def read_user_toml(path: str | Path, *, what: str, max_bytes: int, error: ErrorFactory) -> dict[str, Any]:
+    """The parsed TOML of a user's file; not a file, too big, not UTF-8, not TOML, too deep: ``error``."""
+    text = read_user_text(path, what=what, max_bytes=max_bytes, error=error)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{what} {path}: not valid TOML ({exc})") from exc
+    except RecursionError as exc:
+        raise error(f"{what} {path}: not valid TOML (nested too deeply)") from exc
+
+
+# ---------------------------------------------------------------- writing
+
+
+def fsync_dir(path: str | Path) -> None:
+    """Make a folder's entries (a file created, renamed or removed in it) durable."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Replace ``path`` with ``data`` so a crash leaves the old file or the new one, never a part.
+
+    A temporary file in the same folder is written and fsynced, renamed over
+    ``path``, then the folder is fsynced so the rename itself survives a crash.
+    """
+    path = Path(path)
+    temporary = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies, as for open()
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+    fsync_dir(path.parent)
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """``atomic_write_bytes`` of UTF-8 text."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def nan_to_none(value: Any) -> Any:
+    """``value`` with every NaN or infinity, however deep in dicts, lists and tuples, replaced by None.
+
+    For strict JSON (``json.dumps(..., allow_nan=False)``): a failed evaluation's
+    fitness is NaN in memory and null on disk. Dict keys become strings, as JSON's are.
+    """
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(key): nan_to_none(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [nan_to_none(item) for item in value]
+    return value
