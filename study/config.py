@@ -9,7 +9,6 @@ Relative ``data_dir`` paths are relative to the current folder (as ``--data``).
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -18,10 +17,18 @@ from typing import Any
 from evorobogami.study.errors import ConfigError
 
 from evorobogami import data_file
+from evorobogami.files import MIB, read_user_toml
 
 DEFAULT_CONFIG_PATH = data_file("study.toml")
 ORDER_MODES = ("random", "latin_square")
+MAX_CONFIG_FILE_BYTES = MIB  # a config is a few KB (the consent text included); refuse more before reading it
+# The ranges a study can sensibly use (the README's config table states them): wide enough for any
+# real study, narrow enough that a typo (an extra zero, 1e308) is refused instead of logged as the plan.
+MAX_SIMULATIONS_PER_ENVIRONMENT = 1000
+MAX_PRACTICE_TIME_LIMIT_S = 4 * 3600.0
+MAX_SECONDS_BETWEEN_SIMULATIONS = 3600.0
 MAX_SIMULATION_DURATION_S = 600.0
+MAX_SEED = 2**32 - 1
 
 
 @dataclass(frozen=True)
@@ -65,14 +72,7 @@ def load_config(path: str | Path | None = None, *, overrides: Mapping[str, Any] 
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read study config {path}: {exc.strerror or exc}") from exc
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"study config {path}: not valid TOML ({exc})") from exc
+    return read_user_toml(path, what="study config", max_bytes=MAX_CONFIG_FILE_BYTES, error=ConfigError)
 
 
 def _parse_value(key: str, value: Any, source: str) -> Any:
@@ -93,25 +93,24 @@ def _show(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _integer(low: int | None = None) -> Callable[[Any], int]:
+def _integer(low: int, high: int) -> Callable[[Any], int]:
     def parse(value: Any) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise _BadValueError(f"must be a whole number, got {_show(value)}")
-        if low is not None and value < low:
-            raise _BadValueError(f"must be at least {low}, got {value}")
+        if not low <= value <= high:
+            raise _BadValueError(f"must be a whole number in [{low}, {high}], got {_show(value)}")
         return value
 
     return parse
 
 
-def _number(low: float, high: float = math.inf, *, low_open: bool = False) -> Callable[[Any], float]:
+def _number(low: float, high: float, *, low_open: bool = False) -> Callable[[Any], float]:
     def parse(value: Any) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
             raise _BadValueError(f"must be a number, got {_show(value)}")
         if (value <= low if low_open else value < low) or value > high:
             bracket = "(" if low_open else "["
-            upper = "" if math.isinf(high) else f"{high:g}"
-            raise _BadValueError(f"must be in {bracket}{low:g}, {upper or 'inf'}], got {value}")
+            raise _BadValueError(f"must be in {bracket}{low:g}, {high:g}], got {_show(value)}")
         return float(value)
 
     return parse
@@ -168,11 +167,11 @@ _PARSERS: dict[str, Callable[[Any], Any]] = {
     "consent_text": _consent,
     "environments": _environments,
     "order_mode": _order_mode,
-    "simulations_per_environment": _integer(1),
+    "simulations_per_environment": _integer(1, MAX_SIMULATIONS_PER_ENVIRONMENT),
     "practice_enabled": _boolean,
-    "practice_time_limit_s": _number(0.0),
-    "min_seconds_between_simulations": _number(0.0),
+    "practice_time_limit_s": _number(0.0, MAX_PRACTICE_TIME_LIMIT_S),
+    "min_seconds_between_simulations": _number(0.0, MAX_SECONDS_BETWEEN_SIMULATIONS),
     "simulation_duration_s": _number(0.0, MAX_SIMULATION_DURATION_S, low_open=True),
-    "seed": _integer(),
+    "seed": _integer(0, MAX_SEED),
     "data_dir": _data_dir,
 }
