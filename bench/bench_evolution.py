@@ -32,7 +32,8 @@ from collections.abc import Sequence
 import numpy as np
 from evorobogami.evolution.evaluation import Evaluation, ProcessPoolEvaluator, SerialEvaluator
 from evorobogami.evolution.operators import random_genomes
-from evorobogami.evolution.run import RunConfig, read_metrics, run_map_elites
+from evorobogami.evolution.run import RunConfig, run_map_elites
+from evorobogami.evolution.run_folder import RunFolder
 
 
 class InstantEvaluator(SerialEvaluator):
@@ -84,7 +85,7 @@ def algorithm_cost(env: str, iterations: int, batch: int) -> float:
     with tempfile.TemporaryDirectory() as folder:
         config = RunConfig(env=env, seed=1, iterations=iterations, batch_size=batch, duration_s=30.0)
         run_map_elites(config, folder, evaluator=InstantEvaluator())
-        metrics = read_metrics(folder)
+        metrics = RunFolder(folder).read_metrics()
     # Per-iteration wall time minus the (instant) evaluation, over the second half: archive full by then.
     steps = np.diff(metrics["wall_seconds"]) - metrics["eval_seconds"][1:]
     half = steps[len(steps) // 2:]

@@ -32,21 +32,25 @@ from __future__ import annotations
 
 import json
 import re
-import tomllib
 import zlib
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from evorobogami.evolution.errors import CampaignConfigError, EvolutionError
+from evorobogami.evolution.errors import CampaignConfigError, EvolutionError, RunConfigError
 from evorobogami.evolution.evaluation import Evaluator, make_evaluator
 from evorobogami.evolution.operators import VariationParams
-from evorobogami.evolution.run import MAX_DURATION_S, RunConfig, is_complete, run_map_elites
+from evorobogami.evolution.run import MAX_DURATION_S, RunConfig, run_map_elites
+from evorobogami.evolution.run_folder import RunFolder
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
-CAMPAIGN_FILE = "campaign.json"
+from evorobogami.files import MIB, atomic_write_text, read_user_toml
+
+CAMPAIGN_FILE = "campaign.json"  # in the runs folder: the campaign's settings, for the analysis
+MAX_CAMPAIGN_FILE_BYTES = MIB
 _CONDITION_NAME = re.compile(r"H(\d+)")
 _KEYS = {
     "name", "designs", "environments", "conditions", "repeats", "seed", "iterations", "batch_size",
@@ -162,12 +166,7 @@ def _parse_condition(item: Any, path: Path) -> Condition:
 def load_campaign(path: str | Path) -> CampaignConfig:
     """Read and check a campaign TOML file; every problem is a CampaignConfigError naming the key."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise CampaignConfigError(f"cannot read campaign config {path}: {exc.strerror or exc}") from exc
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise CampaignConfigError(f"{path}: not valid TOML ({exc})") from exc
+    data = read_user_toml(path, what="campaign config", max_bytes=MAX_CAMPAIGN_FILE_BYTES, error=CampaignConfigError)
     unknown = sorted(set(data) - _KEYS)
     if unknown:
         raise _fail(path, unknown[0], f"is not a campaign key (allowed: {', '.join(sorted(_KEYS))})")
@@ -246,9 +245,18 @@ def load_campaign(path: str | Path) -> CampaignConfig:
     )
     try:
         config.runs(Path("."))  # every run's own checks (e.g. humans > initial population)
-    except EvolutionError as exc:
-        raise CampaignConfigError(f"{path}: {exc}") from exc
+    except RunConfigError as exc:
+        raise _fail(path, exc.key, exc.problem) from exc
     return config
+
+
+def _make_runs_folder(out_dir: Path) -> None:
+    if out_dir.exists() and not out_dir.is_dir():
+        raise EvolutionError(f"runs folder {out_dir} is a file, not a folder")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise EvolutionError(f"cannot make runs folder {out_dir}: {exc.strerror or exc}") from exc
 
 
 @dataclass(frozen=True)
@@ -266,16 +274,20 @@ def run_campaign(
     *,
     evaluator: Evaluator | None = None,
     progress: bool = True,
+    notify: Callable[[str], None] | None = None,
 ) -> CampaignSummary:
-    """Run every (environment, condition, repeat) not yet finished; see the module docstring."""
+    """Run every (environment, condition, repeat) not yet finished; see the module docstring.
+
+    ``notify`` receives each run's notes (``run_map_elites``; they name the run's files).
+    """
     from tqdm import tqdm
 
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / CAMPAIGN_FILE).write_text(json.dumps(config.to_dict(), indent=1) + "\n", encoding="utf-8")
+    _make_runs_folder(out_dir)
+    atomic_write_text(out_dir / CAMPAIGN_FILE, json.dumps(config.to_dict(), indent=1) + "\n")
     planned = config.runs(out_dir)
-    pending = [(run, path) for run, path in planned if not is_complete(path, run.iterations)]
-    resumed = sum(1 for _, path in pending if (path / "run.json").exists())
+    pending = [(run, path) for run, path in planned if not RunFolder(path).is_complete(run.iterations)]
+    resumed = sum(1 for _, path in pending if RunFolder(path).has_run())
     own_evaluator = evaluator is None
     evaluator = evaluator or make_evaluator(workers=config.workers, dask_address=config.dask)
     try:
@@ -284,7 +296,8 @@ def run_campaign(
             def one(item: tuple[RunConfig, Path]) -> None:
                 run, path = item
                 run_map_elites(run, path, evaluator=evaluator, resume=True,
-                               progress=progress and config.parallel_runs == 1)
+                               progress=progress and config.parallel_runs == 1,
+                               notify=notify)
                 bar.update(1)
 
             if config.parallel_runs == 1:

@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from evorobogami.evolution.run import RunConfig
 
 _RUN_OPTIONS = {
     # option dest -> RunConfig field
@@ -18,6 +23,8 @@ _RUN_OPTIONS = {
     "designs": "designs",
     "duration": "duration_s",
 }
+# RunConfig field -> the option a user typed, for messages about a setting
+_OPTION_OF = {field: "--" + opt.replace("_", "-") for opt, field in _RUN_OPTIONS.items()}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -27,7 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "evolve",
         help="run MAP-Elites seeded with human designs",
         description="Run MAP-Elites (the paper's defaults: 30 initial designs, 2000 iterations of 30 children, "
-        "a 20x20 archive). With --resume, settings not given are read from the run folder.",
+        "a 20x20 archive). With --resume or --restart, settings not given are read from the run folder.",
     )
     evolve.add_argument("--env", choices=ENVIRONMENT_NAMES, help="environment")
     evolve.add_argument("--designs", help="design dataset: `evorobogami export` output, an original study bag or "
@@ -36,7 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evolve.add_argument("--max-per-participant", type=int, dest="max_per_participant",
                         help="at most K designs per participant (default: the paper's, H5 1, H15 2, H25/H30 3)")
     evolve.add_argument("--exclude-synthetic", action="store_true", help="skip designs marked synthetic")
-    evolve.add_argument("--iterations", type=int, help="iterations after the initial population (default: 2000)")
+    evolve.add_argument("--iterations", type=int, help="iterations after the initial population (default: 2000; "
+                        "0 evaluates only the initial population)")
     evolve.add_argument("--batch", type=int, help="children per iteration (default: 30)")
     evolve.add_argument("--initial-population", type=int, dest="initial_population",
                         help="initial population size (default: 30)")
@@ -46,7 +54,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     engine = evolve.add_mutually_exclusive_group()
     engine.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     engine.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address, e.g. tcp://HOST:8786")
-    evolve.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    again = evolve.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    again.add_argument("--restart", action="store_true",
+                       help="delete the run in --out (its metrics, checkpoints and archive) and start it again")
     evolve.add_argument("--no-progress", action="store_true", help="no progress bar")
     evolve.set_defaults(handler=run_evolve)
 
@@ -68,45 +79,61 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     analyze.set_defaults(handler=run_analyze)
 
 
-def _run_config(args: argparse.Namespace) -> Any:
-    from evorobogami.evolution.errors import EvolutionError
-    from evorobogami.evolution.run import RUN_FILE, RunConfig, read_run_config
+def _run_config(args: argparse.Namespace) -> RunConfig:
+    from evorobogami.evolution.errors import EvolutionError, RunConfigError
+    from evorobogami.evolution.run import RunConfig, read_run_config
+    from evorobogami.evolution.run_folder import RunFolder
 
     given = {field: getattr(args, opt) for opt, field in _RUN_OPTIONS.items() if getattr(args, opt) is not None}
     if args.exclude_synthetic:
         given["exclude_synthetic"] = True
     if "designs" in given:
         given["designs"] = str(Path(given["designs"]).resolve())
-    out = Path(args.out)
-    if args.resume and (out / RUN_FILE).exists():
-        values = read_run_config(out).to_dict()
+    folder = RunFolder(args.out)
+    folder.check_can_hold_a_run()
+    if (args.resume or args.restart) and folder.has_run():
+        values = read_run_config(folder.path).to_dict()
     else:
         for option, field in (("--env", "env"), ("--seed", "seed")):
             if field not in given and args.resume:
-                raise EvolutionError(f"no run to resume in {out} ({RUN_FILE} is missing); give {option} to start one")
+                raise EvolutionError(f"no run to resume in {folder} (it has no run file); give {option} to start one")
             if field not in given:
                 raise EvolutionError(f"{option} is required (unless --resume continues a run)")
         values = {}  # RunConfig supplies the paper's defaults
     values.update(given)
-    return RunConfig.from_dict(values)
+    try:
+        return RunConfig.from_dict(values)
+    except RunConfigError as exc:
+        if exc.key == "designs":
+            raise EvolutionError(f"--humans {values.get('humans')} needs --designs (a design dataset)") from exc
+        raise EvolutionError(f"{_OPTION_OF.get(exc.key, exc.key)} {exc.problem}") from exc
+
+
+def _note(command: str) -> Callable[[str], None]:
+    def note(message: str) -> None:
+        print(f"evorobogami {command}: note: {message}", file=sys.stderr, flush=True)
+
+    return note
 
 
 def run_evolve(args: argparse.Namespace) -> int:
     from evorobogami.evolution.evaluation import make_evaluator
-    from evorobogami.evolution.run import run_map_elites
+    from evorobogami.evolution.run import check_run_folder, run_map_elites
+    from evorobogami.evolution.run_folder import ARCHIVE_FILE
 
     config = _run_config(args)
+    check_run_folder(config, args.out, resume=args.resume, restart=args.restart)  # before any worker starts
     with make_evaluator(workers=args.workers, dask_address=args.dask) as evaluator:
         print(f"evolve: {config.env} {config.label} seed {config.seed}, {config.iterations} iterations of "
               f"{config.batch_size}, evaluations on {evaluator.description}, into {args.out}")
-        result = run_map_elites(config, args.out, evaluator=evaluator, resume=args.resume,
-                                progress=not args.no_progress)
+        result = run_map_elites(config, args.out, evaluator=evaluator, resume=args.resume, restart=args.restart,
+                                progress=not args.no_progress, notify=_note("evolve"))
     metrics = result.metrics
     print(
         f"{config.env} {config.label}: {result.iteration} iterations, {result.evaluations} evaluations "
         f"({result.failed_evaluations} failed, discarded); coverage {metrics.coverage:.1%}, "
         f"QD-score {metrics.qd_score:.3f}, mean fitness {metrics.mean_fitness:.4f} m, "
-        f"best {metrics.best_fitness:.4f} m; archive in {Path(args.out) / 'archive.json'}"
+        f"best {metrics.best_fitness:.4f} m; archive in {Path(args.out) / ARCHIVE_FILE}"
     )
     return 0
 
@@ -126,7 +153,8 @@ def run_experiment(args: argparse.Namespace) -> int:
         print(f"experiment {config.name}: {runs} runs ({len(config.environments)} environments x "
               f"{len(config.conditions)} conditions x {config.repeats} repeats) into {out}, "
               f"evaluations on {evaluator.description}")
-        summary = run_campaign(config, out, evaluator=evaluator, progress=not args.no_progress)
+        summary = run_campaign(config, out, evaluator=evaluator, progress=not args.no_progress,
+                               notify=_note("experiment"))
     print(f"experiment {config.name}: {summary.started} runs started, {summary.resumed} resumed, "
           f"{summary.skipped} already finished; analyse with: evorobogami analyze {out} --out REPORT_DIR")
     return 0

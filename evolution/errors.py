@@ -19,3 +19,13 @@ class CampaignConfigError(EvolutionError, ValueError):
 
 class AnalysisError(EvolutionError):
     """A runs folder that holds nothing to analyse, or runs that cannot be compared."""
+
+
+class RunConfigError(EvolutionError, ValueError):
+    """A run setting out of range. ``key`` is the ``RunConfig`` field, so each caller can name it its own way
+    (the CLI as its option, a campaign as its TOML key)."""
+
+    def __init__(self, key: str, problem: str) -> None:
+        super().__init__(f"{key} {problem}")
+        self.key = key
+        self.problem = problem

@@ -1,18 +1,8 @@
-"""One MAP-Elites run: initial population, batches of children, metrics, checkpoints, the final archive.
+"""One MAP-Elites run: its configuration and its loop (initial population, batches of children).
 
-A run lives in one folder:
-
-- ``run.json``: the run's configuration (written first).
-- ``seeds.json``: the initial population, human designs first (participant,
-  version, recorded fitness) then random genomes.
-- ``metrics.csv``: one row per iteration (0 = the initial population), appended
-  and flushed as it happens: ``METRIC_COLUMNS``.
-- ``checkpoint.pkl``: after every iteration, written atomically (a temporary
-  file, fsync, ``os.replace``): the pyribs archive object itself, the numpy
-  generator's state (the run's only random state, see ``evolution.operators``),
-  the iteration, the counters and the length of ``metrics.csv`` at that point.
-- ``archive.json``: when the run reaches its last iteration, every elite's
-  cell, fitness, features, genome and design JSON (``evolution.archive``).
+The run's files (``run.json``, ``seeds.json``, ``metrics.csv``, the
+checkpoints and ``archive.json``) are written and read by
+``evolution.run_folder``, which describes them.
 
 Determinism: all random draws (random genomes, parents, variation) come from
 one ``numpy.random.Generator`` seeded with the run's seed, in the run's
@@ -23,18 +13,16 @@ workers, and a run killed at any moment and continued with ``resume=True``
 flight is redone with the same random draws) ends with the same archive, bit
 for bit, as one that was never interrupted. Resuming may also raise
 ``iterations`` to extend a finished run.
+
+Nothing saved is thrown away without ``restart=True``: a folder that holds a
+run's results but no usable checkpoint is refused, not started again.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
-import json
-import math
-import os
-import pickle
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,38 +36,15 @@ from evorobogami.evolution.archive import (
     insert,
     make_archive,
 )
-from evorobogami.evolution.errors import EvolutionError, RunDirectoryError
+from evorobogami.evolution.errors import EvolutionError, RunConfigError, RunDirectoryError
 from evorobogami.evolution.evaluation import Evaluator, SerialEvaluator
 from evorobogami.evolution.operators import VariationParams, make_children
-from evorobogami.evolution.seeding import default_cap, initial_population, load_designs, select_humans
+from evorobogami.evolution.run_folder import RUN_FILE, RunFolder, RunState
+from evorobogami.evolution.seeding import HumanDesign, default_cap, initial_population, load_designs, select_humans
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 from ribs.archives import GridArchive
 
-RUN_FILE = "run.json"
-SEEDS_FILE = "seeds.json"
-METRICS_FILE = "metrics.csv"
-CHECKPOINT_FILE = "checkpoint.pkl"
-ARCHIVE_FILE = "archive.json"
-RUN_FORMAT = "evorobogami-run"
-CHECKPOINT_FORMAT = "evorobogami-checkpoint"
-FORMAT_VERSION = 1
 MAX_DURATION_S = 600.0
-
-METRIC_COLUMNS = (
-    "iteration",
-    "evaluations",
-    "failed_evaluations",
-    "num_elites",
-    "coverage",
-    "qd_score",
-    "mean_fitness",
-    "best_fitness",
-    "elite_mean_fitness",
-    "new_cells",
-    "improved_cells",
-    "eval_seconds",
-    "wall_seconds",
-)
 
 
 @dataclass(frozen=True)
@@ -101,22 +66,23 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         if self.env not in ENVIRONMENT_NAMES:
-            raise EvolutionError(f"unknown environment '{self.env}' (allowed: {', '.join(ENVIRONMENT_NAMES)})")
+            raise RunConfigError("env", f"'{self.env}' is not an environment (allowed: {', '.join(ENVIRONMENT_NAMES)})")
         _check_int("seed", self.seed, 0)
         _check_int("iterations", self.iterations, 0)
-        _check_int("batch", self.batch_size, 1)
-        _check_int("initial population", self.initial_population, 1)
+        _check_int("batch_size", self.batch_size, 1)
+        _check_int("initial_population", self.initial_population, 1)
         _check_int("humans", self.humans, 0)
         if self.humans > self.initial_population:
-            raise EvolutionError(
-                f"--humans {self.humans} is more than the initial population of {self.initial_population}"
-            )
+            raise RunConfigError("humans", f"({self.humans}) is more than the initial population "
+                                           f"of {self.initial_population}")
         if self.humans and not self.designs:
-            raise EvolutionError(f"--humans {self.humans} needs --designs (a design dataset)")
+            raise RunConfigError("designs", f"(a design dataset) is needed to seed {self.humans} human designs")
         if self.max_per_participant is not None:
-            _check_int("max per participant", self.max_per_participant, 1)
-        if not (isinstance(self.duration_s, int | float) and 0 < self.duration_s <= MAX_DURATION_S):
-            raise EvolutionError(f"--duration must be in (0, {MAX_DURATION_S:g}] seconds, got {self.duration_s}")
+            _check_int("max_per_participant", self.max_per_participant, 1)
+        if isinstance(self.duration_s, bool) or not (
+            isinstance(self.duration_s, int | float) and 0 < self.duration_s <= MAX_DURATION_S
+        ):
+            raise RunConfigError("duration_s", f"must be in (0, {MAX_DURATION_S:g}] seconds, got {self.duration_s!r}")
 
     @property
     def label(self) -> str:
@@ -136,14 +102,17 @@ class RunConfig:
         known = {f.name for f in dataclasses.fields(RunConfig)}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise RunDirectoryError(f"run configuration has an unknown key '{unknown[0]}'")
+            raise RunConfigError(unknown[0], "is not a run setting")
+        for key in ("env", "seed"):
+            if key not in data:
+                raise RunConfigError(key, "is missing")
         values = dict(data)
         if "variation" in values:
-            values["variation"] = VariationParams.from_dict(values["variation"])
-        try:
-            return RunConfig(**values)
-        except TypeError as exc:
-            raise RunDirectoryError(f"run configuration is incomplete: {exc}") from exc
+            try:
+                values["variation"] = VariationParams.from_dict(values["variation"])
+            except (AttributeError, TypeError, ValueError) as exc:
+                raise RunConfigError("variation", f"is not a table of variation parameters ({exc})") from exc
+        return RunConfig(**values)
 
     def differences(self, other: RunConfig) -> list[str]:
         """Keys that make ``other`` a different run (``iterations`` may grow, ``designs`` may move)."""
@@ -151,20 +120,18 @@ class RunConfig:
         return [key for key in mine if key not in ("iterations", "designs") and mine[key] != theirs[key]]
 
 
-def _check_int(name: str, value: Any, minimum: int) -> None:
+def _check_int(key: str, value: Any, minimum: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise EvolutionError(f"{name} must be a whole number of at least {minimum}, got {value}")
+        raise RunConfigError(key, f"must be a whole number of at least {minimum}, got {value!r}")
 
 
-@dataclass
-class RunState:
-    archive: GridArchive
-    rng: np.random.Generator
-    iteration: int
-    evaluations: int
-    failed_evaluations: int
-    metrics_offset: int
-    wall_seconds: float
+def read_run_config(out_dir: str | Path) -> RunConfig:
+    """The configuration of the run in ``out_dir`` (its ``run.json``)."""
+    folder = RunFolder(out_dir)
+    try:
+        return RunConfig.from_dict(folder.read_run())
+    except RunConfigError as exc:
+        raise RunDirectoryError(f"{folder.file(RUN_FILE)}: {exc}") from exc
 
 
 @dataclass(frozen=True)
@@ -176,138 +143,16 @@ class RunResult:
     iteration: int
     evaluations: int
     failed_evaluations: int
-
-
-# ---------------------------------------------------------------- files
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    temporary = path.with_name(path.name + ".tmp")
-    with open(temporary, "wb") as handle:
-        handle.write(data)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(temporary, path)
-    directory = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(directory)
-    finally:
-        os.close(directory)
-
-
-def json_safe(value: Any) -> Any:
-    """NaN and infinities become null, so the files are strict JSON."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {key: json_safe(item) for key, item in value.items()}
-    if isinstance(value, list | tuple):
-        return [json_safe(item) for item in value]
-    return value
-
-
-def _write_json(path: Path, document: dict[str, Any]) -> None:
-    _write_atomic(path, (json.dumps(json_safe(document), indent=1) + "\n").encode("utf-8"))
-
-
-def read_run_config(out_dir: Path) -> RunConfig:
-    path = Path(out_dir) / RUN_FILE
-    try:
-        document = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise RunDirectoryError(f"cannot read {path}: {exc.strerror or exc}") from exc
-    except json.JSONDecodeError as exc:
-        raise RunDirectoryError(f"{path}: not valid JSON ({exc})") from exc
-    if not isinstance(document, dict) or document.get("format") != RUN_FORMAT:
-        raise RunDirectoryError(f"{path}: not an evolution run file")
-    return RunConfig.from_dict(document["config"])
-
-
-def is_complete(out_dir: Path, iterations: int | None = None) -> bool:
-    """Whether the folder holds a finished run (of at least ``iterations`` iterations)."""
-    path = Path(out_dir) / ARCHIVE_FILE
-    if not path.exists():
-        return False
-    try:
-        document = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError):
-        return False
-    return iterations is None or int(document.get("iteration", -1)) >= iterations
-
-
-def _save_checkpoint(out_dir: Path, config: RunConfig, state: RunState) -> None:
-    payload = {
-        "format": CHECKPOINT_FORMAT,
-        "format_version": FORMAT_VERSION,
-        "config": config.to_dict(),
-        "iteration": state.iteration,
-        "evaluations": state.evaluations,
-        "failed_evaluations": state.failed_evaluations,
-        "metrics_offset": state.metrics_offset,
-        "wall_seconds": state.wall_seconds,
-        "rng_state": state.rng.bit_generator.state,
-        "archive": state.archive,
-    }
-    _write_atomic(out_dir / CHECKPOINT_FILE, pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL))
-
-
-def _load_checkpoint(out_dir: Path) -> RunState:
-    path = out_dir / CHECKPOINT_FILE
-    try:
-        payload = pickle.loads(path.read_bytes())
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError) as exc:
-        raise RunDirectoryError(f"{path}: damaged checkpoint ({exc})") from exc
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise RunDirectoryError(f"{path}: not an evolution checkpoint")
-    rng = np.random.default_rng()
-    rng.bit_generator.state = payload["rng_state"]
-    return RunState(
-        archive=payload["archive"],
-        rng=rng,
-        iteration=int(payload["iteration"]),
-        evaluations=int(payload["evaluations"]),
-        failed_evaluations=int(payload["failed_evaluations"]),
-        metrics_offset=int(payload["metrics_offset"]),
-        wall_seconds=float(payload["wall_seconds"]),
-    )
-
-
-def _metrics_header() -> bytes:
-    return (",".join(METRIC_COLUMNS) + "\n").encode()
-
-
-def _metrics_row(values: dict[str, Any]) -> bytes:
-    buffer = io.StringIO()
-    csv.writer(buffer, lineterminator="\n").writerow([_format_cell(values[column]) for column in METRIC_COLUMNS])
-    return buffer.getvalue().encode()
-
-
-def _format_cell(value: Any) -> str:
-    # repr() of a float is the shortest string that reads back to the same bits.
-    return repr(float(value)) if isinstance(value, float) else str(value)
-
-
-def read_metrics(out_dir: Path) -> dict[str, np.ndarray]:
-    """``metrics.csv`` as one float array per column."""
-    path = Path(out_dir) / METRICS_FILE
-    try:
-        with open(path, encoding="utf-8", newline="") as handle:
-            rows = list(csv.DictReader(handle))
-    except OSError as exc:
-        raise RunDirectoryError(f"cannot read {path}: {exc.strerror or exc}") from exc
-    try:
-        return {column: np.array([float(row[column]) for row in rows]) for column in METRIC_COLUMNS}
-    except (KeyError, TypeError, ValueError) as exc:
-        raise RunDirectoryError(f"{path}: malformed metrics ({exc})") from exc
+    notes: tuple[str, ...] = ()
 
 
 # ---------------------------------------------------------------- the loop
 
 
 class _Run:
-    def __init__(self, config: RunConfig, out_dir: Path, evaluator: Evaluator, progress: bool) -> None:
+    def __init__(self, config: RunConfig, folder: RunFolder, evaluator: Evaluator, progress: bool) -> None:
         self.config = config
-        self.out_dir = out_dir
+        self.folder = folder
         self.evaluator = evaluator
         self.progress = progress
         self.session_start = time.perf_counter()
@@ -316,31 +161,26 @@ class _Run:
     def wall(self) -> float:
         return self.wall_at_start + time.perf_counter() - self.session_start
 
-    def start(self) -> RunState:
+    def start(self, humans: list[HumanDesign], *, restart: bool) -> RunState:
         config = self.config
-        humans = []
-        if config.humans:  # a bad dataset fails before the run folder is made
-            designs = load_designs(config.designs)  # type: ignore[arg-type]
-            humans = select_humans(
-                designs, config.env, config.humans, config.cap, exclude_synthetic=config.exclude_synthetic
-            )
         rng = np.random.default_rng(config.seed)
         genomes, origins = initial_population(humans, config.initial_population, rng)
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        _write_json(self.out_dir / RUN_FILE, {"format": RUN_FORMAT, "format_version": FORMAT_VERSION,
-                                              "config": config.to_dict()})
-        _write_json(
-            self.out_dir / SEEDS_FILE,
+        if restart:
+            self.folder.remove_run()
+        self.folder.create()
+        self.folder.write_run(config.to_dict())
+        self.folder.write_seeds(
             {"env": config.env, "humans": config.humans, "max_per_participant": config.cap,
-             "population": [{**origin, "genome": genome.tolist()} for origin, genome in zip(origins, genomes,
-                                                                                           strict=True)]},
+             "population": [{**origin, "genome": genome.tolist()}
+                            for origin, genome in zip(origins, genomes, strict=True)]},
         )
-        (self.out_dir / METRICS_FILE).write_bytes(_metrics_header())
-        state = RunState(make_archive(), rng, 0, 0, 0, len(_metrics_header()), 0.0)
+        metrics_offset = self.folder.start_metrics()
+        state = RunState(make_archive(), rng, 0, 0, 0, metrics_offset, 0.0)
         self.step(state, genomes, iteration=0)
         return state
 
     def step(self, state: RunState, genomes: np.ndarray, iteration: int) -> None:
+        """Evaluate one batch, insert it, append its metrics row, checkpoint."""
         eval_start = time.perf_counter()
         evaluations = self.evaluator.evaluate(genomes, self.config.env, self.config.duration_s)
         eval_seconds = time.perf_counter() - eval_start
@@ -348,40 +188,29 @@ class _Run:
         state.iteration = iteration
         state.evaluations += inserted.evaluated
         state.failed_evaluations += inserted.failed
-        metrics = archive_metrics(state.archive)
-        row = _metrics_row(
+        state.metrics_offset += self.folder.append_metrics(
             {
                 "iteration": iteration,
                 "evaluations": state.evaluations,
                 "failed_evaluations": state.failed_evaluations,
-                **metrics.to_dict(),
+                **archive_metrics(state.archive).to_dict(),
                 "new_cells": inserted.new_cells,
                 "improved_cells": inserted.improved,
                 "eval_seconds": eval_seconds,
                 "wall_seconds": self.wall(),
             }
         )
-        with open(self.out_dir / METRICS_FILE, "ab") as handle:
-            handle.write(row)
-            handle.flush()
-            os.fsync(handle.fileno())
-        state.metrics_offset += len(row)
         state.wall_seconds = self.wall()
-        _save_checkpoint(self.out_dir, self.config, state)
+        self.folder.save_checkpoint(self.config.to_dict(), state)
 
-    def resume(self) -> RunState:
-        state = _load_checkpoint(self.out_dir)
+    def resume(self, state: RunState) -> RunState:
         if state.iteration > self.config.iterations:
             raise RunDirectoryError(
-                f"{self.out_dir} is already at iteration {state.iteration}; ask for at least that many iterations"
+                f"{self.folder} is already at iteration {state.iteration}; ask for at least that many iterations"
             )
-        metrics = self.out_dir / METRICS_FILE
-        if not metrics.exists() or metrics.stat().st_size < state.metrics_offset:
-            raise RunDirectoryError(f"{metrics} is shorter than its checkpoint says; the run folder was changed")
-        os.truncate(metrics, state.metrics_offset)
+        self.folder.cut_metrics(state.metrics_offset)
         self.wall_at_start = state.wall_seconds
-        _write_json(self.out_dir / RUN_FILE, {"format": RUN_FORMAT, "format_version": FORMAT_VERSION,
-                                              "config": self.config.to_dict()})
+        self.folder.write_run(self.config.to_dict())
         return state
 
     def iterate(self, state: RunState) -> None:
@@ -406,28 +235,62 @@ class _Run:
                 bar.set_postfix(coverage=f"{float(metrics.coverage):.0%}", best=f"{float(metrics.obj_max):.3f}")
                 bar.update(1)
 
-    def finish(self, state: RunState) -> RunResult:
+    def finish(self, state: RunState, notes: tuple[str, ...]) -> RunResult:
         config = self.config
-        document = archive_to_json(
-            state.archive,
-            env=config.env,
-            condition=config.label,
-            seed=config.seed,
-            iteration=state.iteration,
-            evaluations=state.evaluations,
-            failed_evaluations=state.failed_evaluations,
-            duration_s=config.duration_s,
+        self.folder.write_archive(
+            archive_to_json(
+                state.archive,
+                env=config.env,
+                condition=config.label,
+                seed=config.seed,
+                iteration=state.iteration,
+                evaluations=state.evaluations,
+                failed_evaluations=state.failed_evaluations,
+                duration_s=config.duration_s,
+            )
         )
-        _write_json(self.out_dir / ARCHIVE_FILE, document)
         return RunResult(
-            out_dir=self.out_dir,
+            out_dir=self.folder.path,
             config=config,
             archive=state.archive,
             metrics=archive_metrics(state.archive),
             iteration=state.iteration,
             evaluations=state.evaluations,
             failed_evaluations=state.failed_evaluations,
+            notes=notes,
         )
+
+
+def check_run_folder(config: RunConfig, out_dir: str | Path, *, resume: bool = False, restart: bool = False) -> str:
+    """Whether ``run_map_elites`` would "start", "restart" or "resume" in ``out_dir``; refuses what it would refuse.
+
+    Changes nothing, so a caller can check before it starts workers.
+    """
+    folder = RunFolder(out_dir)
+    folder.check_can_hold_a_run()
+    if restart:
+        return "restart"
+    if not folder.has_run():
+        existing = folder.existing_files()
+        if existing:
+            raise RunDirectoryError(f"{folder} holds run files ({', '.join(existing)}) but no {RUN_FILE}; "
+                                    "choose another folder")
+        return "start"
+    if not resume:
+        raise RunDirectoryError(f"{folder} already holds a run; pass --resume to continue it, or choose another --out")
+    stored = read_run_config(folder.path)
+    different = stored.differences(config)
+    if different:
+        key = different[0]
+        raise RunDirectoryError(
+            f"{folder} holds a run with {key}={stored.to_dict()[key]!r}, not {config.to_dict()[key]!r}; "
+            "a resumed run must keep its settings (only --iterations may change)"
+        )
+    if folder.has_checkpoint():
+        return "resume"
+    if folder.has_results():
+        raise RunDirectoryError(f"{folder} has a run but no checkpoint; move it away or pass --restart")
+    return "start"  # killed during the initial population: nothing was computed yet
 
 
 def run_map_elites(
@@ -436,31 +299,36 @@ def run_map_elites(
     *,
     evaluator: Evaluator | None = None,
     resume: bool = False,
+    restart: bool = False,
     progress: bool = False,
+    notify: Callable[[str], None] | None = None,
 ) -> RunResult:
-    """Run (or, with ``resume``, continue) MAP-Elites into ``out_dir``; see the module docstring."""
-    out_dir = Path(out_dir)
-    has_run = (out_dir / RUN_FILE).exists()
-    if has_run and not resume:
-        raise RunDirectoryError(f"{out_dir} already holds a run; pass --resume to continue it, or choose another --out")
-    if not has_run and any((out_dir / name).exists() for name in (METRICS_FILE, CHECKPOINT_FILE, ARCHIVE_FILE)):
-        raise RunDirectoryError(f"{out_dir} holds run files but no {RUN_FILE}; choose another --out")
-    if has_run:
-        stored = read_run_config(out_dir)
-        different = stored.differences(config)
-        if different:
-            key = different[0]
-            raise RunDirectoryError(
-                f"{out_dir} holds a run with {key}={stored.to_dict()[key]!r}, not {config.to_dict()[key]!r}; "
-                "a resumed run must keep its settings (only --iterations may change)"
-            )
+    """Run (``resume``: continue; ``restart``: delete and start again) MAP-Elites into ``out_dir``.
+
+    ``notify`` receives a line for anything the user should know that is not an
+    error (a damaged checkpoint replaced by the previous one); the same lines
+    are in ``RunResult.notes``. See the module docstring.
+    """
+    folder = RunFolder(out_dir)
+    how = check_run_folder(config, folder.path, resume=resume, restart=restart)
+    checkpoint = folder.load_checkpoint() if how == "resume" else None
+    notes = (checkpoint.note,) if checkpoint is not None and checkpoint.note else ()
+    for note in notes:
+        if notify is not None:
+            notify(note)
+    humans = []
+    if checkpoint is None and config.humans:  # a bad dataset fails before the run folder is made or changed
+        humans = select_humans(
+            load_designs(config.designs),  # type: ignore[arg-type]
+            config.env, config.humans, config.cap, exclude_synthetic=config.exclude_synthetic,
+        )
     own_evaluator = evaluator is None
     evaluator = evaluator or SerialEvaluator()
     try:
-        run = _Run(config, out_dir, evaluator, progress)
-        state = run.resume() if has_run and (out_dir / CHECKPOINT_FILE).exists() else run.start()
+        run = _Run(config, folder, evaluator, progress)
+        state = run.start(humans, restart=how == "restart") if checkpoint is None else run.resume(checkpoint.state)
         run.iterate(state)
-        return run.finish(state)
+        return run.finish(state, notes)
     finally:
         if own_evaluator:
             evaluator.close()

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 from evorobogami.evolution.archive import elites_by_index
 from evorobogami.evolution.evaluation import DaskEvaluator, ProcessPoolEvaluator, SerialEvaluator
-from evorobogami.evolution.run import ARCHIVE_FILE, METRIC_COLUMNS, RunConfig, read_metrics, run_map_elites
+from evorobogami.evolution.run import RunConfig, run_map_elites
+from evorobogami.evolution.run_folder import ARCHIVE_FILE, METRIC_COLUMNS, RunFolder
 from evorobogami.sim.design import design_from_dict, design_from_genome, design_to_dict, design_to_genome
 
 from evorobogami.cli import main as cli_main
@@ -29,7 +30,7 @@ def _config(**changes) -> RunConfig:
 
 def _assert_same_run(first: Path, second: Path) -> None:
     assert (first / ARCHIVE_FILE).read_bytes() == (second / ARCHIVE_FILE).read_bytes()
-    a, b = read_metrics(first), read_metrics(second)
+    a, b = RunFolder(first).read_metrics(), RunFolder(second).read_metrics()
     for column in METRIC_COLUMNS:
         if column not in TIMING_COLUMNS:
             assert np.array_equal(a[column], b[column], equal_nan=True), column
@@ -51,7 +52,7 @@ def reference(tmp_path_factory) -> Path:
 
 
 def test_metrics_file_and_final_archive(reference: Path):
-    metrics = read_metrics(reference)
+    metrics = RunFolder(reference).read_metrics()
     assert list(metrics["iteration"]) == list(range(7))
     assert list(metrics["evaluations"]) == [6 + 4 * i for i in range(7)]
     assert np.all(np.diff(metrics["num_elites"]) >= 0)

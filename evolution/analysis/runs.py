@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,7 +11,10 @@ import numpy as np
 from evorobogami.evolution.archive import fitness_grid
 from evorobogami.evolution.campaign import CAMPAIGN_FILE
 from evorobogami.evolution.errors import AnalysisError, EvolutionError
-from evorobogami.evolution.run import ARCHIVE_FILE, RUN_FILE, RunConfig, is_complete, read_metrics, read_run_config
+from evorobogami.evolution.run import RunConfig, read_run_config
+from evorobogami.evolution.run_folder import ARCHIVE_FILE, RUN_FILE, RunFolder
+
+from evorobogami.files import MIB, read_user_json
 
 
 @dataclass
@@ -56,14 +58,10 @@ class RunSet:
                 if name in groups}
 
 
-def _load_record(folder: Path) -> RunRecord:
-    config = read_run_config(folder)
-    path = folder / ARCHIVE_FILE
-    try:
-        archive = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise AnalysisError(f"{path}: cannot read the final archive ({exc})") from exc
-    return RunRecord(path=folder, config=config, metrics=read_metrics(folder), archive=archive,
+def _load_record(path: Path) -> RunRecord:
+    folder = RunFolder(path)
+    archive = folder.read_archive()
+    return RunRecord(path=path, config=read_run_config(path), metrics=folder.read_metrics(), archive=archive,
                      grid=fitness_grid(archive))
 
 
@@ -73,9 +71,10 @@ def _condition_order(runs_dir: Path, records: list[RunRecord]) -> list[str]:
     campaign = runs_dir / CAMPAIGN_FILE
     if campaign.exists():
         try:
-            order = [c["name"] for c in json.loads(campaign.read_text(encoding="utf-8"))["conditions"]]
-        except (OSError, json.JSONDecodeError, KeyError, TypeError):
-            order = []
+            document = read_user_json(campaign, what="campaign file", max_bytes=MIB, error=AnalysisError)
+            order = [c["name"] for c in document["conditions"]]
+        except (AnalysisError, KeyError, TypeError):
+            order = []  # the order is a nicety: without it, conditions sort by their number of humans
     humans = {r.condition: r.config.humans for r in records}
     rest = sorted(names - set(order), key=lambda name: (humans[name], name))
     return [name for name in order if name in names] + rest
@@ -94,11 +93,12 @@ def load_runs(runs_dir: str | Path) -> RunSet:
         except EvolutionError:
             incomplete.append(folder)
             continue
-        if is_complete(folder, config.iterations):
+        if RunFolder(folder).is_complete(config.iterations):
             records.append(_load_record(folder))
         else:
             incomplete.append(folder)
     if not records:
-        raise AnalysisError(f"{runs_dir} holds no finished runs (a run folder has run.json and a final archive.json)")
+        raise AnalysisError(f"{runs_dir} holds no finished runs (a run folder has {RUN_FILE} and a final "
+                            f"{ARCHIVE_FILE})")
     return RunSet(runs_dir=runs_dir, records=records, incomplete=incomplete,
                   condition_order=_condition_order(runs_dir, records))
