@@ -31,6 +31,8 @@ from typing import Any, Protocol
 import numpy as np
 from evorobogami.evolution.errors import EvolutionError
 
+from evorobogami.files import nan_to_none
+
 CHUNKS_PER_WORKER = 4
 DASK_CONNECT_TIMEOUT_S = 20
 
@@ -50,12 +52,7 @@ class Evaluation:
     cpu_seconds: float = 0.0  # CPU time of the worker process for this evaluation
 
     def to_dict(self) -> dict[str, Any]:
-        data = asdict(self)
-        data["features"] = list(self.features)
-        for key in ("fitness", "dx", "dy"):
-            if not math.isfinite(data[key]):
-                data[key] = None
-        return data
+        return nan_to_none(asdict(self))  # features as a list, NaN fitness/dx/dy as null
 
 
 def evaluate_genome(genome: Sequence[float] | np.ndarray, env: str, duration_s: float) -> Evaluation:

@@ -56,11 +56,15 @@ from evorobogami.sim.design import GENOME_LENGTH, design_from_dict, design_from_
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 from evorobogami.sim.errors import DesignError
 
+from evorobogami.files import MIB, read_user_json
+
 EXPORT_FORMAT = "evorobogami-designs"
 EXPORT_FORMAT_VERSION = 1
 PADDING_GENE = 0.5
 PAPER_CAPS = {5: 1, 15: 2, 25: 3, 30: 3}
 _GENE_TOLERANCE = 1e-9
+# An export of a large study (100 participants x 3 environments x 11 designs) is a few MB.
+MAX_DATASET_FILE_BYTES = 256 * MIB
 
 
 @dataclass(frozen=True)
@@ -265,12 +269,7 @@ def load_designs(path: str | Path) -> list[HumanDesign]:
         raise SeedDatasetError(f"design dataset {path} does not exist")
     designs: list[HumanDesign] = []
     for file in files:
-        try:
-            data = json.loads(file.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise SeedDatasetError(f"cannot read design dataset {file}: {exc.strerror or exc}") from exc
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise SeedDatasetError(f"{file}: not valid JSON ({exc})") from exc
+        data = read_user_json(file, what="design dataset", max_bytes=MAX_DATASET_FILE_BYTES, error=SeedDatasetError)
         designs.extend(parse_designs(data, str(file)))
     return designs
 
@@ -289,7 +288,7 @@ def select_humans(
     the choice does not depend on the order of the dataset.
     """
     if count < 0:
-        raise SeedDatasetError(f"--humans must be at least 0, got {count}")
+        raise SeedDatasetError(f"the number of human designs must be at least 0, got {count}")
     if count == 0:
         return []
     cap = default_cap(count) if max_per_participant is None else max_per_participant
@@ -312,7 +311,7 @@ def select_humans(
     participants = len({d.participant for d in candidates})
     raise SeedDatasetError(
         f"only {len(chosen)} {env} designs can be chosen with at most {cap} per participant "
-        f"({len(candidates)} designs with a fitness from {participants} participants); --humans asks for {count}"
+        f"({len(candidates)} designs with a fitness from {participants} participants); {count} were asked for"
     )
 
 
@@ -328,7 +327,7 @@ def initial_population(
     Also returns, per genome, where it came from (for the run's ``seeds.json``).
     """
     if len(humans) > size:
-        raise SeedDatasetError(f"--humans {len(humans)} is more than the initial population of {size}")
+        raise SeedDatasetError(f"{len(humans)} human designs are more than the initial population of {size}")
     randoms = random_genomes(size - len(humans), rng)
     genomes = np.vstack([np.array([h.genome for h in humans]).reshape(-1, GENOME_LENGTH), randoms])
     origins = [{"origin": "human", **h.describe()} for h in humans]

@@ -26,6 +26,8 @@ from evorobogami.sim.morphology import Morphology, build_morphology
 from evorobogami.sim.world import build_robot, build_terrain, build_world
 from scipy.spatial.transform import Rotation
 
+from evorobogami.files import nan_to_none
+
 DURATION_S = 30.0
 TIME_STEP_S = 0.005
 SAMPLE_EVERY_STEPS = 20  # trajectory at 10 Hz: a GIF of 30 s shown 3x faster needs about 3.3 Hz
@@ -87,20 +89,17 @@ class Result:
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready fields (no trajectory); NaN becomes null."""
-        def finite(value: float) -> float | None:
-            return value if math.isfinite(value) else None
-
-        return {
+        return nan_to_none({
             "env": self.env,
-            "fitness": finite(self.fitness),
-            "dx": finite(self.dx),
-            "dy": finite(self.dy),
+            "fitness": self.fitness,
+            "dx": self.dx,
+            "dy": self.dy,
             "fell_off": self.fell_off,
             "failed": self.failed,
             "reason": self.reason,
             "sim_seconds": self.sim_seconds,
             "wall_seconds": self.wall_seconds,
-        }
+        })
 
 
 def fitness_of(dx: float, dy: float) -> float:

@@ -23,14 +23,16 @@ Choices (measured, see README "Simulation choices"):
 from __future__ import annotations
 
 import hashlib
-import os
 import tempfile
 from pathlib import Path
 
 import dartpy as dart
 import numpy as np
 from evorobogami.sim.environments import BLOCK_DEPTH_M, Environment
+from evorobogami.sim.errors import SimulationError
 from evorobogami.sim.morphology import Morphology
+
+from evorobogami.files import atomic_write_bytes
 
 JOINT_TORQUE_LIMIT_NM = 2.0  # about a 20 kg.cm hobby servo; the heaviest body on 2 legs sags but stays up
 FRICTION = 2.0  # the reference's Chrono ground friction (1.9-2.0)
@@ -93,10 +95,7 @@ def _terrain_mesh_file(env: Environment) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{env.name}-{digest}.stl"
     if not path.exists():
-        handle, temporary = tempfile.mkstemp(dir=folder, suffix=".stl")
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(data)
-        os.replace(temporary, path)
+        atomic_write_bytes(path, data)
     return path
 
 
@@ -122,7 +121,7 @@ def build_terrain(env: Environment) -> dart.dynamics.Skeleton:
     loader.setOptions(options)
     terrain = loader.parseSkeletonString(urdf, dart.common.Uri(f"file://{mesh_path.parent}/"))
     if terrain is None:
-        raise RuntimeError(f"DART could not load the terrain mesh {mesh_path}")
+        raise SimulationError(f"DART could not load the terrain mesh {mesh_path}")
     for node in terrain.getBodyNode(0).getShapeNodes():
         dynamics = node.getDynamicsAspect() or node.createDynamicsAspect()
         dynamics.setFrictionCoeff(FRICTION)

@@ -12,7 +12,6 @@ rewritten or deleted.
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Iterable
 from datetime import UTC, datetime
@@ -21,6 +20,9 @@ from typing import Any
 
 from evorobogami.study.errors import StudyError
 
+from evorobogami.files import fsync_dir, nan_to_none
+
+json_ready = nan_to_none  # the log's name for it: non-finite floats become null (the log is strict JSON)
 EVENTS_FILE = "events.jsonl"
 
 
@@ -31,26 +33,6 @@ def utc_now_iso() -> str:
 
 def iso_to_epoch(text: str) -> float:
     return datetime.fromisoformat(text).timestamp()
-
-
-def json_ready(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by None (the log is strict JSON)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): json_ready(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [json_ready(v) for v in value]
-    return value
-
-
-def fsync_dir(path: Path) -> None:
-    """Make a folder's new entries durable (a new file is lost in a crash until its folder is synced)."""
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class CaptureLog:

@@ -43,6 +43,8 @@ from evorobogami.study.log import utc_now_iso
 from evorobogami.study.participant import validate_participant_id
 from evorobogami.study.protocol import PRACTICE_ENVIRONMENT, SimulationRecord, Stage, StudySession
 
+from evorobogami.files import MIB, read_user_json
+
 REPLAY_FORMAT = "evorobogami-replay"
 REPLAY_FORMAT_VERSION = 1
 STEP_KINDS = ("set", "load", "simulate")
@@ -104,12 +106,7 @@ class ReplayScript:
 def load_replay_script(path: str | Path) -> ReplayScript:
     """Read and check a replay script; every problem is a ReplayScriptError naming the file and the step."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ReplayScriptError(f"cannot read replay script {path}: {exc.strerror or exc}") from exc
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ReplayScriptError(f"replay script {path}: not valid JSON ({exc})") from exc
+    data = read_user_json(path, what="replay script", max_bytes=MIB, error=ReplayScriptError)
     try:
         return dataclasses.replace(replay_script_from_dict(data), source=path)
     except ReplayScriptError as exc:
