@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# The installed product, not the checkout: build the wheel, install it with the
+# pinned constraints into a fresh venv outside the checkout, and from another
+# folder run simulate, render to PNG, replay of the demo script and a
+# 2-iteration evolve. Run by scripts/test.sh (CI); on its own after the set-up:
+#   bash scripts/check-wheel.sh
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+PYTHON="${PYTHON:-python3}"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+
+step() { printf 'check-wheel: %s\n' "$*" >&2; }
+fail() { printf 'check-wheel: FAILED: %s\n' "$*" >&2; exit 1; }
+
+step "building the wheel"
+"$PYTHON" -m pip wheel --quiet --disable-pip-version-check --no-deps -w "$work/dist" "$ROOT" > "$work/build.log" 2>&1 ||
+  { tail -n 20 "$work/build.log" >&2; fail "pip wheel"; }
+wheel=("$work"/dist/evorobogami-*.whl)
+
+# One top-level package, and the data it reads at run time inside it.
+"$PYTHON" - "${wheel[0]}" <<'PY' || fail "wheel contents"
+import sys, zipfile
+names = zipfile.ZipFile(sys.argv[1]).namelist()
+tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith((".dist-info", ".data"))}
+assert tops == {"evorobogami"}, f"top-level entries besides evorobogami: {sorted(tops - {'evorobogami'})}"
+for needed in ("evorobogami/data/environments/ground.toml", "evorobogami/data/designs/neutral.json",
+               "evorobogami/data/designs/tutorial.json", "evorobogami/data/study.toml",
+               "evorobogami/data/replays/demo.json", "evorobogami/data/experiments/default.toml",
+               "evorobogami/data/experiments/synthetic-designs.json", "evorobogami/tui/study.tcss"):
+    assert needed in names, f"{needed} is not in the wheel"
+PY
+
+step "installing it into a fresh venv with the pinned constraints"
+"$PYTHON" -m venv "$work/venv"
+"$work/venv/bin/python" -m pip install --quiet --disable-pip-version-check \
+  -c "$ROOT/requirements/constraints.txt" "${wheel[0]}" > "$work/install.log" 2>&1 ||
+  { tail -n 20 "$work/install.log" >&2; fail "pip install"; }
+
+mkdir "$work/elsewhere"
+cd "$work/elsewhere"
+export PATH="$work/venv/bin:$PATH" PYOPENGL_PLATFORM=osmesa
+installed="$("$work/venv/bin/python" -c 'import evorobogami, evorobogami.sim as s; print(s.__file__)')"
+case "$installed" in "$work/venv/"*) ;; *) fail "evorobogami.sim imported from $installed, not from the venv";; esac
+data="$("$work/venv/bin/python" -c 'from evorobogami import data_file; print(data_file())')"
+
+step "$(evorobogami --version)"
+step "simulate"
+cp "$data/designs/neutral.json" neutral.json
+evorobogami simulate neutral.json --env ground --duration 2 --json > simulate.json || fail "simulate"
+"$work/venv/bin/python" -c 'import json; assert isinstance(json.load(open("simulate.json"))["fitness"], float)' ||
+  fail "simulate printed no fitness"
+step "render to PNG"
+evorobogami render neutral.json --env valley --out neutral.png || fail "render"
+"$work/venv/bin/python" -c 'from PIL import Image; assert Image.open("neutral.png").size[0] > 0' || fail "render wrote no PNG"
+step "replay of the demo script"
+printf 'simulation_duration_s = 2\nmin_seconds_between_simulations = 0\n' > short.toml
+evorobogami replay "$data/replays/demo.json" --config short.toml --data study-data --no-preview || fail "replay"
+test -s study-data/participants/demo/events.jsonl || fail "replay wrote no capture log"
+step "a 2-iteration evolve"
+evorobogami evolve --env ground --iterations 2 --batch 4 --duration 2 --seed 1 --workers 1 --out run --no-progress ||
+  fail "evolve"
+test -s run/metrics.csv || fail "evolve wrote no metrics"
+step "passed"
