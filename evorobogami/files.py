@@ -122,7 +122,8 @@ def parse_user_json(text: str, *, where: str, error: ErrorFactory) -> Any:
     except RecursionError as exc:
         raise error(f"{where}: not valid JSON (nested too deeply)") from exc
     except ValueError as exc:  # NaN/Infinity, or an integer with more digits than Python converts
-        raise error(f"{where}: not valid JSON ({exc})") from exc
+        problem = "a number has too many digits" if "digits" in str(exc) else str(exc)
+        raise error(f"{where}: not valid JSON ({problem})") from exc
 
 
 def read_user_json(path: str | Path, *, what: str, max_bytes: int, error: ErrorFactory) -> Any:

@@ -19,7 +19,6 @@ Records are ordered by participant ID, then version.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +28,8 @@ from evorobogami.study.errors import StudyError
 from evorobogami.study.log import read_numbered_events
 from evorobogami.study.protocol import PRACTICE_ENVIRONMENT
 from evorobogami.study.registry import events_path, list_participants, participants_dir
+
+from evorobogami.files import atomic_write_text
 
 DATASET_FORMAT = "evorobogami-designs"
 DATASET_FORMAT_VERSION = 1
@@ -88,16 +89,13 @@ def export_dataset(data_dir: str | Path) -> dict[str, Any]:
 
 
 def write_dataset(dataset: dict[str, Any], path: str | Path) -> None:
-    """Write the dataset atomically (a temporary file renamed over ``path``)."""
+    """Write the dataset atomically and durably (``evorobogami.files.atomic_write_text``)."""
     path = Path(path)
     if not path.parent.is_dir():
         raise StudyError(f"cannot write {path}: folder {path.parent} does not exist")
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        temporary.write_text(json.dumps(dataset, indent=1) + "\n", encoding="utf-8")
-        os.replace(temporary, path)
+        atomic_write_text(path, json.dumps(dataset, indent=1) + "\n")
     except OSError as exc:
-        temporary.unlink(missing_ok=True)
         raise StudyError(f"cannot write {path}: {exc.strerror or exc}") from exc
 
 

@@ -15,7 +15,15 @@ import pytest
 from evorobogami.evolution.archive import elites_by_index
 from evorobogami.evolution.evaluation import DaskEvaluator, ProcessPoolEvaluator, SerialEvaluator
 from evorobogami.evolution.run import RunConfig, run_map_elites
-from evorobogami.evolution.run_folder import ARCHIVE_FILE, METRIC_COLUMNS, RunFolder
+from evorobogami.evolution.run_folder import (
+    ARCHIVE_FILE,
+    CHECKPOINT_FILE,
+    METRIC_COLUMNS,
+    METRICS_FILE,
+    PREVIOUS_CHECKPOINT_FILE,
+    RUN_FILE,
+    RunFolder,
+)
 from evorobogami.sim.design import design_from_dict, design_from_genome, design_to_dict, design_to_genome
 
 from evorobogami.cli import main as cli_main
@@ -106,6 +114,70 @@ def test_run_three_then_resume_to_six_equals_six(reference: Path, tmp_path: Path
     assert first.iteration == 3
     resumed = run_map_elites(_config(iterations=6), out, resume=True)
     assert resumed.iteration == 6
+    _assert_same_run(reference, out)
+
+
+def _flip_a_byte(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    path.write_bytes(bytes(data))
+
+
+def test_a_damaged_last_checkpoint_falls_back_one_iteration_and_says_so(reference: Path, tmp_path: Path):
+    out = tmp_path / "damaged"
+    run_map_elites(_config(iterations=3), out)
+    _flip_a_byte(out / CHECKPOINT_FILE)
+    notes: list[str] = []
+    resumed = run_map_elites(_config(iterations=6), out, resume=True, notify=notes.append)
+    assert len(notes) == 1 and "sha256 does not match" in notes[0] and "iteration 2" in notes[0]
+    assert resumed.notes == tuple(notes)
+    _assert_same_run(reference, out)  # iteration 3 was redone with the same draws: bit for bit the same
+
+
+def test_a_crash_between_the_checkpoint_renames_resumes_from_the_previous(reference: Path, tmp_path: Path):
+    out = tmp_path / "renamed"
+    run_map_elites(_config(iterations=3), out)
+    os.replace(out / CHECKPOINT_FILE, out / PREVIOUS_CHECKPOINT_FILE)  # as save_checkpoint leaves it mid-way
+    notes: list[str] = []
+    run_map_elites(_config(iterations=6), out, resume=True, notify=notes.append)
+    assert len(notes) == 1 and "is missing" in notes[0]
+    _assert_same_run(reference, out)
+
+
+def test_a_checkpoint_from_before_checksums_is_still_read(reference: Path, tmp_path: Path):
+    out = tmp_path / "version-1"
+    run_map_elites(_config(iterations=3), out)
+    for name in (CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE):
+        header, _, payload = (out / name).read_bytes().partition(b"\n")
+        assert header.startswith(b"evorobogami-checkpoint 2 ")
+        (out / name).write_bytes(payload)  # the version-1 layout: the bare pickle
+    notes: list[str] = []
+    run_map_elites(_config(iterations=6), out, resume=True, notify=notes.append)
+    assert notes == []
+    _assert_same_run(reference, out)
+
+
+def test_resume_without_a_checkpoint_is_refused_and_restart_starts_again(reference: Path, tmp_path: Path):
+    from evorobogami.evolution.errors import RunDirectoryError
+
+    out = tmp_path / "no-checkpoint"
+    run_map_elites(_config(iterations=6, seed=12), out)
+    for name in (CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE):
+        (out / name).unlink()
+    saved = {path.name: path.read_bytes() for path in out.iterdir()}
+    with pytest.raises(RunDirectoryError, match="has a run but no checkpoint; move it away or pass --restart"):
+        run_map_elites(_config(iterations=6, seed=12), out, resume=True)
+    assert {path.name: path.read_bytes() for path in out.iterdir()} == saved  # nothing truncated
+    run_map_elites(_config(iterations=6), out, restart=True)  # the explicit flag: another seed, from scratch
+    _assert_same_run(reference, out)
+
+
+def test_a_run_killed_during_its_initial_population_starts_again_on_resume(reference: Path, tmp_path: Path):
+    out = tmp_path / "killed-at-zero"
+    with pytest.raises(KeyboardInterrupt):
+        run_map_elites(_config(iterations=6), out, evaluator=_Interrupting(0))
+    assert sorted(p.name for p in out.iterdir()) == [METRICS_FILE, RUN_FILE, "seeds.json"]
+    run_map_elites(_config(iterations=6), out, resume=True)  # nothing was computed, so nothing is lost
     _assert_same_run(reference, out)
 
 
@@ -201,7 +273,8 @@ def test_human_designs_seed_the_run_and_random_ones_change_with_the_seed(dataset
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--humans", "5"], "needs --designs"),
+        (["--humans", "5"], "--humans 5 needs --designs"),
+        (["--iterations", "-2"], "--iterations must be a whole number of at least 0, got -2"),
         (["--duration", "-1"], "--duration must be in"),
         (["--workers", "0"], "--workers must be at least 1"),
         (["--humans", "3", "--designs", "/nonexistent/designs.json"], "does not exist"),

@@ -1,0 +1,429 @@
+"""Every file and folder a user hands over: one line on stderr, exit 2, and nothing saved changes.
+
+One table per command family (simulate, render, study/replay, export,
+evolve/experiment) over a corpus of bad inputs generated here (no checked-in
+binaries): not UTF-8, UTF-16 with its BOM, nested tens of thousands deep, over
+the size limit (a sparse file, so nothing big is written), not JSON/TOML, a
+folder, a FIFO, a device, missing; values out of range; run folders that would
+be truncated. Each case asserts exit status 2, exactly one line on stderr
+naming the problem, no traceback, and that every file in the data and run
+folders has the same sha256 afterwards. Most cases call ``main([...])`` in this
+process; a few go through a real subprocess, as a user's shell would.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from evorobogami.evolution.run import RunConfig, run_map_elites
+from evorobogami.evolution.run_folder import (
+    ARCHIVE_FILE,
+    CHECKPOINT_FILE,
+    METRICS_FILE,
+    PREVIOUS_CHECKPOINT_FILE,
+    RUN_FILE,
+)
+from evorobogami.study.config import load_config
+from evorobogami.study.protocol import StudySession
+
+from evorobogami import data_file
+from evorobogami.cli import main
+
+DEMO_SCRIPT = data_file("replays", "demo.json")
+HUGE_BYTES = 600 * 1024 * 1024  # over every reading limit (design 1 MB ... run files 512 MB); sparse, so free
+
+# kind -> (what the file holds or is, a fragment the one-line message must contain)
+JSON_CORPUS: dict[str, str] = {
+    "random bytes": "not UTF-8",
+    "utf-16 with BOM": "UTF-16 text, not UTF-8",
+    "nested 50000 deep": "nested too deeply",
+    "over the size limit": "over the limit",
+    "empty": "not valid JSON",
+    "not JSON": "not valid JSON",
+    "NaN": "NaN is not a JSON number",
+    "a 5000-digit number": "not valid JSON",
+    "a folder": "it is a folder",
+    "a FIFO": "it is a FIFO",
+    "a device": "it is a device",
+    "missing": "No such file or directory",
+}
+TOML_CORPUS: dict[str, str] = {
+    "random bytes": "not UTF-8",
+    "utf-16 with BOM": "UTF-16 text, not UTF-8",
+    "nested 50000 deep": "nested too deeply",
+    "over the size limit": "over the limit",
+    "not TOML": "not valid TOML",
+    "a folder": "it is a folder",
+    "a FIFO": "it is a FIFO",
+    "a device": "it is a device",
+    "missing": "No such file or directory",
+}
+
+
+def bad_file(folder: Path, kind: str, suffix: str) -> Path:
+    """A file (or not-a-file) of the given kind in ``folder``."""
+    path = folder / f"bad{suffix}"
+    toml = suffix == ".toml"
+    if kind == "random bytes":
+        path.write_bytes(bytes([0x80, 0xFF, 0xFE, 0x00, 0xC3, 0x28]) * 20)
+    elif kind == "utf-16 with BOM":
+        path.write_bytes(("seed = 1\n" if toml else '{"schema_version": 1}').encode("utf-16"))
+    elif kind == "nested 50000 deep":
+        path.write_text(("x = " + "[" * 50_000) if toml else "[" * 50_000)
+    elif kind == "over the size limit":
+        with open(path, "wb") as handle:
+            handle.truncate(HUGE_BYTES)
+    elif kind == "empty":
+        path.write_bytes(b"")
+    elif kind in ("not JSON", "not TOML"):
+        path.write_text("seed = = 3\n[[[" if toml else "{'single': 'quotes'}")
+    elif kind == "NaN":
+        path.write_text('{"schema_version": NaN}')
+    elif kind == "a 5000-digit number":
+        path.write_text("1" * 5000)
+    elif kind == "a folder":
+        path.mkdir()
+    elif kind == "a FIFO":
+        os.mkfifo(path)
+    elif kind == "a device":
+        return Path("/dev/null")
+    elif kind != "missing":
+        raise AssertionError(kind)
+    return path
+
+
+def snapshot(*folders: Path) -> dict[str, str]:
+    """relative path -> sha256 (or the kind of a non-file) of everything under the folders."""
+    seen: dict[str, str] = {}
+    for folder in folders:
+        for path in sorted(folder.rglob("*")):
+            key = str(path.relative_to(folder.parent))
+            if path.is_symlink() or not path.is_file():
+                seen[key] = "folder" if path.is_dir() else "other"
+            else:
+                seen[key] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return seen
+
+
+def assert_one_line_exit_2(run: Callable[[], tuple[int, str]], message: str, *watched: Path) -> str:
+    before = snapshot(*watched)
+    status, err = run()
+    assert "Traceback" not in err
+    assert status == 2, err
+    lines = err.strip("\n").split("\n")
+    assert len(lines) == 1 and lines[0].startswith("evorobogami "), err
+    assert message in lines[0], lines[0]
+    assert snapshot(*watched) == before, "a file in the data or run folder changed"
+    return lines[0]
+
+
+def in_process(capsys: pytest.CaptureFixture[str], args: list[str]) -> Callable[[], tuple[int, str]]:
+    def run() -> tuple[int, str]:
+        capsys.readouterr()
+        try:
+            status = main([str(a) for a in args])
+        except SystemExit as exc:  # argparse's errors
+            status = int(exc.code or 0)
+        return status, capsys.readouterr().err
+
+    return run
+
+
+def in_subprocess(args: list[str], cwd: Path) -> Callable[[], tuple[int, str]]:
+    def run() -> tuple[int, str]:
+        done = subprocess.run([sys.executable, "-m", "evorobogami.cli", *map(str, args)], cwd=cwd,
+                              stdin=subprocess.DEVNULL, capture_output=True,
+                              text=True, timeout=120)
+        return done.returncode, done.stderr
+
+    return run
+
+
+# ---------------------------------------------------------------- fixtures
+
+
+@pytest.fixture()
+def inputs(tmp_path: Path) -> Path:
+    folder = tmp_path / "inputs"
+    folder.mkdir()
+    return folder
+
+
+@pytest.fixture(scope="module")
+def study_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A data folder with one participant who accepted consent (a registry and a capture log)."""
+    data = tmp_path_factory.mktemp("study") / "data"
+    config = load_config(overrides={"data_dir": data})
+    with StudySession.open(config, "P01") as session:
+        session.accept_consent()
+    return data
+
+
+@pytest.fixture()
+def data(study_data: Path, tmp_path: Path) -> Path:
+    copy = tmp_path / "data"
+    shutil.copytree(study_data, copy)
+    return copy
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished run of one iteration (6 very short simulations)."""
+    out = tmp_path_factory.mktemp("runs") / "run"
+    run_map_elites(RunConfig(env="ground", seed=3, iterations=1, batch_size=3, initial_population=3,
+                             duration_s=0.2), out)
+    return out
+
+
+@pytest.fixture()
+def run_dir(finished_run: Path, tmp_path: Path) -> Path:
+    copy = tmp_path / "runs" / "run"
+    shutil.copytree(finished_run, copy)
+    return copy
+
+
+# ---------------------------------------------------------------- simulate and render
+
+
+@pytest.mark.parametrize("kind", JSON_CORPUS)
+def test_simulate_a_bad_design_file(kind: str, inputs: Path, capsys) -> None:
+    design = bad_file(inputs, kind, ".json")
+    assert_one_line_exit_2(in_process(capsys, ["simulate", design]), JSON_CORPUS[kind])
+
+
+@pytest.mark.parametrize("kind", JSON_CORPUS)
+def test_render_a_bad_design_file(kind: str, inputs: Path, tmp_path: Path, capsys) -> None:
+    design = bad_file(inputs, kind, ".json")
+    out = tmp_path / "pictures"
+    out.mkdir()
+    assert_one_line_exit_2(in_process(capsys, ["render", design, "--out", out / "x.png"]), JSON_CORPUS[kind], out)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["simulate", "NEUTRAL", "--duration", "1e308"], "--duration must be in (0, 600]"),
+        (["render", "NEUTRAL", "--out", "OUT/x.bmp"], "--out must end in"),
+        (["render", "NEUTRAL", "--out", "OUT/missing/x.png"], "does not exist"),
+    ],
+)
+def test_simulate_and_render_bad_options(args: list[str], message: str, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "pictures"
+    out.mkdir()
+    neutral = str(data_file("designs", "neutral.json"))
+    args = [a.replace("NEUTRAL", neutral).replace("OUT", str(out)) for a in args]
+    assert_one_line_exit_2(in_process(capsys, args), message, out)
+
+
+# ---------------------------------------------------------------- study config, replay scripts, export
+
+
+@pytest.mark.parametrize("kind", TOML_CORPUS)
+def test_replay_with_a_bad_study_config(kind: str, inputs: Path, data: Path, capsys) -> None:
+    config = bad_file(inputs, kind, ".toml")
+    args = ["replay", DEMO_SCRIPT, "--data", data, "--config", config, "--no-preview"]
+    assert_one_line_exit_2(in_process(capsys, args), TOML_CORPUS[kind], data)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("simulations_per_environment = 99999999999999999999\n", "must be a whole number in [1, 1000]"),
+        ("seed = 99999999999999999999\n", "key 'seed' must be a whole number in [0, 4294967295]"),
+        ("practice_time_limit_s = 1e308\n", "key 'practice_time_limit_s' must be in [0, 14400]"),
+        ("min_seconds_between_simulations = 1e308\n", "key 'min_seconds_between_simulations' must be in [0, 3600]"),
+        ("simulation_duration_s = 601\n", "key 'simulation_duration_s' must be in (0, 600]"),
+    ],
+)
+def test_replay_with_a_study_config_value_out_of_range(text: str, message: str, inputs: Path, data: Path,
+                                                       capsys) -> None:
+    config = inputs / "study.toml"
+    config.write_text(text)
+    args = ["replay", DEMO_SCRIPT, "--data", data, "--config", config, "--no-preview"]
+    assert_one_line_exit_2(in_process(capsys, args), message, data)
+
+
+@pytest.mark.parametrize("kind", JSON_CORPUS)
+def test_replay_a_bad_script(kind: str, inputs: Path, data: Path, capsys) -> None:
+    script = bad_file(inputs, kind, ".json")
+    assert_one_line_exit_2(in_process(capsys, ["replay", script, "--data", data, "--no-preview"]),
+                           JSON_CORPUS[kind], data)
+
+
+def test_study_with_a_config_that_is_not_utf8_in_a_real_process(inputs: Path, data: Path) -> None:
+    config = bad_file(inputs, "random bytes", ".toml")
+    args = ["study", "--config", config, "--data", data, "--participant", "P02"]
+    assert_one_line_exit_2(in_subprocess(args, inputs), "not UTF-8", data)
+
+
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("out is a folder", "cannot write"),
+        ("out's folder is missing", "does not exist"),
+        ("data is a file", "is not a folder"),
+        ("data is missing", "does not exist"),
+    ],
+)
+def test_export_bad_folders(case: str, message: str, data: Path, inputs: Path, capsys) -> None:
+    data_arg, out = data, inputs / "designs.json"
+    if case == "out is a folder":
+        out.mkdir()
+    elif case == "out's folder is missing":
+        out = inputs / "missing" / "designs.json"
+    elif case == "data is a file":
+        data_arg = inputs / "not-a-folder"
+        data_arg.write_text("x")
+    else:
+        data_arg = inputs / "missing"
+    assert_one_line_exit_2(in_process(capsys, ["export", "--data", data_arg, "--out", out]), message, data)
+
+
+# ---------------------------------------------------------------- evolve and experiment
+
+EVOLVE = ["evolve", "--env", "ground", "--seed", "1", "--iterations", "1", "--batch", "2",
+          "--initial-population", "3", "--duration", "0.2", "--workers", "1", "--no-progress"]
+
+
+@pytest.mark.parametrize("kind", JSON_CORPUS)
+def test_evolve_with_a_bad_design_dataset(kind: str, inputs: Path, tmp_path: Path, capsys) -> None:
+    designs = bad_file(inputs, kind, ".json")
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    args = [*EVOLVE, "--humans", "1", "--designs", designs, "--out", runs / "new"]
+    message = JSON_CORPUS[kind]
+    if kind == "missing":
+        message = "does not exist"
+    elif kind == "a folder":
+        message = "holds no .json design files"
+    assert_one_line_exit_2(in_process(capsys, args), message, runs)
+    assert not (runs / "new").exists()
+
+
+def _damage(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("out is a file", "is a file, not a folder"),
+        ("out's parent is a file", "is a file, not a folder"),
+        ("checkpoints deleted", "has a run but no checkpoint; move it away or pass --restart"),
+        ("both checkpoints damaged", "the previous one is unusable too"),
+        ("metrics cut short", "is shorter than its checkpoint says"),
+        ("run file not UTF-8", "run file"),
+        ("run file nested deep", "nested too deeply"),
+        ("run file of another format", "not an evolution run file"),
+        ("run without --resume", "already holds a run; pass --resume"),
+        ("negative iterations", "--iterations must be a whole number of at least 0"),
+        ("restart and resume", "not allowed with argument"),
+    ],
+)
+def test_evolve_refuses_a_run_folder_it_would_change(case: str, message: str, run_dir: Path, capsys) -> None:
+    out, args = run_dir, ["evolve", "--out", str(run_dir), "--resume", "--iterations", "2", "--workers", "1",
+                          "--no-progress"]
+    if case == "out is a file":
+        out = run_dir / RUN_FILE
+    elif case == "out's parent is a file":
+        out = run_dir / RUN_FILE / "inner"
+    elif case == "checkpoints deleted":
+        (run_dir / CHECKPOINT_FILE).unlink()
+        (run_dir / PREVIOUS_CHECKPOINT_FILE).unlink()
+    elif case == "both checkpoints damaged":
+        _damage(run_dir / CHECKPOINT_FILE)
+        _damage(run_dir / PREVIOUS_CHECKPOINT_FILE)
+    elif case == "metrics cut short":
+        os.truncate(run_dir / METRICS_FILE, 20)
+    elif case == "run file not UTF-8":
+        (run_dir / RUN_FILE).write_bytes(b"\xff" * 10)
+    elif case == "run file nested deep":
+        (run_dir / RUN_FILE).write_text("[" * 50_000)
+    elif case == "run file of another format":
+        (run_dir / RUN_FILE).write_text('{"format": "something-else"}')
+    elif case == "run without --resume":
+        args = [*EVOLVE, "--seed", "3", "--out", str(run_dir)]
+    elif case == "negative iterations":
+        args = [*EVOLVE, "--iterations", "-1", "--out", str(run_dir.parent / "new")]
+    elif case == "restart and resume":
+        args.append("--restart")
+    if out != run_dir:
+        args = [*EVOLVE, "--out", str(out)]
+    assert_one_line_exit_2(in_process(capsys, args), message, run_dir.parent)
+
+
+def test_evolve_out_is_a_file_in_a_real_process(run_dir: Path) -> None:
+    args = [*EVOLVE, "--out", run_dir / ARCHIVE_FILE]
+    assert_one_line_exit_2(in_subprocess(args, run_dir.parent), "is a file, not a folder", run_dir.parent)
+
+
+CAMPAIGN = """name = "bad"
+environments = ["ground"]
+conditions = ["H0"]
+repeats = 1
+seed = 1
+iterations = 1
+batch_size = 2
+initial_population = 3
+duration_s = 0.2
+workers = 1
+"""
+
+
+@pytest.mark.parametrize("kind", TOML_CORPUS)
+def test_experiment_with_a_bad_campaign_file(kind: str, inputs: Path, tmp_path: Path, capsys) -> None:
+    config = bad_file(inputs, kind, ".toml")
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    args = ["experiment", config, "--out", runs / "c", "--no-progress"]
+    assert_one_line_exit_2(in_process(capsys, args), TOML_CORPUS[kind], runs)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ('conditions = ["H40"]', "'humans' (40) is more than the initial population of 3"),
+        ("iterations = -1", "'iterations' must be a whole number of at least 0"),
+        ("OUT IS A FILE", "is a file, not a folder"),
+    ],
+)
+def test_experiment_bad_settings_speak_in_its_keys(change: str, message: str, inputs: Path, tmp_path: Path,
+                                                  capsys) -> None:
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    out = runs / "c"
+    text = CAMPAIGN
+    if change == "OUT IS A FILE":
+        out.write_text("x")
+    else:
+        key = change.split(" = ")[0]
+        text = "\n".join(change if line.startswith(f"{key} =") else line for line in CAMPAIGN.splitlines())
+        if 'H40' in change:
+            text += '\ndesigns = "designs.json"\n'
+    config = inputs / "campaign.toml"
+    config.write_text(text)
+    line = assert_one_line_exit_2(in_process(capsys, ["experiment", config, "--out", out, "--no-progress"]),
+                                  message, runs)
+    assert "--" not in line.split("error:")[1]  # a campaign file's error names its keys, not the CLI's options
+
+
+def test_experiment_with_a_deep_campaign_file_in_a_real_process(inputs: Path, tmp_path: Path) -> None:
+    config = bad_file(inputs, "nested 50000 deep", ".toml")
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    assert_one_line_exit_2(in_subprocess(["experiment", config, "--out", runs / "c"], inputs), "nested too deeply",
+                           runs)
+
+
+def test_simulate_a_utf16_design_in_a_real_process(inputs: Path) -> None:
+    design = bad_file(inputs, "utf-16 with BOM", ".json")
+    assert_one_line_exit_2(in_subprocess(["simulate", design], inputs), "UTF-16 text, not UTF-8")
