@@ -274,7 +274,7 @@ class _EnvironmentSection:
             from evorobogami import render
 
             render.save_animation(result, design, self.env, path)
-        except (RenderError, ImportError, AttributeError) as exc:
+        except RenderError as exc:  # OSMesa missing or unusable (render.context says which)
             note = f"{self.env} {condition}: no GIF ({exc})"
             self.report.notes.append(note)
             return "n/a"
@@ -287,7 +287,7 @@ def build_report(
 ) -> Report:
     """Analyse every finished run under ``runs_dir`` into ``out_dir`` (see the module docstring)."""
     if skip_iterations is not None and skip_iterations < 0:
-        raise AnalysisError(f"--skip-iterations must be at least 0, got {skip_iterations}")
+        raise AnalysisError(f"the iterations to skip must be at least 0, got {skip_iterations}")
     runs_dir, out = Path(runs_dir), Path(out_dir)
     runset = load_runs(runs_dir)
     out.mkdir(parents=True, exist_ok=True)
