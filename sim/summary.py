@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from evorobogami.files import nan_to_none
+
 if TYPE_CHECKING:
     from evorobogami.sim.simulate import Result
 
@@ -35,7 +37,7 @@ class ResultSummary:
     @classmethod
     def of(cls, result: Result) -> ResultSummary:
         return cls(
-            env=result.env, fitness=_finite(result.fitness), dx=_finite(result.dx), dy=_finite(result.dy),
+            env=result.env, fitness=nan_to_none(result.fitness), dx=nan_to_none(result.dx), dy=nan_to_none(result.dy),
             fell_off=bool(result.fell_off), failed=bool(result.failed), reason=str(result.reason),
             sim_seconds=float(result.sim_seconds), wall_seconds=float(result.wall_seconds),
         )
@@ -58,10 +60,6 @@ class ResultSummary:
             reason=_text(data, "reason"), sim_seconds=_seconds(data, "sim_seconds"),
             wall_seconds=_seconds(data, "wall_seconds"),
         )
-
-
-def _finite(value: float | None) -> float | None:
-    return value if value is not None and math.isfinite(value) else None
 
 
 def _field(data: dict[str, Any], name: str) -> Any:

@@ -12,7 +12,6 @@ rewritten or deleted.
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -22,6 +21,8 @@ from typing import Any
 
 from evorobogami.study.errors import LogFormatError, StudyError
 from evorobogami.study.events import Event, format_version_problem, parse_event
+
+from evorobogami.files import fsync_dir, nan_to_none
 
 EVENTS_FILE = "events.jsonl"
 
@@ -33,26 +34,6 @@ def utc_now_iso() -> str:
 
 def iso_to_epoch(text: str) -> float:
     return datetime.fromisoformat(text).timestamp()
-
-
-def json_ready(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by None (the log is strict JSON)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): json_ready(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [json_ready(v) for v in value]
-    return value
-
-
-def fsync_dir(path: Path) -> None:
-    """Make a folder's new entries durable (a new file is lost in a crash until its folder is synced)."""
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class CaptureLog:
@@ -86,7 +67,7 @@ class CaptureLog:
         now = utc_now_iso()
         stamped = [event.stamped(now) for event in events]
         data = "".join(
-            json.dumps(json_ready(event.to_json()), allow_nan=False, ensure_ascii=False) + "\n" for event in stamped
+            json.dumps(nan_to_none(event.to_json()), allow_nan=False, ensure_ascii=False) + "\n" for event in stamped
         )
         self._write(data.encode("utf-8"), durable=durable)
         return stamped

@@ -23,7 +23,9 @@ from pathlib import Path
 
 from evorobogami.study.errors import StudyError
 from evorobogami.study.events import Registered, SessionStart
-from evorobogami.study.log import EVENTS_FILE, CaptureLog, fsync_dir, read_log
+from evorobogami.study.log import EVENTS_FILE, CaptureLog, read_log
+
+from evorobogami.files import fsync_dir
 
 REGISTRY_FILE = "registry.jsonl"
 REGISTRY_LOCK = "registry.lock"
