@@ -5,8 +5,9 @@ polynomial mutation on the [0, 1] genome, reproducible from the run's seed),
 the archive (``evolution.archive``: a pyribs ``GridArchive`` of 20 x 20 cells
 over the two design features, its metrics and its JSON form), the evaluation
 back-ends (``evolution.evaluation``: this process, a process pool, Dask), the
-seed datasets and the choice of human designs (``evolution.seeding``), one run
-with its metrics file and checkpoints (``evolution.run``), campaigns from a TOML
+seed datasets and the choice of human designs (``evolution.seeding``), one run's
+configuration and loop (``evolution.run``), the run folder's files: metrics,
+checkpoints, final archive (``evolution.run_folder``), campaigns from a TOML
 file (``evolution.campaign``) and the paper's analysis (``evolution.analysis``).
 It uses sim/, and render/ only for the report's GIFs.
 

@@ -4,7 +4,8 @@ Each package's ``cli`` module has ``register(subparsers)``, which adds its
 subcommands with ``set_defaults(handler=...)``; a handler takes the parsed
 arguments and returns the exit status. Handlers import their heavy
 dependencies themselves, so ``--help`` stays fast. A user error (any of the
-packages' error families) is printed as one line and exits 2.
+packages' error families) is printed as one line and exits 2; an operating
+system error nobody anticipated (a full disk) is one line and exits 1.
 """
 
 from __future__ import annotations
@@ -60,6 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _describe_os_error(exc: OSError) -> str:
+    return f"{exc.filename}: {exc.strerror or exc}" if exc.filename else str(exc.strerror or exc)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -69,6 +74,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except user_errors as exc:
         print(f"evorobogami {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the machine's doing, not the input's (disk full, a folder made read-only mid-run)
+        print(f"evorobogami {args.command}: error: {_describe_os_error(exc)}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"evorobogami {args.command}: interrupted", file=sys.stderr)
         return 130

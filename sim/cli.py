@@ -19,7 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bench = subparsers.add_parser("bench", help="benchmark the simulator (us per step, evaluations per second)")
     bench.add_argument("--repeats", type=int, default=3, help="evaluations per environment (default: 3)")
     bench.add_argument("--env", choices=ENVIRONMENT_NAMES, action="append", help="only these environments")
-    bench.add_argument("--physics", action="store_true", help="also compare collision detectors and LCP solvers")
+    bench.add_argument("--physics", action="store_true", help="also compare the collision detectors")
     bench.set_defaults(handler=run_bench)
 
 
