@@ -10,6 +10,7 @@ import pytest
 from evorobogami.evolution.campaign import load_campaign, run_campaign
 from evorobogami.evolution.errors import CampaignConfigError
 from evorobogami.evolution.evaluation import SerialEvaluator
+from evorobogami.evolution.run_folder import ARCHIVE_FILE
 from evorobogami.sim.design import design_from_genome, design_to_dict
 
 from evorobogami.cli import main as cli_main
@@ -83,16 +84,16 @@ def test_campaign_runs_then_skips_finished_runs_and_resumes_unfinished(tmp_path:
         "ground/H0/rep-01", "ground/H0/rep-02", "ground/H2/rep-01", "ground/H2/rep-02"]
     seeds = json.loads((out / "ground/H2/rep-01/seeds.json").read_text())
     assert [p["origin"] for p in seeds["population"]] == ["human"] * 2 + ["random"] * 4
-    before = {p: (p / "archive.json").read_bytes() for p in summary.run_dirs}
+    before = {p: (p / ARCHIVE_FILE).read_bytes() for p in summary.run_dirs}
 
     again = run_campaign(config, out, evaluator=SerialEvaluator(), progress=False)
     assert (again.started, again.resumed, again.skipped) == (0, 0, 4)
 
     unfinished = out / "ground/H0/rep-02"
-    (unfinished / "archive.json").unlink()
+    (unfinished / ARCHIVE_FILE).unlink()
     third = run_campaign(config, out, evaluator=SerialEvaluator(), progress=False)
     assert (third.started, third.resumed, third.skipped) == (0, 1, 3)
-    assert {p: (p / "archive.json").read_bytes() for p in summary.run_dirs} == before
+    assert {p: (p / ARCHIVE_FILE).read_bytes() for p in summary.run_dirs} == before
 
 
 def test_experiment_cli(tmp_path: Path, capsys):

@@ -22,6 +22,7 @@ from evorobogami.evolution.run_folder import (
     METRICS_FILE,
     PREVIOUS_CHECKPOINT_FILE,
     RUN_FILE,
+    SEEDS_FILE,
     RunFolder,
 )
 from evorobogami.sim.design import design_from_dict, design_from_genome, design_to_dict, design_to_genome
@@ -72,7 +73,7 @@ def test_metrics_file_and_final_archive(reference: Path):
     assert archive["metrics"]["qd_score"] == metrics["qd_score"][-1]
     for elite in archive["elites"]:
         assert design_from_dict(elite["design"]) == design_from_genome(np.array(elite["genome"]))
-    seeds = json.loads((reference / "seeds.json").read_text())
+    seeds = json.loads((reference / SEEDS_FILE).read_text())
     assert [p["origin"] for p in seeds["population"]] == ["random"] * 6
 
 
@@ -176,7 +177,7 @@ def test_a_run_killed_during_its_initial_population_starts_again_on_resume(refer
     out = tmp_path / "killed-at-zero"
     with pytest.raises(KeyboardInterrupt):
         run_map_elites(_config(iterations=6), out, evaluator=_Interrupting(0))
-    assert sorted(p.name for p in out.iterdir()) == [METRICS_FILE, RUN_FILE, "seeds.json"]
+    assert sorted(p.name for p in out.iterdir()) == [METRICS_FILE, RUN_FILE, SEEDS_FILE]
     run_map_elites(_config(iterations=6), out, resume=True)  # nothing was computed, so nothing is lost
     _assert_same_run(reference, out)
 
@@ -212,7 +213,7 @@ def test_killed_process_resumes_to_the_same_archive(tmp_path: Path):
             "--initial-population", "6", "--duration", "0.5", "--workers", "1", "--no-progress"]
     process = subprocess.Popen([sys.executable, "-m", "evorobogami.cli", *args, "--out", str(out)],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    metrics = out / "metrics.csv"
+    metrics = out / METRICS_FILE
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and process.poll() is None:
         if metrics.exists() and metrics.read_text().count("\n") >= 4:  # header and iterations 0..2
@@ -259,7 +260,7 @@ def test_human_designs_seed_the_run_and_random_ones_change_with_the_seed(dataset
     for seed in (1, 2):
         out = tmp_path / f"h3-{seed}"
         run_map_elites(_config(iterations=1, seed=seed, humans=3, designs=str(dataset)), out)
-        population = json.loads((out / "seeds.json").read_text())["population"]
+        population = json.loads((out / SEEDS_FILE).read_text())["population"]
         assert [p["origin"] for p in population] == ["human"] * 3 + ["random"] * 3
         # H3 takes the paper's cap for 3..5 humans, one per participant: the best version of the 3 best people.
         assert [(p["participant"], p["version"]) for p in population[:3]] == [("P03", "2"), ("P02", "2"), ("P01", "2")]
