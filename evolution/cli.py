@@ -90,7 +90,6 @@ def _run_config(args: argparse.Namespace) -> RunConfig:
     if "designs" in given:
         given["designs"] = str(Path(given["designs"]).resolve())
     folder = RunFolder(args.out)
-    folder.check_can_hold_a_run()
     if (args.resume or args.restart) and folder.has_run():
         values = read_run_config(folder.path).to_dict()
     else:
@@ -117,6 +116,9 @@ def _note(command: str) -> Callable[[str], None]:
 
 
 def run_evolve(args: argparse.Namespace) -> int:
+    from evorobogami.evolution.run_folder import RunFolder
+
+    RunFolder(args.out).check_can_hold_a_run()  # before the seconds it takes to import pyribs and the simulator
     from evorobogami.evolution.evaluation import make_evaluator
     from evorobogami.evolution.run import check_run_folder, run_map_elites
     from evorobogami.evolution.run_folder import ARCHIVE_FILE

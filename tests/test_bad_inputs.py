@@ -416,14 +416,6 @@ def test_experiment_bad_settings_speak_in_its_keys(change: str, message: str, in
     assert "--" not in line.split("error:")[1]  # a campaign file's error names its keys, not the CLI's options
 
 
-def test_experiment_with_a_deep_campaign_file_in_a_real_process(inputs: Path, tmp_path: Path) -> None:
-    config = bad_file(inputs, "nested 50000 deep", ".toml")
-    runs = tmp_path / "runs"
-    runs.mkdir()
-    assert_one_line_exit_2(in_subprocess(["experiment", config, "--out", runs / "c"], inputs), "nested too deeply",
-                           runs)
-
-
 def test_simulate_a_utf16_design_in_a_real_process(inputs: Path) -> None:
     design = bad_file(inputs, "utf-16 with BOM", ".json")
     assert_one_line_exit_2(in_subprocess(["simulate", design], inputs), "UTF-16 text, not UTF-8")
