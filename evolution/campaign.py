@@ -51,6 +51,8 @@ from evorobogami.files import MIB, atomic_write_text, read_user_toml
 
 CAMPAIGN_FILE = "campaign.json"  # in the runs folder: the campaign's settings, for the analysis
 MAX_CAMPAIGN_FILE_BYTES = MIB
+MAX_REPEATS = 1000  # the paper's is 10; also the most runs in flight at once
+MAX_WORKERS = 4096
 _CONDITION_NAME = re.compile(r"H(\d+)")
 _KEYS = {
     "name", "designs", "environments", "conditions", "repeats", "seed", "iterations", "batch_size",
@@ -133,12 +135,15 @@ def _fail(path: Path, key: str, problem: str) -> CampaignConfigError:
     return CampaignConfigError(f"{path}: '{key}' {problem}")
 
 
-def _whole(data: dict[str, Any], key: str, path: Path, minimum: int, default: int | None = None) -> int:
+def _whole(data: dict[str, Any], key: str, path: Path, minimum: int, default: int | None = None,
+           *, maximum: int | None = None) -> int:
     value = data.get(key, default)
     if value is None:
         raise _fail(path, key, "is missing")
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise _fail(path, key, f"must be a whole number of at least {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise _fail(path, key, f"must be a whole number of at most {maximum}, got {value!r}")
     return value
 
 
@@ -196,7 +201,7 @@ def load_campaign(path: str | Path) -> CampaignConfig:
         raise _fail(path, "duration_s", f"must be in (0, {MAX_DURATION_S:g}] seconds, got {duration!r}")
     workers = data.get("workers")
     if workers is not None:
-        workers = _whole(data, "workers", path, 1)
+        workers = _whole(data, "workers", path, 1, maximum=MAX_WORKERS)
     dask = data.get("dask")
     if dask is not None and (not isinstance(dask, str) or not dask):
         raise _fail(path, "dask", "must be a scheduler address such as \"tcp://host:8786\"")
@@ -229,7 +234,7 @@ def load_campaign(path: str | Path) -> CampaignConfig:
         name=name,
         environments=tuple(environments),
         conditions=conditions,
-        repeats=_whole(data, "repeats", path, 1),
+        repeats=_whole(data, "repeats", path, 1, maximum=MAX_REPEATS),
         seed=_whole(data, "seed", path, 0),
         iterations=_whole(data, "iterations", path, 0, 2000),
         batch_size=_whole(data, "batch_size", path, 1, 30),
@@ -239,7 +244,7 @@ def load_campaign(path: str | Path) -> CampaignConfig:
         exclude_synthetic=exclude,
         workers=workers,
         dask=dask,
-        parallel_runs=_whole(data, "parallel_runs", path, 1, 1),
+        parallel_runs=_whole(data, "parallel_runs", path, 1, 1, maximum=MAX_REPEATS),
         out=out,
         variation=variation_params,
     )

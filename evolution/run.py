@@ -45,6 +45,10 @@ from evorobogami.sim.environments import ENVIRONMENT_NAMES
 from ribs.archives import GridArchive
 
 MAX_DURATION_S = 600.0
+# Far above the paper's 2000 x 30 (and any cluster's batch), low enough that a typo is refused at once
+# instead of allocating a billion genomes.
+MAX_ITERATIONS = 1_000_000
+MAX_BATCH = 100_000
 
 
 @dataclass(frozen=True)
@@ -68,9 +72,9 @@ class RunConfig:
         if self.env not in ENVIRONMENT_NAMES:
             raise RunConfigError("env", f"'{self.env}' is not an environment (allowed: {', '.join(ENVIRONMENT_NAMES)})")
         _check_int("seed", self.seed, 0)
-        _check_int("iterations", self.iterations, 0)
-        _check_int("batch_size", self.batch_size, 1)
-        _check_int("initial_population", self.initial_population, 1)
+        _check_int("iterations", self.iterations, 0, MAX_ITERATIONS)
+        _check_int("batch_size", self.batch_size, 1, MAX_BATCH)
+        _check_int("initial_population", self.initial_population, 1, MAX_BATCH)
         _check_int("humans", self.humans, 0)
         if self.humans > self.initial_population:
             raise RunConfigError("humans", f"({self.humans}) is more than the initial population "
@@ -120,9 +124,11 @@ class RunConfig:
         return [key for key in mine if key not in ("iterations", "designs") and mine[key] != theirs[key]]
 
 
-def _check_int(key: str, value: Any, minimum: int) -> None:
+def _check_int(key: str, value: Any, minimum: int, maximum: int | None = None) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise RunConfigError(key, f"must be a whole number of at least {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise RunConfigError(key, f"must be a whole number of at most {maximum}, got {value!r}")
 
 
 def read_run_config(out_dir: str | Path) -> RunConfig:

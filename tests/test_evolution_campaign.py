@@ -111,6 +111,8 @@ def test_experiment_cli(tmp_path: Path, capsys):
         (("conditions = [\"H0\", {name = \"H2\", humans = 2}]", "conditions = [\"X5\"]"), "not of the form H<number>"),
         (("conditions = [\"H0\", {name = \"H2\", humans = 2}]", "conditions = []"), "'conditions' must be a non-empty"),
         (("repeats = 2", "repeats = 0"), "'repeats' must be a whole number of at least 1"),
+        (("repeats = 2", "repeats = 1000000000"), "'repeats' must be a whole number of at most 1000"),
+        (("batch_size = 4", "batch_size = 1000000000"), "'batch_size' must be a whole number of at most"),
         (("repeats = 2", "repeats = 2\ncolour = 3"), "'colour' is not a campaign key"),
         (("environments = [\"ground\"]", "environments = [\"moon\"]"), "unknown environment 'moon'"),
         (("designs = \"designs.json\"", ""), "'designs' is needed"),
