@@ -366,6 +366,26 @@ def test_evolve_out_is_a_file_in_a_real_process(run_dir: Path) -> None:
     assert_one_line_exit_2(in_subprocess(args, run_dir.parent), "is a file, not a folder", run_dir.parent)
 
 
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("runs is a file", "runs folder"),
+        ("report folder is a file", "report folder"),
+        ("report folder under a file", "cannot make report folder"),
+    ],
+)
+def test_analyze_bad_folders(case: str, message: str, run_dir: Path, inputs: Path, capsys) -> None:
+    runs, out = run_dir.parent, inputs / "report"
+    if case == "runs is a file":
+        runs = run_dir / RUN_FILE
+    elif case == "report folder is a file":
+        out.write_text("x")
+    else:
+        (inputs / "file").write_text("x")
+        out = inputs / "file" / "report"
+    assert_one_line_exit_2(in_process(capsys, ["analyze", runs, "--out", out, "--no-gifs"]), message, run_dir.parent)
+
+
 CAMPAIGN = """name = "bad"
 environments = ["ground"]
 conditions = ["H0"]

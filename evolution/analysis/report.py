@@ -289,8 +289,13 @@ def build_report(
     if skip_iterations is not None and skip_iterations < 0:
         raise AnalysisError(f"the iterations to skip must be at least 0, got {skip_iterations}")
     runs_dir, out = Path(runs_dir), Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise AnalysisError(f"report folder {out} is a file, not a folder")
     runset = load_runs(runs_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise AnalysisError(f"cannot make report folder {out}: {exc.strerror or exc}") from exc
     report = Report(report_path=out / REPORT_FILE, runs=len(runset.records))
     if runset.incomplete:
         report.notes.append(f"{len(runset.incomplete)} unfinished runs left out (e.g. {runset.incomplete[0]})")

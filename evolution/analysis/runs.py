@@ -84,7 +84,8 @@ def load_runs(runs_dir: str | Path) -> RunSet:
     """Every finished run (``run.json`` and a final ``archive.json``) anywhere under ``runs_dir``."""
     runs_dir = Path(runs_dir)
     if not runs_dir.is_dir():
-        raise AnalysisError(f"runs folder {runs_dir} does not exist")
+        problem = "is not a folder" if runs_dir.exists() else "does not exist"
+        raise AnalysisError(f"runs folder {runs_dir} {problem}")
     records, incomplete = [], []
     for run_file in sorted(runs_dir.rglob(RUN_FILE)):
         folder = run_file.parent
