@@ -32,6 +32,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay.add_argument("--no-preview", action="store_true", help="draw no pictures (faster; the data is the same)")
     replay.set_defaults(handler=run_replay)
 
+    from evorobogami.tui.monitor.cli import register as register_monitor
+
+    register_monitor(subparsers)  # the experimenter's monitor (tui/monitor/)
+
 
 def _load_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     from evorobogami.study.config import load_config

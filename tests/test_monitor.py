@@ -1,0 +1,190 @@
+"""The study monitor: the read-only status model over replayed participants, the Textual app (Pilot), the CLI."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+from evorobogami.sim.design import neutral_design
+from evorobogami.study import monitor as monitor_module
+from evorobogami.study.config import StudyConfig, load_config
+from evorobogami.study.log import read_events, utc_now_iso
+from evorobogami.study.monitor import StudyMonitor, held_flocks
+from evorobogami.study.protocol import StudySession
+from evorobogami.study.registry import events_path
+from evorobogami.study.replay import load_replay_script, run_replay_headless
+from evorobogami.tui.monitor.app import MonitorApp
+from textual.widgets import DataTable
+
+from evorobogami.cli import main
+
+REPLAYS = Path(__file__).resolve().parent.parent / "data" / "replays"
+DAMAGED_TAIL = b'{"event": "simulation", "time": "2026-'
+
+
+class _StopReplayError(Exception):
+    pass
+
+
+def _config(data_dir: Path) -> StudyConfig:
+    return load_config(overrides={"data_dir": data_dir, "simulation_duration_s": 0.3})
+
+
+@pytest.fixture(scope="module")
+def replayed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """synthetic-01 finished; synthetic-02 finished, its log ending in a damaged line; synthetic-03 stopped
+    3 simulations into its second environment."""
+    data = tmp_path_factory.mktemp("monitor") / "data"
+    config = _config(data)
+    for name in ("synthetic-01", "synthetic-02"):
+        run_replay_headless(load_replay_script(REPLAYS / f"{name}.json"), config)
+    saved = []
+    script = load_replay_script(REPLAYS / "synthetic-03.json")
+    stop_at = script.simulations("practice") + 11 + 3  # 3 into the second environment
+
+    def stop_mid_environment(record: object) -> None:
+        saved.append(record)
+        if len(saved) == stop_at:
+            raise _StopReplayError
+
+    with pytest.raises(_StopReplayError):
+        run_replay_headless(script, config, on_record=stop_mid_environment)
+    with open(events_path(data, "synthetic-02"), "ab") as handle:
+        handle.write(DAMAGED_TAIL)  # what a crash in the middle of a write leaves
+    return data
+
+
+@pytest.fixture()
+def data_dir(replayed: Path, tmp_path: Path) -> Path:
+    copy = tmp_path / "data"
+    shutil.copytree(replayed, copy)
+    return copy
+
+
+def _task_fitness(data: Path, participant: str) -> dict[str, list[float | None]]:
+    events, _warnings = read_events(events_path(data, participant))
+    fitness: dict[str, list[float | None]] = {}
+    for event in events:
+        if event["event"] == "simulation":
+            fitness.setdefault(event["environment"], []).append(event["result"]["fitness"])
+    return fitness
+
+
+def _folder_state(folder: Path) -> dict[str, tuple[int, int]]:
+    return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns) for p in folder.rglob("*")}
+
+
+def test_poll_matches_the_capture_logs(data_dir: Path) -> None:
+    statuses = {s.participant: s for s in StudyMonitor(data_dir).poll()}
+    assert list(statuses) == ["synthetic-01", "synthetic-02", "synthetic-03"]
+    for participant, status in statuses.items():
+        events, _warnings = read_events(events_path(data_dir, participant))
+        first = next(e for e in events if e["event"] == "session_start")
+        assert status.environment_order == tuple(first["environment_order"])
+        assert status.number == first["participant_number"]
+        assert status.synthetic and not status.connected and status.pid is None
+        assert status.connection_check == "/proc/locks"
+        fitness = _task_fitness(data_dir, participant)[status.environment]
+        assert status.simulations == len(fitness)
+        assert status.last_fitness == fitness[-1]
+        assert status.best_fitness == max(f for f in fitness if f is not None)
+    finished = statuses["synthetic-01"]
+    assert finished.stage == "finished" and finished.environment == finished.environment_order[-1]
+    assert (finished.simulations, finished.budget, finished.warnings) == (11, 11, ())
+    middle = statuses["synthetic-03"]
+    assert middle.stage == middle.environment_order[1] and (middle.simulations, middle.budget) == (3, 11)
+    damaged = statuses["synthetic-02"]
+    assert len(damaged.warnings) == 1 and "truncated last line" in damaged.warnings[0]
+    assert damaged.stage == "finished"
+
+
+def test_connected_while_a_session_holds_the_lock_and_the_monitor_takes_none(data_dir: Path) -> None:
+    monitor = StudyMonitor(data_dir)
+    before = _folder_state(data_dir)
+    session = StudySession.open(_config(data_dir), "synthetic-03")
+    try:
+        status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
+        assert status.connected and status.pid == os.getpid() and status.connection_check == "/proc/locks"
+        # A new simulation shows on the next poll.
+        started = utc_now_iso()
+        session.record_simulation(neutral_design(), {"fitness": 0.123, "failed": False}, started, utc_now_iso())
+        status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
+        assert (status.simulations, status.last_fitness) == (4, 0.123)
+        # A failed evaluation is a warning.
+        session.record_simulation(neutral_design(), {"fitness": None, "failed": True, "reason": "unstable"},
+                                  started, utc_now_iso())
+        status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
+        assert status.failed_evaluations == 1 and any("1 failed evaluations" in w for w in status.warnings)
+        assert status.last_fitness is None and status.best_fitness is not None
+    finally:
+        session.close()
+    assert not {s.participant: s for s in monitor.poll()}["synthetic-03"].connected
+    # Polling changed nothing but the one log the session wrote (and its lock file's times, untouched).
+    after = _folder_state(data_dir)
+    changed = {name for name in before if before[name] != after.get(name)}
+    assert changed == {"participants/synthetic-03/events.jsonl"}
+
+
+def test_fallback_to_the_recorded_pid_without_proc_locks(data_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(monitor_module, "PROC_LOCKS", data_dir / "no-such-file")
+    assert held_flocks(data_dir / "no-such-file") is None
+    monitor = StudyMonitor(data_dir)
+    with StudySession.open(_config(data_dir), "synthetic-03"):
+        status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
+        assert status.connected and status.pid == os.getpid() and status.connection_check == "session_start pid"
+    status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
+    assert not status.connected and status.connection_check == "session_start pid"
+
+
+def test_errors_log_lines_naming_a_participant_are_warnings(data_dir: Path) -> None:
+    (data_dir / "errors.log").write_text("19:02 synthetic-01: Traceback (most recent call last)\nother line\n")
+    statuses = {s.participant: s for s in StudyMonitor(data_dir).poll()}
+    assert any("errors.log" in w and "Traceback" in w for w in statuses["synthetic-01"].warnings)
+    assert not any("errors.log" in w for w in statuses["synthetic-03"].warnings)
+
+
+def test_once_json_and_text(data_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["monitor", "--data", str(data_dir), "--once", "--json"]) == 0
+    document = json.loads(capsys.readouterr().out)
+    expected = [s.to_json() for s in StudyMonitor(data_dir).poll()]
+    for got, want in zip(document["participants"], expected, strict=True):
+        got.pop("stage_seconds"), want.pop("stage_seconds")  # the clock moved between the two polls
+        assert got == want
+    assert main(["monitor", "--data", str(data_dir), "--once"]) == 0
+    text = capsys.readouterr().out
+    assert "synthetic-03*" in text and "3/11" in text and "truncated last line" in text
+    assert main(["monitor", "--data", str(data_dir / "missing"), "--once"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("size", [(80, 24), (100, 30)])
+def test_app_shows_and_refreshes_the_table(data_dir: Path, size: tuple[int, int]) -> None:
+    asyncio.run(_app_shows_and_refreshes_the_table(data_dir, size))  # the project has no pytest async plugin
+
+
+async def _app_shows_and_refreshes_the_table(data_dir: Path, size: tuple[int, int]) -> None:
+    before = _folder_state(data_dir)
+    app = MonitorApp(data_dir, interval_s=0.2)
+    async with app.run_test(size=size) as pilot:
+        table = app.query_one(DataTable)
+        assert table.row_count == 3
+        assert table.get_row("synthetic-03")[4] == "3/11"
+        # Every column fits the terminal's width.
+        assert sum(column.get_render_width(table) for column in table.columns.values()) <= size[0]
+        await pilot.press("down")
+        details = str(app.query_one("#details").render())
+        assert "synthetic-02" in details and "truncated last line" in details
+        with StudySession.open(_config(data_dir), "synthetic-03") as session:
+            started = utc_now_iso()
+            session.record_simulation(neutral_design(), {"fitness": 0.5, "failed": False}, started, utc_now_iso())
+            polls = app.polls
+            while app.polls < polls + 2:
+                await pilot.pause(0.1)
+            row = table.get_row("synthetic-03")
+            assert row[4] == "4/11" and row[5] == "+0.500" and str(row[8]) == "yes"
+    after = _folder_state(data_dir)
+    assert {n for n in before if before[n] != after.get(n)} == {"participants/synthetic-03/events.jsonl"}
