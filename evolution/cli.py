@@ -67,6 +67,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     analyze.add_argument("--no-gifs", action="store_true", help="do not re-simulate and animate the best elites")
     analyze.set_defaults(handler=run_analyze)
 
+    study = subparsers.add_parser("analyze-study", help="report on a study's data folder: the paper's human-data "
+                                  "figures and tables (fitness per update, design change, maps, Table 3 with --runs)")
+    study.add_argument("--data", required=True, help="the study's data folder")
+    study.add_argument("--out", required=True, help="report folder (report.md, figures/, tables/)")
+    study.add_argument("--runs", help="folder of runs: adds the human / initial / final fitness table")
+    study.add_argument("--exclude-synthetic", action="store_true", help="leave out synthetic participants")
+    study.set_defaults(handler=run_analyze_study)
+
 
 def _run_config(args: argparse.Namespace) -> Any:
     from evorobogami.evolution.errors import EvolutionError
@@ -137,6 +145,17 @@ def run_analyze(args: argparse.Namespace) -> int:
 
     report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs)
     print(f"analyze: {report.runs} runs, {len(report.files)} files; report in {report.report_path}")
+    for note in report.notes:
+        print(f"note: {note}")
+    return 0
+
+
+def run_analyze_study(args: argparse.Namespace) -> int:
+    from evorobogami.evolution.analysis.study_report import build_study_report
+
+    report = build_study_report(args.data, args.out, runs_dir=args.runs, exclude_synthetic=args.exclude_synthetic)
+    print(f"analyze-study: {report.participants} participants, {len(report.files)} files; report in "
+          f"{report.report_path}")
     for note in report.notes:
         print(f"note: {note}")
     return 0

@@ -1,0 +1,149 @@
+"""analyze-study on replayed participants: every number in its tables checked against the capture logs."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from evorobogami.evolution.analysis.study_report import alleles_changed, build_study_report
+from evorobogami.evolution.run import RunConfig, read_metrics, run_map_elites
+from evorobogami.sim.design import neutral_design, set_allele
+from evorobogami.study.config import load_config
+from evorobogami.study.export import export_dataset, write_dataset
+from evorobogami.study.log import read_events
+from evorobogami.study.registry import events_path, list_participants
+from evorobogami.study.replay import load_replay_script, replay_script_from_dict, run_replay_headless
+
+from evorobogami.cli import main
+
+REPLAYS = Path(__file__).resolve().parent.parent / "data" / "replays"
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two synthetic participants and one scripted stand-in for a person (``synthetic: false``), 0.3 s walks."""
+    data = tmp_path_factory.mktemp("study") / "data"
+    config = load_config(overrides={"data_dir": data, "simulation_duration_s": 0.3})
+    for name in ("synthetic-01", "synthetic-02"):
+        run_replay_headless(load_replay_script(REPLAYS / f"{name}.json"), config)
+    demo = json.loads((REPLAYS / "demo.json").read_text(encoding="utf-8"))
+    demo.update(participant="P01", synthetic=False)
+    demo.pop("expected", None)
+    run_replay_headless(replay_script_from_dict(demo), config)
+    return data
+
+
+def _csv(path: Path) -> list[dict[str, str]]:
+    with open(path, encoding="utf-8", newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def _logged(data: Path) -> dict[tuple[str, str], list[dict]]:
+    """(participant, env) -> the task simulation events, in order, straight from the logs."""
+    found: dict[tuple[str, str], list[dict]] = {}
+    for participant in list_participants(data):
+        events, _warnings = read_events(events_path(data, participant))
+        for event in events:
+            if event["event"] == "simulation" and event["environment"] != "practice":
+                found.setdefault((participant, event["environment"]), []).append(event)
+    return found
+
+
+def test_alleles_changed_counts_paths() -> None:
+    neutral = neutral_design()
+    assert alleles_changed(neutral, neutral) == 0
+    two = set_allele(set_allele(neutral, "body_scale.x", 1.3), "legs[0].links[1].shape", 2)
+    assert alleles_changed(neutral, two) == 2
+    six_legs = set_allele(neutral, "num_legs", 6)  # 2 new legs of 3 links: 2 x (1 + 3 x 2) paths, and num_legs
+    assert alleles_changed(neutral, six_legs) == 15
+
+
+def test_tables_match_the_capture_logs(study: Path, tmp_path: Path) -> None:
+    report = build_study_report(study, tmp_path / "report")
+    logged = _logged(study)
+    rows = {row["env"]: row for row in _csv(tmp_path / "report" / "tables" / "environments.csv")}
+    assert set(rows) == {"ground", "sine", "valley"}
+    for env, row in rows.items():
+        per_participant = {p: events for (p, e), events in logged.items() if e == env}
+        unique_fitness = []
+        for events in per_participant.values():
+            seen = set()
+            for event in events:
+                key = json.dumps(event["design"], sort_keys=True)
+                if key not in seen:
+                    seen.add(key)
+                    unique_fitness.append(event["result"]["fitness"])
+        assert int(row["participants"]) == len(per_participant) == 3
+        assert int(row["synthetic_participants"]) == 2
+        assert int(row["simulations"]) == sum(len(v) for v in per_participant.values())
+        assert int(row["unique_designs"]) == len(unique_fitness)
+        assert float(row["mean_fitness"]) == pytest.approx(np.mean(unique_fitness), rel=1e-12)
+        assert float(row["best_fitness"]) == pytest.approx(max(unique_fitness), rel=1e-12)
+        assert float(row["mean_seconds_per_update"]) >= 0.0
+    # The unique count is the export's.
+    summary = export_dataset(study)["summary"]
+    assert {env: int(r["unique_designs"]) for env, r in rows.items()} == {
+        env: s["unique_designs"] for env, s in summary.items()}
+
+    progression = _csv(tmp_path / "report" / "tables" / "progression.csv")
+    for row in progression:
+        event = logged[(row["participant"], row["env"])][int(row["version"])]
+        assert float(row["fitness"]) == event["result"]["fitness"]
+        assert row["synthetic"] == str(row["participant"] != "P01")
+    assert len(progression) == sum(len(v) for v in logged.values())
+
+    changes = _csv(tmp_path / "report" / "tables" / "design-change.csv")
+    assert len(changes) == sum(len(v) - 1 for v in logged.values())
+    for row in changes:
+        events = logged[(row["participant"], row["env"])]
+        update = int(row["update"])
+        before, after = np.array(events[update - 1]["genome"]), np.array(events[update]["genome"])
+        assert float(row["genome_l1"]) == pytest.approx(np.abs(after - before).sum(), rel=1e-12)
+        assert (int(row["alleles_changed"]) == 0) == (events[update - 1]["design"] == events[update]["design"])
+    summary_rows = _csv(tmp_path / "report" / "tables" / "design-change-summary.csv")
+    for row in summary_rows:
+        picked = [float(r["genome_l1"]) for r in changes if r["env"] == row["env"] and r["update"] == row["update"]]
+        assert float(row["mean_genome_l1"]) == pytest.approx(np.mean(picked))
+
+    text = report.report_path.read_text(encoding="utf-8")
+    assert "2 SYNTHETIC" in text and "synthetic-01" in text
+    for name in ("ground-progression.png", "sine-progression.png", "valley-progression.png", "design-change.png",
+                 "human-archives.png"):
+        path = tmp_path / "report" / "figures" / name
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"figures/{name}" in text
+
+
+def test_exclude_synthetic_and_the_table_against_runs(study: Path, tmp_path: Path) -> None:
+    designs = tmp_path / "designs.json"
+    write_dataset(export_dataset(study), designs)
+    runs = tmp_path / "runs"
+    for humans, label in ((0, "H0"), (3, "H3")):
+        config = RunConfig(env="ground", seed=1, iterations=2, batch_size=4, initial_population=6, humans=humans,
+                           designs=str(designs) if humans else None, duration_s=0.3)
+        run_map_elites(config, runs / f"ground-{label}")
+    out = tmp_path / "report"
+    assert main(["analyze-study", "--data", str(study), "--out", str(out), "--runs", str(runs),
+                 "--exclude-synthetic"]) == 0
+    rows = {row["env"]: row for row in _csv(out / "tables" / "environments.csv")}
+    assert {int(r["participants"]) for r in rows.values()} == {1}
+    assert {r["participant"] for r in _csv(out / "tables" / "progression.csv")} == {"P01"}
+    table = {(r["env"], r["row"]): r for r in _csv(out / "tables" / "human-vs-evolution.csv")}
+    assert set(table) == {("ground", "mean"), ("ground", "best")}
+    p01 = [e["result"]["fitness"] for e in _logged(study)[("P01", "ground")]]
+    unique = list(dict.fromkeys(p01))  # the demo's designs differ whenever their fitness does
+    for kind, column, human in (("mean", "mean_fitness", np.mean(unique)), ("best", "best_fitness", max(p01))):
+        row = table[("ground", kind)]
+        assert float(row["human"]) == pytest.approx(human, rel=1e-12)
+        for label in ("H0", "H3"):
+            metrics = read_metrics(runs / f"ground-{label}")
+            assert float(row[f"{label}_initial"]) == metrics[column][0]
+            assert float(row[f"{label}_final"]) == metrics[column][-1]
+        assert float(row["human_over_final_h0"]) == pytest.approx(human / float(row["H0_final"]))
+    text = (out / "report.md").read_text(encoding="utf-8")
+    assert "Excluded as synthetic" in text and "G(B)" in text and "H3 I" in text
+    assert not math.isnan(float(table[("ground", "mean")]["human_over_final_h0"]))
+    assert main(["analyze-study", "--data", str(tmp_path / "nowhere"), "--out", str(out)]) == 2
