@@ -79,7 +79,26 @@ def random_genomes(count: int, rng: np.random.Generator) -> np.ndarray:
     return rng.random((count, GENOME_LENGTH))
 
 
-def vary(parents: np.ndarray, rng: np.random.Generator, params: VariationParams | None = None) -> np.ndarray:
+@dataclass
+class VariationTrace:
+    """What ``make_children`` did, for the lineage (``evolution.lineage``); filled in place, draws unchanged.
+
+    ``parent_rows``: (2m,) rows of the solutions the parents were drawn from; ``crossed``: (m,) whether
+    pair k was crossed; ``after_crossover``: (2m, G) the children before mutation.
+    """
+
+    parent_rows: np.ndarray | None = None
+    crossed: np.ndarray | None = None
+    after_crossover: np.ndarray | None = None
+
+
+def vary(
+    parents: np.ndarray,
+    rng: np.random.Generator,
+    params: VariationParams | None = None,
+    *,
+    trace: VariationTrace | None = None,
+) -> np.ndarray:
     """Children of ``parents`` (shape (2m, G), taken as consecutive pairs); returns (2m, G) in [0, 1].
 
     Child ``2k`` and ``2k + 1`` come from parents ``2k`` and ``2k + 1``.
@@ -90,31 +109,53 @@ def vary(parents: np.ndarray, rng: np.random.Generator, params: VariationParams 
         raise ValueError(f"parents must be an even number of genome rows, got shape {parents.shape}")
     seed = int(rng.integers(0, 2**63))
     children = np.empty_like(parents)
+    crossed = np.zeros(len(parents) // 2, dtype=bool)
+    after_crossover = np.empty_like(parents) if trace is not None else None
     with _private_global_random(seed):
         for k in range(0, len(parents), 2):
             first, second = parents[k].tolist(), parents[k + 1].tolist()
             if random.random() < params.crossover_probability:
                 tools.cxSimulatedBinaryBounded(first, second, eta=params.crossover_eta, low=GENE_LOW, up=GENE_HIGH)
+                crossed[k // 2] = True
+            if after_crossover is not None:
+                after_crossover[k], after_crossover[k + 1] = first, second
             for child in (first, second):
                 tools.mutPolynomialBounded(
                     child, eta=params.mutation_eta, low=GENE_LOW, up=GENE_HIGH, indpb=params.mutation_probability
                 )
             children[k], children[k + 1] = first, second
+    if trace is not None:
+        trace.crossed, trace.after_crossover = crossed, after_crossover
     return children
 
 
 def select_parents(solutions: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
     """``count`` rows drawn uniformly at random, with replacement, from ``solutions`` (the archive's elites)."""
-    if len(solutions) == 0:
+    return solutions[parent_rows(len(solutions), count, rng)]
+
+
+def parent_rows(available: int, count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` row numbers in [0, available), uniformly with replacement (the draws ``select_parents`` makes)."""
+    if available == 0:
         raise ValueError("cannot select parents from an empty archive")
-    return solutions[rng.integers(0, len(solutions), size=count)]
+    return rng.integers(0, available, size=count)
 
 
 def make_children(
-    solutions: np.ndarray, batch_size: int, rng: np.random.Generator, params: VariationParams | None = None
+    solutions: np.ndarray,
+    batch_size: int,
+    rng: np.random.Generator,
+    params: VariationParams | None = None,
+    *,
+    trace: VariationTrace | None = None,
 ) -> np.ndarray:
-    """A batch of ``batch_size`` children from uniformly drawn parents (an odd batch drops the last twin)."""
+    """A batch of ``batch_size`` children from uniformly drawn parents (an odd batch drops the last twin).
+
+    ``trace``, if given, is filled with the parents' rows and what the operators did (``VariationTrace``).
+    """
     pairs = (batch_size + 1) // 2
-    parents = select_parents(solutions, 2 * pairs, rng)
-    return vary(parents, rng, params)[:batch_size]
+    rows = parent_rows(len(solutions), 2 * pairs, rng)
+    if trace is not None:
+        trace.parent_rows = rows
+    return vary(solutions[rows], rng, params, trace=trace)[:batch_size]
 

@@ -11,6 +11,8 @@ A run lives in one folder:
   file, fsync, ``os.replace``): the pyribs archive object itself, the numpy
   generator's state (the run's only random state, see ``evolution.operators``),
   the iteration, the counters and the length of ``metrics.csv`` at that point.
+- ``lineage.csv``: every evaluated design's id, parents, operator and
+  human-ancestry share (``evolution.lineage``), cut back with ``metrics.csv``.
 - ``archive.json``: when the run reaches its last iteration, every elite's
   cell, fitness, features, genome and design JSON (``evolution.archive``).
 
@@ -50,7 +52,8 @@ from evorobogami.evolution.archive import (
 )
 from evorobogami.evolution.errors import EvolutionError, RunDirectoryError
 from evorobogami.evolution.evaluation import Evaluator, SerialEvaluator
-from evorobogami.evolution.operators import VariationParams, make_children
+from evorobogami.evolution.lineage import Batch, Lineage, LineageState
+from evorobogami.evolution.operators import VariationParams, VariationTrace, make_children
 from evorobogami.evolution.seeding import default_cap, initial_population, load_designs, select_humans
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 from ribs.archives import GridArchive
@@ -165,6 +168,7 @@ class RunState:
     failed_evaluations: int
     metrics_offset: int
     wall_seconds: float
+    lineage: LineageState | None = None  # None: a checkpoint from before lineage was recorded
 
 
 @dataclass(frozen=True)
@@ -247,6 +251,7 @@ def _save_checkpoint(out_dir: Path, config: RunConfig, state: RunState) -> None:
         "wall_seconds": state.wall_seconds,
         "rng_state": state.rng.bit_generator.state,
         "archive": state.archive,
+        "lineage": state.lineage,
     }
     _write_atomic(out_dir / CHECKPOINT_FILE, pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL))
 
@@ -269,6 +274,7 @@ def _load_checkpoint(out_dir: Path) -> RunState:
         failed_evaluations=int(payload["failed_evaluations"]),
         metrics_offset=int(payload["metrics_offset"]),
         wall_seconds=float(payload["wall_seconds"]),
+        lineage=payload.get("lineage"),
     )
 
 
@@ -312,6 +318,7 @@ class _Run:
         self.progress = progress
         self.session_start = time.perf_counter()
         self.wall_at_start = 0.0
+        self.lineage: Lineage | None = None  # evolution.lineage: ids, parents, human-ancestry share
 
     def wall(self) -> float:
         return self.wall_at_start + time.perf_counter() - self.session_start
@@ -336,15 +343,19 @@ class _Run:
                                                                                            strict=True)]},
         )
         (self.out_dir / METRICS_FILE).write_bytes(_metrics_header())
-        state = RunState(make_archive(), rng, 0, 0, 0, len(_metrics_header()), 0.0)
-        self.step(state, genomes, iteration=0)
+        self.lineage = Lineage(self.out_dir)
+        self.lineage.start_file()
+        state = RunState(make_archive(), rng, 0, 0, 0, len(_metrics_header()), 0.0, self.lineage.state)
+        self.step(state, genomes, iteration=0, lineage=self.lineage.initial(genomes, origins))
         return state
 
-    def step(self, state: RunState, genomes: np.ndarray, iteration: int) -> None:
+    def step(self, state: RunState, genomes: np.ndarray, iteration: int, lineage: Batch | None = None) -> None:
         eval_start = time.perf_counter()
         evaluations = self.evaluator.evaluate(genomes, self.config.env, self.config.duration_s)
         eval_seconds = time.perf_counter() - eval_start
         inserted = insert(state.archive, genomes, evaluations, iteration)
+        if self.lineage is not None and lineage is not None:
+            self.lineage.settle(lineage, state.archive, genomes, evaluations, iteration)
         state.iteration = iteration
         state.evaluations += inserted.evaluated
         state.failed_evaluations += inserted.failed
@@ -379,6 +390,9 @@ class _Run:
         if not metrics.exists() or metrics.stat().st_size < state.metrics_offset:
             raise RunDirectoryError(f"{metrics} is shorter than its checkpoint says; the run folder was changed")
         os.truncate(metrics, state.metrics_offset)
+        if state.lineage is not None:
+            self.lineage = Lineage(self.out_dir, state.lineage)
+            self.lineage.cut_file()
         self.wall_at_start = state.wall_seconds
         _write_json(self.out_dir / RUN_FILE, {"format": RUN_FORMAT, "format_version": FORMAT_VERSION,
                                               "config": self.config.to_dict()})
@@ -400,8 +414,10 @@ class _Run:
                 if len(state.archive) == 0:
                     raise EvolutionError(f"all {state.evaluations} evaluations so far failed; nothing to vary")
                 parents = elites_by_index(state.archive)["solution"]
-                children = make_children(parents, config.batch_size, state.rng, config.variation)
-                self.step(state, children, state.iteration + 1)
+                trace = VariationTrace() if self.lineage is not None else None
+                children = make_children(parents, config.batch_size, state.rng, config.variation, trace=trace)
+                batch = self.lineage.children(state.archive, trace, children) if trace is not None else None
+                self.step(state, children, state.iteration + 1, lineage=batch)
                 metrics = state.archive.stats
                 bar.set_postfix(coverage=f"{float(metrics.coverage):.0%}", best=f"{float(metrics.obj_max):.3f}")
                 bar.update(1)

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 from evorobogami.evolution.analysis import plots
+from evorobogami.evolution.analysis.lineage_report import lineage_section
 from evorobogami.evolution.analysis.measures import (
     FINAL_MEASURES,
     MILESTONE_LEVELS,
@@ -298,6 +299,8 @@ def build_report(
     for env in runset.environments:
         section = _EnvironmentSection(runset, env, out, skip_iterations, report)
         lines += section.write(gifs)
+        # evolution/analysis/lineage_report.py: human-ancestry share, human ancestors, the best elite's family tree
+        lines += lineage_section(section.groups, env, runs_dir, out, report.files, report.notes)
     lengths = {(r.env, r.condition): set() for r in runset.records}
     for r in runset.records:
         lengths[(r.env, r.condition)].add(len(r.metrics["iteration"]))
