@@ -14,8 +14,10 @@
    returns instantly (seeded random fitness and features, so the archive fills
    up to 400 elites and the checkpoint is at its largest), timing everything
    else: parent selection, SBX and mutation, archive insertion, metrics, the
-   fsynced metrics row and the atomic checkpoint. Reported as a share of the
-   evaluation time of one batch with 2 workers (target: at most 2%).
+   fsynced metrics row and the atomic checkpoint, and the lineage (ids,
+   parents, human-ancestry shares and the fsynced ``lineage.csv`` rows, timed
+   on their own too). Reported as a share of the evaluation time of one batch
+   with 2 workers (target: at most 2%).
 The load average is printed before and after: other work on the machine
 lowers the measured speedup.
 """
@@ -31,6 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from evorobogami.evolution.evaluation import Evaluation, ProcessPoolEvaluator, SerialEvaluator
+from evorobogami.evolution.lineage import Lineage
 from evorobogami.evolution.operators import random_genomes
 from evorobogami.evolution.run import RunConfig, read_metrics, run_map_elites
 
@@ -79,17 +82,46 @@ def throughput(env: str, count: int, duration_s: float) -> dict[str, float]:
     return rates
 
 
-def algorithm_cost(env: str, iterations: int, batch: int) -> float:
-    """Seconds of the algorithm's own work per iteration (evaluations free), with a full archive."""
-    with tempfile.TemporaryDirectory() as folder:
+class _LineageTimer:
+    """Times ``Lineage.children`` and ``Lineage.settle`` (the lineage's whole per-iteration work) in place."""
+
+    def __init__(self) -> None:
+        self.seconds: list[float] = []
+
+    def __enter__(self) -> _LineageTimer:
+        self.saved = (Lineage.children, Lineage.settle)
+        timer = self
+
+        def timed(method):  # type: ignore[no-untyped-def]
+            def call(*args, **kwargs):  # type: ignore[no-untyped-def]
+                begin = time.perf_counter()
+                try:
+                    return method(*args, **kwargs)
+                finally:
+                    timer.seconds.append(time.perf_counter() - begin)
+            return call
+
+        Lineage.children, Lineage.settle = timed(Lineage.children), timed(Lineage.settle)  # type: ignore[method-assign]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        Lineage.children, Lineage.settle = self.saved  # type: ignore[method-assign]
+
+
+def algorithm_cost(env: str, iterations: int, batch: int) -> tuple[float, float]:
+    """Seconds of the algorithm's own work per iteration (evaluations free), with a full archive, and of it
+    the lineage's."""
+    with tempfile.TemporaryDirectory() as folder, _LineageTimer() as timer:
         config = RunConfig(env=env, seed=1, iterations=iterations, batch_size=batch, duration_s=30.0)
         run_map_elites(config, folder, evaluator=InstantEvaluator())
         metrics = read_metrics(folder)
     # Per-iteration wall time minus the (instant) evaluation, over the second half: archive full by then.
     steps = np.diff(metrics["wall_seconds"]) - metrics["eval_seconds"][1:]
     half = steps[len(steps) // 2:]
+    # settle of the initial population, then children + settle per iteration
+    lineage = np.array(timer.seconds[1:]).reshape(-1, 2).sum(axis=1)
     print(f"  archive {int(metrics['num_elites'][-1])} elites after {iterations} iterations of {batch}")
-    return float(np.median(half))
+    return float(np.median(half)), float(np.median(lineage[len(lineage) // 2:]))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -107,11 +139,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     speedup = rates["2 workers"] / rates["1 worker"]
     print(f"  speedup 2 workers / 1 worker: {speedup:.2f}x (target >= 1.8x)")
     print(f"2. algorithm's own time per iteration (batch {args.batch}):")
-    cost = algorithm_cost(args.env, args.iterations, args.batch)
+    cost, lineage_cost = algorithm_cost(args.env, args.iterations, args.batch)
     batch_eval_seconds = args.batch / rates["2 workers"]
     share = cost / batch_eval_seconds
-    print(f"  {cost * 1e3:.2f} ms per iteration; one batch of {args.batch} evaluations takes "
-          f"{batch_eval_seconds:.2f} s with 2 workers: {share:.2%} of the evaluation time (target <= 2%)")
+    print(f"  {cost * 1e3:.2f} ms per iteration, of which the lineage {lineage_cost * 1e3:.2f} ms; one batch of "
+          f"{args.batch} evaluations takes {batch_eval_seconds:.2f} s with 2 workers: {share:.2%} of the evaluation "
+          f"time (target <= 2%; the lineage alone {lineage_cost / batch_eval_seconds:.2%})")
     print(f"done ({_load()})")
     return 0 if math.isfinite(share) else 1
 
