@@ -44,12 +44,13 @@ from typing import Any
 
 import numpy as np
 from evorobogami.evolution.archive import elites_by_index
+from evorobogami.evolution.errors import RunDirectoryError
 from evorobogami.evolution.evaluation import Evaluation
 from evorobogami.evolution.operators import VariationTrace
+from evorobogami.evolution.run_folder import LINEAGE_FILE
 from evorobogami.sim.design import allele_paths, design_from_genome
 from ribs.archives import GridArchive
 
-LINEAGE_FILE = "lineage.csv"
 LINEAGE_COLUMNS = ("id", "iteration", "parents", "operator", "origin", "fitness", "cell", "entered", "human_share",
                    "human_ancestor")
 OPERATORS = ("human", "random", "crossover", "mutation", "both", "copy")
@@ -113,8 +114,6 @@ class Lineage:
     def cut_file(self) -> None:
         """Drop the rows after the checkpoint's point (the iteration being redone)."""
         if not self.path.is_file() or self.path.stat().st_size < self.state.file_offset:
-            from evorobogami.evolution.errors import RunDirectoryError
-
             raise RunDirectoryError(f"{self.path} is shorter than its checkpoint says; the run folder was changed")
         os.truncate(self.path, self.state.file_offset)
 
