@@ -103,14 +103,6 @@ class Lineage:
 
     # ------------------------------------------------------------ the file
 
-    def start_file(self) -> None:
-        header = (",".join(LINEAGE_COLUMNS) + "\n").encode()
-        with open(self.path, "wb") as handle:
-            handle.write(header)
-            handle.flush()
-            os.fsync(handle.fileno())
-        self.state.file_offset = len(header)
-
     def cut_file(self) -> None:
         """Drop the rows after the checkpoint's point (the iteration being redone)."""
         if not self.path.is_file() or self.path.stat().st_size < self.state.file_offset:
@@ -218,7 +210,11 @@ class Lineage:
                 int(entered[k]), repr(human_share(genomes[k], batch.shares[k])), int(batch.human_ancestor[k]),
             ])
         data = buffer.getvalue().encode()
-        with open(self.path, "ab") as handle:
+        # The file starts with the initial population's rows (a run killed before them leaves none).
+        fresh = self.state.file_offset == 0
+        if fresh:
+            data = (",".join(LINEAGE_COLUMNS) + "\n").encode() + data
+        with open(self.path, "wb" if fresh else "ab") as handle:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())

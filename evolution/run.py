@@ -178,7 +178,6 @@ class _Run:
         )
         metrics_offset = self.folder.start_metrics()
         self.lineage = Lineage(self.folder.path)
-        self.lineage.start_file()
         state = RunState(make_archive(), rng, 0, 0, 0, metrics_offset, 0.0, self.lineage.state)
         self.step(state, genomes, iteration=0, lineage=self.lineage.initial(genomes, origins))
         return state

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from evorobogami.evolution.analysis.study_report import alleles_changed, build_study_report
-from evorobogami.evolution.run import RunConfig, read_metrics, run_map_elites
+from evorobogami.evolution.run import RunConfig, run_map_elites
+from evorobogami.evolution.run_folder import RunFolder
 from evorobogami.sim.design import neutral_design, set_allele
 from evorobogami.study.config import load_config
 from evorobogami.study.export import export_dataset, write_dataset
@@ -139,7 +140,7 @@ def test_exclude_synthetic_and_the_table_against_runs(study: Path, tmp_path: Pat
         row = table[("ground", kind)]
         assert float(row["human"]) == pytest.approx(human, rel=1e-12)
         for label in ("H0", "H3"):
-            metrics = read_metrics(runs / f"ground-{label}")
+            metrics = RunFolder(runs / f"ground-{label}").read_metrics()
             assert float(row[f"{label}_initial"]) == metrics[column][0]
             assert float(row[f"{label}_final"]) == metrics[column][-1]
         assert float(row["human_over_final_h0"]) == pytest.approx(human / float(row["H0_final"]))

@@ -14,7 +14,8 @@ from evorobogami.evolution.archive import insert, make_archive
 from evorobogami.evolution.evaluation import Evaluation, SerialEvaluator
 from evorobogami.evolution.lineage import LINEAGE_FILE, Lineage, sbx_weights
 from evorobogami.evolution.operators import VariationTrace, make_children
-from evorobogami.evolution.run import ARCHIVE_FILE, SEEDS_FILE, RunConfig, run_map_elites
+from evorobogami.evolution.run import RunConfig, run_map_elites
+from evorobogami.evolution.run_folder import ARCHIVE_FILE, SEEDS_FILE
 from evorobogami.sim.design import GENOME_LENGTH, allele_paths, design_from_genome
 
 from evorobogami import data_file
@@ -48,7 +49,6 @@ def _evaluation(fitness: float, features: tuple[float, float]) -> Evaluation:
 
 def test_shares_follow_crossover_weights_and_replaced_elites_are_dropped(tmp_path: Path) -> None:
     lineage = Lineage(tmp_path)
-    lineage.start_file()
     archive = make_archive()
     genomes = np.vstack([np.full(GENOME_LENGTH, 0.2), np.full(GENOME_LENGTH, 0.8)])
     batch = lineage.initial(genomes, [{"origin": "human", "participant": "P1", "version": 3}, {"origin": "random"}])
