@@ -170,6 +170,8 @@ async def _app_shows_and_refreshes_the_table(data_dir: Path, size: tuple[int, in
     before = _folder_state(data_dir)
     app = MonitorApp(data_dir, interval_s=0.2)
     async with app.run_test(size=size) as pilot:
+        while app.polls < 1:  # the first poll runs in a thread worker
+            await pilot.pause(0.05)
         table = app.query_one(DataTable)
         assert table.row_count == 3
         assert table.get_row("synthetic-03")[4] == "3/11"

@@ -13,6 +13,7 @@ from typing import ClassVar
 
 from evorobogami.study.monitor import ParticipantStatus, StudyMonitor
 from rich.text import Text
+from textual import work
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.widgets import DataTable, Footer, Static
@@ -86,6 +87,7 @@ class MonitorApp(App[None]):
         self.interval_s = interval_s
         self.statuses: dict[str, ParticipantStatus] = {}
         self.polls = 0
+        self._polling = False
 
     def compose(self) -> ComposeResult:
         yield Static(id="monitor-heading")
@@ -105,7 +107,20 @@ class MonitorApp(App[None]):
         self.refresh_table()
 
     def refresh_table(self) -> None:
-        statuses = self.monitor.poll()
+        """Poll the data folder off the UI thread (reading many logs must not freeze the screen)."""
+        if not self._polling:
+            self._polling = True
+            self._poll()
+
+    @work(thread=True, group="poll")
+    def _poll(self) -> None:
+        try:
+            statuses = self.monitor.poll()
+        finally:
+            self._polling = False
+        self.call_from_thread(self.show_statuses, statuses)
+
+    def show_statuses(self, statuses: list[ParticipantStatus]) -> None:
         self.polls += 1
         table = self.query_one(DataTable)
         for status in statuses:
