@@ -10,7 +10,9 @@ same whatever the back-end or the number of workers.
   the ``forkserver`` start method (a clean server process that has imported
   the simulator once; workers fork from it, never from a parent that holds
   threads). The batch is cut into chunks of about a quarter of a batch per
-  worker, so that a slow robot does not hold back a whole half batch.
+  worker, so that a slow robot does not hold back a whole half batch. The
+  pool comes from ``evorobogami.workers`` (shared with the study app): its
+  workers end when this process ends, however it ends.
 - ``DaskEvaluator``: an existing ``dask.distributed`` scheduler
   (``tcp://HOST:8786``); one task per genome, gathered in submission order.
   Its workers need this project installed (``pip install -e .``).
@@ -19,17 +21,17 @@ same whatever the back-end or the number of workers.
 from __future__ import annotations
 
 import math
-import multiprocessing
 import os
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol
 
 import numpy as np
 from evorobogami.evolution.errors import EvolutionError
+
+from evorobogami.workers import start_worker_pool
 
 CHUNKS_PER_WORKER = 4
 DASK_CONNECT_TIMEOUT_S = 20
@@ -125,9 +127,9 @@ class ProcessPoolEvaluator(_ClosingContext):
             raise EvolutionError(f"--workers must be at least 1, got {workers}")
         self.workers = workers
         self.description = f"process pool of {workers} worker{'s' if workers > 1 else ''}"
-        context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload(["evorobogami.sim.simulate", "evorobogami.evolution.evaluation"])
-        self._executor = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+        self._executor = start_worker_pool(
+            workers, preload=("evorobogami.sim.simulate", "evorobogami.evolution.evaluation")
+        )
 
     def evaluate(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
         genomes = np.asarray(genomes, dtype=float)

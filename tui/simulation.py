@@ -6,19 +6,24 @@ descriptors to pass on). So the pool uses the forkserver method and is warmed
 up (fork server and worker started) before ``App.run()``; a worker that dies
 later is replaced by the fork server, which needs no file descriptors from
 the app. dartpy holds the GIL while it steps, so a thread would freeze the UI:
-a process keeps it responsive.
+a process keeps it responsive. The pool comes from ``evorobogami.workers``, whose
+workers end when the app's process ends, however it ends (a kill -9 or a
+dropped SSH connection leaves no fork server, worker or resource tracker behind).
 """
 
 from __future__ import annotations
 
 import asyncio
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
 from evorobogami.sim.design import Design
 from evorobogami.sim.simulate import Result, simulate
 from evorobogami.study.errors import StudyError
+
+from evorobogami.workers import start_worker_pool
+
+# The fork server imports the simulator once, so a replacement worker starts warm.
+PRELOAD = ("evorobogami.sim.simulate",)
 
 
 def _warm_up() -> bool:
@@ -33,16 +38,9 @@ class SimulationRunner:
     """Runs ``sim.simulate`` in a worker process; ``await runner.simulate(design, env)`` from the app."""
 
     def __init__(self) -> None:
-        self._context = multiprocessing.get_context("forkserver")
-        # The fork server imports the simulator once, so a replacement worker starts warm. As with
-        # spawn, a worker imports the __main__ module: a script that uses this needs a main guard.
-        self._context.set_forkserver_preload(["evorobogami.sim.simulate"])
-        self._executor = self._start_executor()
-
-    def _start_executor(self) -> ProcessPoolExecutor:
-        executor = ProcessPoolExecutor(max_workers=1, mp_context=self._context)
-        executor.submit(_warm_up).result()
-        return executor
+        # As with spawn, a worker imports the __main__ module: a script that uses this needs a main guard.
+        self._executor = start_worker_pool(1, preload=PRELOAD)
+        self._executor.submit(_warm_up).result()  # fork server and worker up before the app takes the terminal
 
     async def simulate(self, design: Design, env_name: str, *, duration_s: float) -> Result:
         """Simulate in the worker; a crashed worker is replaced and reported as a StudyError."""
@@ -51,7 +49,7 @@ class SimulationRunner:
             return await loop.run_in_executor(self._executor, _simulate_in_worker, design, env_name, duration_s)
         except BrokenProcessPool as exc:
             self._executor.shutdown(wait=False, cancel_futures=True)
-            self._executor = ProcessPoolExecutor(max_workers=1, mp_context=self._context)
+            self._executor = start_worker_pool(1, preload=PRELOAD)
             raise StudyError("the simulator process stopped unexpectedly; nothing was recorded, try again") from exc
 
     def close(self) -> None:

@@ -1,0 +1,110 @@
+"""Test helpers for real processes: a pty to run the app in, a process's descendants, waiting for them to end."""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import pty
+import struct
+import subprocess
+import termios
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import psutil
+
+ROOT = Path(__file__).resolve().parent.parent
+EVOROBOGAMI = ROOT / ".venv" / "bin" / "evorobogami"
+
+
+class PtyProcess:
+    """A command on the slave side of a pty sized ``columns`` x ``rows``; the master is read (and kept) by a thread.
+
+    The reader matters: a process that writes to a pty nobody reads blocks once the buffer is full (sshd
+    reads a session's pty in the same way).
+    """
+
+    def __init__(self, command: Sequence[str], *, env: dict[str, str] | None = None, columns: int = 80,
+                 rows: int = 24) -> None:
+        self.master, slave = pty.openpty()
+        fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", rows, columns, 0, 0))
+        self.process = subprocess.Popen(list(command), stdin=slave, stdout=slave, stderr=slave, env=env,
+                                        start_new_session=True, cwd=ROOT)
+        os.close(slave)
+        self._output: list[bytes] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        while True:
+            try:
+                data = os.read(self.master, 65536)
+            except OSError:  # EIO once every process on the slave side has gone
+                return
+            if not data:
+                return
+            self._output.append(data)
+
+    def write(self, data: bytes) -> None:
+        os.write(self.master, data)
+
+    @property
+    def output(self) -> bytes:
+        return b"".join(self._output)
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            self.process.kill()
+        self.process.wait()
+        os.close(self.master)
+        self._reader.join(timeout=5)
+
+
+def wait_until(condition: Callable[[], object], timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+
+
+def living(processes: Sequence[psutil.Process]) -> list[psutil.Process]:
+    alive = []
+    for process in processes:
+        try:
+            if process.status() != psutil.STATUS_ZOMBIE:
+                alive.append(process)
+        except psutil.NoSuchProcess:
+            pass
+    return alive
+
+
+def describe(processes: Sequence[psutil.Process]) -> str:
+    lines = []
+    for process in processes:
+        try:
+            lines.append(f"{process.pid}: {' '.join(process.cmdline())[:160]}")
+        except psutil.Error:
+            lines.append(f"{process.pid}: (gone)")
+    return "\n".join(lines)
+
+
+def end_within(processes: Sequence[psutil.Process], timeout_s: float) -> list[psutil.Process]:
+    """Wait up to ``timeout_s`` for ``processes`` to end (reaping those that are ours); the ones still alive."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        psutil.wait_procs(processes, timeout=0.1)
+        alive = living(processes)
+        if not alive or time.monotonic() > deadline:
+            return alive
+
+
+def kill_all(processes: Sequence[psutil.Process]) -> None:
+    for process in processes:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            process.kill()
+    psutil.wait_procs(processes, timeout=5)
