@@ -44,8 +44,9 @@ def assert_killing_leaves_nothing(pid: int, descendants: list[psutil.Process]) -
     assert len(descendants) >= 3, describe(descendants)  # fork server, worker(s), resource tracker
     os.kill(pid, signal.SIGKILL)
     survivors = end_within(descendants, ORPHAN_DEADLINE_S)
+    seen = describe(survivors)
     kill_all(survivors)  # leave nothing behind even when the assertion fails
-    assert not survivors, f"still alive {ORPHAN_DEADLINE_S:.0f} s after kill -9 of {pid}:\n{describe(survivors)}"
+    assert not survivors, f"still alive {ORPHAN_DEADLINE_S:.0f} s after kill -9 of {pid}:\n{seen}"
 
 
 def test_kill_9_of_the_study_app_leaves_no_process(tmp_path: Path):
