@@ -63,13 +63,14 @@ class PtyProcess:
         self._reader.join(timeout=5)
 
 
-def wait_until(condition: Callable[[], object], timeout_s: float, what: str) -> None:
+def wait_until(condition: Callable[[], object], timeout_s: float, what: str | Callable[[], str]) -> None:
+    """Wait for ``condition``; ``what`` (or what it returns, asked only on a time-out) names it in the error."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if condition():
             return
         time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+    raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what() if callable(what) else what}")
 
 
 def living(processes: Sequence[psutil.Process]) -> list[psutil.Process]:
