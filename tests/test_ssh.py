@@ -26,8 +26,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import psutil
 import pytest
-from processes import ROOT, wait_until
+from processes import ROOT, describe, living, wait_until
 
 SETUP = ROOT / "scripts" / "setup-ssh-study.sh"
 SSHD = Path("/usr/sbin/sshd")
@@ -158,6 +159,11 @@ class Tmux:
         subprocess.run([*self.base, "kill-server"], capture_output=True)
 
 
+def account_processes(account: str) -> list[psutil.Process]:
+    """The account's living processes (a zombie has ended; it waits only for its parent to collect it)."""
+    return living([p for p in psutil.process_iter(["username"]) if p.info["username"] == account])
+
+
 def events(log: Path) -> list[dict]:
     if not log.exists():
         return []
@@ -169,6 +175,11 @@ def kinds(log: Path) -> list[str]:
 
 
 def test_participant_logs_in_over_ssh_and_simulates(study: Study, sshd: Path):
+    started = time.monotonic()
+
+    def mark(step: str) -> None:  # each step's time, shown with -s (the whole test: well under a minute)
+        print(f"{time.monotonic() - started:6.1f} s  {step}")
+
     assert "ClientAliveInterval 5" in study.sshd_block and "ClientAliveCountMax 2" in study.sshd_block
     assert study.sshd_block.index("Match User") < study.sshd_block.index("ClientAliveInterval")  # inside the block
     assert (study.data.stat().st_mode & 0o777, study.data.owner()) == (0o700, study.account)
@@ -182,6 +193,7 @@ def test_participant_logs_in_over_ssh_and_simulates(study: Study, sshd: Path):
     try:
         wait_until(lambda: "Participant ID" in tmux.screen(), 60,
                    f"the welcome screen over SSH; screen:\n{tmux.screen()}\nsshd log:\n{sshd.read_text()[-2000:]}")
+        mark("welcome screen")
         tmux.keys("P01", literal=True)
 
         def consented() -> bool:  # focus moves ID field -> consent text -> "I agree": Tab and Enter until it takes
@@ -199,21 +211,26 @@ def test_participant_logs_in_over_ssh_and_simulates(study: Study, sshd: Path):
                 time.sleep(0.3)
             return "practice_start" in kinds(log)
 
+        mark("consent")
         wait_until(practising, 60, lambda: f"the practice; screen:\n{tmux.screen()}")
         wait_until(lambda: "Simulate" in tmux.screen(), 30, lambda: f"the practice designer; screen:\n{tmux.screen()}")
+        mark("practice designer")
         tmux.keys("s", literal=True)
         wait_until(lambda: "simulation" in kinds(log), 60, lambda: f"a simulation record; screen:\n{tmux.screen()}")
+        mark("simulation recorded")
         record = next(event for event in events(log) if event["event"] == "simulation")
         assert record["environment"] == "practice"
         shown = f"f = {record['result']['fitness']:+.3f} m"
         wait_until(lambda: shown in tmux.screen(), 30, lambda: f"'{shown}' on the screen; screen:\n{tmux.screen()}")
 
+        mark("fitness on screen")
         tmux.keys("C-q")
         wait_until(tmux.exited, 30, lambda: f"ssh to end after ctrl+q; screen:\n{tmux.screen()}")
+        mark("ssh ended")
         assert "session_close" in kinds(log)
         # The session's processes (the app, its fork server, worker and resource tracker) are gone with it.
-        wait_until(lambda: subprocess.run(["pgrep", "-u", study.account], capture_output=True).returncode == 1,
-                   10, f"no process of {study.account} left")
+        wait_until(lambda: not account_processes(study.account), 10,
+                   lambda: f"no process of the account left; left:\n{describe(account_processes(study.account))}")
     finally:
         tmux.close()
 
