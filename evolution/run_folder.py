@@ -46,9 +46,8 @@ from evorobogami.evolution.errors import RunDirectoryError
 from evorobogami.files import MIB, atomic_write_bytes, nan_to_none, read_user_bytes, read_user_json, read_user_text
 
 if TYPE_CHECKING:  # pyribs (and numba under it) takes seconds to import: not needed to refuse a bad folder
-    from ribs.archives import GridArchive
-
     from evorobogami.evolution.lineage import LineageState
+    from ribs.archives import GridArchive
 
 RUN_FILE = "run.json"
 SEEDS_FILE = "seeds.json"
