@@ -14,7 +14,12 @@ class ParticipantError(StudyError, ValueError):
 
 
 class SessionLockedError(StudyError):
-    """Another process holds this participant's session."""
+    """Another process holds this participant's session: ``holder_pid`` and ``since`` (epoch seconds) when known."""
+
+    def __init__(self, message: str, *, holder_pid: int | None = None, since: float | None = None) -> None:
+        super().__init__(message)
+        self.holder_pid = holder_pid
+        self.since = since
 
 
 class StudyCompleteError(StudyError):

@@ -20,6 +20,7 @@ import contextlib
 import enum
 import fcntl
 import os
+import signal
 import socket
 import threading
 import time
@@ -442,11 +443,48 @@ def _take_session_lock(path: Path, participant_id: str) -> int:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
+        holder_pid, since = _lock_holder(fd)
         os.close(fd)
         raise SessionLockedError(
-            f"participant {participant_id} is already running in another process; close that session first"
+            f"participant {participant_id} is already running in another process; close that session first",
+            holder_pid=holder_pid, since=since,
         ) from None
+    # Who holds the lock and since when, for a later connection's take-over offer.
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()} {time.time():.3f}\n".encode(), 0)
     return fd
+
+
+def _lock_holder(fd: int) -> tuple[int | None, float | None]:
+    """The pid and start time (epoch seconds) the lock holder wrote into the lock file, if readable."""
+    try:
+        pid_text, since_text = os.pread(fd, 64, 0).decode("ascii").split()
+        return int(pid_text), float(since_text)
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None, None
+
+
+def take_over_session(
+    config: StudyConfig, participant_id: str, *, timeout_s: float = 10.0, synthetic: bool = False
+) -> StudySession:
+    """Open ``participant_id``'s session held by another process: ask that process to end (SIGTERM), wait for it.
+
+    The holder saves and closes its session on SIGTERM (the study app does);
+    raises SessionLockedError if the lock is still held after ``timeout_s``.
+    """
+    deadline = time.monotonic() + timeout_s
+    signalled: int | None = None
+    while True:
+        try:
+            return StudySession.open(config, participant_id, synthetic=synthetic)
+        except SessionLockedError as exc:
+            if exc.holder_pid is not None and exc.holder_pid != signalled and exc.holder_pid != os.getpid():
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.kill(exc.holder_pid, signal.SIGTERM)
+                signalled = exc.holder_pid
+            if time.monotonic() > deadline:
+                raise
+        time.sleep(0.05)
 
 
 def _complete_error(participant_id: str, folder: Path) -> StudyCompleteError:

@@ -1,46 +1,84 @@
 """The study app: one participant's whole protocol, from welcome to finish.
 
-The app owns the ``study.protocol.StudySession`` (opened here from the
-welcome screen, or before the app starts when the ID comes from the command
-line) and the simulation and render services; screens read the session to
-show it and post messages upward for everything that changes it. A
+The app owns the ``study.protocol.StudySession`` (opened as soon as the
+participant ID is entered, or before the app starts when the ID comes from
+the command line) and the simulation and render services. Each stage has
+its own screen (``stage_screen``); screens read the session to show it and
+post typed messages (``tui.messages``) for everything that changes it. A
 simulation's record is saved (fsynced by ``record_simulation``) before the
 screen is told its result, so whatever the participant has seen is on disk.
+
+A participant never sees a traceback: an unexpected error is written to
+``errors.log`` in the data folder and the screen says only that something
+went wrong and the designs are saved. A window smaller than 80x24 is asked
+to be enlarged, and the study waits. SIGTERM and SIGHUP (the connection
+closed, or another connection took over) save and quit as ctrl+q does.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+import asyncio
+import contextlib
+import signal
+import time
+import traceback
+from collections.abc import Callable
 from typing import ClassVar
 
 from evorobogami.sim.design import Design
 from evorobogami.study.config import StudyConfig
-from evorobogami.study.errors import StudyError
+from evorobogami.study.errors import SessionLockedError, StudyError
 from evorobogami.study.log import utc_now_iso
-from evorobogami.study.protocol import PRACTICE_ENVIRONMENT, Stage, StudySession
+from evorobogami.study.protocol import Stage, StudySession, take_over_session
+from evorobogami.tui.messages import (
+    ConsentGiven,
+    LoadRequested,
+    ParticipantEntered,
+    SimulateRequested,
+    StageFinished,
+)
 from evorobogami.tui.rendering import PreviewRenderer
-from evorobogami.tui.screens.designer import MODE_PRACTICE, MODE_TASK, DesignerScreen
+from evorobogami.tui.screens.confirm import ConfirmScreen
+from evorobogami.tui.screens.consent import ConsentScreen
+from evorobogami.tui.screens.designer import DesignerScreen
 from evorobogami.tui.screens.finish import FinishScreen, saved_summary
+from evorobogami.tui.screens.notices import MIN_COLUMNS, MIN_ROWS, EnlargeScreen, ErrorScreen
+from evorobogami.tui.screens.practice import PracticeScreen
+from evorobogami.tui.screens.task import TaskScreen
 from evorobogami.tui.screens.tutorial import TutorialScreen
 from evorobogami.tui.screens.welcome import WelcomeScreen
 from evorobogami.tui.simulation import SimulationRunner
+from evorobogami.tui.widgets.designer import Designer
 from evorobogami.tui.widgets.tutorial_guide import guide_pages
-from textual import on
+from textual import events, on
 from textual.app import App
 from textual.binding import Binding, BindingType
 from textual.screen import Screen
 
+ERRORS_LOG = "errors.log"
+# How long a take-over waits for the other connection's process to save and end.
+TAKE_OVER_TIMEOUT_S = 15.0
+STUDY_TITLE = "EvoRobogami robot design study"
+
+
+def take_over_question(error: SessionLockedError, participant_id: str) -> str:
+    since = "" if error.since is None else f" since {time.strftime('%H:%M', time.localtime(error.since))}"
+    return f"{participant_id} is open in another connection{since}. Take over? The other connection will be closed."
+
 
 class StudyApp(App[None]):
-    """The participant-facing study app. ``session``: already opened (ID from the command line), or None to ask."""
+    """The participant-facing study app for ``session`` (already opened), ``participant_id`` (to open), or asking.
+
+    ``handle_signals``: save and quit on SIGTERM / SIGHUP (the real app; not in tests that share the process).
+    """
 
     CSS_PATH = "study.tcss"
-    TITLE = "EvoRobogami"
+    TITLE = STUDY_TITLE
     # Participants should not wander into themes or commands.
     ENABLE_COMMAND_PALETTE = False
     # Screen classes for the stylesheet: more room for the panels and the environment's description.
     HORIZONTAL_BREAKPOINTS: ClassVar[list[tuple[int, str]]] = [(0, "-narrow"), (100, "-wide")]
-    VERTICAL_BREAKPOINTS: ClassVar[list[tuple[int, str]]] = [(0, "-short"), (32, "-tall")]
+    VERTICAL_BREAKPOINTS: ClassVar[list[tuple[int, str]]] = [(0, "-short"), (30, "-tall")]
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("ctrl+q", "save_and_quit", "Save & quit", priority=True),
     ]
@@ -52,28 +90,45 @@ class StudyApp(App[None]):
         runner: SimulationRunner,
         renderer: PreviewRenderer,
         session: StudySession | None = None,
+        participant_id: str | None = None,
         synthetic: bool = False,
+        handle_signals: bool = False,
     ) -> None:
         super().__init__()
         self.config = config
         self.runner = runner
         self.renderer = renderer
         self.session = session
+        self.participant_id = participant_id
         self.synthetic = synthetic
+        self.handle_signals = handle_signals
         self.resumed = False
         self.simulations_recorded = 0
         self.simulation_failures = 0
         self.last_failure = ""
+        self.failed = False  # an unexpected error was logged to errors.log
 
     # ------------------------------------------------------------ stages
 
     def on_mount(self) -> None:
-        if self.session is not None and self.session.stage is not Stage.WELCOME:
+        if self.handle_signals:
+            loop = asyncio.get_running_loop()
+            for signum in (signal.SIGTERM, signal.SIGHUP):
+                loop.add_signal_handler(signum, self.action_save_and_quit)
+        if self.session is not None:
+            self._session_opened()
+        else:
+            self.push_screen(WelcomeScreen())
+            if self.participant_id is not None:  # given on the command line: opened as if typed
+                self.post_message(ParticipantEntered(self.participant_id))
+        self._check_size(self.size.width, self.size.height)
+
+    def _session_opened(self) -> None:
+        session = self.session
+        assert session is not None
+        if session.stage is not Stage.WELCOME:
             self._welcome_back()
-            self.show_stage()
-            return
-        fixed = self.session.participant_id if self.session is not None else None
-        self.push_screen(WelcomeScreen(consent_text=self.config.consent_text, participant_id=fixed))
+        self.show_stage()
 
     def _welcome_back(self) -> None:
         assert self.session is not None
@@ -86,6 +141,8 @@ class StudyApp(App[None]):
         session = self.session
         assert session is not None
         stage = session.stage
+        if stage is Stage.WELCOME:
+            return ConsentScreen(consent_text=self.config.consent_text, participant_id=session.participant_id)
         if stage is Stage.TUTORIAL:
             pages = guide_pages(
                 simulations=self.config.simulations_per_environment,
@@ -96,17 +153,10 @@ class StudyApp(App[None]):
             )
             return TutorialScreen(design=session.current_design, pages=pages, renderer=self.renderer)
         if stage is Stage.PRACTICE:
-            return DesignerScreen(
-                mode=MODE_PRACTICE, env_name=PRACTICE_ENVIRONMENT, design=session.current_design,
-                session=session, renderer=self.renderer,
-            )
+            return PracticeScreen(session=session, renderer=self.renderer)
         if stage is Stage.TASK:
-            assert session.current_environment is not None
-            return DesignerScreen(
-                mode=MODE_TASK, env_name=session.current_environment, design=session.current_design,
-                session=session, renderer=self.renderer,
-            )
-        return FinishScreen(summary=saved_summary(session, str(session.log_path)))
+            return TaskScreen(session=session, renderer=self.renderer)
+        return FinishScreen(summary=saved_summary(session))
 
     def show_stage(self) -> None:
         """Show the screen of the session's stage, replacing the previous stage's screen."""
@@ -115,31 +165,68 @@ class StudyApp(App[None]):
             # Back after the practice time ran out (e.g. reconnected late): straight on to the task.
             self.notify("Practice time is over: the task starts now.", timeout=10)
             session.finish_practice()
-        screen = self.stage_screen()
+        self._show_screen_keeping_notice(self.stage_screen())
+
+    def _show_screen_keeping_notice(self, screen: Screen[None]) -> None:
+        # A notice in front (the window is too small) stays in front of the new screen.
+        notice = self.screen if isinstance(self.screen, EnlargeScreen) else None
+        if notice is not None:
+            self.pop_screen()
         if len(self.screen_stack) > 1:
             self.switch_screen(screen)
         else:
             self.push_screen(screen)
+        if notice is not None:
+            self.push_screen(notice)
 
-    # ------------------------------------------------------------ welcome
+    # ------------------------------------------------------------ welcome and consent
 
-    @on(WelcomeScreen.Accepted)
-    def _accepted(self, event: WelcomeScreen.Accepted) -> None:
-        welcome = event.control if isinstance(event.control, WelcomeScreen) else self.screen
-        if self.session is None:
-            try:
-                self.session = StudySession.open(self.config, event.participant_id, synthetic=self.synthetic)
-            except StudyError as exc:
-                if isinstance(welcome, WelcomeScreen):
-                    welcome.show_error(str(exc))
-                return
-            if self.session.stage is not Stage.WELCOME:
-                self._welcome_back()
-                self.show_stage()
-                return
-        self._act(self.session.accept_consent)
+    @on(ParticipantEntered)
+    def _participant_entered(self, event: ParticipantEntered) -> None:
+        if self.session is not None:
+            return
+        try:
+            self.session = StudySession.open(self.config, event.participant_id, synthetic=self.synthetic)
+        except SessionLockedError as exc:
+            self.push_screen(
+                ConfirmScreen(take_over_question(exc, event.participant_id), yes="Take over", no="No"),
+                lambda yes: self._take_over_answered(event.participant_id, bool(yes)),
+            )
+            return
+        except StudyError as exc:
+            self._welcome_error(str(exc))
+            return
+        self._session_opened()
 
-    def _act(self, action: callable) -> None:  # type: ignore[valid-type]
+    def _welcome_error(self, message: str) -> None:
+        if isinstance(self.screen, WelcomeScreen):
+            self.screen.show_error(message)
+
+    def _take_over_answered(self, participant_id: str, yes: bool) -> None:
+        if not yes:
+            self._welcome_error(f"{participant_id} is open in another connection; close it there first.")
+            return
+        self._welcome_error(f"Taking over {participant_id}: waiting for the other connection to close…")
+        self.run_worker(self._take_over(participant_id), group="take-over", exclusive=True)
+
+    async def _take_over(self, participant_id: str) -> None:
+        try:
+            session = await asyncio.to_thread(
+                take_over_session, self.config, participant_id, timeout_s=TAKE_OVER_TIMEOUT_S,
+                synthetic=self.synthetic,
+            )
+        except StudyError as exc:
+            self._welcome_error(str(exc))
+            return
+        self.session = session
+        self._session_opened()
+
+    @on(ConsentGiven)
+    def _consent_given(self, _event: ConsentGiven) -> None:
+        if self.session is not None:
+            self._act(self.session.accept_consent)
+
+    def _act(self, action: Callable[[], None]) -> None:
         """Do one protocol step and show the stage it leads to; a refused step is shown, not fatal."""
         try:
             action()
@@ -150,8 +237,8 @@ class StudyApp(App[None]):
 
     # ------------------------------------------------------------ designer
 
-    @on(DesignerScreen.DesignChanged)
-    def _design_changed(self, event: DesignerScreen.DesignChanged) -> None:
+    @on(Designer.EditSettled)
+    def _edit_settled(self, event: Designer.EditSettled) -> None:
         self._save_design(event.design)
 
     def _save_design(self, design: Design) -> None:
@@ -162,8 +249,8 @@ class StudyApp(App[None]):
         except StudyError as exc:
             self.notify(f"design edit not saved: {exc}", severity="error")
 
-    @on(DesignerScreen.LoadRequested)
-    async def _load_requested(self, event: DesignerScreen.LoadRequested) -> None:
+    @on(LoadRequested)
+    async def _load_requested(self, event: LoadRequested) -> None:
         screen = self.screen
         if self.session is None or not isinstance(screen, DesignerScreen):
             return
@@ -174,8 +261,8 @@ class StudyApp(App[None]):
             return
         await screen.show_loaded_design(design, event.version)
 
-    @on(DesignerScreen.SimulateRequested)
-    def _simulate_requested(self, event: DesignerScreen.SimulateRequested) -> None:
+    @on(SimulateRequested)
+    def _simulate_requested(self, event: SimulateRequested) -> None:
         screen = self.screen
         if isinstance(screen, DesignerScreen):
             self.run_worker(self._simulate(screen, event.design, event.env_name), group="simulation")
@@ -202,8 +289,8 @@ class StudyApp(App[None]):
         self.last_failure = message
         screen.simulation_failed(message)
 
-    @on(DesignerScreen.MoveOn)
-    def _move_on(self, event: DesignerScreen.MoveOn) -> None:
+    @on(StageFinished)
+    def _stage_finished(self, _event: StageFinished) -> None:
         session = self.session
         if session is None:
             return
@@ -215,19 +302,56 @@ class StudyApp(App[None]):
         if session.stage in steps:
             self._act(steps[session.stage])
 
-    # ------------------------------------------------------------ quitting
+    # ------------------------------------------------------------ the window's size
+
+    def on_resize(self, event: events.Resize) -> None:
+        self._check_size(event.size.width, event.size.height)
+
+    def _check_size(self, columns: int, rows: int) -> None:
+        notice = next((s for s in self.screen_stack if isinstance(s, EnlargeScreen)), None)
+        too_small = columns < MIN_COLUMNS or rows < MIN_ROWS
+        if too_small and notice is None:
+            self.push_screen(EnlargeScreen(columns, rows))
+        elif too_small and notice is not None:
+            notice.show_size(columns, rows)
+        elif notice is not None and self.screen is notice:
+            self.pop_screen()
+
+    # ------------------------------------------------------------ quitting and failing
 
     def action_save_and_quit(self) -> None:
-        screen = self.screen
-        if isinstance(screen, DesignerScreen) and screen.design_log_pending:
-            screen.cancel_design_log()
-            self._save_design(screen.design)
+        self._save_pending_edit()
         self.exit()
+
+    def _save_pending_edit(self) -> None:
+        for screen in self.screen_stack:
+            for designer in screen.query(Designer):
+                pending = designer.take_pending_edit()
+                if pending is not None:
+                    self._save_design(pending)
 
     def on_unmount(self) -> None:
         if self.session is not None:
             self.session.close()
 
-    @property
-    def log_path(self) -> Path | None:
-        return None if self.session is None else self.session.log_path
+    def _handle_exception(self, error: Exception) -> None:
+        """Any unexpected error: the traceback to errors.log, a short message on screen (Textual would print it)."""
+        first = not self.failed
+        self.failed = True
+        self._return_code = 1
+        write_error_log(self.config, error, self.session.participant_id if self.session is not None else None)
+        if first:
+            with contextlib.suppress(Exception):
+                self._save_pending_edit()
+                self.push_screen(ErrorScreen())
+                return
+        self.exit(return_code=1)  # the error screen itself failed: end (the CLI prints the message)
+
+
+def write_error_log(config: StudyConfig, error: BaseException, participant_id: str | None) -> None:
+    """Append ``error``'s traceback to errors.log in the data folder (never shown to the participant)."""
+    text = "".join(traceback.format_exception(error))
+    with contextlib.suppress(OSError):
+        config.data_dir.mkdir(parents=True, exist_ok=True)
+        with open(config.data_dir / ERRORS_LOG, "a", encoding="utf-8") as log:
+            log.write(f"--- {utc_now_iso()} participant {participant_id or '(none yet)'}\n{text}\n")

@@ -41,27 +41,83 @@ def _load_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
 
 def run_study(args: argparse.Namespace) -> int:
-    # textual-image asks the terminal which image protocol it speaks when imported: before the app starts.
-    import textual_image.widget  # noqa: F401
-    from evorobogami.study.errors import StudyError
+    from evorobogami.study.errors import SessionLockedError, StudyError
     from evorobogami.study.participant import validate_participant_id
-    from evorobogami.study.protocol import StudySession
-    from evorobogami.tui.app import StudyApp
-    from evorobogami.tui.rendering import PreviewRenderer
-    from evorobogami.tui.simulation import SimulationRunner
+    from evorobogami.study.protocol import Stage, StudySession
 
     config = _load_config(args)
     if args.participant is not None:
         validate_participant_id(args.participant)
     # textual-serve runs the app over pipes with its web driver (it sets TEXTUAL_DRIVER); anything else needs a tty.
-    if not os.environ.get("TEXTUAL_DRIVER") and not (sys.stdin.isatty() and sys.stdout.isatty()):
+    web = bool(os.environ.get("TEXTUAL_DRIVER"))
+    if not web and not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise StudyError("the study app needs a terminal (over SSH, connect with ssh -t)")
-    session = StudySession.open(config, args.participant) if args.participant is not None else None
+    if not web and 0 in _terminal_size():
+        # `ssh -tt` from a non-terminal: a pty with no size (textual-image's probe divides by it).
+        raise StudyError("this connection has no window size; connect with ssh -t from a terminal window")
+    _import_image_support()
+    session = None
+    if args.participant is not None:
+        try:
+            session = StudySession.open(config, args.participant)
+        except SessionLockedError:
+            session = None  # the app offers to take over
+    try:
+        app = _run_app(config, args, session)
+    except Exception as exc:
+        from evorobogami.tui.app import write_error_log
+        from evorobogami.tui.screens.notices import SOMETHING_WENT_WRONG
+
+        write_error_log(config, exc, args.participant)
+        print(SOMETHING_WENT_WRONG, file=sys.stderr)
+        return 1
+    if app.failed:
+        from evorobogami.tui.screens.notices import SOMETHING_WENT_WRONG
+
+        print(SOMETHING_WENT_WRONG, file=sys.stderr)
+        return 1
+    if app.session is not None:
+        if app.session.stage is Stage.FINISHED:
+            print("Thank you: the study is complete and your designs are saved.")
+        else:
+            print("Your designs are saved; connect again with the same participant ID to continue.")
+    return 0
+
+
+def _terminal_size() -> tuple[int, int]:
+    try:
+        size = os.get_terminal_size(sys.stdout.fileno())
+    except OSError:
+        return (0, 0)
+    return (size.columns, size.lines)
+
+
+def _import_image_support() -> None:
+    """Import textual-image, which asks the terminal for its image protocol and cell size on import.
+
+    Before the app starts, and quietly: a terminal that does not answer (e.g.
+    under `script` with no input) only means half-block pictures, not a
+    warning with a traceback on the participant's screen.
+    """
+    import logging
+
+    logging.getLogger("textual_image").setLevel(logging.CRITICAL)
+    import textual_image.widget  # noqa: F401
+
+
+def _run_app(config, args: argparse.Namespace, session):  # type: ignore[no-untyped-def]
+    from evorobogami.tui.app import StudyApp
+    from evorobogami.tui.rendering import PreviewRenderer
+    from evorobogami.tui.simulation import SimulationRunner
+
     renderer = PreviewRenderer(enabled=not args.no_preview)
     app: StudyApp | None = None
     try:
         with SimulationRunner() as runner:
-            app = StudyApp(config, runner=runner, renderer=renderer, session=session)
+            app = StudyApp(
+                config, runner=runner, renderer=renderer, session=session,
+                participant_id=args.participant, handle_signals=True,
+            )
             app.run()
     finally:
         if app is not None and app.session is not None:
@@ -69,9 +125,7 @@ def run_study(args: argparse.Namespace) -> int:
         elif session is not None:
             session.close()
         renderer.close()
-    if app.session is not None:
-        print(f"Saved: {app.session.log_path} (the same participant ID continues where this session stopped)")
-    return 0
+    return app
 
 
 def run_replay(args: argparse.Namespace) -> int:

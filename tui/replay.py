@@ -1,6 +1,6 @@
 """Replay a participant script through the real app, headless, with Textual's Pilot.
 
-The driver does what a participant does: types the ID and clicks "I agree",
+The driver does what a participant does: types the ID and Enter, clicks "I agree",
 pages through the tutorial, moves the allele controls, picks an earlier
 design from the load list, clicks Simulate and waits for the result, clicks
 the button that moves on (and answers the confirm dialog). Everything is
@@ -36,6 +36,7 @@ from evorobogami.study.replay import (
 from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.screens.confirm import ConfirmScreen
+from evorobogami.tui.screens.consent import ConsentScreen
 from evorobogami.tui.screens.designer import DesignerScreen
 from evorobogami.tui.screens.finish import FinishScreen
 from evorobogami.tui.screens.tutorial import TutorialScreen
@@ -77,10 +78,12 @@ class ReplayDriver:
     # ------------------------------------------------------------ the protocol
 
     async def run(self) -> ReplayReport:
-        await self.wait_until(lambda: isinstance(self.app.screen, WelcomeScreen | DesignerScreen | FinishScreen),
-                              "the first screen")
+        first_screens = WelcomeScreen | ConsentScreen | TutorialScreen | DesignerScreen | FinishScreen
+        await self.wait_until(lambda: isinstance(self.app.screen, first_screens), "the first screen")
         if isinstance(self.app.screen, WelcomeScreen):
             await self.welcome()
+        if isinstance(self.app.screen, ConsentScreen):
+            await self.consent()
         report = ReplayReport(participant=self.script.participant, resumed=self.app.resumed,
                               warnings=list(self.session.warnings))
         if isinstance(self.app.screen, TutorialScreen):
@@ -100,15 +103,19 @@ class ReplayDriver:
 
     async def welcome(self) -> None:
         screen = self.app.screen
-        if screen.query("#participant-id"):
-            await self.pilot.click("#participant-id")
-            await self.pilot.press(*self.script.participant)
-            await self.wait_until(lambda: screen.query_one("#participant-id", Input).value == self.script.participant,
-                                  "the participant ID to be typed")
-        await self.pilot.click("#accept")
+        await self.pilot.click("#participant-id")
+        await self.pilot.press(*self.script.participant)
+        await self.wait_until(lambda: screen.query_one("#participant-id", Input).value == self.script.participant,
+                              "the participant ID to be typed")
+        await self.pilot.press("enter")
         await self.wait_until(lambda: self.app.screen is not screen or self._welcome_error(screen), "the session")
         if self.app.screen is screen:
             raise StudyError(f"replay {self.script.participant}: {self._welcome_error(screen)}")
+
+    async def consent(self) -> None:
+        screen = self.app.screen
+        await self.pilot.click("#accept")
+        await self.wait_until(lambda: self.app.screen is not screen, "the tutorial")
 
     @staticmethod
     def _welcome_error(screen: Any) -> str:

@@ -1,12 +1,12 @@
-"""The designer screen (the paper's GUI in a terminal), used for the practice and for each task environment.
+"""What the practice and task screens share: the designer with Simulate, the budget, earlier designs.
 
-Left: the environment, the budget, Simulate, the last result, "load one of my
-earlier designs in this environment", and moving on. Centre: the robot
+Left: the environment, the budget, Simulate, the last result, "load one of
+my earlier designs in this environment", and moving on. Centre: the robot
 preview (and, after a simulation, its walk). Right: a control for every
-allele. The screen keeps the design being edited and reads the session for
-what it shows; everything that changes the study goes up to the app as a
-message (``DesignChanged``, ``SimulateRequested``, ``MoveOn``), and the app
-calls back ``simulation_finished`` / ``simulation_failed``.
+allele. The screen reads the session for what it shows; everything that
+changes the study goes up to the app as a message (``tui.messages``), and
+the app calls back ``simulation_finished`` / ``simulation_failed`` /
+``show_loaded_design``. Subclasses say what the budget is and how to move on.
 """
 
 from __future__ import annotations
@@ -14,19 +14,16 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, ClassVar
 
-from evorobogami.render.errors import RenderError
-from evorobogami.sim.design import Design, DesignError, set_allele
+from evorobogami.sim.design import Design
 from evorobogami.sim.simulate import Result
+from evorobogami.tui.messages import LoadRequested, SimulateRequested, StageFinished
 from evorobogami.tui.rendering import PreviewRenderer
-from evorobogami.tui.screens.confirm import ConfirmScreen
-from evorobogami.tui.widgets.allele_controls import AlleleControls
-from evorobogami.tui.widgets.environment_panel import EnvironmentPanel, fitness_text
+from evorobogami.tui.widgets.designer import Designer
+from evorobogami.tui.widgets.environment_panel import fitness_text
 from evorobogami.tui.widgets.robot_view import RobotView
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
-from textual.containers import Horizontal
-from textual.message import Message
 from textual.screen import Screen
 from textual.timer import Timer
 from textual.widgets import Button, Footer, Header, Select
@@ -34,17 +31,19 @@ from textual.widgets import Button, Footer, Header, Select
 if TYPE_CHECKING:
     from evorobogami.study.protocol import SimulationRecord, StudySession
 
-# Edits are logged (for resume) once the participant pauses, not on every slider tick.
-DESIGN_LOG_DEBOUNCE_S = 0.5
 STATUS_TICK_S = 0.5
-
-MODE_TUTORIAL = "tutorial"
-MODE_PRACTICE = "practice"
-MODE_TASK = "task"
 
 
 def record_label(record: SimulationRecord) -> str:
     return f"v{record.version}: {fitness_text(record.result)}"
+
+
+def last_result_text(record: SimulationRecord) -> str:
+    """The panel's last-result lines, each short enough for the 80-column panel."""
+    lines = [f"Last: v{record.version}", fitness_text(record.result)]
+    if record.result.get("dx") is not None:
+        lines.append(f"dx {record.result['dx']:+.2f} dy {record.result['dy']:+.2f}")
+    return "\n".join(lines)
 
 
 def clock_text(seconds: float) -> str:
@@ -52,229 +51,135 @@ def clock_text(seconds: float) -> str:
     return f"{seconds // 60}:{seconds % 60:02d}"
 
 
-class DesignerScreen(Screen[None]):
-    """Edit a design, simulate it, see its walk; ``mode`` is practice or task (tutorial: see TutorialScreen)."""
+class ViewKeys:
+    """The robot view's keys, for every screen with a designer: f full view, w watch the walk again."""
+
+    def action_full_view(self) -> None:
+        view = self.query_one(RobotView)  # type: ignore[attr-defined]
+        if hasattr(view, "toggle_full_view"):  # added to RobotView by the robot-view work
+            view.toggle_full_view()
+
+    def action_watch_again(self) -> None:
+        view = self.query_one(RobotView)  # type: ignore[attr-defined]
+        if hasattr(view, "watch_again"):
+            view.watch_again()
+
+
+VIEW_BINDINGS: list[BindingType] = [
+    Binding("f", "full_view", "Full view"),
+    Binding("w", "watch_again", "Walk again"),
+]
+
+
+class DesignerScreen(ViewKeys, Screen[None]):
+    """Edit a design in ``session``'s current environment, simulate it, see its walk."""
 
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("s", "simulate", "Simulate"),
         Binding("l", "load", "Load earlier"),
-        Binding("n", "next_environment", "Next environment"),
-        Binding("n", "finish_practice", "Start the task"),
-        Binding("n", "finish_tutorial", "Start practice"),
+        *VIEW_BINDINGS,
     ]
+    NEXT_LABEL = "Move on"
 
-    class DesignChanged(Message):
-        """The participant changed the design (debounced); the app logs it so a resume restores it."""
-
-        def __init__(self, design: Design) -> None:
-            super().__init__()
-            self.design = design
-
-    class SimulateRequested(Message):
-        def __init__(self, design: Design, env_name: str) -> None:
-            super().__init__()
-            self.design = design
-            self.env_name = env_name
-
-    class LoadRequested(Message):
-        """Load one of my earlier designs in this environment (``version`` counts from 0)."""
-
-        def __init__(self, version: int) -> None:
-            super().__init__()
-            self.version = version
-
-    class MoveOn(Message):
-        """Leave this screen's stage: end the tutorial or practice, or end this environment."""
-
-    def __init__(
-        self,
-        *,
-        mode: str,
-        env_name: str,
-        design: Design,
-        session: StudySession | None,
-        renderer: PreviewRenderer,
-    ) -> None:
+    def __init__(self, *, session: StudySession, renderer: PreviewRenderer) -> None:
         super().__init__()
-        self.mode = mode
-        self.env_name = env_name
-        self.design = design
+        assert session.current_environment is not None
         self.session = session
+        self.env_name = session.current_environment
         self.renderer = renderer
         self.running = False
-        self._log_timer: Timer | None = None
         self._status_timer: Timer | None = None
-        self._last_result: str = ""
         self._moved_on = False
 
     # ------------------------------------------------------------ layout
 
     def compose(self) -> ComposeResult:
         yield Header(icon="")
-        with Horizontal(id="designer-body"):
-            yield EnvironmentPanel(self.env_name, next_label=self._next_label(), id="environment-panel")
-            yield RobotView(self.renderer, self.env_name, id="robot-view")
-            yield AlleleControls(self.design, id="allele-controls")
-        yield Footer()
+        yield Designer(
+            design=self.session.current_design, env_name=self.env_name, renderer=self.renderer,
+            next_label=self.next_label(), id="designer-body",
+        )
+        yield Footer(compact=True)
 
-    def _next_label(self) -> str:
-        if self.mode == MODE_TUTORIAL:
-            return "Start practice"
-        if self.mode == MODE_PRACTICE:
-            return "Start the task"
-        if self.session is not None and self.session.environment_index == len(self.session.environment_order) - 1:
-            return "Finish the study"
-        return "Next environment"
+    def next_label(self) -> str:
+        return self.NEXT_LABEL
+
+    @property
+    def designer(self) -> Designer:
+        return self.query_one(Designer)
+
+    @property
+    def design(self) -> Design:
+        return self.designer.design
 
     def on_mount(self) -> None:
-        self.title = "EvoRobogami"
-        self.sub_title = self._subtitle()
-        self.query_one(RobotView).show_design(self.design)
+        self.title = self.app.title
+        self.sub_title = self.subtitle()
+        records = self.session.history(self.env_name)
+        # Back after a reconnect: the last result is still shown.
+        self._last_result = last_result_text(records[-1]) if records else ""
         self.refresh_history()
         self.refresh_status()
-        if self._needs_clock():
-            self._status_timer = self.set_interval(STATUS_TICK_S, self._tick)
+        if self.needs_clock():
+            self._status_timer = self.set_interval(STATUS_TICK_S, self.tick)
 
-    def _tick(self) -> None:
+    def subtitle(self) -> str:
+        raise NotImplementedError
+
+    def needs_clock(self) -> bool:
+        return self.session.config.min_seconds_between_simulations > 0
+
+    def tick(self) -> None:
         self.refresh_status()
-        left = self.practice_seconds_left()
-        if left is not None and left <= 0 and not self.running:
-            self._practice_time_over()
-
-    def _subtitle(self) -> str:
-        if self.mode == MODE_TUTORIAL:
-            return "Tutorial"
-        if self.mode == MODE_PRACTICE:
-            return "Practice"
-        assert self.session is not None
-        index = self.session.environment_index + 1
-        return f"Task: environment {index} of {len(self.session.environment_order)}"
-
-    def _needs_clock(self) -> bool:
-        if self.session is None or self.mode == MODE_TUTORIAL:
-            return False
-        config = self.session.config
-        practice_clock = self.mode == MODE_PRACTICE and config.practice_time_limit_s > 0
-        return practice_clock or config.min_seconds_between_simulations > 0
 
     # ------------------------------------------------------------ status
 
-    def practice_seconds_left(self) -> float | None:
-        if self.mode != MODE_PRACTICE or self.session is None:
-            return None
-        return self.session.practice_seconds_left()
+    def budget_text(self) -> str:
+        raise NotImplementedError
 
     def refresh_status(self) -> None:
-        panel = self.query_one(EnvironmentPanel)
+        panel = self.designer.panel
         panel.set_running(self.running)
-        panel.show_budget(self._budget_text())
-        wait = self.session.seconds_until_next_simulation() if self.session is not None else 0.0
-        panel.show_countdown(f"next simulation in {math.ceil(wait)} s" if wait > 0 and not self.running else "")
+        panel.show_budget(self.budget_text())
+        can_simulate = self.session.can_simulate
+        wait = self.session.seconds_until_next_simulation() if can_simulate else 0.0
+        panel.show_countdown(f"next in {math.ceil(wait)} s" if wait > 0 and not self.running else "")
         panel.show_last_result(self._last_result)
-        simulate = panel.query_one("#simulate", Button)
-        simulate.disabled = not self._simulation_allowed() or wait > 0
+        panel.query_one("#simulate", Button).disabled = self.running or not can_simulate or wait > 0
         next_button = panel.query_one("#next", Button)
         next_button.disabled = self.running
-        spent = self.mode == MODE_TASK and self.session is not None and not self.session.can_simulate
-        next_button.variant = "success" if spent else "default"
-
-    def _budget_text(self) -> str:
-        if self.mode == MODE_TUTORIAL:
-            return "Simulate opens in the practice."
-        assert self.session is not None
-        if self.mode == MODE_PRACTICE:
-            left = self.practice_seconds_left()
-            clock = "" if left is None else f"\ntime left {clock_text(left)}"
-            return f"Unlimited simulations{clock}"
-        total = self.session.config.simulations_per_environment
-        remaining = self.session.remaining_simulations
-        text = f"Simulations left: {remaining} of {total}"
-        if remaining == 0:
-            text += "\nBudget spent: move on"
-        return text
-
-    def _simulation_allowed(self) -> bool:
-        if self.mode == MODE_TUTORIAL or self.session is None or self.running:
-            return False
-        return self.session.can_simulate
+        next_button.variant = "success" if not can_simulate else "default"
 
     def refresh_history(self) -> None:
-        records = self.session.history(self.env_name) if self.session is not None else []
-        self.query_one(EnvironmentPanel).set_history([(record_label(r), r.version) for r in records])
-
-    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
-        moves = {"next_environment": MODE_TASK, "finish_practice": MODE_PRACTICE, "finish_tutorial": MODE_TUTORIAL}
-        if action in moves:
-            return self.mode == moves[action]
-        if action in ("simulate", "load") and self.mode == MODE_TUTORIAL:
-            return None
-        return True
-
-    # ------------------------------------------------------------ editing
-
-    @on(AlleleControls.Changed)
-    async def _allele_changed(self, event: AlleleControls.Changed) -> None:
-        event.stop()
-        try:
-            design = set_allele(self.design, event.path, event.value)
-        except DesignError as exc:
-            self.notify(str(exc), severity="error")
-            await self.query_one(AlleleControls).show_design(self.design)
-            return
-        await self.apply_design(design)
-
-    async def apply_design(self, design: Design, *, log: bool = True) -> None:
-        """Make ``design`` the one being edited, on every control and the preview; ``log``: tell the app (debounced)."""
-        self.design = design
-        await self.query_one(AlleleControls).show_design(design)
-        self.query_one(RobotView).show_design(design)
-        if self.mode == MODE_TUTORIAL or not log:
-            return
-        self.cancel_design_log()
-        self._log_timer = self.set_timer(DESIGN_LOG_DEBOUNCE_S, self.flush_design_log)
-
-    def cancel_design_log(self) -> None:
-        if self._log_timer is not None:
-            self._log_timer.stop()
-            self._log_timer = None
-
-    def flush_design_log(self) -> None:
-        """Post the pending design edit now (before a simulation, moving on or quitting)."""
-        if self._log_timer is not None:
-            self._log_timer.stop()
-            self._log_timer = None
-            self.post_message(self.DesignChanged(self.design))
-
-    @property
-    def design_log_pending(self) -> bool:
-        return self._log_timer is not None
+        records = self.session.history(self.env_name)
+        self.designer.panel.set_history([(record_label(r), r.version) for r in records])
 
     def on_screen_resume(self) -> None:
         self.refresh_history()
         self.refresh_status()
+
+    # ------------------------------------------------------------ earlier designs
 
     @on(Select.Changed, "#load")
     def _load_selected(self, event: Select.Changed) -> None:
         event.stop()
         if isinstance(event.value, int):
             event.select.clear()
-            self.post_message(self.LoadRequested(event.value))
+            self.post_message(LoadRequested(event.value))
 
     async def show_loaded_design(self, design: Design, version: int) -> None:
         """Called by the app after the session made an earlier design current (and logged it)."""
-        self.cancel_design_log()
-        await self.apply_design(design, log=False)
-        records = {r.version: r for r in self.session.history(self.env_name)} if self.session is not None else {}
+        await self.designer.show_loaded_design(design)
+        records = {r.version: r for r in self.session.history(self.env_name)}
         result = f" ({fitness_text(records[version].result)})" if version in records else ""
         self.notify(f"Loaded design v{version}{result}")
 
     def action_load(self) -> None:
-        load = self.query_one("#load", Select)
-        if load.disabled:
+        panel = self.designer.panel
+        if panel.query_one("#load", Select).disabled:
             self.notify("No earlier designs in this environment yet.")
             return
-        load.focus()
-        load.expanded = True
+        panel.open_load_list()
 
     # ------------------------------------------------------------ simulating
 
@@ -287,43 +192,26 @@ class DesignerScreen(Screen[None]):
         if self.running:
             self.notify("A simulation is already running.")
             return
-        if not self._simulation_allowed():
+        if not self.session.can_simulate:
             self.notify("No simulations left in this environment: move on with n.", severity="warning")
             return
-        wait = self.session.seconds_until_next_simulation() if self.session is not None else 0.0
+        wait = self.session.seconds_until_next_simulation()
         if wait > 0:
             self.notify(f"Please wait {math.ceil(wait)} s before the next simulation.")
             return
-        self.flush_design_log()
+        self.post_pending_edit()
         self.running = True
-        self.query_one(RobotView).stop_animation()
+        self.designer.robot_view.stop_animation()
         self.refresh_status()
-        self.post_message(self.SimulateRequested(self.design, self.env_name))
+        self.post_message(SimulateRequested(self.design, self.env_name))
 
     def simulation_finished(self, record: SimulationRecord, result: Result) -> None:
         """Called by the app once the record is on disk: show the fitness, then the walk."""
         self.running = False
-        self._last_result = f"Last: {record_label(record)}"
-        if record.result.get("dx") is not None:
-            self._last_result += f"\ndx {record.result['dx']:+.3f} dy {record.result['dy']:+.3f}"
+        self._last_result = last_result_text(record)
         self.refresh_status()
         self.refresh_history()
-        self.notify(f"{self.env_name.capitalize()} v{record.version}: {fitness_text(record.result)}")
-        if self.renderer.enabled:
-            self.run_worker(self._play_walk(result, record.design), group="animation", exclusive=True)
-
-    async def _play_walk(self, result: Result, design: Design) -> None:
-        view = self.query_one(RobotView)
-        width, height = view.animation_size()
-        view.show_render_problem("drawing the walk…")
-        try:
-            frames = await self.renderer.animation(result, design, self.env_name, width=width, height=height)
-        except RenderError as exc:
-            view.show_render_problem(f"(no animation: {exc})")
-            return
-        view.show_render_problem("")
-        if design == self.design:  # not edited while the frames were drawn
-            view.play(frames)
+        self.designer.show_walk(result, record.design)
 
     def simulation_failed(self, message: str) -> None:
         self.running = False
@@ -335,45 +223,20 @@ class DesignerScreen(Screen[None]):
     @on(Button.Pressed, "#next")
     def _next_pressed(self, event: Button.Pressed) -> None:
         event.stop()
-        actions = {MODE_TASK: self.action_next_environment, MODE_PRACTICE: self.action_finish_practice}
-        actions.get(self.mode, self.action_finish_tutorial)()
+        self.action_move_on()
 
-    def _move_on(self, confirmed: bool | None = True) -> None:
+    def action_move_on(self) -> None:
+        raise NotImplementedError
+
+    def move_on(self, confirmed: bool | None = True) -> None:
+        """Post ``StageFinished`` once (a confirm dialog's answer comes here)."""
         if confirmed and not self._moved_on:
             self._moved_on = True
-            self.flush_design_log()
-            self.post_message(self.MoveOn())
+            self.post_pending_edit()
+            self.post_message(StageFinished())
 
-    def action_next_environment(self) -> None:
-        if self.running:
-            self.notify("Wait for the simulation to finish.")
-            return
-        assert self.session is not None
-        remaining = self.session.remaining_simulations
-        if remaining == 0:
-            self._move_on()
-            return
-        where = "finish the study" if self._next_label() == "Finish the study" else "go to the next environment"
-        self.app.push_screen(
-            ConfirmScreen(
-                f"You still have {remaining} simulation{'s' if remaining != 1 else ''} left here.\n"
-                f"{where.capitalize()}? You cannot come back to this environment."
-            ),
-            self._move_on,
-        )
-
-    def action_finish_practice(self) -> None:
-        if self.running:
-            self.notify("Wait for the simulation to finish.")
-            return
-        self.app.push_screen(ConfirmScreen("End the practice and start the task?"), self._move_on)
-
-    def action_finish_tutorial(self) -> None:
-        self._move_on()
-
-    def _practice_time_over(self) -> None:
-        if self._status_timer is not None:
-            self._status_timer.stop()
-            self._status_timer = None
-        self.notify("Practice time is over: the task starts now.", timeout=10)
-        self._move_on()
+    def post_pending_edit(self) -> None:
+        """Log an edit still in its debounce now, ahead of what follows (a simulation, moving on)."""
+        pending = self.designer.take_pending_edit()
+        if pending is not None:
+            self.post_message(Designer.EditSettled(pending))

@@ -16,8 +16,8 @@ if TYPE_CHECKING:
     from evorobogami.study.protocol import StudySession
 
 
-def saved_summary(session: StudySession, log_path: str) -> str:
-    lines = [f"Your designs and results are saved in {log_path}."]
+def saved_summary(session: StudySession) -> str:
+    lines = ["Your designs and results are saved."]
     for env_name in session.environment_order:
         records = session.history(env_name)
         fitnesses = [r.result.get("fitness") for r in records]
@@ -42,10 +42,10 @@ class FinishScreen(Screen[None]):
             yield Static(self.summary, id="finish-summary")
             yield Static("The study is complete. You can close this window.", id="finish-note")
             yield Button("Quit", id="finish-quit", variant="primary", compact=True)
-        yield Footer()
+        yield Footer(compact=True)
 
     def on_mount(self) -> None:
-        self.title = "EvoRobogami"
+        self.title = self.app.title
         self.sub_title = "Finished"
         self.query_one("#finish-quit", Button).focus()
 

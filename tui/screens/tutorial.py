@@ -1,7 +1,9 @@
 """The tutorial: the designer on a sample design (data/designs/tutorial.json), with a guide below it.
 
 The controls work (the participant may try them) but nothing is simulated
-or logged here; Simulate opens in the practice.
+or logged here; Simulate opens in the practice. Each guide page highlights
+the parts of the designer it is about (a tint, never a frame drawn over
+them, so a one-row slider stays readable).
 """
 
 from __future__ import annotations
@@ -9,41 +11,60 @@ from __future__ import annotations
 from typing import ClassVar
 
 from evorobogami.sim.design import Design
+from evorobogami.tui.messages import StageFinished
 from evorobogami.tui.rendering import PreviewRenderer
-from evorobogami.tui.screens.designer import MODE_TUTORIAL, DesignerScreen
-from evorobogami.tui.widgets.allele_controls import AlleleControls
-from evorobogami.tui.widgets.environment_panel import EnvironmentPanel
-from evorobogami.tui.widgets.robot_view import RobotView
+from evorobogami.tui.screens.designer import VIEW_BINDINGS, ViewKeys
+from evorobogami.tui.widgets.designer import Designer
 from evorobogami.tui.widgets.tutorial_guide import GuidePage, TutorialGuide
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
-from textual.containers import Horizontal
-from textual.widgets import Footer, Header
+from textual.screen import Screen
+from textual.widget import Widget
+from textual.widgets import Button, Footer, Header
 
 HIGHLIGHT_CLASS = "-tutorial-highlight"
+TUTORIAL_ENVIRONMENT = "practice"
 
 
-class TutorialScreen(DesignerScreen):
+def highlight_target(widget: Widget) -> Widget:
+    """A control in an allele row is highlighted with its row, so its label lights up with it."""
+    parent = widget.parent
+    return parent if isinstance(parent, Widget) and parent.has_class("allele-row") else widget
+
+
+class TutorialScreen(ViewKeys, Screen[None]):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("right_square_bracket,pagedown", "guide_next", "Next page"),
-        Binding("left_square_bracket,pageup", "guide_back", "Previous page"),
+        Binding("left_square_bracket,pageup", "guide_back", "Back"),
+        Binding("n", "finish", "Start practice"),
+        VIEW_BINDINGS[0],
     ]
 
-    def __init__(
-        self, *, design: Design, pages: tuple[GuidePage, ...], renderer: PreviewRenderer, env_name: str = "practice"
-    ) -> None:
-        super().__init__(mode=MODE_TUTORIAL, env_name=env_name, design=design, session=None, renderer=renderer)
+    def __init__(self, *, design: Design, pages: tuple[GuidePage, ...], renderer: PreviewRenderer) -> None:
+        super().__init__()
+        self.design = design
         self.pages = pages
+        self.renderer = renderer
+        self._finished = False
 
     def compose(self) -> ComposeResult:
         yield Header(icon="")
-        with Horizontal(id="designer-body"):
-            yield EnvironmentPanel(self.env_name, next_label="Start practice", id="environment-panel")
-            yield RobotView(self.renderer, self.env_name, id="robot-view")
-            yield AlleleControls(self.design, id="allele-controls")
+        yield Designer(
+            design=self.design, env_name=TUTORIAL_ENVIRONMENT, renderer=self.renderer,
+            next_label="Start practice", log_edits=False, id="designer-body",
+        )
         yield TutorialGuide(self.pages, id="tutorial-guide")
-        yield Footer()
+        yield Footer(compact=True)
+
+    def on_mount(self) -> None:
+        self.title = self.app.title
+        self.sub_title = "Tutorial"
+        panel = self.query_one(Designer).panel
+        panel.show_budget("Simulate opens in the practice.")
+        panel.query_one("#simulate", Button).disabled = True
+        panel.query_one("#load").disabled = True
+        panel.add_class("-tutorial")
 
     @on(TutorialGuide.PageShown)
     def _highlight(self, event: TutorialGuide.PageShown) -> None:
@@ -51,13 +72,23 @@ class TutorialScreen(DesignerScreen):
         for widget in self.query(f".{HIGHLIGHT_CLASS}"):
             widget.remove_class(HIGHLIGHT_CLASS)
         for selector in event.page.highlight:
-            for widget in self.query(selector):
-                widget.add_class(HIGHLIGHT_CLASS)
+            for widget in self.query_one(Designer).query(selector):
+                highlight_target(widget).add_class(HIGHLIGHT_CLASS)
 
     @on(TutorialGuide.Finished)
     def _guide_finished(self, event: TutorialGuide.Finished) -> None:
         event.stop()
-        self.action_finish_tutorial()
+        self.action_finish()
+
+    @on(Button.Pressed, "#next")
+    def _next_pressed(self, event: Button.Pressed) -> None:
+        event.stop()
+        self.action_finish()
+
+    def action_finish(self) -> None:
+        if not self._finished:
+            self._finished = True
+            self.post_message(StageFinished())
 
     def action_guide_next(self) -> None:
         self.query_one(TutorialGuide).advance()

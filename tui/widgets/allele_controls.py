@@ -20,6 +20,7 @@ from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, VerticalScroll
+from textual.content import Content
 from textual.message import Message
 from textual.widgets import Checkbox, Collapsible, Label, Select, Static
 from textual_slider import Slider
@@ -59,9 +60,17 @@ class AlleleSelect(Select[int]):
 
 
 class AlleleCheckbox(Checkbox):
+    """A flag whose box is empty when off and has an x when on (Textual's shows an X in both states)."""
+
     def __init__(self, path: str, label: str, value: bool) -> None:
         super().__init__(label, value=value, compact=True, id=allele_widget_id(path))
         self.allele_path = path
+
+    @property
+    def _button(self) -> Content:
+        inner = "x" if self.value else " "
+        style = self.get_visual_style("toggle--button")
+        return Content.assemble("[", (inner, style), "]")
 
 
 class AlleleSlider(Slider):

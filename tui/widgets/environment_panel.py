@@ -12,8 +12,9 @@ from evorobogami.sim.environments import load_environment
 from textual.app import ComposeResult
 from textual.containers import Vertical
 from textual.widgets import Button, ProgressBar, Select, Static
+from textual.widgets._select import SelectOverlay
 
-LOAD_PROMPT = "Load earlier design"
+LOAD_PROMPT = "Earlier designs…"
 
 
 def fitness_text(result: dict) -> str:
@@ -46,14 +47,29 @@ class EnvironmentPanel(Vertical):
         yield Select[int]([], prompt=LOAD_PROMPT, allow_blank=True, compact=True, id="load")
         yield Button(self.next_label, id="next", compact=True)
 
+    def _show(self, selector: str, text: str) -> None:
+        # An empty line takes no room: the buttons below stay where a short terminal shows them.
+        static = self.query_one(selector, Static)
+        static.update(text)
+        static.display = bool(text)
+
     def show_budget(self, text: str) -> None:
-        self.query_one("#budget", Static).update(text)
+        self._show("#budget", text)
 
     def show_countdown(self, text: str) -> None:
-        self.query_one("#countdown", Static).update(text)
+        self._show("#countdown", text)
 
     def show_last_result(self, text: str) -> None:
-        self.query_one("#last-result", Static).update(text)
+        self._show("#last-result", text)
+
+    def open_load_list(self) -> None:
+        """Open the earlier designs with the first of them highlighted (not the prompt row above them)."""
+        load = self.query_one("#load", Select)
+        load.focus()
+        load.expanded = True
+        overlay = load.query_one(SelectOverlay)
+        if overlay.option_count > 1:
+            overlay.highlighted = 1
 
     def set_running(self, running: bool) -> None:
         self.set_class(running, "-running")

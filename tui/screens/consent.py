@@ -1,0 +1,59 @@
+"""Consent: the consent text and "I agree"; shown once, until the participant agrees.
+
+The text scrolls in its box; a line under it says whether there is more
+below, so its end is never hidden behind a small scrollbar only.
+"""
+
+from __future__ import annotations
+
+from evorobogami.tui.messages import ConsentGiven
+from textual import on
+from textual.app import ComposeResult
+from textual.containers import Vertical, VerticalScroll
+from textual.screen import Screen
+from textual.widgets import Button, Footer, Header, Static
+
+MORE_BELOW = "▼ More below: scroll with ↓ / PgDn or the mouse wheel"
+END_OF_TEXT = "End of the text."
+
+
+def reflow(text: str) -> str:
+    """Join the hard-wrapped lines of each paragraph (a TOML string keeps its line breaks) so it wraps to the width."""
+    paragraphs = [" ".join(line.strip() for line in block.splitlines()) for block in text.strip().split("\n\n")]
+    return "\n\n".join(paragraphs)
+
+
+class ConsentScreen(Screen[None]):
+    def __init__(self, *, consent_text: str, participant_id: str) -> None:
+        super().__init__()
+        self.consent_text = consent_text
+        self.participant_id = participant_id
+
+    def compose(self) -> ComposeResult:
+        yield Header(icon="")
+        with Vertical(id="consent-body"):
+            with VerticalScroll(id="consent"):
+                yield Static(reflow(self.consent_text), id="consent-text")
+            yield Static(MORE_BELOW, id="consent-more")
+            yield Button("I agree: start", id="accept", variant="primary", compact=True)
+        yield Footer(compact=True)
+
+    def on_mount(self) -> None:
+        self.title = self.app.title
+        self.sub_title = f"Consent · {self.participant_id}"
+        scroll = self.query_one("#consent", VerticalScroll)
+        scroll.focus()
+        self.watch(scroll, "scroll_y", self._show_more_hint)
+        self.watch(scroll, "max_scroll_y", self._show_more_hint)
+
+    def _show_more_hint(self, _value: float = 0.0) -> None:
+        scroll = self.query_one("#consent", VerticalScroll)
+        more = scroll.scroll_y < scroll.max_scroll_y
+        hint = self.query_one("#consent-more", Static)
+        hint.update(MORE_BELOW if more else END_OF_TEXT)
+        hint.set_class(more, "-more")
+
+    @on(Button.Pressed, "#accept")
+    def _accept_pressed(self, event: Button.Pressed) -> None:
+        event.stop()
+        self.post_message(ConsentGiven())

@@ -1,0 +1,53 @@
+"""Notices that stand in front of the study: the window is too small, or something went wrong."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Vertical
+from textual.screen import ModalScreen
+from textual.widgets import Button, Static
+
+MIN_COLUMNS, MIN_ROWS = 80, 24
+SOMETHING_WENT_WRONG = "Something went wrong; your designs are saved; please tell the experimenter."
+
+
+def enlarge_text(columns: int, rows: int) -> str:
+    return (
+        f"Please enlarge the window to at least {MIN_COLUMNS}x{MIN_ROWS}\n"
+        f"(it is {columns}x{rows} now). The study goes on when it is big enough."
+    )
+
+
+class EnlargeScreen(ModalScreen[None]):
+    """Shown while the terminal is smaller than the study needs; the app removes it once it is enlarged."""
+
+    def __init__(self, columns: int, rows: int) -> None:
+        super().__init__()
+        self._text = enlarge_text(columns, rows)
+
+    def compose(self) -> ComposeResult:
+        yield Static(self._text, id="enlarge-text")
+
+    def show_size(self, columns: int, rows: int) -> None:
+        self.query_one("#enlarge-text", Static).update(enlarge_text(columns, rows))
+
+
+class ErrorScreen(ModalScreen[None]):
+    """The participant's view of an unexpected error (the traceback is in errors.log, never on screen)."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [Binding("q,enter,escape", "app.quit", "Quit")]
+
+    def compose(self) -> ComposeResult:
+        with Vertical(id="error-dialog"):
+            yield Static(SOMETHING_WENT_WRONG, id="error-text")
+            yield Button("Quit", id="error-quit", variant="error", compact=True)
+
+    def on_mount(self) -> None:
+        self.query_one("#error-quit", Button).focus()
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        event.stop()
+        self.app.exit(return_code=1)

@@ -1,0 +1,138 @@
+"""The designer (the paper's GUI in a terminal): the left panel, the robot view and the allele controls.
+
+One widget shared by the tutorial, practice and task screens. It keeps the
+design being edited: a control's ``AlleleControls.Changed`` is applied here
+(``sim.design.set_allele``) and shown on every control and the preview. An
+edit the participant makes is posted upward as ``Designer.EditSettled``
+once they pause (``log_edits``; the tutorial logs nothing), so the app saves
+it for resume; ``take_pending_edit`` hands over an edit not yet posted
+(before a simulation, moving on or quitting). What the panel says (budget,
+countdown, last result) is the screen's business: it calls ``panel``.
+"""
+
+from __future__ import annotations
+
+from evorobogami.render.errors import RenderError
+from evorobogami.sim.design import Design, DesignError, set_allele
+from evorobogami.sim.simulate import Result
+from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.widgets.allele_controls import AlleleControls
+from evorobogami.tui.widgets.environment_panel import EnvironmentPanel
+from evorobogami.tui.widgets.robot_view import RobotView
+from textual import on
+from textual.app import ComposeResult
+from textual.containers import Horizontal
+from textual.message import Message
+from textual.timer import Timer
+
+# Edits are logged (for resume) once the participant pauses, not on every slider tick.
+DESIGN_LOG_DEBOUNCE_S = 0.5
+
+
+class Designer(Horizontal):
+    """Edit ``design`` on ``env_name``; ``next_label`` names the panel's move-on button."""
+
+    class EditSettled(Message):
+        """The participant changed the design and paused; the app logs it so a resume restores it."""
+
+        def __init__(self, design: Design) -> None:
+            super().__init__()
+            self.design = design
+
+    def __init__(
+        self,
+        *,
+        design: Design,
+        env_name: str,
+        renderer: PreviewRenderer,
+        next_label: str,
+        log_edits: bool = True,
+        id: str | None = None,
+    ) -> None:
+        super().__init__(id=id)
+        self.design = design
+        self.env_name = env_name
+        self.renderer = renderer
+        self.next_label = next_label
+        self.log_edits = log_edits
+        self._log_timer: Timer | None = None
+
+    def compose(self) -> ComposeResult:
+        yield EnvironmentPanel(self.env_name, next_label=self.next_label, id="environment-panel")
+        yield RobotView(self.renderer, self.env_name, id="robot-view")
+        yield AlleleControls(self.design, id="allele-controls")
+
+    def on_mount(self) -> None:
+        self.robot_view.show_design(self.design)
+
+    @property
+    def panel(self) -> EnvironmentPanel:
+        return self.query_one(EnvironmentPanel)
+
+    @property
+    def robot_view(self) -> RobotView:
+        return self.query_one(RobotView)
+
+    # ------------------------------------------------------------ editing
+
+    @on(AlleleControls.Changed)
+    async def _allele_changed(self, event: AlleleControls.Changed) -> None:
+        event.stop()
+        try:
+            design = set_allele(self.design, event.path, event.value)
+        except DesignError as exc:
+            self.notify(str(exc), severity="error")
+            await self.query_one(AlleleControls).show_design(self.design)
+            return
+        await self.show_design(design)
+        if self.log_edits:
+            self._cancel_log_timer()
+            self._log_timer = self.set_timer(DESIGN_LOG_DEBOUNCE_S, self._post_settled)
+
+    async def show_design(self, design: Design) -> None:
+        """Make ``design`` the one being edited, on every control and the preview (nothing is logged)."""
+        self.design = design
+        await self.query_one(AlleleControls).show_design(design)
+        self.robot_view.show_design(design)
+
+    async def show_loaded_design(self, design: Design) -> None:
+        """An earlier design the session made current (and logged): any pending edit is superseded."""
+        self._cancel_log_timer()
+        await self.show_design(design)
+
+    def _post_settled(self) -> None:
+        self._log_timer = None
+        self.post_message(self.EditSettled(self.design))
+
+    def _cancel_log_timer(self) -> None:
+        if self._log_timer is not None:
+            self._log_timer.stop()
+            self._log_timer = None
+
+    def take_pending_edit(self) -> Design | None:
+        """The edited design if its edit was not posted yet (the caller saves it), else None."""
+        if self._log_timer is None:
+            return None
+        self._cancel_log_timer()
+        return self.design
+
+    # ------------------------------------------------------------ the walk
+
+    def show_walk(self, result: Result, design: Design) -> None:
+        """Draw the walk of ``design`` (just simulated) and play it, unless the design was edited meanwhile."""
+        if self.renderer.enabled:
+            self.robot_view.stop_animation()
+            self.run_worker(self._play_walk(result, design), group="animation", exclusive=True)
+
+    async def _play_walk(self, result: Result, design: Design) -> None:
+        view = self.robot_view
+        width, height = view.animation_size()
+        view.show_render_problem("drawing the walk…")
+        try:
+            frames = await self.renderer.animation(result, design, self.env_name, width=width, height=height)
+        except RenderError as exc:
+            view.show_render_problem(f"(no animation: {exc})")
+            return
+        view.show_render_problem("")
+        if design == self.design:  # not edited while the frames were drawn
+            view.play(frames)
