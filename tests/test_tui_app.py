@@ -24,8 +24,10 @@ from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.replay import replay_in_app
 from evorobogami.tui.screens.confirm import ConfirmScreen
-from evorobogami.tui.screens.designer import DesignerScreen
+from evorobogami.tui.screens.consent import ConsentScreen
 from evorobogami.tui.screens.finish import FinishScreen
+from evorobogami.tui.screens.practice import PracticeScreen
+from evorobogami.tui.screens.task import TaskScreen
 from evorobogami.tui.screens.tutorial import TutorialScreen
 from evorobogami.tui.screens.welcome import WelcomeScreen
 from evorobogami.tui.simulation import SimulationRunner
@@ -101,14 +103,16 @@ async def test_whole_protocol_writes_every_step(tmp_path, runner):
     app = make_app(config, runner)
     async with app.run_test(size=(80, 24)) as pilot:
         assert isinstance(app.screen, WelcomeScreen)
-        assert config.consent_text.splitlines()[0] in str(app.screen.query_one("#consent-text", Static).render())
         await type_id(pilot, "P01")
+        await pilot.press("enter")  # Enter on a valid ID goes on, to consent
+        await wait_for(pilot, lambda: isinstance(app.screen, ConsentScreen))
+        assert config.consent_text.splitlines()[1] in str(app.screen.query_one("#consent-text", Static).render())
         await pilot.click("#accept")
         await wait_for(pilot, lambda: isinstance(app.screen, TutorialScreen))
         while isinstance(app.screen, TutorialScreen):  # page through; "]" on the last page starts the practice
             await pilot.press("right_square_bracket")
             await pilot.pause()
-        await wait_for(pilot, lambda: isinstance(app.screen, DesignerScreen) and app.screen.mode == "practice")
+        await wait_for(pilot, lambda: isinstance(app.screen, PracticeScreen))
         session = app.session
         assert session.stage is Stage.PRACTICE
 
@@ -118,18 +122,18 @@ async def test_whole_protocol_writes_every_step(tmp_path, runner):
         await pilot.press("n")
         await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))
         await pilot.press("y")
-        await wait_for(pilot, lambda: isinstance(app.screen, DesignerScreen) and app.screen.mode == "task")
+        await wait_for(pilot, lambda: isinstance(app.screen, TaskScreen))
 
         seen = []
         for index, env in enumerate(session.environment_order):
             screen = app.screen
             assert screen.env_name == env == session.current_environment
             seen.append(env)
-            assert "Simulations left: 2 of 2" in str(screen.query_one("#budget", Static).render())
+            await wait_for(pilot, lambda s=screen: "2 of 2 left" in str(s.query_one("#budget", Static).render()))
             assert screen.design == neutral_design()
             await simulate(pilot)
             await simulate(pilot)
-            assert "Simulations left: 0 of 2" in str(screen.query_one("#budget", Static).render())
+            assert "0 of 2 left" in str(screen.query_one("#budget", Static).render())
             assert screen.query_one("#simulate", Button).disabled
             await pilot.press("s")  # refused: budget spent
             await pilot.pause()
@@ -141,7 +145,8 @@ async def test_whole_protocol_writes_every_step(tmp_path, runner):
         assert set(seen) == {"ground", "sine", "valley"}
         assert isinstance(app.screen, FinishScreen)
         summary = str(app.screen.query_one("#finish-summary", Static).render())
-        assert str(session.log_path) in summary and summary.count("2 simulations") == 3
+        assert "designs and results are saved" in summary and summary.count("2 simulations") == 3
+        assert str(tmp_path) not in summary  # no path on a participant's screen
         await pilot.click("#finish-quit")
 
     events, warnings = read_events(tmp_path / "participants" / "P01" / "events.jsonl")
@@ -166,19 +171,24 @@ async def test_bad_ids_get_their_message_on_screen(tmp_path, runner):
     app = make_app(config, runner)
     try:
         async with app.run_test(size=(80, 24)) as pilot:
-            for bad, message in [("", "empty"), ("../etc", "'.'"), ("a b", "' '"), ("x" * 65, "at most 64")]:
+            for bad, message in [("", "empty"), ("../etc", "'.'"), ("a b", "' '"), ("é1", "ASCII letters")]:
                 await type_id(pilot, bad)
-                await pilot.click("#accept")
+                await pilot.click("#continue")
                 await pilot.pause()
                 assert isinstance(app.screen, WelcomeScreen)
                 assert message in error_text(app.screen)
             await type_id(pilot, "busy")
-            await pilot.click("#accept")
-            await pilot.pause()
-            assert isinstance(app.screen, WelcomeScreen) and "already running" in error_text(app.screen)
-            assert app.session is None
+            await pilot.press("enter")  # held elsewhere: checked at once, before the consent text
+            await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))
+            question = str(app.screen.query_one("#confirm-question", Static).render())
+            assert question.startswith("busy is open in another connection since ") and "Take over?" in question
+            await pilot.press("n")  # no: refused, nothing taken over
+            await wait_for(pilot, lambda: isinstance(app.screen, WelcomeScreen))
+            assert "open in another connection" in error_text(app.screen)
+            assert app.session is None and holder._lock_fd is not None
             await type_id(pilot, "P-02_b")
             await pilot.press("enter")
+            await wait_for(pilot, lambda: isinstance(app.screen, ConsentScreen))
             await pilot.click("#accept")
             await wait_for(pilot, lambda: isinstance(app.screen, TutorialScreen))
             await pilot.pause(0.1)
@@ -193,14 +203,15 @@ async def test_resume_same_environment_budget_and_design(tmp_path, runner):
     session = StudySession.open(config, "P03")
     app = make_app(config, runner, session=session)
     async with app.run_test(size=(80, 24)) as pilot:
+        assert isinstance(app.screen, ConsentScreen)  # the ID came from the command line
         await pilot.click("#accept")
         await wait_for(pilot, lambda: isinstance(app.screen, TutorialScreen))
         await pilot.press("n")
-        await wait_for(pilot, lambda: isinstance(app.screen, DesignerScreen) and app.screen.mode == "practice")
+        await wait_for(pilot, lambda: isinstance(app.screen, PracticeScreen))
         await pilot.click("#next")
         await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))
         await pilot.click("#confirm-yes")
-        await wait_for(pilot, lambda: isinstance(app.screen, DesignerScreen) and app.screen.mode == "task")
+        await wait_for(pilot, lambda: isinstance(app.screen, TaskScreen))
         first_env = app.screen.env_name
         await simulate(pilot)
         app.screen.query_one("#allele-num_legs", Select).value = 6
@@ -219,9 +230,11 @@ async def test_resume_same_environment_budget_and_design(tmp_path, runner):
     async with app.run_test(size=(80, 24)) as pilot:
         await pilot.pause()
         screen = app.screen
-        assert isinstance(screen, DesignerScreen) and screen.env_name == first_env
-        assert "Simulations left: 2 of 4" in str(screen.query_one("#budget", Static).render())
+        assert isinstance(screen, TaskScreen) and screen.env_name == first_env
+        assert "2 of 4 left" in str(screen.query_one("#budget", Static).render())
         assert screen.design == edited and get_allele(screen.design, "num_legs") == 6
+        last = str(screen.query_one("#last-result", Static).render())
+        assert last.startswith("Last: v1") and "f = " in last  # the last result is still shown after a reconnect
         assert app.resumed
         await pilot.press("ctrl+q")
 
@@ -235,7 +248,7 @@ async def test_keyboard_and_mouse_edit_the_design(tmp_path, runner):
     app = make_app(config, runner, session=session)
     async with app.run_test(size=(100, 32)) as pilot:
         screen = app.screen
-        assert isinstance(screen, DesignerScreen)
+        assert isinstance(screen, PracticeScreen)
         slider = screen.query_one("#allele-body_scale-y", AlleleSlider)
         slider.focus()
         await pilot.press("right", "right", "shift+right")
@@ -292,7 +305,7 @@ async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner)
         screen = app.screen
         await simulate(pilot)
         await pilot.pause(0.6)  # the countdown ticks every 0.5 s
-        assert "next simulation in" in str(screen.query_one("#countdown", Static).render())
+        assert "next in" in str(screen.query_one("#countdown", Static).render())
         assert screen.query_one("#simulate", Button).disabled
         await pilot.press("s")  # refused while counting down
         await pilot.pause()
@@ -306,14 +319,14 @@ async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner)
 
 @run_async
 async def test_practice_time_limit_moves_on_to_the_task(tmp_path, runner):
-    config = small_config(tmp_path, practice_time_limit_s=1.0)
+    config = small_config(tmp_path, practice_time_limit_s=3.0)
     session = StudySession.open(config, "P07")
     session.accept_consent()
     session.finish_tutorial()
     app = make_app(config, runner, session=session)
     async with app.run_test(size=(80, 24)) as pilot:
-        assert "time left 0:01" in str(app.screen.query_one("#budget", Static).render())
-        await wait_for(pilot, lambda: isinstance(app.screen, DesignerScreen) and app.screen.mode == "task", 5)
+        assert "time left 0:0" in str(app.screen.query_one("#budget", Static).render())
+        await wait_for(pilot, lambda: isinstance(app.screen, TaskScreen), 10)
         assert session.stage is Stage.TASK
         await pilot.press("ctrl+q")
 
@@ -328,7 +341,7 @@ async def test_back_after_the_practice_time_ran_out_goes_to_the_task(tmp_path, r
     app = make_app(config, runner, session=session)
     async with app.run_test(size=(80, 24)) as pilot:
         await pilot.pause()
-        assert isinstance(app.screen, DesignerScreen) and app.screen.mode == "task"
+        assert isinstance(app.screen, TaskScreen)
         await pilot.pause(0.2)
         await pilot.press("ctrl+q")
     events, _ = read_events(session.log_path)
@@ -417,7 +430,7 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert "cannot read replay script" in capsys.readouterr().err
     assert run_cli("study", "--participant", "../x", "--data", str(tmp_path)) == 2
     err = capsys.readouterr().err
-    assert "only letters, digits" in err and err.count("\n") == 1
+    assert "only ASCII letters, digits" in err and err.count("\n") == 1
     bad = tmp_path / "bad.toml"
     bad.write_text("simulations_per_environment = 0\n")
     assert run_cli("study", "--config", str(bad), "--participant", "P01") == 2

@@ -54,6 +54,13 @@ def clock_text(seconds: float) -> str:
 class ViewKeys:
     """The robot view's keys, for every screen with a designer: f full view, w watch the walk again."""
 
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        # Shown once the robot view has them (the robot-view work adds them).
+        methods = {"full_view": "toggle_full_view", "watch_again": "watch_again"}
+        if action in methods:
+            return hasattr(self.query_one(RobotView), methods[action])  # type: ignore[attr-defined]
+        return True
+
     def action_full_view(self) -> None:
         view = self.query_one(RobotView)  # type: ignore[attr-defined]
         if hasattr(view, "toggle_full_view"):  # added to RobotView by the robot-view work
@@ -76,7 +83,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
 
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("s", "simulate", "Simulate"),
-        Binding("l", "load", "Load earlier"),
+        Binding("l", "load", "Load"),
         *VIEW_BINDINGS,
     ]
     NEXT_LABEL = "Move on"

@@ -22,7 +22,7 @@ class PracticeScreen(DesignerScreen):
     def budget_text(self) -> str:
         left = self.session.practice_seconds_left()
         clock = "" if left is None else f"\ntime left {clock_text(left)}"
-        return f"Unlimited simulations{clock}"
+        return f"Simulations\nunlimited{clock}"
 
     def tick(self) -> None:
         super().tick()

@@ -32,7 +32,7 @@ class TaskScreen(DesignerScreen):
             return not self.is_last_environment
         if action == "finish_study":
             return self.is_last_environment
-        return True
+        return super().check_action(action, parameters)
 
     def budget_text(self) -> str:
         total = self.session.config.simulations_per_environment

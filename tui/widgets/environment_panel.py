@@ -41,9 +41,9 @@ class EnvironmentPanel(Vertical):
         yield Static(env.description, id="env-description")
         yield Static("", id="budget")
         yield Button("Simulate", id="simulate", variant="primary", compact=True)
-        yield Static("", id="countdown")
+        yield Static("", id="countdown").set_styles("display: none;")
         yield ProgressBar(total=None, show_eta=False, show_percentage=False, id="sim-progress")
-        yield Static("", id="last-result")
+        yield Static("", id="last-result").set_styles("display: none;")
         yield Select[int]([], prompt=LOAD_PROMPT, allow_blank=True, compact=True, id="load")
         yield Button(self.next_label, id="next", compact=True)
 
