@@ -54,6 +54,7 @@ from textual import events, on
 from textual.app import App
 from textual.binding import Binding, BindingType
 from textual.screen import Screen
+from textual.worker import WorkerFailed
 
 ERRORS_LOG = "errors.log"
 # How long a take-over waits for the other connection's process to save and end.
@@ -107,6 +108,7 @@ class StudyApp(App[None]):
         self.simulation_failures = 0
         self.last_failure = ""
         self.failed = False  # an unexpected error was logged to errors.log
+        self._size_checked = False
 
     # ------------------------------------------------------------ stages
 
@@ -121,6 +123,11 @@ class StudyApp(App[None]):
             self.push_screen(WelcomeScreen())
             if self.participant_id is not None:  # given on the command line: opened as if typed
                 self.post_message(ParticipantEntered(self.participant_id))
+        # After the first screen is up, so the notice stands in front of it.
+        self.call_after_refresh(self._start_size_checks)
+
+    def _start_size_checks(self) -> None:
+        self._size_checked = True
         self._check_size(self.size.width, self.size.height)
 
     def _session_opened(self) -> None:
@@ -305,7 +312,8 @@ class StudyApp(App[None]):
     # ------------------------------------------------------------ the window's size
 
     def on_resize(self, event: events.Resize) -> None:
-        self._check_size(event.size.width, event.size.height)
+        if self._size_checked:  # a resize before the first screen is up is checked by _start_size_checks
+            self._check_size(event.size.width, event.size.height)
 
     def _check_size(self, columns: int, rows: int) -> None:
         notice = next((s for s in self.screen_stack if isinstance(s, EnlargeScreen)), None)
@@ -339,6 +347,8 @@ class StudyApp(App[None]):
         first = not self.failed
         self.failed = True
         self._return_code = 1
+        if isinstance(error, WorkerFailed):  # a worker's error: its own traceback says where
+            error = error.error  # type: ignore[assignment]
         write_error_log(self.config, error, self.session.participant_id if self.session is not None else None)
         if first:
             with contextlib.suppress(Exception):

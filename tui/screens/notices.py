@@ -38,7 +38,7 @@ class EnlargeScreen(ModalScreen[None]):
 class ErrorScreen(ModalScreen[None]):
     """The participant's view of an unexpected error (the traceback is in errors.log, never on screen)."""
 
-    BINDINGS: ClassVar[list[BindingType]] = [Binding("q,enter,escape", "app.quit", "Quit")]
+    BINDINGS: ClassVar[list[BindingType]] = [Binding("q,escape", "quit", "Quit")]
 
     def compose(self) -> ComposeResult:
         with Vertical(id="error-dialog"):
@@ -50,4 +50,7 @@ class ErrorScreen(ModalScreen[None]):
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
         event.stop()
+        self.action_quit()
+
+    def action_quit(self) -> None:
         self.app.exit(return_code=1)
