@@ -1,24 +1,28 @@
-"""Snapshot tests of the study app's main screens (pytest-textual-snapshot).
+"""Snapshot tests of every screen of the study app at 80x24 and 100x30 (pytest-textual-snapshot).
 
 Deterministic by construction: fixed terminal sizes, a fixed participant
 (so a fixed environment order), no practice clock and no minimum gap (no
-countdown text), pictures off (the robot view shows its text summary only),
-notifications cleared, a relative data folder (the finish screen shows the
-log's path), and real simulations whose results are the same on every run.
-Update with ``pytest tests/test_tui_snapshots.py --snapshot-update`` after
-checking the differences in the report.
+countdown text), pictures off (the robot view shows its text summary only;
+the pictures are tested with the robot view), notifications cleared, and
+real simulations whose results are the same on every run. Update with
+``pytest tests/test_tui_snapshots.py --snapshot-update`` after checking the
+differences in the report.
 """
 
 from __future__ import annotations
 
+import time
+
 import pytest
 from evorobogami.study.config import load_config
 from evorobogami.study.protocol import StudySession
+from evorobogami.study.registry import SESSION_LOCK
 from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.simulation import SimulationRunner
 
 PARTICIPANT = "snap-01"
+SIZES = [pytest.param((80, 24), id="80x24"), pytest.param((100, 30), id="100x30")]
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +45,7 @@ def app_at(config, runner, *, stage: str | None) -> StudyApp:
     session = None
     if stage is not None:
         session = StudySession.open(config, PARTICIPANT)
-        if stage != "welcome":
+        if stage != "consent":
             session.accept_consent()
         if stage in ("practice", "task", "last"):
             session.finish_tutorial()
@@ -61,65 +65,129 @@ async def settle(pilot) -> None:
 
 async def simulate_once(pilot) -> None:
     app = pilot.app
+    before = app.simulations_recorded
     await pilot.press("s")
-    while app.simulations_recorded == 0 or app.screen.running:
+    while app.simulations_recorded == before or app.screen.running:
         await pilot.pause(0.05)
     await settle(pilot)
 
 
-def test_welcome_asks_for_the_id(snap_compare, config, runner):
-    assert snap_compare(app_at(config, runner, stage=None), run_before=settle)
-
-
-def test_welcome_shows_a_bad_id(snap_compare, config, runner):
-    async def type_bad_id(pilot):
-        await pilot.press(*"P/1", "enter")
+def press(*keys: str):
+    async def run_before(pilot):
+        await settle(pilot)
+        for key in keys:
+            await pilot.press(key)
+            await pilot.pause()
         await settle(pilot)
 
-    assert snap_compare(app_at(config, runner, stage=None), run_before=type_bad_id)
+    return run_before
 
 
-def test_tutorial_body_page(snap_compare, config, runner):
-    async def next_page(pilot):
-        await pilot.press("right_square_bracket")
-        await settle(pilot)
-
-    assert snap_compare(app_at(config, runner, stage="tutorial"), run_before=next_page)
+# ---------------------------------------------------------------- welcome and consent
 
 
-def test_task_designer_after_a_simulation(snap_compare, config, runner):
-    async def simulate_and_open_a_leg(pilot):
+@pytest.mark.parametrize("size", SIZES)
+def test_welcome_asks_for_the_id(snap_compare, config, runner, size):
+    assert snap_compare(app_at(config, runner, stage=None), run_before=settle, terminal_size=size)
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_welcome_shows_a_bad_id(snap_compare, config, runner, size):
+    assert snap_compare(app_at(config, runner, stage=None), run_before=press(*"Pé1", "enter"), terminal_size=size)
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_consent(snap_compare, config, runner, size):
+    assert snap_compare(app_at(config, runner, stage="consent"), run_before=settle, terminal_size=size)
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_take_over_prompt(snap_compare, config, runner, size, monkeypatch):
+    monkeypatch.setenv("TZ", "UTC")
+    time.tzset()
+    holder = StudySession.open(config, PARTICIPANT)  # another connection, as far as the app can tell
+    # A fixed holder and start time (16:40 UTC), so the question is the same on every run.
+    (holder.log_path.parent / SESSION_LOCK).write_text("999999 1797093600.0\n")
+    try:
+        assert snap_compare(
+            app_at(config, runner, stage=None), run_before=press(*PARTICIPANT, "enter"), terminal_size=size
+        )
+    finally:
+        holder.close()
+        monkeypatch.delenv("TZ")
+        time.tzset()
+
+
+# ---------------------------------------------------------------- tutorial
+
+
+@pytest.mark.parametrize("size", SIZES)
+@pytest.mark.parametrize("page", [1, 2, 3, 7])
+def test_tutorial_page(snap_compare, config, runner, size, page):
+    keys = ["right_square_bracket"] * (page - 1)
+    assert snap_compare(app_at(config, runner, stage="tutorial"), run_before=press(*keys), terminal_size=size)
+
+
+# ---------------------------------------------------------------- practice and task
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_practice_designer(snap_compare, config, runner, size):
+    assert snap_compare(app_at(config, runner, stage="practice"), run_before=settle, terminal_size=size)
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_practice_load_list_opens_on_the_first_design(snap_compare, config, runner, size):
+    async def simulate_and_open_the_list(pilot):
         await simulate_once(pilot)
-        await pilot.click("#leg-0 CollapsibleTitle")
-        await settle(pilot)
-
-    assert snap_compare(app_at(config, runner, stage="task"), run_before=simulate_and_open_a_leg)
-
-
-def test_task_designer_wide(snap_compare, config, runner):
-    async def simulate_and_open_a_leg(pilot):
         await simulate_once(pilot)
-        await pilot.click("#leg-1 CollapsibleTitle")
+        await pilot.press("l")
         await settle(pilot)
 
     assert snap_compare(
-        app_at(config, runner, stage="task"), run_before=simulate_and_open_a_leg, terminal_size=(120, 40)
+        app_at(config, runner, stage="practice"), run_before=simulate_and_open_the_list, terminal_size=size
     )
 
 
-def test_practice_designer(snap_compare, config, runner):
-    assert snap_compare(app_at(config, runner, stage="practice"), run_before=settle)
-
-
-def test_next_environment_asks_first(snap_compare, config, runner):
-    async def press_next(pilot):
-        await pilot.press("n")
+@pytest.mark.parametrize("size", SIZES)
+def test_task_designer_after_a_simulation(snap_compare, config, runner, size):
+    async def simulate_and_open_a_leg(pilot):
+        await simulate_once(pilot)
+        await pilot.click("#leg-0 CollapsibleTitle")
+        await pilot.press("tab", "tab")  # focus on the leg's first link length slider's row
         await settle(pilot)
 
-    assert snap_compare(app_at(config, runner, stage="task"), run_before=press_next)
+    assert snap_compare(app_at(config, runner, stage="task"), run_before=simulate_and_open_a_leg, terminal_size=size)
 
 
-def test_finish_says_what_was_saved(snap_compare, config, runner):
+@pytest.mark.parametrize("size", SIZES)
+def test_task_focused_slider_and_mirrored_on(snap_compare, config, runner, size):
+    async def focus_a_slider(pilot):
+        await settle(pilot)
+        pilot.app.screen.query_one("#allele-mirrored_layout").value = True
+        await pilot.pause(0.6)  # applied (and logged) before the focus moves
+        pilot.app.screen.query_one("#allele-body_scale-y").focus()
+        await settle(pilot)
+
+    assert snap_compare(app_at(config, runner, stage="task"), run_before=focus_a_slider, terminal_size=size)
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_next_environment_asks_first(snap_compare, config, runner, size):
+    assert snap_compare(app_at(config, runner, stage="task"), run_before=press("n"), terminal_size=size)
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_last_environment_with_the_budget_spent(snap_compare, config, runner, size):
+    async def spend_the_budget(pilot):
+        for _ in range(3):
+            await simulate_once(pilot)
+
+    assert snap_compare(app_at(config, runner, stage="last"), run_before=spend_the_budget, terminal_size=size)
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_finish_says_what_was_saved(snap_compare, config, runner, size):
     async def finish(pilot):
         await simulate_once(pilot)
         await pilot.press("n")
@@ -127,4 +195,24 @@ def test_finish_says_what_was_saved(snap_compare, config, runner):
         await pilot.press("y")
         await settle(pilot)
 
-    assert snap_compare(app_at(config, runner, stage="last"), run_before=finish)
+    assert snap_compare(app_at(config, runner, stage="last"), run_before=finish, terminal_size=size)
+
+
+# ---------------------------------------------------------------- notices
+
+
+@pytest.mark.parametrize("size", [pytest.param((60, 20), id="60x20"), pytest.param((79, 30), id="79x30")])
+def test_enlarge_the_window(snap_compare, config, runner, size):
+    assert snap_compare(app_at(config, runner, stage="practice"), run_before=settle, terminal_size=size)
+
+
+class BrokenRunner:
+    async def simulate(self, design, env_name, *, duration_s):
+        raise RuntimeError("an unexpected bug")
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_something_went_wrong(snap_compare, config, runner, size):
+    app = app_at(config, runner, stage="practice")
+    app.runner = BrokenRunner()
+    assert snap_compare(app, run_before=press("s"), terminal_size=size)

@@ -16,12 +16,13 @@ from typing import Any
 
 from evorobogami.sim.design import BODY_SHAPE_IDS, LINK_SHAPE_IDS, Design, get_allele
 from evorobogami.sim.parts import BODY_SHAPES_CM, LEG_COUNTS, LINK_COUNTS, LINK_SHAPES_CM, SCALE_RANGE
-from textual import on
+from textual import events, on
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, VerticalScroll
 from textual.content import Content
 from textual.message import Message
+from textual.widget import Widget
 from textual.widgets import Checkbox, Collapsible, Label, Select, Static
 from textual_slider import Slider
 
@@ -193,6 +194,22 @@ class AlleleControls(VerticalScroll):
     def _show_scale_value(self, path: str, value: float) -> None:
         for label in self.query(f"#{allele_widget_id(path)}-value").results(Label):
             label.update(f"{value:.2f}")
+
+    # ------------------------------------------------------------ showing focus
+
+    def on_descendant_focus(self, event: events.DescendantFocus) -> None:
+        # The focused control's row lights up its label: a one-row slider has no border to show focus with.
+        self._mark_focused_row(event.widget)
+
+    def on_descendant_blur(self, _event: events.DescendantBlur) -> None:
+        self._mark_focused_row(None)
+
+    def _mark_focused_row(self, widget: Widget | None) -> None:
+        for row in self.query(".allele-row.-focused"):
+            row.remove_class("-focused")
+        parent = widget.parent if widget is not None else None
+        if isinstance(parent, Widget) and parent.has_class("allele-row"):
+            parent.add_class("-focused")
 
     # ------------------------------------------------------------ posting changes upward
 
