@@ -1,4 +1,4 @@
-"""tui's subcommands: `study` (the participant app) and `replay` (scripts through the real app, headless)."""
+"""tui's subcommands: `study` (the participant app), `serve` (it in browsers) and `replay` (scripts, headless)."""
 
 from __future__ import annotations
 
@@ -21,6 +21,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     study.add_argument("--participant", metavar="ID", help="participant ID (skips the ID prompt)")
     study.add_argument("--no-preview", action="store_true", help="draw no robot pictures (text summary only)")
     study.set_defaults(handler=run_study)
+
+    serve = subparsers.add_parser(
+        "serve",
+        help="serve the study app to browsers (textual-serve; one app process per browser tab)",
+        description="Serve the study app over HTTP with textual-serve. It has no login: keep it on localhost "
+        "behind an SSH tunnel or an authenticating TLS reverse proxy (then give --public-url).",
+    )
+    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default: 127.0.0.1)")
+    serve.add_argument("--port", type=int, default=8000, help="port (default: 8000)")
+    serve.add_argument("--public-url", metavar="URL", help="the address browsers use, when behind a proxy")
+    serve.add_argument("--config", metavar="FILE", help="study config TOML (default: the embedded data/study.toml)")
+    serve.add_argument("--data", metavar="DIR", help="data folder (default: the config's data_dir)")
+    serve.add_argument("--no-preview", action="store_true", help="draw no robot pictures (text summary only)")
+    serve.set_defaults(handler=run_serve)
 
     replay = subparsers.add_parser(
         "replay",
@@ -126,6 +140,24 @@ def _run_app(config, args: argparse.Namespace, session):  # type: ignore[no-unty
             session.close()
         renderer.close()
     return app
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    import shlex
+
+    from evorobogami.tui.app import STUDY_TITLE
+    from evorobogami.tui.serve import study_server
+
+    config = _load_config(args)  # a bad config is one line here, not in every browser tab
+    command = [sys.executable, "-m", "evorobogami.cli", "study", "--data", str(config.data_dir.resolve())]
+    if args.config:
+        command += ["--config", str(Path(args.config).resolve())]
+    if args.no_preview:
+        command.append("--no-preview")
+    server = study_server(shlex.join(command), host=args.host, port=args.port, title=STUDY_TITLE,
+                          public_url=args.public_url)
+    server.serve()
+    return 0
 
 
 def run_replay(args: argparse.Namespace) -> int:
