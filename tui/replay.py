@@ -32,6 +32,7 @@ from evorobogami.study.replay import ReplayReport, ReplayScript, drive_replay, r
 from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.screens.confirm import ConfirmScreen
+from evorobogami.tui.screens.consent import ConsentScreen
 from evorobogami.tui.screens.designer import DesignerScreen
 from evorobogami.tui.screens.finish import FinishScreen
 from evorobogami.tui.screens.tutorial import TutorialScreen
@@ -114,22 +115,25 @@ class PilotActions:
     # ------------------------------------------------------------ the protocol
 
     async def start(self) -> bool:
-        await self.wait_until(lambda: isinstance(self.app.screen, WelcomeScreen | DesignerScreen | FinishScreen
-                                                 | TutorialScreen), "the first screen")
+        first_screens = WelcomeScreen | ConsentScreen | TutorialScreen | DesignerScreen | FinishScreen
+        await self.wait_until(lambda: isinstance(self.app.screen, first_screens), "the first screen")
         screen = self.app.screen
         if isinstance(screen, WelcomeScreen):
-            if screen.query("#participant-id"):
-                await self.pilot.click("#participant-id")
-                await self.pilot.press(*self.script.participant)
-                await self.wait_until(
-                    lambda: screen.query_one("#participant-id", Input).value == self.script.participant,
-                    "the participant ID to be typed",
-                )
-            await self.pilot.click("#accept")
+            await self.pilot.click("#participant-id")
+            await self.pilot.press(*self.script.participant)
+            await self.wait_until(
+                lambda: screen.query_one("#participant-id", Input).value == self.script.participant,
+                "the participant ID to be typed",
+            )
+            await self.pilot.press("enter")
             await self.wait_until(lambda: self.app.screen is not screen or self._welcome_error(screen),
                                   "the session to open")
             if self.app.screen is screen:
                 raise StudyError(f"replay {self.script.participant}: {self._welcome_error(screen)}")
+        screen = self.app.screen
+        if isinstance(screen, ConsentScreen):
+            await self.pilot.click("#accept")
+            await self.wait_until(lambda: self.app.screen is not screen, "the tutorial")
         return self.app.resumed
 
     @staticmethod
