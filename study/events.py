@@ -292,6 +292,10 @@ class SimulationRecord(Event):
         return self.result.fitness
 
     @property
+    def started_epoch(self) -> float:
+        return datetime.fromisoformat(self.started_at).timestamp()
+
+    @property
     def finished_epoch(self) -> float:
         return datetime.fromisoformat(self.finished_at).timestamp()
 

@@ -29,9 +29,20 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from evorobogami.study.errors import StudyError
-from evorobogami.study.log import iso_to_epoch, read_events, read_numbered_events
-from evorobogami.study.protocol import PRACTICE_ENVIRONMENT
+from evorobogami.study.errors import LogFormatError, StudyError
+from evorobogami.study.events import (
+    PRACTICE_ENVIRONMENT,
+    Consent,
+    EnvironmentStart,
+    Event,
+    PracticeStart,
+    Registered,
+    SessionClose,
+    SessionEnd,
+    SessionStart,
+    SimulationRecord,
+)
+from evorobogami.study.log import iso_to_epoch, read_log
 from evorobogami.study.registry import REGISTRY_FILE, SESSION_LOCK, events_path, list_participants, participant_dir
 
 ERRORS_LOG = "errors.log"
@@ -101,54 +112,44 @@ class _Progress:
     warnings: list[str] = field(default_factory=list)
 
 
-def fold_events(numbered: list[tuple[int, dict[str, Any]]], path: Path) -> _Progress:
-    """The participant's progress from their numbered events (see ``read_numbered_events``)."""
+def fold_events(numbered: list[tuple[int, Event]], path: Path) -> _Progress:
+    """The participant's progress from their typed events (``study.log.read_log``), in order."""
     progress = _Progress()
-    for line, event in numbered:
-        try:
-            _apply(progress, event)
-        except (KeyError, TypeError, ValueError) as exc:
-            problem = f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
-            progress.warnings.append(f"{path.name} line {line} ({event.get('event')} event): {problem}")
+    for _line, event in numbered:
+        _apply(progress, event)
     return progress
 
 
-def _apply(progress: _Progress, event: dict[str, Any]) -> None:
-    kind, stamp = event["event"], str(event["time"])
+def _apply(progress: _Progress, event: Event) -> None:
+    stamp = event.time
     progress.last_event_at = stamp
-    if kind == "session_start":
-        if "environment_order" in event and not progress.order:
-            progress.order = tuple(str(env) for env in event["environment_order"])
-            progress.number = int(event["participant_number"])
-            progress.synthetic = bool(event.get("synthetic", False))
-        if progress.stage == NOT_STARTED:
-            progress.stage, progress.stage_started_at = CONSENT, stamp
-        pid = event.get("pid")
-        progress.session_pid = pid if isinstance(pid, int) and not isinstance(pid, bool) else None
-        progress.session_host = event.get("host") if isinstance(event.get("host"), str) else None
-        progress.closed_after_start = False
-    elif kind == "session_close":
-        progress.closed_after_start = True
-    elif kind == "consent":
-        progress.stage, progress.stage_started_at = TUTORIAL, stamp
-    elif kind == "practice_start":
-        progress.stage, progress.stage_started_at = PRACTICE_ENVIRONMENT, stamp
-        progress.environment = PRACTICE_ENVIRONMENT
-    elif kind == "environment_start":
-        env = str(event["environment"])
-        progress.budgets[env] = int(event["budget"])
-        progress.stage, progress.stage_started_at, progress.environment = env, stamp, env
-    elif kind == "simulation":
-        env = str(event["environment"])
-        result = event["result"]
-        value = result.get("fitness")
-        finite = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-        fitness = float(value) if finite else None
-        if fitness is None or result.get("failed"):
-            progress.failed.append(f"{env} v{event.get('version', '?')}")
-        progress.fitness.setdefault(env, []).append(fitness)
-    elif kind == "session_end":
-        progress.stage, progress.stage_started_at = FINISHED, stamp
+    match event:
+        case SessionStart():
+            if not event.resumed and not progress.order and event.environment_order is not None:
+                progress.order = event.environment_order
+                progress.number = event.participant_number
+                progress.synthetic = event.synthetic
+            if progress.stage == NOT_STARTED:
+                progress.stage, progress.stage_started_at = CONSENT, stamp
+            progress.session_pid, progress.session_host = event.pid, event.host
+            progress.closed_after_start = False
+        case SessionClose():
+            progress.closed_after_start = True
+        case Consent():
+            progress.stage, progress.stage_started_at = TUTORIAL, stamp
+        case PracticeStart():
+            progress.stage, progress.stage_started_at = PRACTICE_ENVIRONMENT, stamp
+            progress.environment = PRACTICE_ENVIRONMENT
+        case EnvironmentStart():
+            progress.budgets[event.environment] = event.budget
+            progress.stage, progress.stage_started_at, progress.environment = (
+                event.environment, stamp, event.environment)
+        case SimulationRecord():
+            if event.fitness is None or event.result.failed:
+                progress.failed.append(f"{event.environment} v{event.version}")
+            progress.fitness.setdefault(event.environment, []).append(event.fitness)
+        case SessionEnd():
+            progress.stage, progress.stage_started_at = FINISHED, stamp
 
 
 # ---------------------------------------------------------------- the lock, without taking it
@@ -238,16 +239,18 @@ class StudyMonitor:
         cached = self._cache.get(participant)
         if cached is not None and cached[0] == key:
             return cached[1], cached[2]
-        numbered, bad_lines = read_numbered_events(path)
-        progress = fold_events(numbered, path)
-        damaged = [line.replace(str(path), path.name) for line in bad_lines]
+        try:
+            contents = read_log(path)
+        except LogFormatError as exc:  # a newer install's log: say so, read nothing of it
+            return _Progress(), [str(exc).replace(str(path), path.name)]
+        progress = fold_events(contents.events, path)
+        damaged = [line.replace(str(path), path.name) for line in contents.warnings]
         self._cache[participant] = (key, progress, damaged)
         return progress, damaged
 
     def _registry_numbers(self) -> dict[str, int]:
-        events, _warnings = read_events(self.data_dir / REGISTRY_FILE)
-        return {str(e.get("participant")): e["number"] for e in events
-                if e["event"] == "registered" and isinstance(e.get("number"), int)}
+        events = read_log(self.data_dir / REGISTRY_FILE).events
+        return {e.participant: e.number for _line, e in events if isinstance(e, Registered)}
 
     def poll(self, now: float | None = None) -> list[ParticipantStatus]:
         """Every participant with a log, ordered by participant number then ID."""

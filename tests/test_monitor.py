@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from evorobogami.sim.design import neutral_design
+from evorobogami.sim.summary import ResultSummary
 from evorobogami.study import monitor as monitor_module
 from evorobogami.study.config import StudyConfig, load_config
 from evorobogami.study.log import read_events, utc_now_iso
@@ -102,6 +103,13 @@ def test_poll_matches_the_capture_logs(data_dir: Path) -> None:
     assert damaged.stage == "finished"
 
 
+def summary(fitness: float | None) -> ResultSummary:
+    """A result summary with this fitness (None: a failed evaluation)."""
+    return ResultSummary(env="ground", fitness=fitness, dx=fitness, dy=0.0 if fitness is not None else None,
+                         fell_off=False, failed=fitness is None, reason="completed" if fitness is not None
+                         else "unstable", sim_seconds=0.5, wall_seconds=0.1)
+
+
 def test_connected_while_a_session_holds_the_lock_and_the_monitor_takes_none(data_dir: Path) -> None:
     monitor = StudyMonitor(data_dir)
     before = _folder_state(data_dir)
@@ -111,12 +119,11 @@ def test_connected_while_a_session_holds_the_lock_and_the_monitor_takes_none(dat
         assert status.connected and status.pid == os.getpid() and status.connection_check == "/proc/locks"
         # A new simulation shows on the next poll.
         started = utc_now_iso()
-        session.record_simulation(neutral_design(), {"fitness": 0.123, "failed": False}, started, utc_now_iso())
+        session.record_simulation(neutral_design(), summary(0.123), started, utc_now_iso())
         status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
         assert (status.simulations, status.last_fitness) == (4, 0.123)
         # A failed evaluation is a warning.
-        session.record_simulation(neutral_design(), {"fitness": None, "failed": True, "reason": "unstable"},
-                                  started, utc_now_iso())
+        session.record_simulation(neutral_design(), summary(None), started, utc_now_iso())
         status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
         assert status.failed_evaluations == 1 and any("1 failed evaluations" in w for w in status.warnings)
         assert status.last_fitness is None and status.best_fitness is not None
@@ -182,7 +189,7 @@ async def _app_shows_and_refreshes_the_table(data_dir: Path, size: tuple[int, in
         assert "synthetic-02" in details and "truncated last line" in details
         with StudySession.open(_config(data_dir), "synthetic-03") as session:
             started = utc_now_iso()
-            session.record_simulation(neutral_design(), {"fitness": 0.5, "failed": False}, started, utc_now_iso())
+            session.record_simulation(neutral_design(), summary(0.5), started, utc_now_iso())
             polls = app.polls
             while app.polls < polls + 2:
                 await pilot.pause(0.1)
