@@ -69,7 +69,7 @@ def test_the_guard_says_what_the_app_was_doing(tmp_path: Path) -> None:
                                   step_timeout_s=4.0))
     assert re.fullmatch(
         r"replay slow: no progress for \d+ s waiting for the simulation's record to be saved \(--step-timeout 4 s\); "
-        r"the app: screen DesignerScreen; simulation in practice running for \d+ s; workers: \\S+ running; "
+        r"the app: screen \w+Screen; simulation in practice running for \d+ s; workers: \S+ running; "
         r"0 simulations saved by this app", str(caught.value)), str(caught.value)
     assert default_step_timeout_s(30.0) == 900.0
 

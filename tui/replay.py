@@ -11,14 +11,19 @@ pauses, so a fast script logs fewer of them than a slow human would). Scripts
 run with ``min_seconds_between_simulations = 0``.
 
 Every wait is for something the app does (a screen pushed, a simulation's
-record saved, the screen showing its result), checked as the app runs, not a
-fixed time per step: a busy machine only makes a replay slower. One generous
+record saved, the screen showing its result, the app having handled every
+pending message), checked as the app runs, not a fixed time per step: a busy
+machine only makes a replay slower. (Pilot's own waits give up after 30 s;
+the clicks and key presses here wait for the app to catch up first, under
+the guard.) One generous
 guard, ``step_timeout_s``, stops a replay that makes no progress at all (a
 real hang); its message says what the app was doing and for how long.
 """
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import math
 import time
 from collections.abc import Callable
@@ -45,7 +50,7 @@ from evorobogami.tui.widgets.allele_controls import (
     scale_to_slider,
 )
 from evorobogami.tui.widgets.tutorial_guide import TutorialGuide
-from textual.pilot import Pilot
+from textual.pilot import Pilot, WaitForScreenTimeout
 from textual.widgets import Checkbox, Input, Select, Static
 
 # Big enough that every button of the left panel is on screen (Pilot clicks where a widget is drawn).
@@ -85,7 +90,31 @@ class PilotActions:
         started = time.monotonic()
         while not condition():
             self._guard(started, what)
-            await self.pilot.pause(POLL_S)
+            await asyncio.sleep(POLL_S)  # the app runs meanwhile (same event loop)
+
+    async def settled(self, what: str) -> None:
+        """Wait until the app has handled every message pending now (within the guard, not Pilot's own 30 s)."""
+        try:
+            await self.pilot._wait_for_screen(timeout=self.step_timeout_s)
+        except WaitForScreenTimeout:
+            raise ReplayStalledError(
+                f"replay {self.script.participant}: no progress for {self.step_timeout_s:g} s waiting for {what} "
+                f"(--step-timeout); the app: {self.describe_app()}"
+            ) from None
+
+    async def click(self, selector: str) -> None:
+        """Click a widget as a participant would, once the app has caught up (Pilot's own waits stop at 30 s)."""
+        await self.settled(f"the app before clicking {selector}")
+        # Pilot's last wait timing out means the click was delivered and the app is still busy: wait on.
+        with contextlib.suppress(WaitForScreenTimeout):
+            await self.pilot.click(selector)
+        await self.settled(f"the app to handle the click on {selector}")
+
+    async def press(self, *keys: str) -> None:
+        await self.settled(f"the app before pressing {keys[0]}")
+        with contextlib.suppress(WaitForScreenTimeout):
+            await self.pilot.press(*keys)
+        await self.settled(f"the app to handle the key {keys[-1]}")
 
     def _guard(self, started: float, what: str) -> None:
         waited = time.monotonic() - started
@@ -119,20 +148,20 @@ class PilotActions:
         await self.wait_until(lambda: isinstance(self.app.screen, first_screens), "the first screen")
         screen = self.app.screen
         if isinstance(screen, WelcomeScreen):
-            await self.pilot.click("#participant-id")
-            await self.pilot.press(*self.script.participant)
+            await self.click("#participant-id")
+            await self.press(*self.script.participant)
             await self.wait_until(
                 lambda: screen.query_one("#participant-id", Input).value == self.script.participant,
                 "the participant ID to be typed",
             )
-            await self.pilot.press("enter")
+            await self.press("enter")
             await self.wait_until(lambda: self.app.screen is not screen or self._welcome_error(screen),
                                   "the session to open")
             if self.app.screen is screen:
                 raise StudyError(f"replay {self.script.participant}: {self._welcome_error(screen)}")
         screen = self.app.screen
         if isinstance(screen, ConsentScreen):
-            await self.pilot.click("#accept")
+            await self.click("#accept")
             await self.wait_until(lambda: self.app.screen is not screen, "the tutorial")
         return self.app.resumed
 
@@ -151,7 +180,7 @@ class PilotActions:
         guide = screen.query_one(TutorialGuide)
         while self.app.screen is screen:  # one page per click; the last click starts the practice
             page = guide.page_index
-            await self.pilot.click("#guide-next")
+            await self.click("#guide-next")
             await self.wait_until(lambda: self.app.screen is not screen or guide.page_index != page,  # noqa: B023
                                   f"tutorial page {page + 2}")
 
@@ -159,10 +188,10 @@ class PilotActions:
         screen = await self.designer()
         await self.wait_until(lambda: not screen.running, "the simulation to finish")
         where = (self.session.stage, self.session.environment_index)
-        await self.pilot.click("#next")
+        await self.click("#next")
         await self.wait_until(lambda: self.app.screen is not screen, "the confirm dialog or the next screen")
         if isinstance(self.app.screen, ConfirmScreen):
-            await self.pilot.click("#confirm-yes")
+            await self.click("#confirm-yes")
         await self.wait_until(
             lambda: (self.session.stage, self.session.environment_index) != where and self.app.screen is not screen
             and not isinstance(self.app.screen, ConfirmScreen),
@@ -172,7 +201,7 @@ class PilotActions:
     async def finish(self) -> None:
         await self.wait_until(lambda: isinstance(self.app.screen, FinishScreen) and self.app.screen.is_mounted,
                               "the finish screen")
-        await self.pilot.click("#finish-quit")
+        await self.click("#finish-quit")
 
     async def designer(self) -> DesignerScreen:
         """The designer screen, once its controls are there."""
@@ -221,7 +250,7 @@ class PilotActions:
             lambda: path in allele_paths(screen.design) and get_allele(screen.design, path) == value,
             f"'{path}' to become {value}",
         )
-        await self.pilot.pause()
+        await self.settled("the app to show the change")
 
     async def load(self, version: int) -> None:
         screen = await self.designer()
@@ -232,7 +261,7 @@ class PilotActions:
         screen.query_one("#load", Select).value = version
         target = records[version].design
         await self.wait_until(lambda: screen.design == target, f"design v{version} to load")
-        await self.pilot.pause()
+        await self.settled("the app to show the change")
 
     async def simulate(self) -> SimulationRecord:
         screen = await self.designer()
@@ -240,7 +269,7 @@ class PilotActions:
         failures = self.app.simulation_failures
         await self.wait_until(lambda: not screen.running, "the previous simulation to finish")
         self._simulation_since = time.monotonic()
-        await self.pilot.click("#simulate")
+        await self.click("#simulate")
         await self.wait_until(
             lambda: self.app.simulations_recorded > before or self.app.simulation_failures > failures,
             "the simulation's record to be saved",
