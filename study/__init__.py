@@ -2,11 +2,15 @@
 
 Modules: ``config`` (StudyConfig, load_config, data/study.toml), ``participant``
 (ID validation), ``order`` (random / balanced Latin-square environment order),
-``registry`` (data-folder layout, participant numbers), ``log`` (the
-append-only, fsynced JSONL capture log), ``protocol`` (StudySession and its
-stages), ``export`` (the seed dataset for evolution), ``replay`` (replay
-scripts and the no-UI driver) and ``synthetic`` (generating synthetic
-participants' scripts with the real simulator). It knows nothing about screens.
+``registry`` (data-folder layout, participant numbers), ``events`` (one frozen
+dataclass per capture-log event kind and the one parser of a log line),
+``log`` (the append-only, fsynced JSONL capture log, read through ``events``),
+``lock`` (the participant's session lock and who holds it), ``protocol``
+(StudySession and its stages, take-over), ``export`` (the seed dataset for
+evolution), ``replay`` (replay scripts and the one replay driver, with its
+no-UI actions), ``monitor`` (a read-only view of a running study) and
+``synthetic`` (generating synthetic participants' scripts with the real
+simulator). It knows nothing about screens.
 """
 
 from evorobogami.study.config import DEFAULT_CONFIG_PATH, StudyConfig, load_config
