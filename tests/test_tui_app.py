@@ -476,3 +476,29 @@ def test_concurrent_replays_of_two_participants_keep_separate_whole_logs(tmp_pat
                     for e in log if e["event"] == "simulation"]
 
         assert simulations(events) == simulations(expected)
+
+
+@run_async
+async def test_last_environment_budget_spent_no_countdown_and_the_footer_says_finish(tmp_path, runner):
+    from textual.widgets._footer import FooterKey
+
+    config = small_config(tmp_path, min_seconds_between_simulations=30, simulations_per_environment=1)
+    session = StudySession.open(config, "P09")
+    session.accept_consent()
+    session.finish_tutorial()
+    session.finish_practice()
+    session.next_environment()
+    session.next_environment()
+    app = make_app(config, runner, session=session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        screen = app.screen
+        assert isinstance(screen, TaskScreen)
+        footer = [str(key.description) for key in screen.query(FooterKey)]
+        assert "Finish the study" in footer and "Next environment" not in footer
+        assert str(screen.query_one("#next", Button).label) == "Finish the study"
+        await simulate(pilot)
+        await pilot.pause(0.6)  # a status tick
+        assert "Budget spent" in str(screen.query_one("#budget", Static).render())
+        assert not screen.query_one("#countdown", Static).display  # no countdown to a simulation that cannot come
+        await pilot.press("n")  # budget spent: no dialog
+        await wait_for(pilot, lambda: isinstance(app.screen, FinishScreen))
