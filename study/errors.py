@@ -1,5 +1,9 @@
 """Errors a user can cause in study/, with a message meant for a person."""
 
+from __future__ import annotations
+
+from datetime import datetime
+
 
 class StudyError(Exception):
     """A bad study config, participant ID, data folder, log or replay script."""
@@ -14,11 +18,13 @@ class ParticipantError(StudyError, ValueError):
 
 
 class SessionLockedError(StudyError):
-    """Another process holds this participant's session: ``holder_pid`` and ``since`` (epoch seconds) when known."""
+    """Another process holds this participant's session: ``pid`` and ``since`` (aware datetime) if known."""
 
-    def __init__(self, message: str, *, holder_pid: int | None = None, since: float | None = None) -> None:
+    def __init__(self, message: str, *, participant_id: str, pid: int | None = None,
+                 since: datetime | None = None) -> None:
         super().__init__(message)
-        self.holder_pid = holder_pid
+        self.participant_id = participant_id
+        self.pid = pid
         self.since = since
 
 

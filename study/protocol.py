@@ -19,12 +19,14 @@ from __future__ import annotations
 import contextlib
 import enum
 import fcntl
+import json
 import os
 import signal
 import socket
 import threading
 import time
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -443,24 +445,26 @@ def _take_session_lock(path: Path, participant_id: str) -> int:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
-        holder_pid, since = _lock_holder(fd)
+        pid, since = _lock_holder(fd)
         os.close(fd)
         raise SessionLockedError(
             f"participant {participant_id} is already running in another process; close that session first",
-            holder_pid=holder_pid, since=since,
+            participant_id=participant_id, pid=pid, since=since,
         ) from None
     # Who holds the lock and since when, for a later connection's take-over offer.
+    since_text = datetime.now().astimezone().isoformat(timespec="seconds")
+    record = json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": since_text})
     os.ftruncate(fd, 0)
-    os.pwrite(fd, f"{os.getpid()} {time.time():.3f}\n".encode(), 0)
+    os.pwrite(fd, record.encode() + b"\n", 0)
     return fd
 
 
-def _lock_holder(fd: int) -> tuple[int | None, float | None]:
-    """The pid and start time (epoch seconds) the lock holder wrote into the lock file, if readable."""
+def _lock_holder(fd: int) -> tuple[int | None, datetime | None]:
+    """The pid and start time the lock holder wrote into the lock file, if readable."""
     try:
-        pid_text, since_text = os.pread(fd, 64, 0).decode("ascii").split()
-        return int(pid_text), float(since_text)
-    except (OSError, ValueError, UnicodeDecodeError):
+        record = json.loads(os.pread(fd, 4096, 0))
+        return int(record["pid"]), datetime.fromisoformat(record["since"])
+    except (OSError, ValueError, KeyError, TypeError):
         return None, None
 
 
@@ -478,10 +482,10 @@ def take_over_session(
         try:
             return StudySession.open(config, participant_id, synthetic=synthetic)
         except SessionLockedError as exc:
-            if exc.holder_pid is not None and exc.holder_pid != signalled and exc.holder_pid != os.getpid():
+            if exc.pid is not None and exc.pid != signalled and exc.pid != os.getpid():
                 with contextlib.suppress(ProcessLookupError, PermissionError):
-                    os.kill(exc.holder_pid, signal.SIGTERM)
-                signalled = exc.holder_pid
+                    os.kill(exc.pid, signal.SIGTERM)
+                signalled = exc.pid
             if time.monotonic() > deadline:
                 raise
         time.sleep(0.05)

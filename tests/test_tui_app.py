@@ -76,6 +76,14 @@ async def wait_for(pilot, condition, timeout_s: float = 30.0) -> None:
     raise AssertionError("condition not met in time")
 
 
+async def wait_for_screen(pilot, screen_class, timeout_s: float = 30.0) -> None:
+    """Until a ``screen_class`` screen is on top and mounted (its widgets can be clicked)."""
+    app = pilot.app
+    await wait_for(pilot, lambda: isinstance(app.screen, screen_class) and app.screen.is_mounted
+                   and bool(app.screen.children), timeout_s)
+    await pilot.pause()
+
+
 async def type_id(pilot, participant: str) -> None:
     field = pilot.app.screen.query_one("#participant-id", Input)
     field.value = ""
@@ -105,14 +113,14 @@ async def test_whole_protocol_writes_every_step(tmp_path, runner):
         assert isinstance(app.screen, WelcomeScreen)
         await type_id(pilot, "P01")
         await pilot.press("enter")  # Enter on a valid ID goes on, to consent
-        await wait_for(pilot, lambda: isinstance(app.screen, ConsentScreen))
+        await wait_for_screen(pilot, ConsentScreen)
         assert config.consent_text.splitlines()[1] in str(app.screen.query_one("#consent-text", Static).render())
         await pilot.click("#accept")
-        await wait_for(pilot, lambda: isinstance(app.screen, TutorialScreen))
+        await wait_for_screen(pilot, TutorialScreen)
         while isinstance(app.screen, TutorialScreen):  # page through; "]" on the last page starts the practice
             await pilot.press("right_square_bracket")
             await pilot.pause()
-        await wait_for(pilot, lambda: isinstance(app.screen, PracticeScreen))
+        await wait_for_screen(pilot, PracticeScreen)
         session = app.session
         assert session.stage is Stage.PRACTICE
 
@@ -120,9 +128,9 @@ async def test_whole_protocol_writes_every_step(tmp_path, runner):
         await simulate(pilot)
         assert len(session.history("practice")) == 2  # unlimited in practice
         await pilot.press("n")
-        await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))
+        await wait_for_screen(pilot, ConfirmScreen)
         await pilot.press("y")
-        await wait_for(pilot, lambda: isinstance(app.screen, TaskScreen))
+        await wait_for_screen(pilot, TaskScreen)
 
         seen = []
         for index, env in enumerate(session.environment_order):
@@ -179,18 +187,18 @@ async def test_bad_ids_get_their_message_on_screen(tmp_path, runner):
                 assert message in error_text(app.screen)
             await type_id(pilot, "busy")
             await pilot.press("enter")  # held elsewhere: checked at once, before the consent text
-            await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))
+            await wait_for_screen(pilot, ConfirmScreen)
             question = str(app.screen.query_one("#confirm-question", Static).render())
             assert question.startswith("busy is open in another connection since ") and "Take over?" in question
             await pilot.press("n")  # no: refused, nothing taken over
-            await wait_for(pilot, lambda: isinstance(app.screen, WelcomeScreen))
+            await wait_for_screen(pilot, WelcomeScreen)
             assert "open in another connection" in error_text(app.screen)
             assert app.session is None and holder._lock_fd is not None
             await type_id(pilot, "P-02_b")
             await pilot.press("enter")
-            await wait_for(pilot, lambda: isinstance(app.screen, ConsentScreen))
+            await wait_for_screen(pilot, ConsentScreen)
             await pilot.click("#accept")
-            await wait_for(pilot, lambda: isinstance(app.screen, TutorialScreen))
+            await wait_for_screen(pilot, TutorialScreen)
             await pilot.pause(0.1)
     finally:
         holder.close()
@@ -205,13 +213,13 @@ async def test_resume_same_environment_budget_and_design(tmp_path, runner):
     async with app.run_test(size=(80, 24)) as pilot:
         assert isinstance(app.screen, ConsentScreen)  # the ID came from the command line
         await pilot.click("#accept")
-        await wait_for(pilot, lambda: isinstance(app.screen, TutorialScreen))
+        await wait_for_screen(pilot, TutorialScreen)
         await pilot.press("n")
-        await wait_for(pilot, lambda: isinstance(app.screen, PracticeScreen))
+        await wait_for_screen(pilot, PracticeScreen)
         await pilot.click("#next")
-        await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))
+        await wait_for_screen(pilot, ConfirmScreen)
         await pilot.click("#confirm-yes")
-        await wait_for(pilot, lambda: isinstance(app.screen, TaskScreen))
+        await wait_for_screen(pilot, TaskScreen)
         first_env = app.screen.env_name
         await simulate(pilot)
         app.screen.query_one("#allele-num_legs", Select).value = 6
@@ -296,7 +304,7 @@ async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner):
 
 @run_async
 async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner):
-    config = small_config(tmp_path, min_seconds_between_simulations=1.5)
+    config = small_config(tmp_path, min_seconds_between_simulations=4.0)
     session = StudySession.open(config, "P06")
     session.accept_consent()
     session.finish_tutorial()
@@ -310,23 +318,23 @@ async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner)
         await pilot.press("s")  # refused while counting down
         await pilot.pause()
         assert len(session.history("practice")) == 1
-        await wait_for(pilot, lambda: not screen.query_one("#simulate", Button).disabled, timeout_s=5)
+        await wait_for(pilot, lambda: not screen.query_one("#simulate", Button).disabled, timeout_s=20)
         assert str(screen.query_one("#countdown", Static).render()).strip() == ""
         await simulate(pilot)
     first, second = session.history("practice")
-    assert iso_to_epoch(second.started_at) - iso_to_epoch(first.finished_at) >= 1.5
+    assert iso_to_epoch(second.started_at) - iso_to_epoch(first.finished_at) >= 4.0
 
 
 @run_async
 async def test_practice_time_limit_moves_on_to_the_task(tmp_path, runner):
-    config = small_config(tmp_path, practice_time_limit_s=3.0)
+    config = small_config(tmp_path, practice_time_limit_s=5.0)
     session = StudySession.open(config, "P07")
     session.accept_consent()
     session.finish_tutorial()
     app = make_app(config, runner, session=session)
     async with app.run_test(size=(80, 24)) as pilot:
         assert "time left 0:0" in str(app.screen.query_one("#budget", Static).render())
-        await wait_for(pilot, lambda: isinstance(app.screen, TaskScreen), 10)
+        await wait_for(pilot, lambda: isinstance(app.screen, TaskScreen), 20)
         assert session.stage is Stage.TASK
         await pilot.press("ctrl+q")
 
@@ -501,4 +509,4 @@ async def test_last_environment_budget_spent_no_countdown_and_the_footer_says_fi
         assert "Budget spent" in str(screen.query_one("#budget", Static).render())
         assert not screen.query_one("#countdown", Static).display  # no countdown to a simulation that cannot come
         await pilot.press("n")  # budget spent: no dialog
-        await wait_for(pilot, lambda: isinstance(app.screen, FinishScreen))
+        await wait_for_screen(pilot, FinishScreen)

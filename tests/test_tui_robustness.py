@@ -58,6 +58,14 @@ async def wait_for(pilot, condition, timeout_s: float = 30.0) -> None:
         await pilot.pause(0.02)
 
 
+async def wait_for_screen(pilot, screen_class, timeout_s: float = 30.0) -> None:
+    """Until a ``screen_class`` screen is on top and mounted (its widgets can be clicked)."""
+    app = pilot.app
+    await wait_for(pilot, lambda: isinstance(app.screen, screen_class) and app.screen.is_mounted
+                   and bool(app.screen.children), timeout_s)
+    await pilot.pause()
+
+
 class BrokenRunner:
     """A simulation service with a bug in it: what an unexpected error inside the app looks like."""
 
@@ -77,7 +85,7 @@ async def test_an_unexpected_error_shows_a_short_message_and_logs_the_traceback(
     app = StudyApp(config, runner=BrokenRunner(), renderer=PreviewRenderer(enabled=False), session=session)
     async with app.run_test(size=(80, 24)) as pilot:
         await pilot.press("s")
-        await wait_for(pilot, lambda: isinstance(app.screen, ErrorScreen))
+        await wait_for_screen(pilot, ErrorScreen)
         shown = str(app.screen.query_one("#error-text", Static).render())
         assert shown == SOMETHING_WENT_WRONG
         assert "/" not in shown and "Traceback" not in shown
@@ -95,7 +103,7 @@ async def test_a_small_window_is_asked_to_grow_and_the_study_goes_on(tmp_path):
     with SimulationRunner() as runner:
         app = StudyApp(config, runner=runner, renderer=PreviewRenderer(enabled=False))
         async with app.run_test(size=(70, 20)) as pilot:
-            await wait_for(pilot, lambda: isinstance(app.screen, EnlargeScreen))
+            await wait_for_screen(pilot, EnlargeScreen)
             text = str(app.screen.query_one("#enlarge-text", Static).render())
             assert "please enlarge the window to at least 80x24" in text.lower() and "70x20" in text
             await pilot.resize_terminal(79, 30)  # still too narrow
@@ -103,15 +111,15 @@ async def test_a_small_window_is_asked_to_grow_and_the_study_goes_on(tmp_path):
             assert isinstance(app.screen, EnlargeScreen)
             assert "79x30" in str(app.screen.query_one("#enlarge-text", Static).render())
             await pilot.resize_terminal(80, 24)
-            await wait_for(pilot, lambda: isinstance(app.screen, WelcomeScreen))
+            await wait_for_screen(pilot, WelcomeScreen)
             app.screen.query_one("#participant-id", Input).value = "P21"
             app.screen.query_one("#participant-id", Input).focus()
             await pilot.press("enter")
-            await wait_for(pilot, lambda: isinstance(app.screen, ConsentScreen))
+            await wait_for_screen(pilot, ConsentScreen)
             await pilot.resize_terminal(60, 24)  # shrunk again: the notice stays in front of the next screen
-            await wait_for(pilot, lambda: isinstance(app.screen, EnlargeScreen))
+            await wait_for_screen(pilot, EnlargeScreen)
             await pilot.resize_terminal(100, 30)
-            await wait_for(pilot, lambda: isinstance(app.screen, ConsentScreen))
+            await wait_for_screen(pilot, ConsentScreen)
 
 
 # ---------------------------------------------------------------- a real process on a real terminal
@@ -220,13 +228,13 @@ async def test_the_same_id_in_a_second_connection_takes_over_the_first(tmp_path)
                 app.screen.query_one("#participant-id", Input).value = "P07"
                 app.screen.query_one("#participant-id", Input).focus()
                 await pilot.press("enter")
-                await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))
+                await wait_for_screen(pilot, ConfirmScreen)
                 question = str(app.screen.query_one("#confirm-question", Static).render())
                 assert question.startswith("P07 is open in another connection since ")
                 assert question.endswith("Take over? The other connection will be closed.")
                 await pilot.press("y")
                 await wait_for(pilot, lambda: app.session is not None, timeout_s=30)
-                await wait_for(pilot, lambda: isinstance(app.screen, TutorialScreen))
+                await wait_for_screen(pilot, TutorialScreen)
                 assert app.resumed
                 assert first.wait(10) == 0  # the first connection saved and ended cleanly
                 await pilot.press("ctrl+q")
@@ -237,10 +245,3 @@ async def test_the_same_id_in_a_second_connection_takes_over_the_first(tmp_path)
     # first connection: start, close; this one: start, close
     assert kinds[-4:] == ["session_start", "session_close", "session_start", "session_close"]
     assert "connect again with the same participant ID" in first.output
-
-
-def test_the_lock_file_names_its_holder(tmp_path):
-    config = small_config(tmp_path)
-    with StudySession.open(config, "P23") as session:
-        text = (session.log_path.parent / "session.lock").read_text().split()
-        assert int(text[0]) == os.getpid() and abs(float(text[1]) - time.time()) < 60

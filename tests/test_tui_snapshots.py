@@ -11,6 +11,7 @@ differences in the report.
 
 from __future__ import annotations
 
+import json
 import time
 
 import pytest
@@ -107,7 +108,8 @@ def test_take_over_prompt(snap_compare, config, runner, size, monkeypatch):
     time.tzset()
     holder = StudySession.open(config, PARTICIPANT)  # another connection, as far as the app can tell
     # A fixed holder and start time (16:40 UTC), so the question is the same on every run.
-    (holder.log_path.parent / SESSION_LOCK).write_text("999999 1797093600.0\n")
+    lock = {"pid": 999999, "host": "elsewhere", "since": "2026-12-14T16:40:00+00:00"}
+    (holder.log_path.parent / SESSION_LOCK).write_text(json.dumps(lock) + "\n")
     try:
         assert snap_compare(
             app_at(config, runner, stage=None), run_before=press(*PARTICIPANT, "enter"), terminal_size=size

@@ -20,7 +20,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import signal
-import time
 import traceback
 from collections.abc import Callable
 from typing import ClassVar
@@ -63,7 +62,7 @@ STUDY_TITLE = "EvoRobogami robot design study"
 
 
 def take_over_question(error: SessionLockedError, participant_id: str) -> str:
-    since = "" if error.since is None else f" since {time.strftime('%H:%M', time.localtime(error.since))}"
+    since = "" if error.since is None else f" since {error.since.astimezone():%H:%M}"
     return f"{participant_id} is open in another connection{since}. Take over? The other connection will be closed."
 
 

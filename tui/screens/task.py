@@ -39,7 +39,7 @@ class TaskScreen(DesignerScreen):
         remaining = self.session.remaining_simulations
         text = f"Simulations\n{remaining} of {total} left"
         if remaining == 0:
-            text += "\nBudget spent: move on"
+            text += "\nBudget spent:\nmove on with n"
         return text
 
     def action_finish_study(self) -> None:
