@@ -16,17 +16,15 @@ import io
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from evorobogami.sim.design import Design
 from evorobogami.sim.environments import Environment, load_environment
 from evorobogami.sim.gait import GaitController
 from evorobogami.sim.morphology import Morphology, build_morphology
+from evorobogami.sim.summary import ResultSummary
 from evorobogami.sim.world import build_robot, build_terrain, build_world
 from scipy.spatial.transform import Rotation
-
-from evorobogami.files import nan_to_none
 
 DURATION_S = 30.0
 TIME_STEP_S = 0.005
@@ -87,19 +85,9 @@ class Result:
     wall_seconds: float
     trajectory: Trajectory = field(repr=False)
 
-    def summary(self) -> dict[str, Any]:
-        """JSON-ready fields (no trajectory); NaN becomes null."""
-        return nan_to_none({
-            "env": self.env,
-            "fitness": self.fitness,
-            "dx": self.dx,
-            "dy": self.dy,
-            "fell_off": self.fell_off,
-            "failed": self.failed,
-            "reason": self.reason,
-            "sim_seconds": self.sim_seconds,
-            "wall_seconds": self.wall_seconds,
-        })
+    def summary(self) -> ResultSummary:
+        """The result without its trajectory, as it crosses package boundaries (NaN becomes None)."""
+        return ResultSummary.of(self)
 
 
 def fitness_of(dx: float, dy: float) -> float:

@@ -17,6 +17,10 @@ class ParticipantError(StudyError, ValueError):
     """A participant ID is not allowed (it must never become a path)."""
 
 
+class LogFormatError(StudyError):
+    """A capture log written in a format version this code cannot read."""
+
+
 class SessionLockedError(StudyError):
     """Another process holds this participant's session: ``pid`` and ``since`` (aware datetime) if known."""
 

@@ -41,8 +41,8 @@ def record_label(record: SimulationRecord) -> str:
 def last_result_text(record: SimulationRecord) -> str:
     """The panel's last-result lines, each short enough for the 80-column panel."""
     lines = [f"Last: v{record.version}", fitness_text(record.result)]
-    if record.result.get("dx") is not None:
-        lines.append(f"dx {record.result['dx']:+.2f} dy {record.result['dy']:+.2f}")
+    if record.result.dx is not None and record.result.dy is not None:
+        lines.append(f"dx {record.result.dx:+.2f} dy {record.result.dy:+.2f}")
     return "\n".join(lines)
 
 
