@@ -113,6 +113,14 @@ def holder(path: Path) -> LockHolder | None:
         os.close(fd)
 
 
+def recorded_holder(path: Path) -> LockHolder | None:
+    """What the lock file says about its holder, taking no lock at all (for the read-only monitor); None: nothing.
+
+    The record outlives a holder killed with SIGKILL: check ``alive()`` (and, to be sure, the kernel's lock table).
+    """
+    return _read_holder(path)
+
+
 def _read_holder(path: Path) -> LockHolder | None:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))

@@ -1,22 +1,29 @@
 """A read-only view of a running study: where each participant is, for the experimenter's monitor (no UI).
 
 ``StudyMonitor(data_dir).poll()`` returns one ``ParticipantStatus`` per
-participant log in the data folder. It only reads: the capture logs (through
-``study.log.read_numbered_events``), ``registry.jsonl``, ``errors.log`` if
-there is one, and ``/proc/locks``. It takes no lock and writes nothing, so a
+participant log in the data folder. It only reads: the capture logs (typed events through ``study.log.read_log``),
+``registry.jsonl``, the data folder's ``errors.log`` if there is one (entries
+attributed by their ``--- TIME participant ID`` header), the session lock
+files' holder records and ``/proc/locks``. It takes no lock and writes nothing, so a
 participant's process is never blocked or changed by it; a log whose size and
 modification time did not change since the last poll is not read again.
 
 Connected: a session process holds an exclusive ``flock`` on the participant's
-``session.lock`` for as long as it has them open. The monitor must not try to
-take that lock (even a shared, non-blocking attempt is a lock for a moment), so
-it looks the lock up in the kernel's table instead: ``/proc/locks`` lists every
-held ``FLOCK`` with its owner's pid and the file's device and inode, which are
-matched against ``stat(session.lock)`` (``connection_check = "/proc/locks"``).
-Where ``/proc/locks`` cannot be read, the pid that the last ``session_start``
-event recorded is checked instead: alive on this host and no ``session_close``
-after it (``connection_check = "session_start pid"``; pid reuse could fool it,
-which is why it is only the fallback).
+``session.lock`` for as long as it has them open, and writes its pid, host and
+start time into that file (``study.lock``). The monitor must not try the lock
+(even a shared, non-blocking attempt is a lock for a moment, and
+``study.lock.holder`` makes one), so it reads the record
+(``study.lock.recorded_holder``, no flock) and checks that the pid is alive on
+this host, and confirms in the kernel's table that the flock is held:
+``/proc/locks`` lists every held ``FLOCK`` with its owner's pid and the
+file's device and inode, matched against ``stat(session.lock)``; a record left
+by a killed process, or a reused pid, fails that check
+(``connection_check = "lock file pid + /proc/locks"``). Without a record (a
+log from before the lock file recorded its holder) ``/proc/locks`` alone
+answers (``"/proc/locks"``); without ``/proc/locks`` (not Linux) the record
+alone (``"lock file pid"``), or else the pid the last ``session_start`` event
+recorded, alive on this host with no ``session_close`` after it
+(``"session_start pid"``).
 """
 
 from __future__ import annotations
@@ -30,8 +37,20 @@ from pathlib import Path
 from typing import Any
 
 from evorobogami.study.errors import StudyError
-from evorobogami.study.log import iso_to_epoch, read_events, read_numbered_events
-from evorobogami.study.protocol import PRACTICE_ENVIRONMENT
+from evorobogami.study.events import (
+    PRACTICE_ENVIRONMENT,
+    Consent,
+    EnvironmentStart,
+    Event,
+    PracticeStart,
+    Registered,
+    SessionClose,
+    SessionEnd,
+    SessionStart,
+    SimulationRecord,
+)
+from evorobogami.study.lock import recorded_holder
+from evorobogami.study.log import iso_to_epoch, read_log
 from evorobogami.study.registry import REGISTRY_FILE, SESSION_LOCK, events_path, list_participants, participant_dir
 
 ERRORS_LOG = "errors.log"
@@ -67,6 +86,7 @@ class ParticipantStatus:
     last_event_at: str | None
     connected: bool
     pid: int | None
+    connected_since: str | None  # when the session process took the lock (from the lock file), if known
     connection_check: str
     failed_evaluations: int
     warnings: tuple[str, ...] = field(default_factory=tuple)
@@ -101,53 +121,42 @@ class _Progress:
     warnings: list[str] = field(default_factory=list)
 
 
-def fold_events(numbered: list[tuple[int, dict[str, Any]]], path: Path) -> _Progress:
-    """The participant's progress from their numbered events (see ``read_numbered_events``)."""
+def fold_events(events: list[Event]) -> _Progress:
+    """The participant's progress from their typed events (``study.log.read_log``), oldest first."""
     progress = _Progress()
-    for line, event in numbered:
-        try:
-            _apply(progress, event)
-        except (KeyError, TypeError, ValueError) as exc:
-            problem = f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
-            progress.warnings.append(f"{path.name} line {line} ({event.get('event')} event): {problem}")
+    for event in events:
+        _apply(progress, event)
     return progress
 
 
-def _apply(progress: _Progress, event: dict[str, Any]) -> None:
-    kind, stamp = event["event"], str(event["time"])
+def _apply(progress: _Progress, event: Event) -> None:
+    stamp = event.time
     progress.last_event_at = stamp
-    if kind == "session_start":
-        if "environment_order" in event and not progress.order:
-            progress.order = tuple(str(env) for env in event["environment_order"])
-            progress.number = int(event["participant_number"])
-            progress.synthetic = bool(event.get("synthetic", False))
+    if isinstance(event, SessionStart):
+        if event.environment_order is not None and not progress.order:
+            progress.order = event.environment_order
+            progress.number = event.participant_number
+            progress.synthetic = event.synthetic
         if progress.stage == NOT_STARTED:
             progress.stage, progress.stage_started_at = CONSENT, stamp
-        pid = event.get("pid")
-        progress.session_pid = pid if isinstance(pid, int) and not isinstance(pid, bool) else None
-        progress.session_host = event.get("host") if isinstance(event.get("host"), str) else None
+        progress.session_pid, progress.session_host = event.pid, event.host
         progress.closed_after_start = False
-    elif kind == "session_close":
+    elif isinstance(event, SessionClose):
         progress.closed_after_start = True
-    elif kind == "consent":
+    elif isinstance(event, Consent):
         progress.stage, progress.stage_started_at = TUTORIAL, stamp
-    elif kind == "practice_start":
+    elif isinstance(event, PracticeStart):
         progress.stage, progress.stage_started_at = PRACTICE_ENVIRONMENT, stamp
         progress.environment = PRACTICE_ENVIRONMENT
-    elif kind == "environment_start":
-        env = str(event["environment"])
-        progress.budgets[env] = int(event["budget"])
-        progress.stage, progress.stage_started_at, progress.environment = env, stamp, env
-    elif kind == "simulation":
-        env = str(event["environment"])
-        result = event["result"]
-        value = result.get("fitness")
-        finite = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-        fitness = float(value) if finite else None
-        if fitness is None or result.get("failed"):
-            progress.failed.append(f"{env} v{event.get('version', '?')}")
-        progress.fitness.setdefault(env, []).append(fitness)
-    elif kind == "session_end":
+    elif isinstance(event, EnvironmentStart):
+        progress.budgets[event.environment] = event.budget
+        progress.stage, progress.stage_started_at = event.environment, stamp
+        progress.environment = event.environment
+    elif isinstance(event, SimulationRecord):
+        if event.fitness is None or event.result.failed:
+            progress.failed.append(f"{event.environment} v{event.version}")
+        progress.fitness.setdefault(event.environment, []).append(event.fitness)
+    elif isinstance(event, SessionEnd):
         progress.stage, progress.stage_started_at = FINISHED, stamp
 
 
@@ -186,37 +195,80 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _flock_holder(lock_path: Path, held: dict[tuple[int, int, int], int]) -> int | None:
+    try:
+        info = lock_path.stat()
+    except FileNotFoundError:
+        return None
+    return held.get((os.major(info.st_dev), os.minor(info.st_dev), info.st_ino))
+
+
 def _connection(
     lock_path: Path, progress: _Progress, held: dict[tuple[int, int, int], int] | None
-) -> tuple[bool, int | None, str]:
+) -> tuple[bool, int | None, str | None, str]:
+    """(connected, pid, since, how it was checked); see the module docstring."""
+    record = recorded_holder(lock_path)
+    if record is not None and record.pid is not None:
+        alive = record.alive()
+        since = record.since.isoformat() if record.since else None
+        if held is not None:
+            # The record outlives a kill -9 and a pid can be reused: the kernel's table confirms the flock.
+            alive = alive and _flock_holder(lock_path, held) is not None
+            return alive, record.pid if alive else None, since if alive else None, "lock file pid + /proc/locks"
+        return alive, record.pid if alive else None, since if alive else None, "lock file pid"
     if held is not None:
-        try:
-            info = lock_path.stat()
-        except FileNotFoundError:
-            return False, None, "/proc/locks"
-        pid = held.get((os.major(info.st_dev), os.minor(info.st_dev), info.st_ino))
-        return pid is not None, pid, "/proc/locks"
+        pid = _flock_holder(lock_path, held)
+        return pid is not None, pid, None, "/proc/locks"
     pid = progress.session_pid
     same_host = progress.session_host in (None, socket.gethostname())
     alive = pid is not None and same_host and not progress.closed_after_start and _pid_alive(pid)
-    return alive, pid if alive else None, "session_start pid"
+    return alive, pid if alive else None, None, "session_start pid"
 
 
 # ---------------------------------------------------------------- the monitor
 
 
-def _errors_log_warnings(data_dir: Path, participant: str) -> list[str]:
-    """errors.log lines that name this participant, in the data folder and in their own folder."""
-    found = []
-    for path, own in ((participant_dir(data_dir, participant) / ERRORS_LOG, True), (data_dir / ERRORS_LOG, False)):
-        try:
-            text = path.read_text(encoding="utf-8", errors="replace")
-        except OSError:
-            continue
-        lines = [line for line in text.splitlines() if line.strip() and (own or participant in line)]
-        if lines:
-            found.append(f"{len(lines)} lines in {path.relative_to(data_dir)}; last: {lines[-1].strip()[:120]}")
-    return found
+@dataclass(frozen=True)
+class ErrorEntry:
+    """One entry of ``errors.log``: the study app writes ``--- TIME participant ID`` then the traceback."""
+
+    time: str
+    participant: str | None
+    last_line: str
+
+
+def read_errors_log(path: Path) -> list[ErrorEntry]:
+    """The entries of an ``errors.log`` (none if there is no such file)."""
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return []
+    entries: list[ErrorEntry] = []
+    header: list[str] | None = None
+    body: list[str] = []
+
+    def close() -> None:
+        if header is not None:
+            last = next((line.strip() for line in reversed(body) if line.strip()), "")
+            who = header[2] if len(header) > 2 and header[1] == "participant" and header[2] != "(none" else None
+            entries.append(ErrorEntry(time=header[0], participant=who, last_line=last[:160]))
+
+    for line in text.splitlines():
+        if line.startswith("--- "):
+            close()
+            header, body = line[4:].split(), []
+        else:
+            body.append(line)
+    close()
+    return entries
+
+
+def _errors_warnings(entries: list[ErrorEntry], participant: str) -> list[str]:
+    mine = [entry for entry in entries if entry.participant == participant]
+    if not mine:
+        return []
+    last = mine[-1]
+    return [f"{len(mine)} errors in {ERRORS_LOG}, the last at {last.time}: {last.last_line}"]
 
 
 class StudyMonitor:
@@ -227,6 +279,7 @@ class StudyMonitor:
         if not self.data_dir.is_dir():
             raise StudyError(f"data folder {self.data_dir} does not exist (or is not a folder)")
         self._cache: dict[str, tuple[tuple[int, int], _Progress, list[str]]] = {}
+        self.unattributed_errors = 0  # errors.log entries from before a participant ID was known
 
     def _progress(self, participant: str) -> tuple[_Progress, list[str]]:
         path = events_path(self.data_dir, participant)
@@ -238,38 +291,48 @@ class StudyMonitor:
         cached = self._cache.get(participant)
         if cached is not None and cached[0] == key:
             return cached[1], cached[2]
-        numbered, bad_lines = read_numbered_events(path)
-        progress = fold_events(numbered, path)
-        damaged = [line.replace(str(path), path.name) for line in bad_lines]
+        try:
+            contents = read_log(path)
+        except StudyError as exc:  # a newer log format (or an unreadable file): say so, read nothing
+            progress = _Progress(warnings=[str(exc).replace(str(path), path.name)])
+            self._cache[participant] = (key, progress, [])
+            return progress, []
+        progress = fold_events([event for _line, event in contents.events])
+        damaged = [line.replace(str(path), path.name) for line in contents.warnings]
         self._cache[participant] = (key, progress, damaged)
         return progress, damaged
 
     def _registry_numbers(self) -> dict[str, int]:
-        events, _warnings = read_events(self.data_dir / REGISTRY_FILE)
-        return {str(e.get("participant")): e["number"] for e in events
-                if e["event"] == "registered" and isinstance(e.get("number"), int)}
+        try:
+            contents = read_log(self.data_dir / REGISTRY_FILE)
+        except StudyError:
+            return {}
+        return {e.participant: e.number for _line, e in contents.events if isinstance(e, Registered)}
 
     def poll(self, now: float | None = None) -> list[ParticipantStatus]:
         """Every participant with a log, ordered by participant number then ID."""
         now = time.time() if now is None else now
         held = held_flocks()
         numbers = self._registry_numbers()
+        errors = read_errors_log(self.data_dir / ERRORS_LOG)
+        self.unattributed_errors = sum(entry.participant is None for entry in errors)
         statuses = []
         for participant in list_participants(self.data_dir):
             progress, damaged = self._progress(participant)
-            connected, pid, check = _connection(
+            connected, pid, since, check = _connection(
                 participant_dir(self.data_dir, participant) / SESSION_LOCK, progress, held
             )
-            statuses.append(_status(participant, progress, damaged, numbers, connected, pid, check, now,
-                                    _errors_log_warnings(self.data_dir, participant)))
+            statuses.append(_status(participant, progress, damaged, numbers, (connected, pid, since, check), now,
+                                    _errors_warnings(errors, participant)))
         statuses.sort(key=lambda s: (s.number is None, s.number or 0, s.participant))
         return statuses
 
 
 def _status(
-    participant: str, progress: _Progress, damaged: list[str], numbers: dict[str, int], connected: bool,
-    pid: int | None, check: str, now: float, errors: list[str],
+    participant: str, progress: _Progress, damaged: list[str], numbers: dict[str, int],
+    connection: tuple[bool, int | None, str | None, str], now: float, errors: list[str],
 ) -> ParticipantStatus:
+    connected, pid, since, check = connection
     env = progress.environment
     values = progress.fitness.get(env, []) if env else []
     finite = [v for v in values if v is not None]
@@ -295,6 +358,7 @@ def _status(
         last_event_at=progress.last_event_at,
         connected=connected,
         pid=pid,
+        connected_since=since,
         connection_check=check,
         failed_evaluations=len(progress.failed),
         warnings=tuple(warnings),

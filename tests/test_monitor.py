@@ -6,10 +6,14 @@ import asyncio
 import json
 import os
 import shutil
+import socket
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 from evorobogami.sim.design import neutral_design
+from evorobogami.sim.summary import ResultSummary
 from evorobogami.study import monitor as monitor_module
 from evorobogami.study.config import StudyConfig, load_config
 from evorobogami.study.log import read_events, utc_now_iso
@@ -17,6 +21,7 @@ from evorobogami.study.monitor import StudyMonitor, held_flocks
 from evorobogami.study.protocol import StudySession
 from evorobogami.study.registry import events_path
 from evorobogami.study.replay import load_replay_script, run_replay_headless
+from evorobogami.tui.app import write_error_log
 from evorobogami.tui.monitor.app import MonitorApp
 from textual.widgets import DataTable
 
@@ -74,6 +79,18 @@ def _task_fitness(data: Path, participant: str) -> dict[str, list[float | None]]
     return fitness
 
 
+def _summary(fitness: float | None) -> ResultSummary:
+    return ResultSummary(env="sine", fitness=fitness, dx=fitness, dy=0.0, fell_off=False, failed=fitness is None,
+                         reason="completed" if fitness is not None else "unstable", sim_seconds=0.3, wall_seconds=0.1)
+
+
+def _dead_pid() -> int:
+    """The pid of a process that has ended (and been reaped)."""
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    return child.pid
+
+
 def _folder_state(folder: Path) -> dict[str, tuple[int, int]]:
     return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns) for p in folder.rglob("*")}
 
@@ -87,7 +104,7 @@ def test_poll_matches_the_capture_logs(data_dir: Path) -> None:
         assert status.environment_order == tuple(first["environment_order"])
         assert status.number == first["participant_number"]
         assert status.synthetic and not status.connected and status.pid is None
-        assert status.connection_check == "/proc/locks"
+        assert status.connection_check == "/proc/locks"  # a closed session empties the lock file's record
         fitness = _task_fitness(data_dir, participant)[status.environment]
         assert status.simulations == len(fitness)
         assert status.last_fitness == fitness[-1]
@@ -108,43 +125,75 @@ def test_connected_while_a_session_holds_the_lock_and_the_monitor_takes_none(dat
     session = StudySession.open(_config(data_dir), "synthetic-03")
     try:
         status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
-        assert status.connected and status.pid == os.getpid() and status.connection_check == "/proc/locks"
+        assert status.connected and status.pid == os.getpid()
+        assert status.connection_check == "lock file pid + /proc/locks" and status.connected_since is not None
         # A new simulation shows on the next poll.
         started = utc_now_iso()
-        session.record_simulation(neutral_design(), {"fitness": 0.123, "failed": False}, started, utc_now_iso())
+        session.record_simulation(neutral_design(), _summary(0.123), started, utc_now_iso())
         status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
         assert (status.simulations, status.last_fitness) == (4, 0.123)
         # A failed evaluation is a warning.
-        session.record_simulation(neutral_design(), {"fitness": None, "failed": True, "reason": "unstable"},
-                                  started, utc_now_iso())
+        session.record_simulation(neutral_design(), _summary(None), started, utc_now_iso())
         status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
         assert status.failed_evaluations == 1 and any("1 failed evaluations" in w for w in status.warnings)
         assert status.last_fitness is None and status.best_fitness is not None
+        # Polling changes nothing in the folder, and never stops the session from writing.
+        during = _folder_state(data_dir)
+        for _ in range(3):
+            monitor.poll()
+        assert _folder_state(data_dir) == during
     finally:
         session.close()
     assert not {s.participant: s for s in monitor.poll()}["synthetic-03"].connected
-    # Polling changed nothing but the one log the session wrote (and its lock file's times, untouched).
     after = _folder_state(data_dir)
     changed = {name for name in before if before[name] != after.get(name)}
-    assert changed == {"participants/synthetic-03/events.jsonl"}
+    assert changed == {"participants/synthetic-03/events.jsonl", "participants/synthetic-03/session.lock"}
 
 
 def test_fallback_to_the_recorded_pid_without_proc_locks(data_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(monitor_module, "PROC_LOCKS", data_dir / "no-such-file")
     assert held_flocks(data_dir / "no-such-file") is None
     monitor = StudyMonitor(data_dir)
+    lock = data_dir / "participants" / "synthetic-03" / "session.lock"
     with StudySession.open(_config(data_dir), "synthetic-03"):
         status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
-        assert status.connected and status.pid == os.getpid() and status.connection_check == "session_start pid"
+        assert status.connected and status.pid == os.getpid() and status.connection_check == "lock file pid"
+        record = lock.read_bytes()
+    status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
+    assert not status.connected
+    # A record left behind by a process killed with SIGKILL: its pid is dead, so not connected.
+    dead = json.loads(record)
+    dead["pid"] = _dead_pid()
+    lock.write_text(json.dumps(dead))
+    status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
+    assert not status.connected and status.connection_check == "lock file pid"
+    # No record and no /proc/locks: the pid of the last session_start, closed since.
+    lock.write_text("")
     status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
     assert not status.connected and status.connection_check == "session_start pid"
 
 
-def test_errors_log_lines_naming_a_participant_are_warnings(data_dir: Path) -> None:
-    (data_dir / "errors.log").write_text("19:02 synthetic-01: Traceback (most recent call last)\nother line\n")
-    statuses = {s.participant: s for s in StudyMonitor(data_dir).poll()}
-    assert any("errors.log" in w and "Traceback" in w for w in statuses["synthetic-01"].warnings)
+def test_a_stale_record_with_a_live_pid_is_caught_by_proc_locks(data_dir: Path) -> None:
+    lock = data_dir / "participants" / "synthetic-03" / "session.lock"
+    record = {"pid": os.getpid(), "host": socket.gethostname(), "since": "2026-01-01T10:00:00+00:00"}
+    lock.write_text(json.dumps(record))  # our pid is alive, but we hold no flock on it
+    status = {s.participant: s for s in StudyMonitor(data_dir).poll()}["synthetic-03"]
+    assert not status.connected and status.connection_check == "lock file pid + /proc/locks"
+
+
+def test_errors_log_entries_are_warnings_of_their_participant(data_dir: Path) -> None:
+    config = _config(data_dir)
+    for participant in ("synthetic-01", "synthetic-01", None):
+        try:
+            raise ZeroDivisionError("division by zero")
+        except ZeroDivisionError as error:
+            write_error_log(config, error, participant)  # what the study app writes
+    monitor = StudyMonitor(data_dir)
+    statuses = {s.participant: s for s in monitor.poll()}
+    assert any(w.startswith("2 errors in errors.log") and w.endswith("ZeroDivisionError: division by zero")
+               for w in statuses["synthetic-01"].warnings)
     assert not any("errors.log" in w for w in statuses["synthetic-03"].warnings)
+    assert monitor.unattributed_errors == 1
 
 
 def test_once_json_and_text(data_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -182,11 +231,13 @@ async def _app_shows_and_refreshes_the_table(data_dir: Path, size: tuple[int, in
         assert "synthetic-02" in details and "truncated last line" in details
         with StudySession.open(_config(data_dir), "synthetic-03") as session:
             started = utc_now_iso()
-            session.record_simulation(neutral_design(), {"fitness": 0.5, "failed": False}, started, utc_now_iso())
+            session.record_simulation(neutral_design(), _summary(0.5), started, utc_now_iso())
             polls = app.polls
             while app.polls < polls + 2:
                 await pilot.pause(0.1)
             row = table.get_row("synthetic-03")
             assert row[4] == "4/11" and row[5] == "+0.500" and str(row[8]) == "yes"
     after = _folder_state(data_dir)
-    assert {n for n in before if before[n] != after.get(n)} == {"participants/synthetic-03/events.jsonl"}
+    changed = {n for n in before if before[n] != after.get(n)}
+    # Only what the session wrote: its log and its lock file's holder record.
+    assert changed == {"participants/synthetic-03/events.jsonl", "participants/synthetic-03/session.lock"}

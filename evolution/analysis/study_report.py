@@ -42,8 +42,7 @@ from typing import Any
 
 import numpy as np
 from evorobogami.evolution.errors import AnalysisError
-from evorobogami.sim.design import Design, allele_paths, design_from_dict, design_to_genome, get_allele
-from evorobogami.sim.errors import DesignError
+from evorobogami.sim.design import Design, allele_paths, design_from_dict, get_allele
 
 REPORT_FILE = "report.md"
 VERSIONS = 11  # the first design and 10 updates, the paper's budget
@@ -99,19 +98,22 @@ def _epoch(text: Any) -> float:
         return math.nan
 
 
-def _finite_fitness(result: Any) -> float | None:
-    value = result.get("fitness") if isinstance(result, dict) else None
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        return None
-    return float(value)
+def _finite(value: float | None) -> float | None:
+    return value if value is not None and math.isfinite(value) else None
 
 
 def load_study(data_dir: str | Path, *, exclude_synthetic: bool = False) -> StudyData:
-    """Read every participant's capture log (bad lines and bad events are warnings, skipped)."""
+    """Read every participant's capture log (typed events; damaged lines are warnings, skipped)."""
     from evorobogami.study.errors import StudyError
+    from evorobogami.study.events import (
+        PRACTICE_ENVIRONMENT,
+        EnvironmentEnd,
+        EnvironmentStart,
+        SessionStart,
+        SimulationRecord,
+    )
     from evorobogami.study.export import collect_dataset
-    from evorobogami.study.log import read_numbered_events
-    from evorobogami.study.protocol import PRACTICE_ENVIRONMENT
+    from evorobogami.study.log import read_log
     from evorobogami.study.registry import events_path, list_participants
 
     data_dir = Path(data_dir)
@@ -122,33 +124,25 @@ def load_study(data_dir: str | Path, *, exclude_synthetic: bool = False) -> Stud
     study = StudyData(data_dir=data_dir, simulations=[], synthetic={}, environment_seconds={}, unique={},
                       warnings=list(warnings))
     for participant in list_participants(data_dir):
-        path = events_path(data_dir, participant)
-        numbered, _bad_lines = read_numbered_events(path)  # already in the export's warnings
-        first = next((e for _l, e in numbered if e["event"] == "session_start" and "environment_order" in e), {})
-        synthetic = bool(first.get("synthetic", False))
+        events = [event for _line, event in read_log(events_path(data_dir, participant)).events]
+        first = next((e for e in events if isinstance(e, SessionStart) and e.environment_order is not None), None)
+        synthetic = bool(first is not None and first.synthetic)
         if synthetic and exclude_synthetic:
             study.excluded.append(participant)
             continue
         study.synthetic[participant] = synthetic
         starts: dict[str, float] = {}
-        for _line, event in numbered:
-            kind = event["event"]
-            if kind == "environment_start":
-                starts[str(event.get("environment"))] = _epoch(event["time"])
-            elif kind == "environment_end" and str(event.get("environment")) in starts:
-                env = str(event["environment"])
-                study.environment_seconds[(participant, env)] = _epoch(event["time"]) - starts[env]
-            elif kind == "simulation" and event.get("environment") != PRACTICE_ENVIRONMENT:
-                try:
-                    design = design_from_dict(event["design"])
-                    study.simulations.append(HumanSimulation(
-                        participant=participant, synthetic=synthetic, env=str(event["environment"]),
-                        version=int(event["version"]), fitness=_finite_fitness(event["result"]), design=design,
-                        genome=design_to_genome(design), started_s=_epoch(event.get("started_at")),
-                        finished_s=_epoch(event.get("finished_at")),
-                    ))
-                except (KeyError, TypeError, ValueError, DesignError):
-                    continue  # collect_dataset has already warned about this event
+        for event in events:
+            if isinstance(event, EnvironmentStart):
+                starts[event.environment] = event.epoch
+            elif isinstance(event, EnvironmentEnd) and event.environment in starts:
+                study.environment_seconds[(participant, event.environment)] = event.epoch - starts[event.environment]
+            elif isinstance(event, SimulationRecord) and event.environment != PRACTICE_ENVIRONMENT:
+                study.simulations.append(HumanSimulation(
+                    participant=participant, synthetic=synthetic, env=event.environment, version=event.version,
+                    fitness=_finite(event.fitness), design=event.design, genome=np.array(event.genome),
+                    started_s=_epoch(event.started_at), finished_s=event.finished_epoch,
+                ))
     excluded = set(study.excluded)
     study.unique = {env: [r for r in records if r["participant"] not in excluded]
                     for env, records in dataset["environments"].items()}

@@ -61,7 +61,8 @@ def details_text(status: ParticipantStatus) -> str:
     """Everything about one participant, for the pane under the table."""
     order = " -> ".join(status.environment_order) or "not yet drawn"
     kind = "SYNTHETIC participant" if status.synthetic else "participant"
-    session = (f"connected, pid {status.pid}" if status.connected else "not connected") + \
+    since = f" since {datetime.fromisoformat(status.connected_since):%H:%M}" if status.connected_since else ""
+    session = (f"connected{since}, pid {status.pid}" if status.connected else "not connected") + \
         f" (checked by {status.connection_check})"
     lines = [f"{status.participant}: {kind} #{status.number or '-'}, order {order}; {session}"]
     if status.warnings:
@@ -135,9 +136,11 @@ class MonitorApp(App[None]):
         finished = sum(status.stage == "finished" for status in statuses)
         warned = sum(bool(status.warnings) for status in statuses)
         clock = datetime.now().strftime("%H:%M:%S")
+        unattributed = self.monitor.unattributed_errors
+        errors = f"{unattributed} errors before an ID · " if unattributed else ""
         self.query_one("#monitor-heading", Static).update(
             f"{clock}  {len(statuses)} participants · {connected} connected · {finished} finished · "
-            f"{warned} warned · {self.monitor.data_dir}"
+            f"{warned} warned · {errors}{self.monitor.data_dir}"
         )
         self._show_details()
 

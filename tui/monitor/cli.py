@@ -32,9 +32,11 @@ def run_monitor(args: argparse.Namespace) -> int:
     if not args.interval > 0:
         raise StudyError(f"--interval must be a positive number of seconds, got {args.interval}")
     if args.once or args.json:
-        statuses = StudyMonitor(args.data).poll()
+        monitor = StudyMonitor(args.data)
+        statuses = monitor.poll()
         if args.json:
-            print(json.dumps({"data": str(args.data), "participants": [s.to_json() for s in statuses]}, indent=1))
+            print(json.dumps({"data": str(args.data), "participants": [s.to_json() for s in statuses],
+                              "errors_without_participant": monitor.unattributed_errors}, indent=1))
         else:
             print(snapshot_table(statuses))
         return 0
