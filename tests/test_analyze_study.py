@@ -143,8 +143,10 @@ def test_exclude_synthetic_and_the_table_against_runs(study: Path, tmp_path: Pat
             metrics = RunFolder(runs / f"ground-{label}").read_metrics()
             assert float(row[f"{label}_initial"]) == metrics[column][0]
             assert float(row[f"{label}_final"]) == metrics[column][-1]
-        assert float(row["human_over_final_h0"]) == pytest.approx(human / float(row["H0_final"]))
+        final_h0 = float(row["H0_final"])
+        ratio = float(row["human_over_final_h0"])
+        assert ratio == pytest.approx(human / final_h0) if final_h0 > 0 else math.isnan(ratio)
     text = (out / "report.md").read_text(encoding="utf-8")
     assert "Excluded as synthetic" in text and "G(B)" in text and "H3 I" in text
-    assert not math.isnan(float(table[("ground", "mean")]["human_over_final_h0"]))
+    assert "the study 0.3 s" in text  # the simulated time of both, side by side
     assert main(["analyze-study", "--data", str(tmp_path / "nowhere"), "--out", str(out)]) == 2

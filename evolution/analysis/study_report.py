@@ -75,6 +75,7 @@ class StudyData:
     environment_seconds: dict[tuple[str, str], float]  # (participant, env) -> start to end
     unique: dict[str, list[dict[str, Any]]]  # env -> the export's unique-design records
     warnings: list[str] = field(default_factory=list)
+    durations_s: set[float] = field(default_factory=set)  # the study's simulation_duration_s, from session_start
     excluded: list[str] = field(default_factory=list)
 
     @property
@@ -127,6 +128,9 @@ def load_study(data_dir: str | Path, *, exclude_synthetic: bool = False) -> Stud
         events = [event for _line, event in read_log(events_path(data_dir, participant)).events]
         first = next((e for e in events if isinstance(e, SessionStart) and e.environment_order is not None), None)
         synthetic = bool(first is not None and first.synthetic)
+        duration = (first.config or {}).get("simulation_duration_s") if first is not None else None
+        if isinstance(duration, int | float) and not isinstance(duration, bool):
+            study.durations_s.add(float(duration))
         if synthetic and exclude_synthetic:
             study.excluded.append(participant)
             continue
@@ -271,7 +275,8 @@ def human_vs_evolution(study: StudyData, runs_dir: str | Path) -> tuple[list[dic
                 row[f"{condition}_final"] = float(np.mean([r.metrics[column][-1] for r in records]))
                 row[f"{condition}_runs"] = len(records)
             final_h0 = row.get("H0_final", math.nan)
-            row["human_over_final_h0"] = human / final_h0 if final_h0 and math.isfinite(final_h0) else math.nan
+            # A ratio to a final mean at or below zero says nothing (the paper's are all positive).
+            row["human_over_final_h0"] = human / final_h0 if math.isfinite(final_h0) and final_h0 > 0 else math.nan
             row["run_duration_s"] = ", ".join(f"{d:g}" for d in durations)
             rows.append(row)
     return rows, conditions, notes
@@ -496,8 +501,10 @@ def build_study_report(
                       f"Runs: `{runs_dir}`. Mean fitness (m) of the unique human designs, and of each condition's "
                       "archive after the initial population (I, iteration 0) and at the end (F), mean over repeats; "
                       "(B) rows: the best human design, and the mean over repeats of the archive's best. Human / "
-                      "final H0: the human value over H0's final one. The runs simulated "
-                      f"{rows[0]['run_duration_s']} s; compare with the study's simulation length.", ""]
+                      "final H0: the human value over H0's final one (n/a when that is not positive). The runs "
+                      f"simulated {rows[0]['run_duration_s']} s per evaluation, the study "
+                      f"{', '.join(f'{d:g}' for d in sorted(study.durations_s)) or 'an unrecorded'} s: fitness "
+                      "grows with the simulated time, so compare like with like.", ""]
     if report.notes:
         lines += ["## Notes", "", *[f"- {note}" for note in report.notes], ""]
     report.report_path.write_text("\n".join(lines), encoding="utf-8")
