@@ -63,13 +63,18 @@ class PtyProcess:
         self._reader.join(timeout=5)
 
 
-def wait_until(condition: Callable[[], object], timeout_s: float, what: str | Callable[[], str]) -> None:
-    """Wait for ``condition``; ``what`` (or what it returns, asked only on a time-out) names it in the error."""
+def wait_until(condition: Callable[[], object], timeout_s: float, what: str | Callable[[], str], *,
+               pause: Callable[[float], object] = time.sleep) -> None:
+    """Wait for ``condition``; ``what`` (or what it returns, asked only on a time-out) names it in the error.
+
+    ``pause(seconds)`` waits between two looks (Playwright's sync API delivers events only inside its own calls:
+    pass ``lambda s: page.wait_for_timeout(s * 1000)``).
+    """
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if condition():
             return
-        time.sleep(0.05)
+        pause(0.05)
     raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what() if callable(what) else what}")
 
 

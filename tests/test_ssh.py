@@ -213,7 +213,8 @@ def test_participant_logs_in_over_ssh_and_simulates(study: Study, sshd: Path):
 
         mark("consent")
         wait_until(practising, 60, lambda: f"the practice; screen:\n{tmux.screen()}")
-        wait_until(lambda: "Simulate" in tmux.screen(), 30, lambda: f"the practice designer; screen:\n{tmux.screen()}")
+        wait_until(lambda: "Practice" in tmux.screen().splitlines()[0], 30,  # the header names the screen
+                   lambda: f"the practice designer; screen:\n{tmux.screen()}")
         mark("practice designer")
         tmux.keys("s", literal=True)
         wait_until(lambda: "simulation" in kinds(log), 60, lambda: f"a simulation record; screen:\n{tmux.screen()}")
