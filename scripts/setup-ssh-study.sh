@@ -9,6 +9,7 @@
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+ARGS=("$@")
 ACCOUNT=study
 INSTALL="$ROOT/.venv"
 DATA=/srv/evorobogami/study-data
@@ -56,7 +57,7 @@ while [ "$#" -gt 0 ]; do
 done
 
 if [ "$(id -u)" -ne 0 ]; then
-  die "must run as root (it creates the account '$ACCOUNT' and sets owners and permissions): sudo $0 $*"
+  die "must run as root (it creates the account '$ACCOUNT' and sets owners and permissions): sudo $0 ${ARGS[*]}"
 fi
 [[ "$ACCOUNT" =~ ^[a-z_][a-z0-9_-]*$ ]] || die "--account '$ACCOUNT' is not a valid account name"
 [ "$ACCOUNT" != root ] || die "--account root: use a dedicated account for participants"
@@ -67,6 +68,9 @@ for tool in useradd usermod runuser getent ssh-keygen; do
 done
 INSTALL="$(realpath -m "$INSTALL")"; DATA="$(realpath -m "$DATA")"; CONFIG="$(realpath -m "$CONFIG")"
 APP="$INSTALL/bin/evorobogami"
+for path in "$INSTALL" "$DATA" "$CONFIG"; do  # they go into sshd_config and authorized_keys unquoted
+  [[ ! "$path" =~ [[:space:]\"\'\\,] ]] || die "'$path': choose a path without spaces, quotes, commas or backslashes"
+done
 [ -x "$APP" ] || die "--install $INSTALL: no $APP (install the project there first: scripts/bootstrap.sh makes .venv)"
 
 if [ "$REMOVE" -eq 1 ]; then
@@ -199,6 +203,15 @@ set_key() {  # set_key OPTIONS "type blob comment": replace any line with that b
   chown "root:$GROUP" "$KEYS_FILE.new"; chmod 0640 "$KEYS_FILE.new"
   mv "$KEYS_FILE.new" "$KEYS_FILE"
 }
+# An account is in one mode: with a ForceCommand (shared) the key's command= would be ignored, and without
+# one (participant keys) a key with no command= would get a shell. Checked before anything is written.
+plain_keys="$(grep -v -e '^command=' -e '^[[:space:]]*$' -e '^#' "$KEYS_FILE" || true)"
+if grep -q '^command=' "$KEYS_FILE" && [ ${#SHARED_KEYS[@]} -gt 0 ]; then
+  die "$KEYS_FILE holds participant keys (command=...): a shared --key needs another --account"
+fi
+if [ -n "$plain_keys" ] && [ ${#PARTICIPANT_KEYS[@]} -gt 0 ]; then
+  die "$KEYS_FILE holds shared keys: --participant-key needs another --account"
+fi
 for file in "${SHARED_KEYS[@]}"; do
   set_key "restrict,pty" "$(key_line "$file")"
   say "authorized $file for $ACCOUNT (the app asks for the participant ID)"
@@ -210,15 +223,7 @@ for item in "${PARTICIPANT_KEYS[@]}"; do
   set_key "command=\"$COMMAND --participant $id\",restrict,pty" "$(key_line "$file")"
   say "authorized $file for $ACCOUNT as participant $id"
 done
-# An account is in one mode: with a ForceCommand (shared) the key's command= would be ignored, and without
-# one (participant keys) a key with no command= would get a shell.
-if grep -q '^command=' "$KEYS_FILE"; then
-  MODE=participant
-  ! grep -v -e '^command=' -e '^[[:space:]]*$' -e '^#' "$KEYS_FILE" | grep -q . ||
-    die "$KEYS_FILE mixes participant keys (command=...) with plain keys; an account holds one kind"
-else
-  MODE=shared
-fi
+if grep -q '^command=' "$KEYS_FILE"; then MODE=participant; else MODE=shared; fi
 
 # --- the sshd block. ClientAlive* inside it, 5 s x 2: a frozen client's connection (and so its app process
 # and the participant's lock) ends about 10-30 s later (15 s x 4 kept one for 142 s and another for over 826 s).

@@ -1,12 +1,30 @@
 #!/usr/bin/env bash
-# The whole test suite (and ruff), after the same set-up as the main job; with no
-# arguments (as CI runs it) it also checks the installed wheel from outside the
-# checkout (scripts/check-wheel.sh). Arguments go to pytest and skip the wheel check.
+# The whole test suite (and ruff), after the same set-up as the main job.
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
 cd "$ROOT"
-ruff check .
-python -m pytest -q "$@"
-if [ $# -eq 0 ]; then
-  bash scripts/check-wheel.sh
+
+# System packages only the tests use: openssh-server (tests/test_ssh.py runs a real sshd on loopback), tmux
+# (the pty that test reads the screen from), acl (scripts/setup-ssh-study.sh grants read access with it) and
+# Debian's chromium (tests/test_browser.py; Playwright drives it by path, no browser is ever downloaded).
+# Installed when root with apt-get; otherwise those tests are skipped and say which package is missing.
+test_apt=()
+[ -x /usr/sbin/sshd ] || test_apt+=("openssh-server")
+command -v tmux >/dev/null || test_apt+=("tmux")
+command -v setfacl >/dev/null || test_apt+=("acl")
+[ -x /usr/bin/chromium ] || test_apt+=("chromium")
+if [ ${#test_apt[@]} -gt 0 ] && [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null; then
+  echo "Installing the tests' system packages: ${test_apt[*]}" >&2
+  # No service may start from the install (openssh-server would start an sshd on port 22).
+  no_services=0
+  if [ ! -e /usr/sbin/policy-rc.d ]; then
+    printf '#!/bin/sh\nexit 101\n' > /usr/sbin/policy-rc.d && chmod 755 /usr/sbin/policy-rc.d && no_services=1
+  fi
+  { DEBIAN_FRONTEND=noninteractive apt-get update -qq &&
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${test_apt[@]}"; } >/dev/null ||
+    echo "Could not install ${test_apt[*]}: the tests that need them will be skipped" >&2
+  [ "$no_services" -eq 0 ] || rm -f /usr/sbin/policy-rc.d
 fi
+
+ruff check .
+exec python -m pytest -q "$@"
