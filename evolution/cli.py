@@ -78,6 +78,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     analyze.add_argument("--no-gifs", action="store_true", help="do not re-simulate and animate the best elites")
     analyze.set_defaults(handler=run_analyze)
 
+    study = subparsers.add_parser("analyze-study", help="report on a study's data folder: the paper's human-data "
+                                  "figures and tables (fitness per update, design change, maps, Table 3 with --runs)")
+    study.add_argument("--data", required=True, help="the study's data folder")
+    study.add_argument("--out", required=True, help="report folder (report.md, figures/, tables/)")
+    study.add_argument("--runs", help="folder of runs: adds the human / initial / final fitness table")
+    study.add_argument("--exclude-synthetic", action="store_true", help="leave out synthetic participants")
+    study.set_defaults(handler=run_analyze_study)
+
 
 def _run_config(args: argparse.Namespace) -> RunConfig:
     from evorobogami.evolution.errors import EvolutionError, RunConfigError
@@ -90,7 +98,6 @@ def _run_config(args: argparse.Namespace) -> RunConfig:
     if "designs" in given:
         given["designs"] = str(Path(given["designs"]).resolve())
     folder = RunFolder(args.out)
-    folder.check_can_hold_a_run()
     if (args.resume or args.restart) and folder.has_run():
         values = read_run_config(folder.path).to_dict()
     else:
@@ -117,6 +124,9 @@ def _note(command: str) -> Callable[[str], None]:
 
 
 def run_evolve(args: argparse.Namespace) -> int:
+    from evorobogami.evolution.run_folder import RunFolder
+
+    RunFolder(args.out).check_can_hold_a_run()  # before the seconds it takes to import pyribs and the simulator
     from evorobogami.evolution.evaluation import make_evaluator
     from evorobogami.evolution.run import check_run_folder, run_map_elites
     from evorobogami.evolution.run_folder import ARCHIVE_FILE
@@ -165,6 +175,17 @@ def run_analyze(args: argparse.Namespace) -> int:
 
     report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs)
     print(f"analyze: {report.runs} runs, {len(report.files)} files; report in {report.report_path}")
+    for note in report.notes:
+        print(f"note: {note}")
+    return 0
+
+
+def run_analyze_study(args: argparse.Namespace) -> int:
+    from evorobogami.evolution.analysis.study_report import build_study_report
+
+    report = build_study_report(args.data, args.out, runs_dir=args.runs, exclude_synthetic=args.exclude_synthetic)
+    print(f"analyze-study: {report.participants} participants, {len(report.files)} files; report in "
+          f"{report.report_path}")
     for note in report.notes:
         print(f"note: {note}")
     return 0

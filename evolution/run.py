@@ -38,13 +38,18 @@ from evorobogami.evolution.archive import (
 )
 from evorobogami.evolution.errors import EvolutionError, RunConfigError, RunDirectoryError
 from evorobogami.evolution.evaluation import Evaluator, SerialEvaluator
-from evorobogami.evolution.operators import VariationParams, make_children
+from evorobogami.evolution.lineage import Batch, Lineage
+from evorobogami.evolution.operators import VariationParams, VariationTrace, make_children
 from evorobogami.evolution.run_folder import RUN_FILE, RunFolder, RunState
 from evorobogami.evolution.seeding import HumanDesign, default_cap, initial_population, load_designs, select_humans
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 from ribs.archives import GridArchive
 
 MAX_DURATION_S = 600.0
+# Far above the paper's 2000 x 30 (and any cluster's batch), low enough that a typo is refused at once
+# instead of allocating a billion genomes.
+MAX_ITERATIONS = 1_000_000
+MAX_BATCH = 100_000
 
 
 @dataclass(frozen=True)
@@ -68,9 +73,9 @@ class RunConfig:
         if self.env not in ENVIRONMENT_NAMES:
             raise RunConfigError("env", f"'{self.env}' is not an environment (allowed: {', '.join(ENVIRONMENT_NAMES)})")
         _check_int("seed", self.seed, 0)
-        _check_int("iterations", self.iterations, 0)
-        _check_int("batch_size", self.batch_size, 1)
-        _check_int("initial_population", self.initial_population, 1)
+        _check_int("iterations", self.iterations, 0, MAX_ITERATIONS)
+        _check_int("batch_size", self.batch_size, 1, MAX_BATCH)
+        _check_int("initial_population", self.initial_population, 1, MAX_BATCH)
         _check_int("humans", self.humans, 0)
         if self.humans > self.initial_population:
             raise RunConfigError("humans", f"({self.humans}) is more than the initial population "
@@ -120,9 +125,11 @@ class RunConfig:
         return [key for key in mine if key not in ("iterations", "designs") and mine[key] != theirs[key]]
 
 
-def _check_int(key: str, value: Any, minimum: int) -> None:
+def _check_int(key: str, value: Any, minimum: int, maximum: int | None = None) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise RunConfigError(key, f"must be a whole number of at least {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise RunConfigError(key, f"must be a whole number of at most {maximum}, got {value!r}")
 
 
 def read_run_config(out_dir: str | Path) -> RunConfig:
@@ -157,6 +164,7 @@ class _Run:
         self.progress = progress
         self.session_start = time.perf_counter()
         self.wall_at_start = 0.0
+        self.lineage: Lineage | None = None  # evolution.lineage: ids, parents, human-ancestry share
 
     def wall(self) -> float:
         return self.wall_at_start + time.perf_counter() - self.session_start
@@ -175,16 +183,19 @@ class _Run:
                             for origin, genome in zip(origins, genomes, strict=True)]},
         )
         metrics_offset = self.folder.start_metrics()
-        state = RunState(make_archive(), rng, 0, 0, 0, metrics_offset, 0.0)
-        self.step(state, genomes, iteration=0)
+        self.lineage = Lineage(self.folder.path)
+        state = RunState(make_archive(), rng, 0, 0, 0, metrics_offset, 0.0, self.lineage.state)
+        self.step(state, genomes, iteration=0, lineage=self.lineage.initial(genomes, origins))
         return state
 
-    def step(self, state: RunState, genomes: np.ndarray, iteration: int) -> None:
+    def step(self, state: RunState, genomes: np.ndarray, iteration: int, lineage: Batch | None = None) -> None:
         """Evaluate one batch, insert it, append its metrics row, checkpoint."""
         eval_start = time.perf_counter()
         evaluations = self.evaluator.evaluate(genomes, self.config.env, self.config.duration_s)
         eval_seconds = time.perf_counter() - eval_start
         inserted = insert(state.archive, genomes, evaluations, iteration)
+        if self.lineage is not None and lineage is not None:
+            self.lineage.settle(lineage, state.archive, genomes, evaluations, iteration)
         state.iteration = iteration
         state.evaluations += inserted.evaluated
         state.failed_evaluations += inserted.failed
@@ -209,6 +220,9 @@ class _Run:
                 f"{self.folder} is already at iteration {state.iteration}; ask for at least that many iterations"
             )
         self.folder.cut_metrics(state.metrics_offset)
+        if state.lineage is not None:
+            self.lineage = Lineage(self.folder.path, state.lineage)
+            self.lineage.cut_file()
         self.wall_at_start = state.wall_seconds
         self.folder.write_run(self.config.to_dict())
         return state
@@ -229,8 +243,10 @@ class _Run:
                 if len(state.archive) == 0:
                     raise EvolutionError(f"all {state.evaluations} evaluations so far failed; nothing to vary")
                 parents = elites_by_index(state.archive)["solution"]
-                children = make_children(parents, config.batch_size, state.rng, config.variation)
-                self.step(state, children, state.iteration + 1)
+                trace = VariationTrace() if self.lineage is not None else None
+                children = make_children(parents, config.batch_size, state.rng, config.variation, trace=trace)
+                batch = self.lineage.children(state.archive, trace, children) if trace is not None else None
+                self.step(state, children, state.iteration + 1, lineage=batch)
                 metrics = state.archive.stats
                 bar.set_postfix(coverage=f"{float(metrics.coverage):.0%}", best=f"{float(metrics.obj_max):.3f}")
                 bar.update(1)

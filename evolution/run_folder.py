@@ -19,6 +19,10 @@ A run lives in one folder:
   random draws, so the run still ends bit for bit as an uninterrupted one.
 - ``archive.json``: when the run reaches its last iteration, every elite's
   cell, fitness, features, genome and design JSON (``evolution.archive``).
+- ``lineage.csv``: every evaluated design's id, parents, operator and
+  human-ancestry share, one fsynced block of rows per iteration, written and
+  cut back (to the checkpoint's ``lineage.file_offset``) by
+  ``evolution.lineage``; its state is in the checkpoint.
 
 Every file is read as a user's file (``evorobogami.files``): a damaged or
 hand-edited one is a ``RunDirectoryError`` naming it, never a traceback.
@@ -34,13 +38,16 @@ import os
 import pickle
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from evorobogami.evolution.errors import RunDirectoryError
-from ribs.archives import GridArchive
 
 from evorobogami.files import MIB, atomic_write_bytes, nan_to_none, read_user_bytes, read_user_json, read_user_text
+
+if TYPE_CHECKING:  # pyribs (and numba under it) takes seconds to import: not needed to refuse a bad folder
+    from evorobogami.evolution.lineage import LineageState
+    from ribs.archives import GridArchive
 
 RUN_FILE = "run.json"
 SEEDS_FILE = "seeds.json"
@@ -48,7 +55,8 @@ METRICS_FILE = "metrics.csv"
 CHECKPOINT_FILE = "checkpoint.pkl"
 PREVIOUS_CHECKPOINT_FILE = "checkpoint.previous.pkl"
 ARCHIVE_FILE = "archive.json"
-RUN_FILES = (RUN_FILE, SEEDS_FILE, METRICS_FILE, CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE, ARCHIVE_FILE)
+LINEAGE_FILE = "lineage.csv"
+RUN_FILES = (RUN_FILE, SEEDS_FILE, METRICS_FILE, CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE, ARCHIVE_FILE, LINEAGE_FILE)
 
 RUN_FORMAT = "evorobogami-run"
 CHECKPOINT_FORMAT = "evorobogami-checkpoint"
@@ -90,6 +98,7 @@ class RunState:
     failed_evaluations: int
     metrics_offset: int
     wall_seconds: float
+    lineage: LineageState | None = None  # None: a checkpoint from before lineage was recorded
 
 
 @dataclass(frozen=True)
@@ -208,6 +217,7 @@ class RunFolder:
                 "wall_seconds": state.wall_seconds,
                 "rng_state": state.rng.bit_generator.state,
                 "archive": state.archive,
+                "lineage": state.lineage,
             },
             protocol=pickle.HIGHEST_PROTOCOL,
         )
@@ -306,6 +316,7 @@ def _read_checkpoint(path: Path) -> RunState:
             failed_evaluations=int(document["failed_evaluations"]),
             metrics_offset=int(document["metrics_offset"]),
             wall_seconds=float(document["wall_seconds"]),
+            lineage=document.get("lineage"),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise RunDirectoryError(f"{path}: damaged checkpoint (bad field {exc})") from exc

@@ -19,7 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bench = subparsers.add_parser("bench", help="benchmark the simulator (us per step, evaluations per second)")
     bench.add_argument("--repeats", type=int, default=3, help="evaluations per environment (default: 3)")
     bench.add_argument("--env", choices=ENVIRONMENT_NAMES, action="append", help="only these environments")
-    bench.add_argument("--physics", action="store_true", help="also compare collision detectors and LCP solvers")
+    bench.add_argument("--physics", action="store_true", help="also compare the collision detectors")
     bench.set_defaults(handler=run_bench)
 
 
@@ -34,7 +34,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         raise SimError(f"--duration must be in (0, 600] seconds, got {duration}")
     result = simulate(design, args.env, duration_s=duration)
     if args.json:
-        print(json.dumps(result.summary()))
+        print(json.dumps(result.summary().to_json()))
     elif result.failed:
         print(f"{args.env}: failed evaluation ({result.reason}) after {result.sim_seconds:.2f} s")
     else:
