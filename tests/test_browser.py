@@ -1,6 +1,7 @@
-"""Browser mode end to end: textual-serve on loopback, Debian's Chromium driven by Playwright, one participant.
+"""Browser mode end to end: `evorobogami serve` (textual-serve) on loopback, Debian's Chromium driven by
+Playwright, one participant.
 
-The participant types an ID, clicks "I agree: start", pages through the
+The participant types an ID, clicks "Continue" and "I agree", pages through the
 tutorial, clicks Simulate in the practice and sees the fitness; the test
 asserts the fitness text on the page and the simulation's record in the log.
 
@@ -19,7 +20,6 @@ import re
 import shutil
 import socket
 import subprocess
-import sys
 import time
 import unicodedata
 from collections.abc import Iterator
@@ -32,16 +32,12 @@ CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 VIEWPORT = {"width": 1200, "height": 800}
+# The buttons between the ID and the tutorial: the latest drawn is clicked (the ID can have its own screen).
+PROCEED_LABELS = ("I agree", "Continue")
 STUDY_CONFIG = """\
 simulation_duration_s = 1.0
 practice_time_limit_s = 0
 min_seconds_between_simulations = 0
-"""
-SERVE = """
-import sys
-import time
-from textual_serve.server import Server
-Server(sys.argv[1], host="127.0.0.1", port=int(sys.argv[2]), title="EvoRobogami study").serve()
 """
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="Playwright is not installed (pip install -e '.[dev]')")
@@ -63,6 +59,12 @@ class TerminalStream:
 
     def text(self) -> str:
         return ESCAPE.sub(b"", self.data).decode("utf-8", "replace")
+
+    def latest(self, labels: tuple[str, ...]) -> str | None:
+        """Of ``labels``, the one drawn last (None if none is drawn)."""
+        drawn = {label: self.data.rfind(label.encode()) for label in labels}
+        best = max(drawn, key=lambda label: drawn[label])
+        return best if drawn[best] >= 0 else None
 
     def position(self, label: str, *, since: int = 0) -> tuple[int, int] | None:
         """(row, column), 1-based, of the latest drawing of ``label`` (after byte ``since``): the cursor move
@@ -95,8 +97,8 @@ def server(tmp_path: Path) -> Iterator[tuple[int, Path]]:
     config.write_text(STUDY_CONFIG)
     data = tmp_path / "data"
     port = free_port()
-    command = f"{EVOROBOGAMI} study --config {config} --data {data}"
-    serve = subprocess.Popen([sys.executable, "-c", SERVE, command, str(port)], cwd=ROOT,
+    serve = subprocess.Popen([str(EVOROBOGAMI), "serve", "--host", "127.0.0.1", "--port", str(port),
+                              "--config", str(config), "--data", str(data)], cwd=ROOT,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         def listening() -> bool:
@@ -179,8 +181,16 @@ def test_participant_in_a_browser_reaches_a_practice_fitness(server: tuple[int, 
             page.locator(".xterm-helper-textarea").focus()
             page.keyboard.type("P01")
             wait(lambda: "P01" in stream.text(), 20, lambda: f"the typed ID on the page; {shot()}")
-            click("I agree: start")
-            wait(lambda: "consent" in kinds(log), 30, lambda: f"consent in the log; {shot()}")
+
+            def consented() -> bool:  # the ID's "Continue" (if the welcome has one), then "I agree"
+                if "consent" not in kinds(log):
+                    label = stream.latest(PROCEED_LABELS)
+                    if label is not None:
+                        click(label)
+                    pause(1)
+                return "consent" in kinds(log)
+
+            wait(consented, 45, lambda: f"consent in the log; {shot()}")
 
             mark("consent")
             def practising() -> bool:  # "]" pages the tutorial; on its last page it starts the practice
