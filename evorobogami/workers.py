@@ -81,7 +81,9 @@ def watch_owner(owner_pid: int) -> None:
 
 
 def _wait_for_owner(pidfd: int) -> None:
-    select.select([pidfd], [], [])  # a pidfd becomes readable when its process exits
+    poller = select.poll()  # poll, not select: a pidfd may be numbered above select's limit of 1024
+    poller.register(pidfd, select.POLLIN)
+    poller.poll()  # a pidfd becomes readable when its process exits
     os._exit(ORPHANED_EXIT_STATUS)
 
 
