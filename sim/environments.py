@@ -1,15 +1,22 @@
 """Environments: their geometry is data (``data/environments/*.toml``), read here only.
 
-The simulator collides with ``Environment.mesh()`` (or a box for flat ground,
-which is the same shape) and the renderer draws the same mesh, so what is drawn
-is what was simulated. Axes: +x forward, +y left, +z up; metres. Each platform is
-centred on the origin, ``length_m`` along x and ``width_m`` along y, with edges
-a robot can fall off.
+Two representations, one per environment, and one source for the simulator and
+the renderer: a terrain made of planes (flat ground, the study's Sine polyline,
+the Valley) is a set of boxes (``Environment.boxes()``), which the simulator
+collides with as boxes (ODE's box-box test is far cheaper than its trimesh
+test) and ``Environment.mesh()`` gives the renderer as the same boxes' faces; a
+smooth terrain (Practice, the old shapes ``sine-smooth`` and ``valley-wide``)
+has no boxes and is collided with as ``Environment.mesh()`` itself. So what is
+drawn is what was simulated. Axes: +x forward, +y left, +z up; metres. A
+platform is centred on the origin along the axis it is not profiled along;
+along a profile's axis it spans the profile's points. It has edges a robot
+can fall off.
 """
 
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -24,10 +31,23 @@ from evorobogami import data_file
 DATA_DIR = data_file("environments")
 ENVIRONMENT_NAMES = ("ground", "sine", "valley", "practice")
 TASK_ENVIRONMENTS = ("ground", "sine", "valley")
-SURFACE_KINDS = ("flat", "sine_x", "sine_y", "profile_y")
+# Earlier shapes, kept selectable by name (benchmarks, comparisons); not the study's.
+VARIANT_NAMES = ("sine-smooth", "valley-wide")
+SURFACE_KINDS = ("flat", "sine_x", "sine_y", "profile_y", "polyline")
 # Depth of the solid block under the surface: deep enough that nothing tunnels through.
 BLOCK_DEPTH_M = 0.2
 WALL_STEP_M = 1e-6
+# A polyline's base block stops this far below its lowest point, so that a foot at
+# the bottom of a dip touches the slabs only, not a third box as well.
+BASE_GAP_M = 0.005
+
+
+@dataclass(frozen=True)
+class TerrainBox:
+    """One box of a terrain: full side lengths (m) and its pose in the world (4x4)."""
+
+    size_m: tuple[float, float, float]
+    transform: np.ndarray = field(hash=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -44,6 +64,11 @@ class Environment:
     def kind(self) -> str:
         return str(self.surface["kind"])
 
+    @property
+    def profile_axis(self) -> str:
+        """The axis a profile runs along: "x" (Sine's ridges cross the path) or "y" (the Valley's section)."""
+        return str(self.surface.get("axis", "y"))
+
     def height_at(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
         """Surface height (m) at points (x, y); for a vertical wall, the top of the wall."""
         x = np.asarray(x, dtype=float)
@@ -58,11 +83,12 @@ class Environment:
             heights = amplitude * np.sin(2.0 * math.pi * along / wavelength)
             return np.broadcast_to(heights, np.broadcast(x, y).shape).copy()
         points = self._profile_points()
-        heights = np.interp(y, points[:, 0], points[:, 1])
+        along = x if kind == "polyline" and self.profile_axis == "x" else y
+        heights = np.interp(along, points[:, 0], points[:, 1])
         return np.broadcast_to(heights, np.broadcast(x, y).shape).copy()
 
     def _profile_points(self) -> np.ndarray:
-        """The (y, z) profile, with the foot of each vertical wall moved 1 um towards +y.
+        """The (along, z) profile, with the foot of each vertical wall moved 1 um further along.
 
         A wall is then a very steep slope: a heightfield, and a solid whose
         vertices stay distinct (so its mesh is watertight).
@@ -75,6 +101,8 @@ class Environment:
 
     @property
     def lowest_surface_m(self) -> float:
+        if self.kind == "polyline":
+            return float(np.min(np.asarray(self.surface["points_m"], dtype=float)[:, 1]))
         return float(self._surface_grid()[2].min())
 
     def _surface_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -86,6 +114,11 @@ class Environment:
             ys = np.clip(points[:, 0], -half_w, half_w)
             xs = np.array([-half_l, half_l])
             return xs, ys, np.tile(points[:, 1], (2, 1))
+        if kind == "polyline":
+            points = self._profile_points()
+            if self.profile_axis == "x":
+                return points[:, 0], np.array([-half_w, half_w]), np.tile(points[:, 1][:, None], (1, 2))
+            return np.array([-half_l, half_l]), points[:, 0], np.tile(points[:, 1], (2, 1))
         xs = np.array([-half_l, half_l])
         ys = np.array([-half_w, half_w])
         if kind in ("sine_x", "sine_y"):
@@ -99,16 +132,81 @@ class Environment:
         grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
         return xs, ys, self.height_at(grid_x, grid_y)
 
+    def boxes(self) -> tuple[TerrainBox, ...] | None:
+        """The terrain as boxes, for a terrain made of planes; None for a smooth one (collided as its mesh)."""
+        if self.kind == "flat":
+            size = (self.length_m, self.width_m, BLOCK_DEPTH_M)
+            return (TerrainBox(size, _pose(0.0, (0.0, 0.0, -BLOCK_DEPTH_M / 2))),)
+        if self.kind == "polyline" and self.surface.get("collide_as", "boxes") == "boxes":
+            return _polyline_boxes(self)
+        return None
+
     def mesh(self) -> trimesh.Trimesh:
-        """The platform as a closed solid (top surface, four walls, flat bottom)."""
+        """The solid the simulator collides with: its boxes' faces, or the closed solid of a smooth surface."""
         return _platform_mesh(self)
+
+
+def _pose(pitch_or_roll: float, centre: tuple[float, float, float], axis: str = "x") -> np.ndarray:
+    """A 4x4 pose: a rotation about y (for a profile along x) or about x (along y), then ``centre``."""
+    transform = np.eye(4)
+    c, s = math.cos(pitch_or_roll), math.sin(pitch_or_roll)
+    if axis == "x":  # rotate about y so that +x rises by the angle
+        transform[:3, :3] = [[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]]
+    else:  # rotate about x so that +y rises by the angle
+        transform[:3, :3] = [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]
+    transform[:3, 3] = centre
+    return transform
+
+
+@functools.cache
+def _polyline_boxes(env: Environment) -> tuple[TerrainBox, ...]:
+    """A polyline's solid as boxes: one per segment, and a base block under them all.
+
+    A level segment is a block down to the bottom; a sloped one a slab of
+    ``slab_thickness_m`` under it (tilted with it, so its top face is the
+    segment); a vertical one is the side of the block next to it. Seen from
+    above the union's top surface is the polyline itself.
+    """
+    axis = env.profile_axis
+    points = np.asarray(env.surface["points_m"], dtype=float)
+    bottom = float(env.surface["bottom_m"])
+    thickness = float(env.surface["slab_thickness_m"])
+    across = env.width_m if axis == "x" else env.length_m
+
+    def box(along_size: float, height: float, angle: float, along: float, z: float) -> TerrainBox:
+        size = (along_size, across, height) if axis == "x" else (across, along_size, height)
+        centre = (along, 0.0, z) if axis == "x" else (0.0, along, z)
+        return TerrainBox(size, _pose(angle, centre, axis))
+
+    boxes = []
+    for (a0, z0), (a1, z1) in itertools.pairwise(points):
+        run, rise = a1 - a0, z1 - z0
+        if abs(run) < 1e-12:
+            continue
+        if abs(rise) < 1e-12:
+            boxes.append(box(run, z0 - bottom, 0.0, (a0 + a1) / 2, (z0 + bottom) / 2))
+            continue
+        angle = math.atan2(rise, run)
+        # The slab's centre is half a thickness below the segment's midpoint, along the segment's normal.
+        normal = np.array([-math.sin(angle), math.cos(angle)])
+        centre = np.array([(a0 + a1) / 2, (z0 + z1) / 2]) - normal * thickness / 2
+        boxes.append(box(math.hypot(run, rise), thickness, angle, float(centre[0]), float(centre[1])))
+    base_top = float(points[:, 1].min()) - BASE_GAP_M
+    start, end = float(points[0, 0]), float(points[-1, 0])
+    boxes.append(box(end - start, base_top - bottom, 0.0, (start + end) / 2, (base_top + bottom) / 2))
+    return tuple(boxes)
 
 
 @functools.cache
 def _platform_mesh(env: Environment) -> trimesh.Trimesh:
+    boxes = env.boxes()
+    if boxes is not None:
+        return trimesh.util.concatenate(
+            [trimesh.creation.box(extents=b.size_m, transform=b.transform) for b in boxes]
+        )
     xs, ys, heights = env._surface_grid()
     nx, ny = heights.shape
-    bottom = float(heights.min()) - BLOCK_DEPTH_M
+    bottom = float(env.surface["bottom_m"]) if "bottom_m" in env.surface else float(heights.min()) - BLOCK_DEPTH_M
     grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
     top = np.column_stack([grid_x.ravel(), grid_y.ravel(), heights.ravel()])
     low = np.column_stack([grid_x.ravel(), grid_y.ravel(), np.full(nx * ny, bottom)])
@@ -142,8 +240,9 @@ def _platform_mesh(env: Environment) -> trimesh.Trimesh:
 @functools.cache
 def load_environment(name: str) -> Environment:
     """Load an environment by name (one of ENVIRONMENT_NAMES) from data/environments."""
-    if name not in ENVIRONMENT_NAMES:
-        raise UnknownEnvironmentError(f"unknown environment '{name}' (allowed: {', '.join(ENVIRONMENT_NAMES)})")
+    if name not in ENVIRONMENT_NAMES + VARIANT_NAMES:
+        allowed = ", ".join(ENVIRONMENT_NAMES + VARIANT_NAMES)
+        raise UnknownEnvironmentError(f"unknown environment '{name}' (allowed: {allowed})")
     path = DATA_DIR / f"{name}.toml"
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -153,6 +252,8 @@ def load_environment(name: str) -> Environment:
         surface = dict(data["surface"])
         if surface.get("kind") not in SURFACE_KINDS:
             raise UnknownEnvironmentError(f"{path}: surface.kind must be one of {', '.join(SURFACE_KINDS)}")
+        if surface["kind"] == "polyline":
+            _check_polyline(path, surface, float(data["length_m"]), float(data["width_m"]))
         start = data["start_xy_m"]
         return Environment(
             name=str(data["name"]),
@@ -165,3 +266,18 @@ def load_environment(name: str) -> Environment:
         )
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise UnknownEnvironmentError(f"{path}: missing or malformed key {exc}") from exc
+
+
+def _check_polyline(path: object, surface: dict[str, Any], length_m: float, width_m: float) -> None:
+    axis, collide_as = surface.get("axis", "y"), surface.get("collide_as", "boxes")
+    if axis not in ("x", "y") or collide_as not in ("boxes", "mesh"):
+        raise UnknownEnvironmentError(f"{path}: surface.axis must be x or y, surface.collide_as boxes or mesh")
+    points = np.asarray(surface["points_m"], dtype=float)
+    if points.ndim != 2 or points.shape[1] != 2 or len(points) < 2 or np.any(np.diff(points[:, 0]) < 0):
+        raise UnknownEnvironmentError(f"{path}: surface.points_m must be two or more [along, z] pairs in order")
+    span = points[-1, 0] - points[0, 0]
+    stated = length_m if axis == "x" else width_m
+    if abs(span - stated) > 1e-6:
+        raise UnknownEnvironmentError(f"{path}: the profile spans {span:.6f} m along {axis}, the file says {stated}")
+    if not float(surface["bottom_m"]) < points[:, 1].min() - BASE_GAP_M or not float(surface["slab_thickness_m"]) > 0:
+        raise UnknownEnvironmentError(f"{path}: surface.bottom_m must lie below the profile, slab_thickness_m above 0")

@@ -22,14 +22,14 @@ Choices (measured, see README "Simulation choices"):
 
 from __future__ import annotations
 
-import hashlib
-import os
+import functools
 import tempfile
 from pathlib import Path
 
 import dartpy as dart
 import numpy as np
-from evorobogami.sim.environments import BLOCK_DEPTH_M, Environment
+from evorobogami.sim.environments import Environment
+from evorobogami.sim.errors import SimulationError
 from evorobogami.sim.morphology import Morphology
 
 JOINT_TORQUE_LIMIT_NM = 2.0  # about a 20 kg.cm hobby servo; the heaviest body on 2 legs sags but stays up
@@ -85,48 +85,64 @@ def build_robot(morphology: Morphology) -> dart.dynamics.Skeleton:
     return skeleton
 
 
-def _terrain_mesh_file(env: Environment) -> Path:
-    """The environment's mesh as an STL in a cache folder (written once, atomically)."""
+def _add_terrain_shape(body: dart.dynamics.BodyNode, shape: dart.dynamics.Shape, transform: np.ndarray) -> None:
+    node = body.createShapeNode(shape)
+    node.setRelativeTransform(_isometry(transform))
+    node.createVisualAspect()
+    node.createCollisionAspect()
+    dynamics = node.createDynamicsAspect()
+    dynamics.setFrictionCoeff(FRICTION)
+    dynamics.setRestitutionCoeff(RESTITUTION)
+
+
+def _isometry(transform: np.ndarray) -> dart.math.Isometry3:
+    isometry = dart.math.Isometry3()
+    isometry.set_rotation(np.asarray(transform[:3, :3]))
+    isometry.set_translation(np.asarray(transform[:3, 3]))
+    return isometry
+
+
+@functools.cache
+def _terrain_mesh_shape(env: Environment) -> dart.dynamics.Shape:
+    """A smooth terrain's mesh as a DART shape, loaded once per process.
+
+    dartpy builds a mesh shape only from a file, so the STL is written into a
+    folder of this process's own (``tempfile.mkdtemp``: a fresh name, mode
+    0700), loaded, and the folder removed at once. Nothing is read from a
+    path that another user could have written, and nothing is left behind.
+    """
     data = env.mesh().export(file_type="stl")
-    digest = hashlib.sha256(data).hexdigest()[:16]
-    folder = Path(tempfile.gettempdir()) / "evorobogami-terrain"
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{env.name}-{digest}.stl"
-    if not path.exists():
-        handle, temporary = tempfile.mkstemp(dir=folder, suffix=".stl")
-        with os.fdopen(handle, "wb") as stream:
+    with tempfile.TemporaryDirectory(prefix="evorobogami-terrain-") as folder:
+        mesh_path = Path(folder) / f"{env.name}.stl"
+        with open(mesh_path, "xb") as stream:
             stream.write(data)
-        os.replace(temporary, path)
-    return path
-
-
-def build_terrain(env: Environment) -> dart.dynamics.Skeleton:
-    if env.kind == "flat":
-        terrain = dart.dynamics.Skeleton("terrain")
-        joint, body = terrain.createWeldJointAndBodyNodePair()
-        joint.setTransformFromParentBodyNode(_translation((0.0, 0.0, -BLOCK_DEPTH_M / 2)))
-        _add_box(body, np.array([env.length_m, env.width_m, BLOCK_DEPTH_M]), None)
-        terrain.setMobile(False)
-        return terrain
-    mesh_path = _terrain_mesh_file(env)
-    urdf = f"""<?xml version="1.0"?>
+        urdf = f"""<?xml version="1.0"?>
 <robot name="terrain">
   <link name="terrain">
-    <visual><geometry><mesh filename="file://{mesh_path}"/></geometry></visual>
     <collision><geometry><mesh filename="file://{mesh_path}"/></geometry></collision>
   </link>
 </robot>"""
-    loader = dart.utils.DartLoader()
-    options = dart.utils.DartLoaderOptions()
-    options.mDefaultRootJointType = dart.utils.DartLoaderRootJointType.FIXED
-    loader.setOptions(options)
-    terrain = loader.parseSkeletonString(urdf, dart.common.Uri(f"file://{mesh_path.parent}/"))
-    if terrain is None:
-        raise RuntimeError(f"DART could not load the terrain mesh {mesh_path}")
-    for node in terrain.getBodyNode(0).getShapeNodes():
-        dynamics = node.getDynamicsAspect() or node.createDynamicsAspect()
-        dynamics.setFrictionCoeff(FRICTION)
-        dynamics.setRestitutionCoeff(RESTITUTION)
+        loader = dart.utils.DartLoader()
+        options = dart.utils.DartLoaderOptions()
+        options.mDefaultRootJointType = dart.utils.DartLoaderRootJointType.FIXED
+        loader.setOptions(options)
+        loaded = loader.parseSkeletonString(urdf, dart.common.Uri(f"file://{folder}/"))
+    nodes = loaded.getBodyNode(0).getShapeNodes() if loaded is not None else []
+    if not nodes:
+        raise SimulationError(f"DART could not load the {env.name} terrain's mesh")
+    return nodes[0].getShape()
+
+
+def build_terrain(env: Environment) -> dart.dynamics.Skeleton:
+    """A fixed skeleton holding the terrain: its boxes, or (smooth terrain) its mesh."""
+    terrain = dart.dynamics.Skeleton("terrain")
+    _, body = terrain.createWeldJointAndBodyNodePair()
+    boxes = env.boxes()
+    if boxes is None:
+        _add_terrain_shape(body, _terrain_mesh_shape(env), np.eye(4))
+    else:
+        for box in boxes:
+            _add_terrain_shape(body, dart.dynamics.BoxShape(np.asarray(box.size_m)), box.transform)
     terrain.setMobile(False)
     return terrain
 

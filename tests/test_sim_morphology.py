@@ -1,9 +1,8 @@
-"""Morphology: parts, masses, leg positions, gait groups, features; environment geometry."""
+"""Morphology: parts, masses, leg positions, gait groups, features; environment names."""
 
-import numpy as np
 import pytest
 from evorobogami.sim.design import Design, neutral_design
-from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
+from evorobogami.sim.environments import load_environment
 from evorobogami.sim.errors import UnknownEnvironmentError
 from evorobogami.sim.morphology import build_morphology, features
 
@@ -76,35 +75,7 @@ def test_features_are_body_length_and_leg_length_spread_normalised():
     assert features(half) == pytest.approx(((10 - 5) / 18, 0.15))
 
 
-@pytest.mark.parametrize("name", ENVIRONMENT_NAMES)
-def test_environment_meshes_are_closed_solids_of_the_stated_size(name):
-    env = load_environment(name)
-    mesh = env.mesh()
-    assert mesh.is_watertight
-    (x0, y0, _), (x1, y1, _) = mesh.bounds
-    assert (x1 - x0, y1 - y0) == pytest.approx((env.length_m, env.width_m))
-    # Every vertex of the top surface lies on the surface the simulator's start pose uses.
-    bottom = mesh.bounds[0][2]
-    top = mesh.vertices[mesh.vertices[:, 2] > bottom + 1e-6]
-    assert top[:, 2] == pytest.approx(env.height_at(top[:, 0], top[:, 1]), abs=1e-9)
-
-
-def test_sine_and_practice_ridges_run_across_and_along_the_walking_direction():
-    sine, practice = load_environment("sine"), load_environment("practice")
-    assert np.ptp(sine.height_at(np.linspace(0, 0.44, 50), 0.0)) == pytest.approx(0.026, abs=1e-3)
-    assert np.ptp(sine.height_at(0.1, np.linspace(-0.5, 0.5, 50))) == 0
-    assert np.ptp(practice.height_at(np.linspace(-1, 1, 50), 0.1)) == 0
-    assert np.ptp(practice.height_at(0.0, np.linspace(0, 0.38, 50))) == pytest.approx(0.05, abs=1e-3)
-
-
-def test_valley_has_a_vertical_wall_and_a_steep_slope():
-    valley = load_environment("valley")
-    assert valley.height_at(0, -0.1) == pytest.approx(0.125)
-    assert valley.height_at(0, -0.1 + 2e-6) == pytest.approx(-0.105, abs=1e-5)
-    slope = np.degrees(np.arctan((valley.height_at(0, 0.05) - valley.height_at(0, -0.05)) / 0.1))
-    assert 44 < slope < 50
-
-
 def test_unknown_environment_names_the_allowed_ones():
-    with pytest.raises(UnknownEnvironmentError, match="allowed: ground, sine, valley, practice"):
+    allowed = "allowed: ground, sine, valley, practice, sine-smooth, valley-wide"
+    with pytest.raises(UnknownEnvironmentError, match=allowed):
         load_environment("moon")
