@@ -1,4 +1,4 @@
-"""Simulator benchmark: `python bench/bench_sim.py [--physics]` (same as `evorobogami bench`)."""
+"""Simulator benchmark: `python bench/bench_sim.py [--physics | --workload]` (same as `evorobogami bench`)."""
 
 import sys
 

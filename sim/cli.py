@@ -7,11 +7,12 @@ import json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from evorobogami.sim.environments import ENVIRONMENT_NAMES
+    from evorobogami.sim.environments import ENVIRONMENT_NAMES, TASK_ENVIRONMENTS, VARIANT_NAMES
 
     simulate = subparsers.add_parser("simulate", help="simulate a design and print its fitness")
     simulate.add_argument("design", help="design JSON file")
-    simulate.add_argument("--env", choices=ENVIRONMENT_NAMES, default="ground", help="environment (default: ground)")
+    simulate.add_argument("--env", choices=ENVIRONMENT_NAMES + VARIANT_NAMES, default="ground",
+                          help="environment (default: ground; sine-smooth and valley-wide are the earlier shapes)")
     simulate.add_argument("--json", action="store_true", help="print one JSON object instead of a sentence")
     simulate.add_argument("--duration", type=float, default=None, help="simulated seconds (default: 30)")
     simulate.set_defaults(handler=run_simulate)
@@ -19,7 +20,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bench = subparsers.add_parser("bench", help="benchmark the simulator (us per step, evaluations per second)")
     bench.add_argument("--repeats", type=int, default=3, help="evaluations per environment (default: 3)")
     bench.add_argument("--env", choices=ENVIRONMENT_NAMES, action="append", help="only these environments")
-    bench.add_argument("--physics", action="store_true", help="also compare collision detectors and LCP solvers")
+    bench.add_argument("--physics", action="store_true", help="also compare collision detectors")
+    bench.add_argument("--workload", action="store_true",
+                       help=f"the H0 initial population + the neutral robot on {', '.join(TASK_ENVIRONMENTS)}: "
+                            "old terrains against new in one run (about 4 min of one core)")
+    bench.add_argument("--workload-size", type=int, default=30, metavar="N",
+                       help="random genomes in the workload (default: 30)")
     bench.set_defaults(handler=run_bench)
 
 
@@ -50,5 +56,13 @@ def run_bench(args: argparse.Namespace) -> int:
         from evorobogami.sim.errors import SimError
 
         raise SimError(f"--repeats must be at least 1, got {args.repeats}")
+    if args.workload:
+        from evorobogami.sim.bench import print_workload
+        from evorobogami.sim.errors import SimError
+
+        if not 1 <= args.workload_size <= 1000:
+            raise SimError(f"--workload-size must be in [1, 1000], got {args.workload_size}")
+        print_workload(environments=args.env, count=args.workload_size)
+        return 0
     print_benchmark(environments=args.env, repeats=args.repeats, physics_choices=args.physics)
     return 0

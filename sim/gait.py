@@ -61,7 +61,10 @@ class GaitController:
         return [by_group[group][j] for j, group in enumerate(self.group_of_joint)]
 
     def _should_switch(self, group: int, t: float, error: list[float]) -> bool:
-        if all(-ARRIVAL_TOLERANCE < error[j] < ARRIVAL_TOLERANCE for j in self.group_joints[group]):
+        for j in self.group_joints[group]:  # a loop that stops at the first joint still moving
+            if not -ARRIVAL_TOLERANCE < error[j] < ARRIVAL_TOLERANCE:
+                break
+        else:
             return True
         other_finished = self.last_finish[1 - group]
         # The timer runs from the other group's last finish, once per finish.
@@ -70,15 +73,13 @@ class GaitController:
     def command(self, t: float, q: list[float]) -> list[float]:
         """Joint velocity commands (rad/s) for joint angles ``q`` at time ``t``."""
         error = [target - angle for target, angle in zip(self.current, q, strict=True)]
-        switching = [self._should_switch(0, t, error), self._should_switch(1, t, error)]
-        if switching[0] or switching[1]:
-            for group in (0, 1):
-                if switching[group]:
+        switch_0, switch_1 = self._should_switch(0, t, error), self._should_switch(1, t, error)
+        if switch_0 or switch_1:
+            for group, switching in ((0, switch_0), (1, switch_1)):
+                if switching:
                     self.phase[group] += 1
                     self.last_finish[group] = t
             self.current = self._current_targets()
             error = [target - angle for target, angle in zip(self.current, q, strict=True)]
-        limit = MAX_JOINT_SPEED / POSITION_GAIN
-        return [
-            MAX_JOINT_SPEED if e > limit else (-MAX_JOINT_SPEED if e < -limit else POSITION_GAIN * e) for e in error
-        ]
+        top, limit, gain = MAX_JOINT_SPEED, MAX_JOINT_SPEED / POSITION_GAIN, POSITION_GAIN
+        return [top if e > limit else (-top if e < -limit else gain * e) for e in error]
