@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from evorobogami.evolution.analysis import plots
+from evorobogami.evolution.analysis import paper, plots
 from evorobogami.evolution.analysis.measures import (
     FINAL_MEASURES,
     MILESTONE_LEVELS,
@@ -117,6 +117,7 @@ class _EnvironmentSection:
         self._boxes(values, figures)
         self._summary(values)
         self._milestones()
+        self._paper(figures)
         self._tests(values)
         self._maps(values, figures)
         self._best_elites(gifs)
@@ -173,7 +174,8 @@ class _EnvironmentSection:
             for condition in self.conditions:
                 reached = [m[level] for m in per_run[condition] if math.isfinite(m[level])]
                 total = len(per_run[condition])
-                text = f"{np.mean(reached):.1f}" if reached else "n/a"
+                measured = float(np.mean(reached)) if reached else math.nan
+                text = paper.beside(measured, paper.load_paper().milestone(kind, self.env, condition, level))
                 cells.append(text if len(reached) == total else f"{text} ({len(reached)}/{total})")
             table.append([f"{round(level * 100)}%", *cells])
         self.lines += [_markdown_table(header, table), "", note, ""]
@@ -199,6 +201,13 @@ class _EnvironmentSection:
             "at which the archive's mean fitness first reached the level of the run's final mean fitness; n/a for "
             "runs whose final mean fitness is not positive.",
         )
+
+    def _paper(self, figures: Path) -> None:
+        path = figures / f"{self.env}-coverage-vs-paper.png"
+        lines = paper.paper_section(self.env, self.groups, path, _relative(path, self.out))
+        if path.exists():
+            self.report.files.append(path)
+        self.lines += lines
 
     def _tests(self, values: dict[str, dict[str, list[float]]]) -> None:
         if len(self.conditions) < 2:
