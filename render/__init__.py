@@ -35,6 +35,7 @@ _PUBLIC = {
     "animation_frames": "evorobogami.render.animation",
     "save_animation": "evorobogami.render.animation",
     "frame_count": "evorobogami.render.animation",
+    "frame_captions": "evorobogami.render.animation",
     "export_mesh": "evorobogami.render.mesh_export",
     "offscreen_context": "evorobogami.render.context",
 }

@@ -6,10 +6,15 @@ nearest to it), from 0 up to the end of the run, so a 30 s run at 3x and
 frame held for ``FINAL_HOLD_MS`` so the final fitness can be read. The scene is
 built once per animation and only its poses change per frame. The camera looks
 from a fixed direction (the robot's left, a little ahead; raised where the
-terrain would hide a part, as in the Valley) at the body's centre, smoothed
-over ``CAMERA_SMOOTHING_S`` so the gait's bounce does not shake the picture.
+terrain would hide a part, as in the Valley), framed on the robot's projected
+bounding box at the start (spanning ``CAMERA_FILL`` of the view, room for the
+gait's reach), then following the body's path smoothed over
+``CAMERA_SMOOTHING_S`` so the gait's bounce does not shake the picture.
 The caption gives the simulated time and the fitness so far (the paper's
-dx - 0.5 |dy| of the body), which at the last frame is the result's fitness.
+dx - 0.5 |dy| of the body), which at the last frame is the result's fitness:
+drawn into the GIF's frames, or (``caption=False``, for a terminal, where
+text inside a picture of a few dozen pixels cannot be read) returned by
+``frame_captions`` to be shown as text beside the picture.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ DEFAULT_FPS = 10.0
 FINAL_HOLD_MS = 1500
 CAMERA_AZIMUTH_DEG = 65.0
 CAMERA_ELEVATION_DEG = 24.0
-CAMERA_FRAMING = 1.8  # the robot's bounding sphere fills 1/1.8 of the view: room to see the floor move
+CAMERA_FILL = 0.72  # the robot at the start spans this share of the view: room for its steps and sway
 CAMERA_SMOOTHING_S = 1.0
 MAX_FRAMES = 2000
 PALETTE_SAMPLE_FRAMES = 6
@@ -81,6 +86,17 @@ def _caption(result: Result, time_s: float, body_start: np.ndarray, body_now: np
     return f"{top}\nfitness {fitness:+.3f} m{note}"
 
 
+def frame_captions(result: Result, *, speedup: float = DEFAULT_SPEEDUP, fps: float = DEFAULT_FPS) -> list[str]:
+    """Each frame's caption (two lines: time, fitness so far), as ``animation_frames`` would draw it."""
+    _check_rates(speedup, fps)
+    trajectory = result.trajectory
+    body_path = trajectory.positions[:, 0, :]
+    return [
+        _caption(result, float(trajectory.times[sample]), body_path[0], body_path[sample], speedup)
+        for sample in frame_sample_indices(trajectory.times, speedup, fps)
+    ]
+
+
 def _draw_caption(image: np.ndarray, text: str) -> np.ndarray:
     """White text on a darkened box in the top-left corner (a stroked outline costs 4x as much to draw)."""
     from PIL import Image, ImageDraw
@@ -114,14 +130,18 @@ def animation_frames(
     height: int = 240,
     speedup: float = DEFAULT_SPEEDUP,
     fps: float = DEFAULT_FPS,
+    caption: bool = True,
+    supersample: int | None = None,
 ) -> list[np.ndarray]:
     """The walk as (height, width, 3) uint8 RGB frames; ``frame_count(last sample time, speedup, fps)`` of them.
 
     ``env`` defaults to the result's own environment; it must be the one that was simulated.
+    ``caption``: draw time and fitness into each frame (else see ``frame_captions``).
+    ``supersample``: as for ``render.preview``.
     """
     from evorobogami.render.context import offscreen_context
     from evorobogami.render.robot_mesh import box_corners
-    from evorobogami.render.scene import RobotScene, framing_distance, unoccluded_elevation
+    from evorobogami.render.scene import SUPERSAMPLE, RobotScene, fit_camera, unoccluded_elevation
 
     _check_rates(speedup, fps)
     morphology = resolve_morphology(design)
@@ -143,24 +163,28 @@ def animation_frames(
     if len(samples) > MAX_FRAMES:
         raise RenderError(f"{len(samples)} frames is too many (at most {MAX_FRAMES}): raise speedup or lower fps")
 
-    start = trajectory.transforms(0)
-    corners = box_corners(morphology, start)
-    radius = float(np.linalg.norm(corners - corners.mean(axis=0), axis=1).max())
-    distance = framing_distance(radius * CAMERA_FRAMING, width / height)
+    corners = box_corners(morphology, trajectory.transforms(0))
+    aspect = width / height
+    _, distance = fit_camera(corners, CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG, aspect, CAMERA_FILL)
     body_path = trajectory.positions[:, 0, :]
     camera_path = _smoothed_path(trajectory.times, body_path)
     # One elevation for the whole walk, high enough to see every part's centre at every frame: a steady camera.
     part_centres = trajectory.positions[samples].reshape(-1, 3)
     elevation = unoccluded_elevation(environment, part_centres, distance, CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG)
+    start_target, distance = fit_camera(corners, CAMERA_AZIMUTH_DEG, elevation, aspect, CAMERA_FILL)
+    # The framed point keeps its offset from the (smoothed) body as the camera follows it.
+    offset = start_target - camera_path[0]
 
-    scene = RobotScene(morphology, environment, width=width, height=height)
+    factor = SUPERSAMPLE if supersample is None else supersample
+    scene = RobotScene(morphology, environment, width=width, height=height, supersample=factor)
+    captions = frame_captions(result, speedup=speedup, fps=fps) if caption else None
     frames = []
     with offscreen_context().held():
-        for sample in samples:
+        for index, sample in enumerate(samples):
             scene.set_part_transforms(trajectory.transforms(int(sample)))
-            scene.aim_camera(camera_path[sample], distance, CAMERA_AZIMUTH_DEG, elevation)
-            caption = _caption(result, float(trajectory.times[sample]), body_path[0], body_path[sample], speedup)
-            frames.append(_draw_caption(scene.render(), caption))
+            scene.aim_camera(camera_path[sample] + offset, distance, CAMERA_AZIMUTH_DEG, elevation)
+            image = scene.render()
+            frames.append(image if captions is None else _draw_caption(image, captions[index]))
     return frames
 
 

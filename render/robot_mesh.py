@@ -3,6 +3,11 @@
 Shared by the renderer (which draws these boxes) and the mesh export (which
 writes them), so a picture and an exported file show the same robot. Each box
 is centred on its part's own frame, as ``Trajectory.transforms`` expects.
+
+Colours are chosen to be told apart at a terminal's few pixels: a light body,
+blue legs, the paper's red front-left leg, and along each leg the links
+alternate between a full and a light shade of the leg's colour, so the links
+of a straight leg can be counted where no edge between them can be seen.
 """
 
 from __future__ import annotations
@@ -11,11 +16,12 @@ import numpy as np
 import trimesh
 from evorobogami.sim.morphology import Morphology
 
-# sRGB, 0-255. The paper draws the front-left leg red so a robot's heading can be read at a glance.
-PART_COLORS_SRGB: dict[str, tuple[int, int, int]] = {
-    "body": (196, 202, 212),
-    "leg": (104, 112, 124),
-    "front_left": (214, 28, 28),
+# sRGB, 0-255: per role, the shade of the even links (hip first) and of the odd ones. The paper draws the
+# front-left leg red so a robot's heading can be read at a glance.
+BODY_SRGB = (236, 226, 196)
+LINK_SHADES_SRGB: dict[str, tuple[tuple[int, int, int], tuple[int, int, int]]] = {
+    "leg": ((60, 145, 250), (165, 212, 255)),
+    "front_left": ((235, 40, 36), (255, 160, 145)),
 }
 
 
@@ -25,7 +31,11 @@ def part_boxes(morphology: Morphology) -> list[trimesh.Trimesh]:
 
 
 def part_colors_srgb(morphology: Morphology) -> list[tuple[int, int, int]]:
-    return [PART_COLORS_SRGB[role] for role in morphology.part_colors()]
+    """One colour per part: the body's, or its leg's shade for the link's parity."""
+    return [
+        BODY_SRGB if role == "body" else LINK_SHADES_SRGB[role][part.link % 2]
+        for part, role in zip(morphology.parts, morphology.part_colors(), strict=True)
+    ]
 
 
 def box_corners(morphology: Morphology, transforms: np.ndarray) -> np.ndarray:

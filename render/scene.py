@@ -1,8 +1,9 @@
 """A pyrender scene of one robot on one environment, built once and re-posed per frame.
 
 The terrain is ``Environment.mesh()``, the very solid the simulator collides
-with, drawn with a checker texture (``CHECKER_SQUARE_M`` squares) so motion
-over it is visible. Part poses come from sim (``rest_pose_transforms`` or
+with, drawn dark with a faint checker texture (``CHECKER_SQUARE_M`` squares) so
+motion over it is visible while the light robot stands out from it even at a
+terminal's few pixels (the sky is dark too, for the same reason). Part poses come from sim (``rest_pose_transforms`` or
 ``Trajectory.transforms``); the camera looks at a target from a fixed
 direction (azimuth from +x towards +y, elevation above the horizon).
 
@@ -34,18 +35,18 @@ import pyrender  # noqa: E402
 from pyrender.constants import GLTF, RenderFlags  # noqa: E402
 
 CHECKER_SQUARE_M = 0.10
-CHECKER_SRGB = ((222, 215, 198), (170, 162, 146))
-SKY_SRGB = (200, 222, 242)
+CHECKER_SRGB = ((58, 62, 72), (44, 48, 57))
+SKY_SRGB = (22, 25, 33)
 # Light arrives from above, from the robot's left and a little ahead, so the faces a camera sees differ in shade.
 TO_SUN = np.array([0.2, 0.5, 1.0]) / np.linalg.norm([0.2, 0.5, 1.0])
-AMBIENT = 0.45
-DIFFUSE = 0.58
+# A high ambient share: the robot's faces away from the sun stay far lighter than the dark floor.
+AMBIENT = 0.62
+DIFFUSE = 0.42
 FIELD_OF_VIEW_DEG = 40.0
 SUPERSAMPLE = 2
 SIGHT_CLEARANCE_M = 0.005
 ELEVATION_STEP_DEG = 4.0
 MAX_ELEVATION_DEG = 80.0
-MAX_IMAGE_PX = MAX_SIZE_PX // SUPERSAMPLE
 _CHECKER_TEXTURE_PX = 64
 
 
@@ -77,6 +78,36 @@ def framing_distance(radius_m: float, aspect: float) -> float:
     half_y = math.radians(FIELD_OF_VIEW_DEG) / 2
     half_x = math.atan(math.tan(half_y) * aspect)
     return radius_m / math.sin(min(half_x, half_y))
+
+
+def fit_camera(
+    points: np.ndarray, azimuth_deg: float, elevation_deg: float, aspect: float, fill: float
+) -> tuple[np.ndarray, float]:
+    """(target, distance) at which ``points`` (N, 3) seen from this direction span ``fill`` of the view, centred.
+
+    ``fill`` is the share of the image's width or height (whichever binds)
+    that the points' projection spans. Fitting the projected box rather than a
+    bounding sphere makes a long, flat robot fill a wide view.
+    """
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    toward_camera = view_direction(azimuth_deg, elevation_deg)
+    right = np.cross(-toward_camera, [0.0, 0.0, 1.0])
+    right = right / np.linalg.norm(right)
+    up = np.cross(right, -toward_camera)
+    half_y = math.tan(math.radians(FIELD_OF_VIEW_DEG) / 2) * fill
+    half_x = half_y * aspect
+    target = (points.min(axis=0) + points.max(axis=0)) / 2
+    distance = 1.0
+    for _ in range(6):  # perspective makes the fit and the centring depend on each other; a few rounds settle both
+        relative = points - target
+        x, y, z = relative @ right, relative @ up, relative @ toward_camera
+        distance = float(max((z + np.abs(x) / half_x).max(), (z + np.abs(y) / half_y).max()))
+        depth = distance - z
+        across, high = x / depth, y / depth
+        target = target + distance * (
+            (across.max() + across.min()) / 2 * right + (high.max() + high.min()) / 2 * up
+        )
+    return target, distance
 
 
 def unoccluded_elevation(
@@ -148,10 +179,15 @@ class RobotScene:
     vertices costs well under that.
     """
 
-    def __init__(self, morphology: Morphology, env: Environment, *, width: int, height: int) -> None:
-        check_size(width, height, MAX_IMAGE_PX)
+    def __init__(
+        self, morphology: Morphology, env: Environment, *, width: int, height: int, supersample: int = SUPERSAMPLE
+    ) -> None:
+        if not 1 <= supersample <= 8:
+            raise RenderError(f"supersample must be 1-8, got {supersample}")
+        check_size(width, height, MAX_SIZE_PX // supersample)
         self.morphology = morphology
         self.width, self.height = width, height
+        self.supersample = supersample
         self.scene = pyrender.Scene(bg_color=(*(np.asarray(SKY_SRGB) / 255.0), 1.0))
         self.scene.add(environment_mesh(env))
         boxes = part_boxes(morphology)
@@ -184,6 +220,11 @@ class RobotScene:
             self.scene.remove_node(self._robot_node)
         self._robot_node = self.scene.add(pyrender.Mesh(primitives=[primitive], name="robot"))
 
+    def show_robot(self, visible: bool) -> None:
+        """Hide or show the robot (a picture of the terrain alone tells which pixels are the robot's)."""
+        if self._robot_node is not None:
+            self._robot_node.mesh.is_visible = visible
+
     def aim_camera(self, target: np.ndarray, distance_m: float, azimuth_deg: float, elevation_deg: float) -> None:
         target = np.asarray(target, dtype=float)
         eye = target + distance_m * view_direction(azimuth_deg, elevation_deg)
@@ -199,9 +240,10 @@ class RobotScene:
         return np.column_stack([(ndc[:, 0] + 1) / 2 * self.width, (1 - ndc[:, 1]) / 2 * self.height])
 
     def render(self) -> np.ndarray:
-        """(height, width, 3) uint8 RGB, drawn at ``SUPERSAMPLE`` times the size in the shared context, averaged."""
-        big = offscreen_context().render(
-            self.scene, self.width * SUPERSAMPLE, self.height * SUPERSAMPLE, int(RenderFlags.FLAT)
-        )
+        """(height, width, 3) uint8 RGB, drawn at ``supersample`` times the size in the shared context, averaged."""
+        factor = self.supersample
+        big = offscreen_context().render(self.scene, self.width * factor, self.height * factor, int(RenderFlags.FLAT))
+        if factor == 1:
+            return big
         # Pillow's box reduction: the exact rounded mean of each block, several times faster than numpy here.
-        return np.asarray(Image.fromarray(big).reduce(SUPERSAMPLE))
+        return np.asarray(Image.fromarray(big).reduce(factor))
