@@ -269,13 +269,13 @@ async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner):
     try:
         async with app.run_test(size=(80, 24)) as pilot:
             view = app.screen.query_one(RobotView)
-            image = view.query_one("#robot-image")
-            await wait_for(pilot, lambda: image.image is not None)  # the preview arrived
+            image = view.query_one("#robot-image")  # a CellPicture
+            await wait_for(pilot, lambda: image.picture is not None)  # the preview arrived
             await simulate(pilot)
             assert len(session.history("practice")) == 1  # saved before the walk is drawn
             await wait_for(pilot, lambda: view.playing)
-            first = image.image
-            await wait_for(pilot, lambda: image.image is not first, timeout_s=5)  # frames are swapped
+            first = image.picture
+            await wait_for(pilot, lambda: image.picture is not first, timeout_s=5)  # frames are swapped
             assert "f = " in str(app.screen.query_one("#last-result", Static).render())
     finally:
         renderer.close()

@@ -1,4 +1,4 @@
-"""Previews and walking animations for the app, drawn off the UI thread.
+"""Previews and walking animations for the app, drawn off the UI thread and prepared as terminal lines.
 
 render/ keeps one reusable offscreen OpenGL context, and a GL context belongs
 to the thread that made it, so every drawing call runs on one dedicated
@@ -6,7 +6,22 @@ thread; the app awaits it, so the UI keeps running while a picture is drawn.
 A failure to draw (``render.RenderError``, e.g. no OSMesa) is raised to
 the caller, which shows it instead of the picture; the study goes on.
 ``PreviewRenderer(enabled=False)`` draws nothing (the views then show a text
-summary only), which keeps snapshot tests independent of the GPU/OSMesa.
+summary only), which keeps snapshot tests independent of OSMesa.
+
+A picture is drawn at exactly the terminal's pixel grid for its cells (four
+times supersampled) and turned into Textual ``Strip`` lines on the render
+thread, once: the walk's frames are prepared once per simulation, so playing
+(or replaying) it only swaps prepared lines. Two cell encodings, measured
+against each other with ``bench/bench_render.py --glyphs``:
+
+- ``half``: one "▀" per cell, its two pixels exact (foreground top, background
+  bottom): a cell is 1x2 pixels.
+- ``quadrant``: the Unicode quadrant blocks, 2x2 pixels a cell in two colours
+  (the best split of the four into two groups, each drawn in its mean):
+  twice the columns, at the cost of a colour error where a cell holds three.
+
+Where the terminal has a graphics protocol (Sixel, Kitty), textual-image shows
+the pictures instead, drawn at ``CELL_PIXELS`` per cell.
 """
 
 from __future__ import annotations
@@ -14,49 +29,249 @@ from __future__ import annotations
 import asyncio
 import contextlib
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 
 import numpy as np
 from evorobogami.sim.design import Design
 from evorobogami.sim.simulate import Result
 from PIL import Image
+from rich.color import Color
+from rich.segment import Segment
+from rich.style import Style
+from textual.strip import Strip
 
 # Animation playback: the 30 s walk is shown sped up, this many frames a second.
 ANIMATION_FPS = 10.0
+# Pictures are drawn at this many times the terminal's pixel grid and averaged: thin legs keep their colour.
+TERMINAL_SUPERSAMPLE = 4
+# Pixels per cell assumed for a graphics protocol; textual-image scales to the cells.
+CELL_PIXELS = (10, 20)
+MAX_PROTOCOL_WIDTH_PX = 640
+HALF = "half"
+QUADRANT = "quadrant"
+GLYPH_PIXELS = {HALF: (1, 2), QUADRANT: (2, 2)}
+DEFAULT_GLYPHS = HALF
+
+# Quadrant blocks indexed by which of the cell's pixels take the foreground: bit 0 top-left, 1 top-right,
+# 2 bottom-left, 3 bottom-right.
+QUADRANT_GLYPHS = " ▘▝▀▖▌▞▛▗▚▐▜▄▙▟█"
+_QUADRANT_MASKS = np.array([[(mask >> bit) & 1 for bit in range(4)] for mask in range(16)], dtype=bool)
+
+
+@dataclass(frozen=True)
+class Picture:
+    """One picture ready for the screen: ``lines`` (one Strip per row of cells) or, for a graphics
+    protocol, ``image``; ``cells`` is its (columns, rows)."""
+
+    cells: tuple[int, int]
+    lines: tuple[Strip, ...] = ()
+    image: Image.Image | None = None
+
+
+@dataclass(frozen=True)
+class Walk:
+    """A simulation's walk prepared for the screen: its frames, a caption per frame, and what it shows."""
+
+    result: Result
+    design: Design
+    env_name: str
+    frames: tuple[Picture, ...]
+    captions: tuple[str, ...]
+    fitness_text: str = field(default="")
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __bool__(self) -> bool:
+        return bool(self.frames)
+
+
+def picture_pixels(cells: tuple[int, int], glyphs: str) -> tuple[int, int]:
+    """(width, height) in pixels of a picture of ``cells`` (columns, rows) drawn with ``glyphs``."""
+    per_x, per_y = GLYPH_PIXELS[glyphs]
+    return cells[0] * per_x, cells[1] * per_y
+
+
+class _StyleCache(dict[tuple[int, ...], Style]):
+    """Rich styles by (foreground RGB, background RGB): a picture repeats few colours."""
+
+    def __missing__(self, key: tuple[int, ...]) -> Style:
+        style = Style(color=Color.from_rgb(*key[:3]), bgcolor=Color.from_rgb(*key[3:]))
+        self[key] = style
+        return style
+
+
+def _strips(
+    glyphs: np.ndarray, foreground: np.ndarray, background: np.ndarray, styles: _StyleCache
+) -> tuple[Strip, ...]:
+    """Lines of cells: ``glyphs`` (R, C) str, colours (R, C, 3) uint8; runs of one style become one segment."""
+    lines = []
+    colours = np.concatenate([foreground, background], axis=2).tolist()
+    for row_glyphs, row_colours in zip(glyphs.tolist(), colours, strict=True):
+        segments: list[Segment] = []
+        run_text, run_key = "", None
+        for glyph, colour in zip(row_glyphs, row_colours, strict=True):
+            key = tuple(colour)
+            if key != run_key and run_text:
+                segments.append(Segment(run_text, styles[run_key]))
+                run_text = ""
+            run_key = key
+            run_text += glyph
+        if run_text:
+            segments.append(Segment(run_text, styles[run_key]))
+        lines.append(Strip(segments, len(row_glyphs)))
+    return tuple(lines)
+
+
+def half_block_lines(image: np.ndarray, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
+    """(2R, C, 3) uint8 RGB as R lines of "▀": top pixel in the foreground, bottom in the background."""
+    top, bottom = image[0::2], image[1::2]
+    glyphs = np.full(top.shape[:2], "▀")
+    return _strips(glyphs, top, bottom, _StyleCache() if styles is None else styles)
+
+
+def quadrant_cells(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(2R, 2C, 3) uint8 RGB as quadrant cells: (mask index (R, C), foreground (R, C, 3), background (R, C, 3)).
+
+    Each cell's four pixels are split into the two groups (of the 16 masks)
+    that leave the least squared colour error; each group is drawn in its mean.
+    """
+    rows, columns = image.shape[0] // 2, image.shape[1] // 2
+    cells = image[: rows * 2, : columns * 2].reshape(rows, 2, columns, 2, 3).transpose(0, 2, 1, 3, 4)
+    pixels = cells.reshape(rows, columns, 4, 3).astype(float)  # order: top-left, top-right, bottom-left, bottom-right
+    masks = _QUADRANT_MASKS[:, None, None, :, None]  # (16, 1, 1, 4, 1)
+    count_in = masks.sum(axis=3)
+    count_out = 4 - count_in
+    mean_in = (pixels * masks).sum(axis=3) / np.maximum(count_in, 1)
+    mean_out = (pixels * ~masks).sum(axis=3) / np.maximum(count_out, 1)
+    error = (
+        (((pixels - mean_in[:, :, :, None]) ** 2) * masks).sum(axis=(3, 4))
+        + (((pixels - mean_out[:, :, :, None]) ** 2) * ~masks).sum(axis=(3, 4))
+    )  # (16, R, C); masks m and 15 - m tie: argmin keeps the lower, so no cell is drawn inverted for nothing
+    best = error.argmin(axis=0)
+    pick = best[None, :, :, None]
+    foreground = np.take_along_axis(mean_in, pick, axis=0)[0]
+    background = np.take_along_axis(mean_out, pick, axis=0)[0]
+    # An empty group's mean is 0: give it the other group's colour, so the cell's style repeats its neighbours'.
+    full = best == 15
+    background[full] = foreground[full]
+    empty = best == 0
+    foreground[empty] = background[empty]
+    return best, np.rint(foreground).astype(np.uint8), np.rint(background).astype(np.uint8)
+
+
+def quadrant_lines(image: np.ndarray, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
+    """(2R, 2C, 3) uint8 RGB as R lines of quadrant blocks."""
+    best, foreground, background = quadrant_cells(image)
+    glyphs = np.asarray(list(QUADRANT_GLYPHS))[best]
+    return _strips(glyphs, foreground, background, _StyleCache() if styles is None else styles)
+
+
+def quadrant_reconstruction(image: np.ndarray) -> np.ndarray:
+    """What the quadrant cells of ``image`` show, as a (2R, 2C, 3) picture (for measuring their error)."""
+    best, foreground, background = quadrant_cells(image)
+    masks = _QUADRANT_MASKS[best]  # (R, C, 4)
+    shown = np.where(masks[..., None], foreground[:, :, None, :], background[:, :, None, :])
+    rows, columns = best.shape
+    return shown.reshape(rows, columns, 2, 2, 3).transpose(0, 2, 1, 3, 4).reshape(rows * 2, columns * 2, 3)
+
+
+def terminal_lines(image: np.ndarray, glyphs: str, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
+    return (half_block_lines if glyphs == HALF else quadrant_lines)(image, styles)
+
+
+def terminal_has_graphics_protocol() -> bool:
+    """Whether textual-image found Sixel or the Kitty protocol on this process's terminal (asked at its import)."""
+    from textual_image import renderable
+
+    return renderable.Image in (renderable.SixelImage, renderable.TGPImage)
 
 
 def _to_image(array: np.ndarray) -> Image.Image:
     return Image.fromarray(np.ascontiguousarray(array, dtype=np.uint8), mode="RGB")
 
 
-class PreviewRenderer:
-    """Draws design previews and walk animations as PIL images on one worker thread."""
+def _protocol_pixels(cells: tuple[int, int]) -> tuple[int, int]:
+    width, height = cells[0] * CELL_PIXELS[0], cells[1] * CELL_PIXELS[1]
+    if width > MAX_PROTOCOL_WIDTH_PX:
+        height, width = max(1, round(height * MAX_PROTOCOL_WIDTH_PX / width)), MAX_PROTOCOL_WIDTH_PX
+    return width, height
 
-    def __init__(self, *, enabled: bool = True) -> None:
+
+class PreviewRenderer:
+    """Draws design previews and walks as terminal pictures on one worker thread.
+
+    ``glyphs``: ``half`` or ``quadrant`` cells; ``graphics_protocol``: draw PIL images for textual-image instead.
+    """
+
+    def __init__(
+        self, *, enabled: bool = True, glyphs: str = DEFAULT_GLYPHS, graphics_protocol: bool | None = None
+    ) -> None:
+        if glyphs not in GLYPH_PIXELS:
+            raise ValueError(f"glyphs must be one of {sorted(GLYPH_PIXELS)}, got {glyphs!r}")
         self.enabled = enabled
+        self.glyphs = glyphs
+        self.graphics_protocol = terminal_has_graphics_protocol() if graphics_protocol is None else graphics_protocol
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="render") if enabled else None
         if self._executor is not None:
             # The context and its shaders take about 0.5 s: make them while the participant reads the welcome.
             self._executor.submit(_warm_up)
 
-    async def preview(self, design: Design, env_name: str, *, width: int, height: int) -> Image.Image | None:
+    async def preview(self, design: Design, env_name: str, *, width: int, height: int) -> Picture | None:
+        """The design on ``env_name`` as a picture ``width`` x ``height`` cells (None when drawing is off)."""
         if self._executor is None:
             return None
         loop = asyncio.get_running_loop()
-        return await loop.run_in_executor(self._executor, _draw_preview, design, env_name, width, height)
+        return await loop.run_in_executor(self._executor, self._draw_preview, design, env_name, (width, height))
 
-    async def animation(
-        self, result: Result, design: Design, env_name: str, *, width: int, height: int
-    ) -> list[Image.Image]:
+    async def animation(self, result: Result, design: Design, env_name: str, *, width: int, height: int) -> Walk:
+        """The walk of ``result`` as frames ``width`` x ``height`` cells (no frames when drawing is off)."""
         if self._executor is None:
-            return []
+            return Walk(result, design, env_name, (), ())
         loop = asyncio.get_running_loop()
         return await loop.run_in_executor(
-            self._executor, _draw_animation, result, design, env_name, width, height
+            self._executor, self._draw_walk, result, design, env_name, (width, height)
         )
 
     def close(self) -> None:
         if self._executor is not None:
             self._executor.shutdown(wait=True, cancel_futures=True)
+
+    # ------------------------------------------------------------ on the render thread
+
+    def _draw_preview(self, design: Design, env_name: str, cells: tuple[int, int]) -> Picture:
+        from evorobogami import render
+
+        if self.graphics_protocol:
+            width, height = _protocol_pixels(cells)
+            return Picture(cells, image=_to_image(render.preview(design, env=env_name, width=width, height=height)))
+        width, height = picture_pixels(cells, self.glyphs)
+        image = render.preview(design, env=env_name, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE)
+        return Picture(cells, lines=terminal_lines(image, self.glyphs))
+
+    def _draw_walk(self, result: Result, design: Design, env_name: str, cells: tuple[int, int]) -> Walk:
+        from evorobogami import render
+
+        frame_captions = render.frame_captions
+
+        captions = tuple(
+            caption.replace("\n", " · ") for caption in frame_captions(result, fps=ANIMATION_FPS)
+        )
+        if self.graphics_protocol:
+            width, height = _protocol_pixels(cells)
+            images = render.animation_frames(
+                result, design, env_name, width=width, height=height, fps=ANIMATION_FPS, caption=False
+            )
+            frames = tuple(Picture(cells, image=_to_image(image)) for image in images)
+        else:
+            width, height = picture_pixels(cells, self.glyphs)
+            images = render.animation_frames(
+                result, design, env_name, width=width, height=height, fps=ANIMATION_FPS, caption=False,
+                supersample=TERMINAL_SUPERSAMPLE,
+            )
+            styles = _StyleCache()
+            frames = tuple(Picture(cells, lines=terminal_lines(image, self.glyphs, styles)) for image in images)
+        return Walk(result, design, env_name, frames, captions, captions[-1].split(" · ", 1)[-1] if captions else "")
 
 
 def _warm_up() -> None:
@@ -65,16 +280,3 @@ def _warm_up() -> None:
     # A failure here is reported by the first real drawing, where the participant sees it.
     with contextlib.suppress(render.RenderError):
         render.warm_up()
-
-
-def _draw_preview(design: Design, env_name: str, width: int, height: int) -> Image.Image:
-    from evorobogami import render
-
-    return _to_image(render.preview(design, env=env_name, width=width, height=height))
-
-
-def _draw_animation(result: Result, design: Design, env_name: str, width: int, height: int) -> list[Image.Image]:
-    from evorobogami import render
-
-    frames = render.animation_frames(result, design, env_name, width=width, height=height, fps=ANIMATION_FPS)
-    return [_to_image(frame) for frame in frames]

@@ -1,41 +1,40 @@
-"""The centre of the designer: the robot preview, or its walking animation after a simulation.
+"""The centre of the designer: the robot preview, or its walk after a simulation.
 
 The preview is redrawn after each change, debounced (a slider drag asks for
-many), and drawn off the UI thread by ``tui.rendering.PreviewRenderer``; a
-newer request supersedes an older one. The animation is played by swapping
-frames on a timer (textual-image shows still images only). Under the
-picture, a one-line summary of the design (sizes, mass) that needs no
-renderer.
+many), and drawn off the UI thread by ``tui.rendering.PreviewRenderer`` at
+the picture's size in cells; a newer request supersedes an older one. A walk
+plays ``WALK_PLAYS`` times (its frames prepared once, as terminal lines, so a
+replay costs only the swaps), then rests on its last frame with the fitness
+beside it as text and "w: watch the walk again"; nothing runs while it rests.
+Captions are text under the picture, never drawn into it. Under them, a
+one-line summary of the design (sizes, mass) that needs no renderer.
+
+``toggle_full_view`` shows the same preview or walk at the whole terminal's
+size (``tui.screens.robot_full_view``); ``watch_again`` replays the walk.
 """
 
 from __future__ import annotations
 
-import sys
-
 from evorobogami.render.errors import RenderError
 from evorobogami.sim.design import Design
 from evorobogami.sim.morphology import build_morphology
-from evorobogami.tui.rendering import ANIMATION_FPS, PreviewRenderer
-from PIL import Image as PILImage
+from evorobogami.sim.simulate import Result
+from evorobogami.tui.rendering import ANIMATION_FPS, Picture, PreviewRenderer, Walk
 from textual.app import ComposeResult
 from textual.containers import Vertical
+from textual.events import Resize
+from textual.strip import Strip
 from textual.timer import Timer
+from textual.widget import Widget
 from textual.widgets import Static
-from textual_image.widget import HalfcellImage
-from textual_image.widget import Image as TerminalImage
 
 PREVIEW_DEBOUNCE_S = 0.25
-# The last frame (with the final fitness) stays up this long before the walk starts again.
+# The walk is played this many times after a simulation, then rests on its last frame.
+WALK_PLAYS = 2
+# Between two plays the last frame (with the final fitness) stays up this long.
 LOOP_PAUSE_S = 1.5
-# Pixels per terminal cell assumed when choosing a render size; textual-image scales to the cells.
-CELL_PIXELS = (10, 20)
-MAX_RENDER_WIDTH = 640
-
-
-def image_widget_class() -> type[TerminalImage | HalfcellImage]:
-    """The best image protocol of a real terminal, else coloured half blocks (textual-serve's browser terminal)."""
-    stdout = sys.__stdout__
-    return TerminalImage if stdout is not None and stdout.isatty() else HalfcellImage
+MIN_CELLS = (8, 4)
+WATCH_AGAIN_HINT = "w: watch the walk again"
 
 
 def design_summary(design: Design) -> str:
@@ -46,8 +45,59 @@ def design_summary(design: Design) -> str:
     return f"body {x:.1f}×{y:.1f}×{z:.1f} cm · {design.num_legs} legs (links {legs}) · {mass:.2f} kg"
 
 
+class CellPicture(Widget):
+    """Shows a ``Picture``'s prepared lines as they are (no scaling: they were drawn for these cells)."""
+
+    DEFAULT_CSS = """
+    CellPicture {
+        width: 1fr;
+        height: 1fr;
+    }
+    """
+
+    def __init__(self, *, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self.picture: Picture | None = None
+
+    def show(self, picture: Picture) -> None:
+        self.picture = picture
+        self.refresh()
+
+    def render_line(self, y: int) -> Strip:
+        width = self.size.width
+        lines = self.picture.lines if self.picture is not None else ()
+        if y >= len(lines):
+            return Strip.blank(width, self.rich_style)
+        line = lines[y]
+        if line.cell_length == width:
+            return line
+        return line.crop_extend(0, width, self.rich_style)
+
+
+class _ProtocolPicture(Widget):
+    """textual-image's widget for terminals with Sixel or the Kitty protocol, behind ``CellPicture``'s API."""
+
+    DEFAULT_CSS = CellPicture.DEFAULT_CSS.replace("CellPicture", "_ProtocolPicture")
+
+    def __init__(self, *, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self.picture: Picture | None = None
+
+    def compose(self) -> ComposeResult:
+        from textual_image.widget import Image as TerminalImage
+
+        self._image = TerminalImage()
+        self._image.styles.width = "100%"
+        self._image.styles.height = "100%"
+        yield self._image
+
+    def show(self, picture: Picture) -> None:
+        self.picture = picture
+        self._image.image = picture.image
+
+
 class RobotView(Vertical):
-    """Shows ``design`` on ``env_name``; ``play`` swaps in an animation until the next design."""
+    """Shows ``design`` on ``env_name``; ``play`` shows a walk until the next design."""
 
     def __init__(self, renderer: PreviewRenderer, env_name: str, *, id: str | None = None) -> None:
         super().__init__(id=id)
@@ -55,17 +105,29 @@ class RobotView(Vertical):
         self.env_name = env_name
         self._design: Design | None = None
         self._debounce: Timer | None = None
-        self._frames: list[PILImage.Image] = []
+        self._walk: Walk | None = None
         self._frame_index = 0
+        self._plays_left = 0
+        self._held_ticks = 0
         self._player: Timer | None = None
+        self._preview_cells: tuple[int, int] | None = None
+        self._status_lines = 0
 
     def compose(self) -> ComposeResult:
-        self._image = image_widget_class()(id="robot-image")
-        yield self._image
-        yield Static(
-            "" if self.renderer.enabled else "(preview drawing is off)", id="robot-placeholder"
-        )
+        picture_class = _ProtocolPicture if self.renderer.graphics_protocol else CellPicture
+        self._picture = picture_class(id="robot-image")
+        yield self._picture
+        yield Static("" if self.renderer.enabled else "(preview drawing is off)", id="robot-placeholder")
         yield Static("", id="robot-caption")
+
+    @property
+    def design(self) -> Design | None:
+        return self._design
+
+    @property
+    def walk(self) -> Walk | None:
+        """The walk shown (playing or resting on its last frame), or None while the preview is shown."""
+        return self._walk
 
     # ------------------------------------------------------------ preview
 
@@ -73,20 +135,21 @@ class RobotView(Vertical):
         """Show ``design``: the summary now, the picture after a short quiet spell."""
         self._design = design
         self.stop_animation()
+        self._walk = None
         self.query_one("#robot-caption", Static).update(design_summary(design))
+        self._request_preview_soon()
+
+    def _request_preview_soon(self) -> None:
         if not self.renderer.enabled:
             return
         if self._debounce is not None:
             self._debounce.stop()
         self._debounce = self.set_timer(PREVIEW_DEBOUNCE_S, self._request_preview)
 
-    def _render_size(self) -> tuple[int, int]:
-        image = self._image
-        width = max(image.content_size.width, 8) * CELL_PIXELS[0]
-        height = max(image.content_size.height, 4) * CELL_PIXELS[1]
-        if width > MAX_RENDER_WIDTH:
-            height, width = round(height * MAX_RENDER_WIDTH / width), MAX_RENDER_WIDTH
-        return width, height
+    def picture_cells(self) -> tuple[int, int]:
+        """(columns, rows) of the picture area: the size pictures are drawn at."""
+        size = self._picture.content_size
+        return max(size.width, MIN_CELLS[0]), max(size.height, MIN_CELLS[1])
 
     def _request_preview(self) -> None:
         self._debounce = None
@@ -94,33 +157,95 @@ class RobotView(Vertical):
             self.run_worker(self._draw_preview(self._design), group="preview", exclusive=True)
 
     async def _draw_preview(self, design: Design) -> None:
-        width, height = self._render_size()
+        width, height = self.picture_cells()
         try:
             picture = await self.renderer.preview(design, self.env_name, width=width, height=height)
         except RenderError as exc:
             self.show_render_problem(f"(no picture: {exc})")
             return
-        # A newer design or an animation may have arrived while this one was drawn.
-        if picture is not None and design is self._design and self._player is None:
-            self._image.image = picture
+        # A newer design or a walk may have arrived while this one was drawn.
+        if picture is not None and design is self._design and self._walk is None:
+            self._preview_cells = (width, height)
+            self._picture.show(picture)
 
-    # ------------------------------------------------------------ animation
+    def on_resize(self, event: Resize) -> None:
+        # The picture is drawn for its cells: redraw the preview at the new size (a walk keeps its frames).
+        if self._design is not None and self._walk is None and self._preview_cells not in (None, self.picture_cells()):
+            self._request_preview_soon()
 
-    def play(self, frames: list[PILImage.Image]) -> None:
-        """Play ``frames`` (looping) until ``stop_animation`` or the next design."""
-        self.stop_animation()
-        if not frames:
+    # ------------------------------------------------------------ walk
+
+    def show_walk(self, result: Result, design: Design) -> None:
+        """Draw ``result``'s walk at this view's size (off the UI thread), then play it."""
+        self.run_worker(self._draw_walk(result, design), group="walk", exclusive=True)
+
+    async def _draw_walk(self, result: Result, design: Design) -> None:
+        width, height = self.animation_size()
+        self.show_render_problem("drawing the walk…")
+        try:
+            walk = await self.renderer.animation(result, design, self.env_name, width=width, height=height)
+        except RenderError as exc:
+            self.show_render_problem(f"(no animation: {exc})")
             return
-        self._frames = frames
+        self.show_render_problem("")
+        if design == self._design:  # not edited while the frames were drawn
+            self.play(walk)
+
+    def animation_size(self) -> tuple[int, int]:
+        """The size to draw a walk at for this view, in cells (what ``PreviewRenderer.animation`` takes)."""
+        return self.picture_cells()
+
+    def play(self, walk: Walk) -> None:
+        """Play ``walk`` ``WALK_PLAYS`` times, then rest on its last frame (until the next design)."""
+        self.stop_animation()
+        if not walk:
+            return
+        self._walk = walk
+        self._plays_left = WALK_PLAYS
+        self._start_play()
+
+    def watch_again(self) -> bool:
+        """Replay the walk from its start (its frames are ready); False when there is no walk to replay."""
+        if self._walk is None:
+            return False
+        self.stop_animation()
+        self._plays_left = 1
+        self._start_play()
+        return True
+
+    def _start_play(self) -> None:
+        assert self._walk is not None
         self._frame_index = 0
-        self._image.image = frames[0]
+        self._held_ticks = 0
+        self._show_frame(0)
         self._player = self.set_interval(1.0 / ANIMATION_FPS, self._next_frame)
 
+    def _show_frame(self, index: int) -> None:
+        assert self._walk is not None
+        self._picture.show(self._walk.frames[index])
+        self._show_status(self._walk.captions[index].replace(" · ", "\n") if self._walk.captions else "")
+
     def _next_frame(self) -> None:
-        held = round(LOOP_PAUSE_S * ANIMATION_FPS)
-        self._frame_index = (self._frame_index + 1) % (len(self._frames) + held)
-        if self._frame_index < len(self._frames):
-            self._image.image = self._frames[self._frame_index]
+        assert self._walk is not None
+        if self._frame_index < len(self._walk) - 1:
+            self._frame_index += 1
+            self._show_frame(self._frame_index)
+            return
+        if self._plays_left <= 1:
+            self._plays_left = 0
+            self._rest()
+            return
+        self._held_ticks += 1  # hold the last frame (the final fitness) a while before the next play
+        if self._held_ticks >= round(LOOP_PAUSE_S * ANIMATION_FPS):
+            self._plays_left -= 1
+            self._frame_index = 0
+            self._held_ticks = 0
+            self._show_frame(0)
+
+    def _rest(self) -> None:
+        self.stop_animation()
+        if self._walk is not None:
+            self._show_status(f"{self._walk.fitness_text}\n{WATCH_AGAIN_HINT}")
 
     @property
     def playing(self) -> bool:
@@ -131,8 +256,26 @@ class RobotView(Vertical):
             self._player.stop()
             self._player = None
 
-    def animation_size(self) -> tuple[int, int]:
-        return self._render_size()
+    # ------------------------------------------------------------ full view
+
+    def toggle_full_view(self) -> None:
+        """Show this preview or walk at the whole terminal's size; from the full view, go back."""
+        from evorobogami.tui.screens.robot_full_view import RobotFullView
+
+        if isinstance(self.screen, RobotFullView):
+            self.screen.dismiss()
+            return
+        if self._design is None:
+            return
+        self.app.push_screen(RobotFullView(self.renderer, self.env_name, design=self._design, walk=self._walk))
+
+    # ------------------------------------------------------------ text
+
+    def _show_status(self, text: str) -> None:
+        # Same height frame after frame: no relayout (which would cost the UI tens of ms).
+        self.query_one("#robot-placeholder", Static).update(text, layout=text.count("\n") != self._status_lines)
+        self._status_lines = text.count("\n")
 
     def show_render_problem(self, text: str) -> None:
-        self.query_one("#robot-placeholder", Static).update(text)
+        self._show_status(text)
+
