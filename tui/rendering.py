@@ -16,9 +16,15 @@ against each other with ``bench/bench_render.py --glyphs``:
 
 - ``half``: one "▀" per cell, its two pixels exact (foreground top, background
   bottom): a cell is 1x2 pixels.
-- ``quadrant``: the Unicode quadrant blocks, 2x2 pixels a cell in two colours
-  (the best split of the four into two groups, each drawn in its mean):
-  twice the columns, at the cost of a colour error where a cell holds three.
+- ``quadrant`` (the default): the Unicode quadrant blocks, 2x2 pixels a cell
+  in two colours (the best split of the four into two groups, each drawn in
+  its mean): twice the columns, at the cost of a colour error where a cell
+  holds three. Against a picture drawn at the finer grid it shows 13-35% less
+  mean colour error than half blocks, and thin legs stay sharp.
+
+A cell is about twice as tall as it is wide, so a quadrant pixel is half as
+wide as it is tall: the picture is drawn with square pixels at twice its
+height and averaged down in height, keeping the robot's proportions.
 
 Where the terminal has a graphics protocol (Sixel, Kitty), textual-image shows
 the pictures instead, drawn at ``CELL_PIXELS`` per cell.
@@ -42,15 +48,17 @@ from textual.strip import Strip
 
 # Animation playback: the 30 s walk is shown sped up, this many frames a second.
 ANIMATION_FPS = 10.0
-# Pictures are drawn at this many times the terminal's pixel grid and averaged: thin legs keep their colour.
-TERMINAL_SUPERSAMPLE = 4
+# Pictures are drawn at this many times the square-pixel grid and averaged: thin legs keep their colour.
+TERMINAL_SUPERSAMPLE = 3
 # Pixels per cell assumed for a graphics protocol; textual-image scales to the cells.
 CELL_PIXELS = (10, 20)
 MAX_PROTOCOL_WIDTH_PX = 640
 HALF = "half"
 QUADRANT = "quadrant"
 GLYPH_PIXELS = {HALF: (1, 2), QUADRANT: (2, 2)}
-DEFAULT_GLYPHS = HALF
+# Square pixels per cell drawn for each encoding: (columns, rows); the rows are then averaged down to GLYPH_PIXELS.
+SQUARE_PIXELS = {HALF: (1, 2), QUADRANT: (2, 4)}
+DEFAULT_GLYPHS = QUADRANT
 
 # Quadrant blocks indexed by which of the cell's pixels take the foreground: bit 0 top-left, 1 top-right,
 # 2 bottom-left, 3 bottom-right.
@@ -87,9 +95,15 @@ class Walk:
 
 
 def picture_pixels(cells: tuple[int, int], glyphs: str) -> tuple[int, int]:
-    """(width, height) in pixels of a picture of ``cells`` (columns, rows) drawn with ``glyphs``."""
-    per_x, per_y = GLYPH_PIXELS[glyphs]
+    """(width, height) in square pixels to draw a picture of ``cells`` (columns, rows) with ``glyphs`` at."""
+    per_x, per_y = SQUARE_PIXELS[glyphs]
     return cells[0] * per_x, cells[1] * per_y
+
+
+def to_glyph_grid(image: np.ndarray, glyphs: str) -> np.ndarray:
+    """A picture drawn at ``picture_pixels`` averaged down to the glyphs' pixel grid (cells x ``GLYPH_PIXELS``)."""
+    factor = SQUARE_PIXELS[glyphs][1] // GLYPH_PIXELS[glyphs][1]
+    return image if factor == 1 else np.asarray(Image.fromarray(image).reduce((1, factor)))
 
 
 class _StyleCache(dict[tuple[int, ...], Style]):
@@ -177,7 +191,9 @@ def quadrant_reconstruction(image: np.ndarray) -> np.ndarray:
 
 
 def terminal_lines(image: np.ndarray, glyphs: str, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
-    return (half_block_lines if glyphs == HALF else quadrant_lines)(image, styles)
+    """A picture drawn at ``picture_pixels`` for ``glyphs`` as lines of cells."""
+    grid = to_glyph_grid(image, glyphs)
+    return (half_block_lines if glyphs == HALF else quadrant_lines)(grid, styles)
 
 
 def terminal_has_graphics_protocol() -> bool:

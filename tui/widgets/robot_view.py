@@ -35,6 +35,7 @@ WALK_PLAYS = 2
 LOOP_PAUSE_S = 1.5
 MIN_CELLS = (8, 4)
 WATCH_AGAIN_HINT = "w: watch the walk again"
+STATUS_LINES = 2
 
 
 def design_summary(design: Design) -> str:
@@ -111,13 +112,17 @@ class RobotView(Vertical):
         self._held_ticks = 0
         self._player: Timer | None = None
         self._preview_cells: tuple[int, int] | None = None
-        self._status_lines = 0
 
     def compose(self) -> ComposeResult:
         picture_class = _ProtocolPicture if self.renderer.graphics_protocol else CellPicture
         self._picture = picture_class(id="robot-image")
         yield self._picture
-        yield Static("" if self.renderer.enabled else "(preview drawing is off)", id="robot-placeholder")
+        status = Static("" if self.renderer.enabled else "(preview drawing is off)", id="robot-placeholder")
+        if self.renderer.enabled:
+            # Two lines always (walk captions, the fitness and the replay key): the picture's size never changes
+            # under frames drawn for it. Inline, so it holds whatever the stylesheet says.
+            status.styles.height = STATUS_LINES
+        yield status
         yield Static("", id="robot-caption")
 
     @property
@@ -272,9 +277,8 @@ class RobotView(Vertical):
     # ------------------------------------------------------------ text
 
     def _show_status(self, text: str) -> None:
-        # Same height frame after frame: no relayout (which would cost the UI tens of ms).
-        self.query_one("#robot-placeholder", Static).update(text, layout=text.count("\n") != self._status_lines)
-        self._status_lines = text.count("\n")
+        # A fixed height (see compose): no relayout per frame, which would cost the UI tens of ms.
+        self.query_one("#robot-placeholder", Static).update(text, layout=not self.renderer.enabled)
 
     def show_render_problem(self, text: str) -> None:
         self._show_status(text)
