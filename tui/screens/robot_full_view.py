@@ -45,11 +45,14 @@ class RobotFullView(Screen[None]):
         yield Footer()
 
     def on_mount(self) -> None:
+        # After the first layout: the view's own parts exist then, and the pictures are drawn at this screen's size.
+        self.call_after_refresh(self._show)
+
+    def _show(self) -> None:
         view = self.query_one(RobotView)
         view.show_design(self.design)
         if self.walk is not None:
-            # After the first layout, so the walk is drawn at this screen's size.
-            self.call_after_refresh(view.show_walk, self.walk.result, self.walk.design)
+            view.show_walk(self.walk.result, self.walk.design)
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
         if action == "watch_again":

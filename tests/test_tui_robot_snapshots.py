@@ -1,0 +1,202 @@
+"""The robot as the study app shows it: legible previews, snapshots with the renderer on, the bounded walk, full view.
+
+Real parts: the OSMesa renderer, the app headless through Pilot, the real
+simulator in the app's worker process (0.5 s simulations). The legibility
+test measures the picture exactly as the app draws it (square pixels at the
+quadrant grid for a view's cells, then averaged to the glyphs' grid); the
+robot's pixels are those that change when the robot is hidden.
+Snapshots: update with ``pytest tests/test_tui_robot_snapshots.py --snapshot-update``
+after looking at the differences in the report.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+
+import numpy as np
+import pytest
+from evorobogami.render.stills import preview_scene
+from evorobogami.sim.design import Design, load_design, neutral_design, set_allele
+from evorobogami.study.config import load_config
+from evorobogami.study.protocol import StudySession
+from evorobogami.tui.app import StudyApp
+from evorobogami.tui.rendering import (
+    QUADRANT,
+    TERMINAL_SUPERSAMPLE,
+    PreviewRenderer,
+    picture_pixels,
+    to_glyph_grid,
+)
+from evorobogami.tui.screens.robot_full_view import RobotFullView
+from evorobogami.tui.simulation import SimulationRunner
+from evorobogami.tui.widgets.robot_view import WALK_PLAYS, WATCH_AGAIN_HINT, RobotView
+from textual.widgets import Static
+
+from evorobogami import data_file
+
+PARTICIPANT = "robot-01"
+# Picture cells of the robot view in the designer: at 80x24 and 100x30 (today's layout), and a wider centre
+# at 80 columns. (In the full view's 80x21 cells the 6-leg robot, as tall as it is wide, spans the height but
+# only 39% of the wider view's area: larger than in any of these, but not "half the view".)
+VIEW_CELLS = [(25, 17), (32, 23), (40, 17)]
+# WCAG's minimum contrast for graphics a person must make out.
+MIN_CONTRAST = 3.0
+
+
+def six_leg_mixed_design() -> Design:
+    """The tutorial's 6-leg robot with 3, 2, 3, 2, 3, 2 links."""
+    design = load_design(data_file("designs", "tutorial.json"))
+    for leg in range(design.num_legs):
+        design = set_allele(design, f"legs[{leg}].num_links", 2 if leg % 2 else 3)
+    return design
+
+
+DESIGNS = {"neutral": neutral_design(), "six-leg-mixed": six_leg_mixed_design()}
+
+
+def relative_luminance(rgb: np.ndarray) -> np.ndarray:
+    channel = rgb / 255.0
+    linear = np.where(channel <= 0.04045, channel / 12.92, ((channel + 0.055) / 1.055) ** 2.4)
+    return linear @ np.array([0.2126, 0.7152, 0.0722])
+
+
+def contrast_ratio(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    la, lb = relative_luminance(a), relative_luminance(b)
+    return (np.maximum(la, lb) + 0.05) / (np.minimum(la, lb) + 0.05)
+
+
+def app_picture_with_and_without_robot(design: Design, cells: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    width, height = picture_pixels(cells, QUADRANT)
+    scene = preview_scene(design, env="practice", width=width, height=height, supersample=TERMINAL_SUPERSAMPLE)
+    with_robot = to_glyph_grid(scene.render(), QUADRANT).astype(float)
+    scene.show_robot(False)
+    terrain = to_glyph_grid(scene.render(), QUADRANT).astype(float)
+    return with_robot, terrain
+
+
+@pytest.mark.parametrize("cells", VIEW_CELLS, ids=lambda c: f"{c[0]}x{c[1]}")
+@pytest.mark.parametrize("name", sorted(DESIGNS))
+def test_preview_robot_fills_half_the_view_and_stands_out_from_the_floor(name, cells):
+    with_robot, terrain = app_picture_with_and_without_robot(DESIGNS[name], cells)
+    robot = np.linalg.norm(with_robot - terrain, axis=2) > 40
+    rows, columns = np.nonzero(robot)
+    height, width = robot.shape
+    box_share = (np.ptp(rows) + 1) * (np.ptp(columns) + 1) / robot.size
+    # The robot's own pixels (legs leave floor between them) and the box they span.
+    assert box_share >= 0.5, f"the robot spans {box_share:.0%} of the view"
+    assert robot.mean() >= 0.25, f"the robot's pixels are {robot.mean():.0%} of the view"
+    assert max((np.ptp(rows) + 1) / height, (np.ptp(columns) + 1) / width) >= 0.9, "not framed on the robot"
+    contrast = contrast_ratio(with_robot[robot], terrain[robot])
+    assert np.median(contrast) >= MIN_CONTRAST, f"median contrast with the floor {np.median(contrast):.2f}"
+    assert np.percentile(contrast, 25) >= 2.0
+
+
+# ---------------------------------------------------------------- the app
+
+
+def run_async(test):
+    @functools.wraps(test)
+    def wrapper(*args, **kwargs):
+        return asyncio.run(test(*args, **kwargs))
+
+    return wrapper
+
+
+@pytest.fixture(scope="module")
+def runner():
+    with SimulationRunner() as pool:
+        yield pool
+
+
+@pytest.fixture(scope="module")
+def renderer():
+    pictures = PreviewRenderer(glyphs=QUADRANT, graphics_protocol=False)
+    yield pictures
+    pictures.close()
+
+
+@pytest.fixture
+def config(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    return load_config(overrides={
+        "data_dir": "study-data", "simulation_duration_s": 0.5, "min_seconds_between_simulations": 0,
+        "simulations_per_environment": 3, "practice_time_limit_s": 0,
+    })
+
+
+def practice_app(config, runner, renderer, design: Design) -> StudyApp:
+    session = StudySession.open(config, PARTICIPANT)
+    session.accept_consent()
+    session.finish_tutorial()
+    session.set_design(design)
+    return StudyApp(config, runner=runner, renderer=renderer, session=session)
+
+
+async def wait_for(pilot, condition, timeout_s: float = 20.0) -> None:
+    for _ in range(int(timeout_s / 0.05)):
+        if condition():
+            return
+        await pilot.pause(0.05)
+    raise AssertionError("timed out waiting for the app")
+
+
+async def preview_shown(pilot) -> None:
+    view = pilot.app.screen.query_one(RobotView)
+    await wait_for(pilot, lambda: view.query_one("#robot-image").picture is not None)
+    pilot.app.clear_notifications()
+    await pilot.pause()
+
+
+@pytest.mark.parametrize("size", [(80, 24), (100, 30)], ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.parametrize("name", sorted(DESIGNS))
+def test_preview_snapshot(snap_compare, config, runner, renderer, name, size):
+    app = practice_app(config, runner, renderer, DESIGNS[name])
+    assert snap_compare(app, run_before=preview_shown, terminal_size=size)
+
+
+def test_full_view_snapshot(snap_compare, config, runner, renderer):
+    async def open_full_view(pilot):
+        await preview_shown(pilot)
+        pilot.app.screen.query_one(RobotView).toggle_full_view()
+        screen_ready = lambda: isinstance(pilot.app.screen, RobotFullView) and pilot.app.screen.query(RobotView)  # noqa: E731
+        await wait_for(pilot, screen_ready)
+        await preview_shown(pilot)
+
+    app = practice_app(config, runner, renderer, DESIGNS["six-leg-mixed"])
+    assert snap_compare(app, run_before=open_full_view, terminal_size=(80, 24))
+
+
+@run_async
+async def test_walk_plays_twice_then_rests_and_plays_again_on_request(config, runner, renderer):
+    app = practice_app(config, runner, renderer, neutral_design())
+    async with app.run_test(size=(80, 24)) as pilot:
+        await preview_shown(pilot)
+        view = app.screen.query_one(RobotView)
+        picture = view.query_one("#robot-image")
+        shown = []
+        original_show = picture.show
+        picture.show = lambda frame: (shown.append(frame), original_show(frame))
+        await pilot.press("s")
+        await wait_for(pilot, lambda: view.walk is not None)
+        walk = view.walk
+        await wait_for(pilot, lambda: not view.playing)
+        assert len(shown) == WALK_PLAYS * len(walk), "the walk is played a bounded number of times"
+        assert shown[-1] is walk.frames[-1]  # resting on the last frame
+        status = str(view.query_one("#robot-placeholder", Static).render())
+        assert WATCH_AGAIN_HINT in status and walk.fitness_text in status and "fitness" in status
+        await pilot.pause(0.5)
+        assert len(shown) == WALK_PLAYS * len(walk) and not view.playing  # nothing runs while it rests
+        assert view.watch_again()
+        assert view.playing
+        await wait_for(pilot, lambda: not view.playing)
+        assert len(shown) == (WALK_PLAYS + 1) * len(walk)
+        # The full view shows the same walk at the terminal's size, and Esc brings the designer back.
+        view.toggle_full_view()
+        await wait_for(pilot, lambda: isinstance(app.screen, RobotFullView) and app.screen.query(RobotView))
+        full = app.screen.query_one(RobotView)
+        await wait_for(pilot, lambda: full.walk is not None)
+        assert full.walk.frames[0].cells[0] > walk.frames[0].cells[0]
+        await pilot.press("escape")
+        await wait_for(pilot, lambda: not isinstance(app.screen, RobotFullView))
+        assert app.screen.query_one(RobotView) is view
