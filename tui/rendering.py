@@ -153,16 +153,18 @@ def quadrant_cells(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     rows, columns = image.shape[0] // 2, image.shape[1] // 2
     cells = image[: rows * 2, : columns * 2].reshape(rows, 2, columns, 2, 3).transpose(0, 2, 1, 3, 4)
     pixels = cells.reshape(rows, columns, 4, 3).astype(float)  # order: top-left, top-right, bottom-left, bottom-right
-    masks = _QUADRANT_MASKS[:, None, None, :, None]  # (16, 1, 1, 4, 1)
-    count_in = masks.sum(axis=3)
+    # A split's squared error is sum |p|^2 - |S_in|^2 / n_in - |S_out|^2 / n_out (S: a group's colour sum), and the
+    # first term is the same for every split: the best split maximises the rest.
+    masks = _QUADRANT_MASKS.astype(float)  # (16, 4)
+    count_in = masks.sum(axis=1)[:, None, None, None]
     count_out = 4 - count_in
-    mean_in = (pixels * masks).sum(axis=3) / np.maximum(count_in, 1)
-    mean_out = (pixels * ~masks).sum(axis=3) / np.maximum(count_out, 1)
-    error = (
-        (((pixels - mean_in[:, :, :, None]) ** 2) * masks).sum(axis=(3, 4))
-        + (((pixels - mean_out[:, :, :, None]) ** 2) * ~masks).sum(axis=(3, 4))
-    )  # (16, R, C); masks m and 15 - m tie: argmin keeps the lower, so no cell is drawn inverted for nothing
-    best = error.argmin(axis=0)
+    sum_in = np.tensordot(masks, pixels, axes=([1], [2]))  # (16, R, C, 3)
+    sum_out = pixels.sum(axis=2)[None] - sum_in
+    mean_in = sum_in / np.maximum(count_in, 1)
+    mean_out = sum_out / np.maximum(count_out, 1)
+    score = (sum_in * mean_in).sum(axis=3) + (sum_out * mean_out).sum(axis=3)  # (16, R, C)
+    # Masks m and 15 - m tie: argmax keeps the lower, so no cell is drawn inverted for nothing.
+    best = score.argmax(axis=0)
     pick = best[None, :, :, None]
     foreground = np.take_along_axis(mean_in, pick, axis=0)[0]
     background = np.take_along_axis(mean_out, pick, axis=0)[0]
