@@ -1,4 +1,4 @@
-"""tui's subcommands: `study` (the participant app) and `replay` (scripts through the real app, headless)."""
+"""tui's subcommands: `study` (the participant app), `serve` (it in browsers) and `replay` (scripts, headless)."""
 
 from __future__ import annotations
 
@@ -22,6 +22,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     study.add_argument("--no-preview", action="store_true", help="draw no robot pictures (text summary only)")
     study.set_defaults(handler=run_study)
 
+    serve = subparsers.add_parser(
+        "serve",
+        help="serve the study app to browsers (textual-serve; one app process per browser tab)",
+        description="Serve the study app over HTTP with textual-serve. It has no login: keep it on localhost "
+        "behind an SSH tunnel or an authenticating TLS reverse proxy (then give --public-url).",
+    )
+    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default: 127.0.0.1)")
+    serve.add_argument("--port", type=int, default=8000, help="port (default: 8000)")
+    serve.add_argument("--public-url", metavar="URL", help="the address browsers use, when behind a proxy")
+    serve.add_argument("--config", metavar="FILE", help="study config TOML (default: the embedded data/study.toml)")
+    serve.add_argument("--data", metavar="DIR", help="data folder (default: the config's data_dir)")
+    serve.add_argument("--no-preview", action="store_true", help="draw no robot pictures (text summary only)")
+    serve.set_defaults(handler=run_serve)
+
     replay = subparsers.add_parser(
         "replay",
         help="drive the real study app headless from replay scripts (writes what a live participant would)",
@@ -30,7 +44,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay.add_argument("--data", metavar="DIR", required=True, help="data folder to write to")
     replay.add_argument("--config", metavar="FILE", help="study config TOML (default: the embedded data/study.toml)")
     replay.add_argument("--no-preview", action="store_true", help="draw no pictures (faster; the data is the same)")
+    replay.add_argument(
+        "--step-timeout", type=float, metavar="S",
+        help="give up when one step makes no progress for S seconds (a hang; default 300 + 20 x the simulation "
+        "duration); a busy machine only makes a replay slower",
+    )
     replay.set_defaults(handler=run_replay)
+
+    from evorobogami.tui.monitor.cli import register as register_monitor
+
+    register_monitor(subparsers)  # the experimenter's monitor (tui/monitor/)
 
 
 def _load_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
@@ -41,27 +64,83 @@ def _load_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
 
 def run_study(args: argparse.Namespace) -> int:
-    # textual-image asks the terminal which image protocol it speaks when imported: before the app starts.
-    import textual_image.widget  # noqa: F401
-    from evorobogami.study.errors import StudyError
+    from evorobogami.study.errors import SessionLockedError, StudyError
     from evorobogami.study.participant import validate_participant_id
-    from evorobogami.study.protocol import StudySession
-    from evorobogami.tui.app import StudyApp
-    from evorobogami.tui.rendering import PreviewRenderer
-    from evorobogami.tui.simulation import SimulationRunner
+    from evorobogami.study.protocol import Stage, StudySession
 
     config = _load_config(args)
     if args.participant is not None:
         validate_participant_id(args.participant)
     # textual-serve runs the app over pipes with its web driver (it sets TEXTUAL_DRIVER); anything else needs a tty.
-    if not os.environ.get("TEXTUAL_DRIVER") and not (sys.stdin.isatty() and sys.stdout.isatty()):
+    web = bool(os.environ.get("TEXTUAL_DRIVER"))
+    if not web and not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise StudyError("the study app needs a terminal (over SSH, connect with ssh -t)")
-    session = StudySession.open(config, args.participant) if args.participant is not None else None
+    if not web and 0 in _terminal_size():
+        # `ssh -tt` from a non-terminal: a pty with no size (textual-image's probe divides by it).
+        raise StudyError("this connection has no window size; connect with ssh -t from a terminal window")
+    _import_image_support()
+    session = None
+    if args.participant is not None:
+        try:
+            session = StudySession.open(config, args.participant)
+        except SessionLockedError:
+            session = None  # the app offers to take over
+    try:
+        app = _run_app(config, args, session)
+    except Exception as exc:
+        from evorobogami.tui.app import write_error_log
+        from evorobogami.tui.screens.notices import SOMETHING_WENT_WRONG
+
+        write_error_log(config, exc, args.participant)
+        print(SOMETHING_WENT_WRONG, file=sys.stderr)
+        return 1
+    if app.failed:
+        from evorobogami.tui.screens.notices import SOMETHING_WENT_WRONG
+
+        print(SOMETHING_WENT_WRONG, file=sys.stderr)
+        return 1
+    if app.session is not None:
+        if app.session.stage is Stage.FINISHED:
+            print("Thank you: the study is complete and your designs are saved.")
+        else:
+            print("Your designs are saved; connect again with the same participant ID to continue.")
+    return 0
+
+
+def _terminal_size() -> tuple[int, int]:
+    try:
+        size = os.get_terminal_size(sys.stdout.fileno())
+    except OSError:
+        return (0, 0)
+    return (size.columns, size.lines)
+
+
+def _import_image_support() -> None:
+    """Import textual-image, which asks the terminal for its image protocol and cell size on import.
+
+    Before the app starts, and quietly: a terminal that does not answer (e.g.
+    under `script` with no input) only means half-block pictures, not a
+    warning with a traceback on the participant's screen.
+    """
+    import logging
+
+    logging.getLogger("textual_image").setLevel(logging.CRITICAL)
+    import textual_image.widget  # noqa: F401
+
+
+def _run_app(config, args: argparse.Namespace, session):  # type: ignore[no-untyped-def]
+    from evorobogami.tui.app import StudyApp
+    from evorobogami.tui.rendering import PreviewRenderer
+    from evorobogami.tui.simulation import SimulationRunner
+
     renderer = PreviewRenderer(enabled=not args.no_preview)
     app: StudyApp | None = None
     try:
         with SimulationRunner() as runner:
-            app = StudyApp(config, runner=runner, renderer=renderer, session=session)
+            app = StudyApp(
+                config, runner=runner, renderer=renderer, session=session,
+                participant_id=args.participant, handle_signals=True,
+            )
             app.run()
     finally:
         if app is not None and app.session is not None:
@@ -69,19 +148,38 @@ def run_study(args: argparse.Namespace) -> int:
         elif session is not None:
             session.close()
         renderer.close()
-    if app.session is not None:
-        print(f"Saved: {app.session.log_path} (the same participant ID continues where this session stopped)")
+    return app
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    import shlex
+
+    from evorobogami.tui.app import STUDY_TITLE
+    from evorobogami.tui.serve import study_server
+
+    config = _load_config(args)  # a bad config is one line here, not in every browser tab
+    command = [sys.executable, "-m", "evorobogami.cli", "study", "--data", str(config.data_dir.resolve())]
+    if args.config:
+        command += ["--config", str(Path(args.config).resolve())]
+    if args.no_preview:
+        command.append("--no-preview")
+    server = study_server(shlex.join(command), host=args.host, port=args.port, title=STUDY_TITLE,
+                          public_url=args.public_url)
+    server.serve()
     return 0
 
 
 def run_replay(args: argparse.Namespace) -> int:
     import asyncio
 
+    from evorobogami.study.errors import StudyError
     from evorobogami.study.replay import load_replay_script
     from evorobogami.tui.rendering import PreviewRenderer
     from evorobogami.tui.replay import replay_in_app
     from evorobogami.tui.simulation import SimulationRunner
 
+    if args.step_timeout is not None and not (0 < args.step_timeout < float("inf")):
+        raise StudyError(f"--step-timeout must be a positive number of seconds, got {args.step_timeout:g}")
     config = _load_config(args)
     scripts = [load_replay_script(path) for path in args.scripts]  # every script checked before any runs
     renderer = PreviewRenderer(enabled=not args.no_preview)
@@ -89,7 +187,8 @@ def run_replay(args: argparse.Namespace) -> int:
     try:
         with SimulationRunner() as runner:
             for script in scripts:
-                report = asyncio.run(replay_in_app(script, config, runner=runner, renderer=renderer))
+                report = asyncio.run(replay_in_app(script, config, runner=runner, renderer=renderer,
+                                                   step_timeout_s=args.step_timeout))
                 label = " (synthetic)" if script.synthetic else ""
                 resumed = ", resumed" if report.resumed else ""
                 print(f"{script.participant}{label}: {report.simulations} simulations saved{resumed}")

@@ -6,25 +6,24 @@ what they mean.
 
 from __future__ import annotations
 
-import math
-
 from evorobogami.sim.environments import load_environment
+from evorobogami.sim.summary import ResultSummary
 from textual.app import ComposeResult
 from textual.containers import Vertical
 from textual.widgets import Button, ProgressBar, Select, Static
+from textual.widgets._select import SelectOverlay
 
-LOAD_PROMPT = "Load earlier design"
+LOAD_PROMPT = "Earlier designs…"
 
 
-def fitness_text(result: dict) -> str:
+def fitness_text(result: ResultSummary) -> str:
     """One line for a result summary: fitness and displacement in metres (or why there is none)."""
-    if result.get("failed"):
-        return f"failed run ({result.get('reason', 'unstable')})"
-    fitness = result.get("fitness")
-    if fitness is None or not math.isfinite(fitness):
+    if result.failed:
+        return f"failed run ({result.reason})"
+    if result.fitness is None:
         return "no fitness"
-    fell = " (fell off)" if result.get("fell_off") else ""
-    return f"f = {fitness:+.3f} m{fell}"
+    fell = " (fell off)" if result.fell_off else ""
+    return f"f = {result.fitness:+.3f} m{fell}"
 
 
 class EnvironmentPanel(Vertical):
@@ -40,20 +39,35 @@ class EnvironmentPanel(Vertical):
         yield Static(env.description, id="env-description")
         yield Static("", id="budget")
         yield Button("Simulate", id="simulate", variant="primary", compact=True)
-        yield Static("", id="countdown")
+        yield Static("", id="countdown").set_styles("display: none;")
         yield ProgressBar(total=None, show_eta=False, show_percentage=False, id="sim-progress")
-        yield Static("", id="last-result")
+        yield Static("", id="last-result").set_styles("display: none;")
         yield Select[int]([], prompt=LOAD_PROMPT, allow_blank=True, compact=True, id="load")
         yield Button(self.next_label, id="next", compact=True)
 
+    def _show(self, selector: str, text: str) -> None:
+        # An empty line takes no room: the buttons below stay where a short terminal shows them.
+        static = self.query_one(selector, Static)
+        static.update(text)
+        static.display = bool(text)
+
     def show_budget(self, text: str) -> None:
-        self.query_one("#budget", Static).update(text)
+        self._show("#budget", text)
 
     def show_countdown(self, text: str) -> None:
-        self.query_one("#countdown", Static).update(text)
+        self._show("#countdown", text)
 
     def show_last_result(self, text: str) -> None:
-        self.query_one("#last-result", Static).update(text)
+        self._show("#last-result", text)
+
+    def open_load_list(self) -> None:
+        """Open the earlier designs with the first of them highlighted (not the prompt row above them)."""
+        load = self.query_one("#load", Select)
+        load.focus()
+        load.expanded = True
+        overlay = load.query_one(SelectOverlay)
+        if overlay.option_count > 1:
+            overlay.highlighted = 1
 
     def set_running(self, running: bool) -> None:
         self.set_class(running, "-running")
