@@ -162,11 +162,15 @@ def test_analyze_reports_the_lineage(reference: Path, tmp_path: Path) -> None:
     runs = tmp_path / "runs"
     runs.mkdir()
     shutil.copytree(reference, runs / "h3")
+    shutil.copytree(reference, runs / "old")
+    (runs / "old" / LINEAGE_FILE).unlink()  # a run made before lineage was recorded
     report = build_report(runs, tmp_path / "report", gifs=False)
     text = report.report_path.read_text(encoding="utf-8")
+    assert any("1 runs have no lineage.csv" in note for note in report.notes)
     assert "### Human genetic material (lineage)" in text and "figures/ground-lineage.png" in text
     table = (tmp_path / "report" / "tables" / "ground-lineage.csv").read_text().splitlines()
     assert table[0].startswith("condition,seed,run,elites,mean_human_share,fraction_with_human_ancestor")
+    assert len(table) == 2  # the run without lineage.csv is left out
     rows = read_lineage(reference)
     final = list(elites_over_iterations(rows)[-1].values())
     values = table[1].split(",")
