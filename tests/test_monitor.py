@@ -75,6 +75,10 @@ def _task_fitness(data: Path, participant: str) -> dict[str, list[float | None]]
     return fitness
 
 
+# What the session opened in these tests writes (the monitor writes nothing).
+SESSION_WROTE = {"participants/synthetic-03/events.jsonl", "participants/synthetic-03/session.lock"}
+
+
 def _folder_state(folder: Path) -> dict[str, tuple[int, int]]:
     return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns) for p in folder.rglob("*")}
 
@@ -130,10 +134,10 @@ def test_connected_while_a_session_holds_the_lock_and_the_monitor_takes_none(dat
     finally:
         session.close()
     assert not {s.participant: s for s in monitor.poll()}["synthetic-03"].connected
-    # Polling changed nothing but the one log the session wrote (and its lock file's times, untouched).
+    # Polling changed nothing but what the session wrote: its log, and its pid in its lock file (study.lock).
     after = _folder_state(data_dir)
     changed = {name for name in before if before[name] != after.get(name)}
-    assert changed == {"participants/synthetic-03/events.jsonl"}
+    assert changed == SESSION_WROTE
 
 
 def test_fallback_to_the_recorded_pid_without_proc_locks(data_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -196,4 +200,4 @@ async def _app_shows_and_refreshes_the_table(data_dir: Path, size: tuple[int, in
             row = table.get_row("synthetic-03")
             assert row[4] == "4/11" and row[5] == "+0.500" and str(row[8]) == "yes"
     after = _folder_state(data_dir)
-    assert {n for n in before if before[n] != after.get(n)} == {"participants/synthetic-03/events.jsonl"}
+    assert {n for n in before if before[n] != after.get(n)} == SESSION_WROTE

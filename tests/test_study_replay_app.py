@@ -62,13 +62,18 @@ def test_the_guard_says_what_the_app_was_doing(tmp_path: Path) -> None:
         "format": "evorobogami-replay", "format_version": 1, "participant": "slow", "practice": [{"simulate": True}],
         "environments": {"ground": [], "sine": [], "valley": []},
     })
-    # A long walk and a short guard: the guard fires while the simulation runs.
-    config = load_config(overrides={"data_dir": tmp_path, "simulation_duration_s": 120.0})
-    with SimulationRunner() as runner, pytest.raises(ReplayStalledError) as caught:
-        asyncio.run(replay_in_app(script, config, runner=runner, renderer=PreviewRenderer(enabled=False),
-                                  step_timeout_s=4.0))
+    # A walk far longer than the guard: the guard fires while the simulation runs (every step before it is quick).
+    config = load_config(overrides={"data_dir": tmp_path, "simulation_duration_s": 600.0})
+    with SimulationRunner() as runner:
+        try:
+            with pytest.raises(ReplayStalledError) as caught:
+                asyncio.run(replay_in_app(script, config, runner=runner, renderer=PreviewRenderer(enabled=False),
+                                          step_timeout_s=10.0))
+        finally:
+            for worker in list(runner._executor._processes.values()):  # not wait out the long walk
+                worker.kill()
     assert re.fullmatch(
-        r"replay slow: no progress for \d+ s waiting for the simulation's record to be saved \(--step-timeout 4 s\); "
+        r"replay slow: no progress for \d+ s waiting for the simulation's record to be saved \(--step-timeout 10 s\); "
         r"the app: screen \w+Screen; simulation in practice running for \d+ s; workers: \S+ running; "
         r"0 simulations saved by this app", str(caught.value)), str(caught.value)
     assert default_step_timeout_s(30.0) == 900.0
