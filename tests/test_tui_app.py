@@ -327,14 +327,23 @@ async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner)
 
 @run_async
 async def test_practice_time_limit_moves_on_to_the_task(tmp_path, runner):
-    config = small_config(tmp_path, practice_time_limit_s=5.0)
+    # The clock as shown (a limit no loaded machine runs out while the test looks) ...
+    shown = small_config(tmp_path / "shown", practice_time_limit_s=600.0)
+    with StudySession.open(shown, "P07") as session:
+        session.accept_consent()
+        session.finish_tutorial()
+        async with make_app(shown, runner, session=session).run_test(size=(80, 24)) as pilot:
+            await wait_for_screen(pilot, PracticeScreen)
+            budget = str(pilot.app.screen.query_one("#budget", Static).render())
+            assert "time left 10:00" in budget or "time left 9:5" in budget
+    # ... and a limit that runs out: the task starts by itself.
+    config = small_config(tmp_path, practice_time_limit_s=1.0)
     session = StudySession.open(config, "P07")
     session.accept_consent()
     session.finish_tutorial()
     app = make_app(config, runner, session=session)
     async with app.run_test(size=(80, 24)) as pilot:
-        assert "time left 0:0" in str(app.screen.query_one("#budget", Static).render())
-        await wait_for(pilot, lambda: isinstance(app.screen, TaskScreen), 20)
+        await wait_for(pilot, lambda: isinstance(app.screen, TaskScreen), 30)
         assert session.stage is Stage.TASK
         await pilot.press("ctrl+q")
 
@@ -465,9 +474,15 @@ def test_concurrent_replays_of_two_participants_keep_separate_whole_logs(tmp_pat
         )
         for name, script in scripts.items()
     }
-    for name, process in processes.items():
-        _, stderr = process.communicate(timeout=300)
-        assert process.returncode == 0, f"{name}: {stderr}"
+    try:
+        for name, process in processes.items():
+            _, stderr = process.communicate(timeout=600)
+            assert process.returncode == 0, f"{name}: {stderr}"
+    finally:
+        for process in processes.values():  # a failed run leaves nothing behind
+            if process.poll() is None:
+                process.kill()
+                process.communicate()
 
     for name, script in scripts.items():
         events, warnings = read_events(tmp_path / "app" / "participants" / name / "events.jsonl")

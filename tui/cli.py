@@ -12,9 +12,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     study = subparsers.add_parser(
         "study",
         help="run the study app for one participant (in this terminal, e.g. over SSH)",
-        description="Run the participant study app. Keys: Tab/shift+Tab move between controls, ←/→ move a "
-        "slider (shift: faster), Enter opens a list, s simulates, l loads an earlier design, n moves on, "
-        "ctrl+q saves and quits (the same ID resumes).",
+        description="Run the participant study app (a terminal of at least 80x24). Keys: Tab/shift+Tab move "
+        "between controls, ←/→ move a slider (shift: faster), Enter opens a list, s simulates, l loads an "
+        "earlier design, n moves on, ctrl+q saves and quits (the same ID resumes). SIGTERM/SIGHUP save and "
+        "quit too; unexpected errors go to errors.log in the data folder.",
     )
     study.add_argument("--config", metavar="FILE", help="study config TOML (default: the embedded data/study.toml)")
     study.add_argument("--data", metavar="DIR", help="data folder (default: the config's data_dir)")
