@@ -40,7 +40,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         raise SimError(f"--duration must be in (0, 600] seconds, got {duration}")
     result = simulate(design, args.env, duration_s=duration)
     if args.json:
-        print(json.dumps(result.summary()))
+        print(json.dumps(result.summary().to_json()))
     elif result.failed:
         print(f"{args.env}: failed evaluation ({result.reason}) after {result.sim_seconds:.2f} s")
     else:
