@@ -20,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bench = subparsers.add_parser("bench", help="benchmark the simulator (us per step, evaluations per second)")
     bench.add_argument("--repeats", type=int, default=3, help="evaluations per environment (default: 3)")
     bench.add_argument("--env", choices=ENVIRONMENT_NAMES, action="append", help="only these environments")
-    bench.add_argument("--physics", action="store_true", help="also compare collision detectors")
+    bench.add_argument("--physics", action="store_true", help="also compare the collision detectors")
     bench.add_argument("--workload", action="store_true",
                        help=f"the H0 initial population + the neutral robot on {', '.join(TASK_ENVIRONMENTS)}: "
                             "old terrains against new in one run (about 4 min of one core)")
@@ -40,7 +40,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         raise SimError(f"--duration must be in (0, 600] seconds, got {duration}")
     result = simulate(design, args.env, duration_s=duration)
     if args.json:
-        print(json.dumps(result.summary()))
+        print(json.dumps(result.summary().to_json()))
     elif result.failed:
         print(f"{args.env}: failed evaluation ({result.reason}) after {result.sim_seconds:.2f} s")
     else:

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 from evorobogami.evolution.analysis import paper, plots
+from evorobogami.evolution.analysis.lineage_report import lineage_section
 from evorobogami.evolution.analysis.measures import (
     FINAL_MEASURES,
     MILESTONE_LEVELS,
@@ -283,7 +284,7 @@ class _EnvironmentSection:
             from evorobogami import render
 
             render.save_animation(result, design, self.env, path)
-        except (RenderError, ImportError, AttributeError) as exc:
+        except RenderError as exc:  # OSMesa missing or unusable (render.context says which)
             note = f"{self.env} {condition}: no GIF ({exc})"
             self.report.notes.append(note)
             return "n/a"
@@ -296,10 +297,15 @@ def build_report(
 ) -> Report:
     """Analyse every finished run under ``runs_dir`` into ``out_dir`` (see the module docstring)."""
     if skip_iterations is not None and skip_iterations < 0:
-        raise AnalysisError(f"--skip-iterations must be at least 0, got {skip_iterations}")
+        raise AnalysisError(f"the iterations to skip must be at least 0, got {skip_iterations}")
     runs_dir, out = Path(runs_dir), Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise AnalysisError(f"report folder {out} is a file, not a folder")
     runset = load_runs(runs_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise AnalysisError(f"cannot make report folder {out}: {exc.strerror or exc}") from exc
     report = Report(report_path=out / REPORT_FILE, runs=len(runset.records))
     if runset.incomplete:
         report.notes.append(f"{len(runset.incomplete)} unfinished runs left out (e.g. {runset.incomplete[0]})")
@@ -307,6 +313,8 @@ def build_report(
     for env in runset.environments:
         section = _EnvironmentSection(runset, env, out, skip_iterations, report)
         lines += section.write(gifs)
+        # evolution/analysis/lineage_report.py: human-ancestry share, human ancestors, the best elite's family tree
+        lines += lineage_section(section.groups, env, runs_dir, out, report.files, report.notes)
     lengths = {(r.env, r.condition): set() for r in runset.records}
     for r in runset.records:
         lengths[(r.env, r.condition)].add(len(r.metrics["iteration"]))
