@@ -12,7 +12,10 @@ fitness, B: final best fitness) and ``ENV-mannwhitney-coverage.csv`` (50% and
 90% coverage milestones); ``best-elites/ENV-CONDITION.json`` (the best elite's
 design, to simulate or render again) and, unless ``gifs=False``,
 ``gifs/ENV-CONDITION.gif`` (that elite re-simulated and animated by render/);
-and ``report.md`` tying them together.
+for conditions the paper ran, its published value and the ratio beside each
+measured milestone, a "Beside the paper" table (Table 3) and
+``figures/ENV-coverage-vs-paper.png`` (analysis/paper.py); and ``report.md``
+tying them together.
 """
 
 from __future__ import annotations
