@@ -9,9 +9,15 @@ Choices (measured, see README "Simulation choices"):
 - Constraint solver: DART's default boxed LCP solver (Dantzig, PGS fallback).
   Promoting PGS to primary (tried: dartpy exposes no solver constructors, only
   the fallback object) stepped 4-6x slower and changed the gait's outcome.
-- Flat ground is a box (the same solid ``Environment.mesh()`` gives the
-  renderer); every other terrain is that mesh, loaded through DART's URDF loader
-  with a fixed root joint, the one way dartpy builds a mesh shape from a file.
+- A terrain made of planes is its ``Environment.boxes()`` (Ground, Valley:
+  ODE's box-box test is far cheaper than its trimesh test, and the Valley's
+  contacts fall from about 9 to 4 a step); a smooth one (and the Sine, whose 52
+  slabs cost more in the broad phase than they save) is ``Environment.mesh()``,
+  loaded once per process through DART's URDF loader from a private temporary
+  folder, the one way dartpy builds a mesh shape (from a file). Either way the
+  renderer draws ``Environment.mesh()``, the same solid.
+- Contact limits per pair and in total stay at DART's defaults: dartpy 6.20's
+  ``getCollisionOption()`` returns a copy, so they cannot be set from Python.
 - Joints are SERVO actuators: DART enforces the commanded joint velocity as a
   constraint whose impulse is bounded by the torque limit, which is the implicit
   form of the paper's velocity loop and stays stable at dt = 0.005 s with 10 g
