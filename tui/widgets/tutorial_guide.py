@@ -31,9 +31,9 @@ def guide_pages(
     return (
         GuidePage(
             "The robot designer",
-            "You will design walking robots. This is a sample design. The middle shows the robot, seen from "
-            "its front left; it is redrawn after each change. The body is light grey, the legs dark grey, and "
-            "the front-left leg red, so you can tell which way is forward (+x).",
+            "You will design walking robots. This is a sample design. The middle shows the robot from its "
+            "front left, redrawn after each change: the body cream, the legs blue with their links in "
+            "alternating shades, the front-left leg red, so you can tell forward (+x).",
             ("#robot-view",),
         ),
         GuidePage(
