@@ -32,6 +32,7 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+
 from evorobogami.evolution.evaluation import Evaluation, ProcessPoolEvaluator, SerialEvaluator
 from evorobogami.evolution.lineage import Lineage
 from evorobogami.evolution.operators import random_genomes

@@ -50,6 +50,7 @@ def six_leg_mixed_design():
 
 def glyph_figures(repeats: int) -> None:
     import numpy as np
+
     from evorobogami.tui.rendering import (
         HALF,
         QUADRANT,

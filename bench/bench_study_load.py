@@ -63,13 +63,14 @@ def tree_memory_mb(process: psutil.Process) -> tuple[float, float]:
 
 
 async def one_participant(index: int, data_dir: str, idle_s: float) -> dict[str, object]:
+    from textual.widgets import Static
+
     from evorobogami.study.config import load_config
     from evorobogami.study.protocol import StudySession
     from evorobogami.tui.app import StudyApp
     from evorobogami.tui.rendering import PreviewRenderer
     from evorobogami.tui.simulation import SimulationRunner
     from evorobogami.tui.widgets.robot_view import RobotView
-    from textual.widgets import Static
 
     me = psutil.Process()
     config = load_config(overrides={"data_dir": data_dir})

@@ -32,10 +32,11 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from ribs.archives import GridArchive
+
 from evorobogami.evolution.evaluation import Evaluation
 from evorobogami.sim.design import GENOME_LENGTH, design_from_genome, design_to_dict
 from evorobogami.sim.morphology import BODY_LENGTH_RANGE_CM, LEG_LENGTH_STD_RANGE_CM
-from ribs.archives import GridArchive
 
 ARCHIVE_DIMS = (20, 20)
 FEATURE_RANGES = ((0.0, 1.0), (0.0, 1.0))

@@ -40,14 +40,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from evorobogami.evolution.errors import CampaignConfigError, EvolutionError, RunConfigError
 from evorobogami.evolution.evaluation import Evaluator, make_evaluator
 from evorobogami.evolution.operators import VariationParams
 from evorobogami.evolution.run import MAX_DURATION_S, RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import RunFolder
-from evorobogami.sim.environments import ENVIRONMENT_NAMES
-
 from evorobogami.files import MIB, atomic_write_text, read_user_toml
+from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
 CAMPAIGN_FILE = "campaign.json"  # in the runs folder: the campaign's settings, for the analysis
 MAX_CAMPAIGN_FILE_BYTES = MIB

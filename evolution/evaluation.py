@@ -29,8 +29,8 @@ from dataclasses import asdict, dataclass
 from typing import Any, Protocol
 
 import numpy as np
-from evorobogami.evolution.errors import EvolutionError
 
+from evorobogami.evolution.errors import EvolutionError
 from evorobogami.files import nan_to_none
 from evorobogami.workers import start_worker_pool
 

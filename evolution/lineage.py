@@ -43,13 +43,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from ribs.archives import GridArchive
+
 from evorobogami.evolution.archive import elites_by_index
 from evorobogami.evolution.errors import RunDirectoryError
 from evorobogami.evolution.evaluation import Evaluation
 from evorobogami.evolution.operators import VariationTrace
 from evorobogami.evolution.run_folder import LINEAGE_FILE
 from evorobogami.sim.design import allele_paths, design_from_genome
-from ribs.archives import GridArchive
 
 LINEAGE_COLUMNS = ("id", "iteration", "parents", "operator", "origin", "fitness", "cell", "entered", "human_share",
                    "human_ancestor")

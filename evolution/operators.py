@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 from deap import tools
+
 from evorobogami.evolution.errors import EvolutionError
 from evorobogami.sim.design import GENOME_LENGTH
 

@@ -28,6 +28,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from ribs.archives import GridArchive
+
 from evorobogami.evolution.archive import (
     ArchiveMetrics,
     archive_metrics,
@@ -43,7 +45,6 @@ from evorobogami.evolution.operators import VariationParams, VariationTrace, mak
 from evorobogami.evolution.run_folder import RUN_FILE, RunFolder, RunState
 from evorobogami.evolution.seeding import HumanDesign, default_cap, initial_population, load_designs, select_humans
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
-from ribs.archives import GridArchive
 
 MAX_DURATION_S = 600.0
 # Far above the paper's 2000 x 30 (and any cluster's batch), low enough that a typo is refused at once

@@ -41,13 +41,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from evorobogami.evolution.errors import RunDirectoryError
 
+from evorobogami.evolution.errors import RunDirectoryError
 from evorobogami.files import MIB, atomic_write_bytes, nan_to_none, read_user_bytes, read_user_json, read_user_text
 
 if TYPE_CHECKING:  # pyribs (and numba under it) takes seconds to import: not needed to refuse a bad folder
-    from evorobogami.evolution.lineage import LineageState
     from ribs.archives import GridArchive
+
+    from evorobogami.evolution.lineage import LineageState
 
 RUN_FILE = "run.json"
 SEEDS_FILE = "seeds.json"

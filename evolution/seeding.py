@@ -50,13 +50,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from evorobogami.evolution.errors import SeedDatasetError
 from evorobogami.evolution.operators import random_genomes
+from evorobogami.files import MIB, read_user_json
 from evorobogami.sim.design import GENOME_LENGTH, design_from_dict, design_from_genome, design_to_genome
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 from evorobogami.sim.errors import DesignError
-
-from evorobogami.files import MIB, read_user_json
 
 EXPORT_FORMAT = "evorobogami-designs"
 EXPORT_FORMAT_VERSION = 1

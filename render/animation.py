@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from evorobogami.render.errors import RenderError
 from evorobogami.render.files import write_output
 from evorobogami.render.stills import resolve_environment, resolve_morphology

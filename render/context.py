@@ -22,6 +22,7 @@ from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
 from evorobogami.render.errors import OSMesaUnavailableError, RenderError
 
 if TYPE_CHECKING:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import trimesh
+
 from evorobogami.render.errors import RenderError
 from evorobogami.render.files import write_output
 from evorobogami.render.robot_mesh import part_boxes, part_colors_srgb

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
+
 from evorobogami.sim.morphology import Morphology
 
 # sRGB, 0-255: per role, the shade of the even links (hip first) and of the odd ones. The paper draws the

@@ -21,12 +21,13 @@ import math
 import os
 
 import numpy as np
+from PIL import Image
+
 from evorobogami.render.context import MAX_SIZE_PX, check_size, load_osmesa_library, offscreen_context
 from evorobogami.render.errors import RenderError
 from evorobogami.render.robot_mesh import part_boxes, part_colors_srgb
 from evorobogami.sim.environments import Environment
 from evorobogami.sim.morphology import Morphology
-from PIL import Image
 
 # pyrender imports OpenGL.GL at import time, which fails obscurely without libOSMesa: check first.
 load_osmesa_library()

@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+
 from evorobogami.sim.design import Design
 from evorobogami.sim.environments import Environment, load_environment
 from evorobogami.sim.morphology import Morphology, build_morphology

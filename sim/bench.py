@@ -25,6 +25,7 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+
 from evorobogami.sim.design import GENOME_LENGTH, Design, design_from_genome, neutral_design
 from evorobogami.sim.environments import ENVIRONMENT_NAMES, TASK_ENVIRONMENTS, Environment, load_environment
 from evorobogami.sim.morphology import build_morphology

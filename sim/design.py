@@ -34,10 +34,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from evorobogami.sim.errors import DesignError
-from evorobogami.sim.parts import BODY_SHAPES_CM, LEG_COUNTS, LINK_COUNTS, LINK_SHAPES_CM, SCALE_RANGE
 
 from evorobogami.files import MIB, read_user_json
+from evorobogami.sim.errors import DesignError
+from evorobogami.sim.parts import BODY_SHAPES_CM, LEG_COUNTS, LINK_COUNTS, LINK_SHAPES_CM, SCALE_RANGE
 
 SCHEMA_VERSION = 1
 MAX_DESIGN_FILE_BYTES = MIB  # a design is a few hundred bytes; refuse anything bigger before reading it

@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 import trimesh
-from evorobogami.sim.errors import UnknownEnvironmentError
 
 from evorobogami import data_file
+from evorobogami.sim.errors import UnknownEnvironmentError
 
 DATA_DIR = data_file("environments")
 ENVIRONMENT_NAMES = ("ground", "sine", "valley", "practice")

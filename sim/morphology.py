@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from evorobogami.sim.design import Design
 from evorobogami.sim.parts import BODY_SHAPES_CM, LINK_SHAPES_CM, box_mass_kg, cm_to_m
 

@@ -18,13 +18,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
+
 from evorobogami.sim.design import Design
 from evorobogami.sim.environments import Environment, load_environment
 from evorobogami.sim.gait import GaitController
 from evorobogami.sim.morphology import Morphology, build_morphology
 from evorobogami.sim.summary import ResultSummary
 from evorobogami.sim.world import build_robot, build_terrain, build_world
-from scipy.spatial.transform import Rotation
 
 DURATION_S = 30.0
 TIME_STEP_S = 0.005

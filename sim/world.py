@@ -34,6 +34,7 @@ from pathlib import Path
 
 import dartpy as dart
 import numpy as np
+
 from evorobogami.sim.environments import Environment
 from evorobogami.sim.errors import SimulationError
 from evorobogami.sim.morphology import Morphology

@@ -14,10 +14,9 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from evorobogami.study.errors import ConfigError
-
 from evorobogami import data_file
 from evorobogami.files import MIB, read_user_toml
+from evorobogami.study.errors import ConfigError
 
 DEFAULT_CONFIG_PATH = data_file("study.toml")
 ORDER_MODES = ("random", "latin_square")

@@ -26,13 +26,12 @@ import json
 from pathlib import Path
 from typing import Any
 
+from evorobogami.files import atomic_write_text
 from evorobogami.sim.design import design_to_dict
 from evorobogami.study.errors import StudyError
 from evorobogami.study.events import PRACTICE_ENVIRONMENT, Event, SessionStart, SimulationRecord
 from evorobogami.study.log import read_log
 from evorobogami.study.registry import events_path, list_participants, participants_dir
-
-from evorobogami.files import atomic_write_text
 
 DATASET_FORMAT = "evorobogami-designs"
 DATASET_FORMAT_VERSION = 1

@@ -19,10 +19,9 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from evorobogami.files import fsync_dir, nan_to_none
 from evorobogami.study.errors import LogFormatError, StudyError
 from evorobogami.study.events import Event, format_version_problem, parse_event
-
-from evorobogami.files import fsync_dir, nan_to_none
 
 EVENTS_FILE = "events.jsonl"
 

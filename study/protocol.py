@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
+from evorobogami import data_file
 from evorobogami.sim.design import Design, design_to_genome, load_design, neutral_design
 from evorobogami.sim.summary import ResultSummary
 from evorobogami.study import lock
@@ -52,8 +53,6 @@ from evorobogami.study.log import CaptureLog, iso_to_epoch, read_log
 from evorobogami.study.order import environment_order
 from evorobogami.study.participant import validate_participant_id
 from evorobogami.study.registry import SESSION_LOCK, ensure_dir, events_path, participant_dir, register_participant
-
-from evorobogami import data_file
 
 __all__ = ["PRACTICE_ENVIRONMENT", "LockHolder", "SimulationRecord", "Stage", "StudySession",
            "session_lock_holder", "take_over_session"]

@@ -21,11 +21,10 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
+from evorobogami.files import fsync_dir
 from evorobogami.study.errors import StudyError
 from evorobogami.study.events import Registered, SessionStart
 from evorobogami.study.log import EVENTS_FILE, CaptureLog, read_log
-
-from evorobogami.files import fsync_dir
 
 REGISTRY_FILE = "registry.jsonl"
 REGISTRY_LOCK = "registry.lock"

@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+from evorobogami.files import MIB, read_user_json
 from evorobogami.sim.design import Design, neutral_design, set_allele
 from evorobogami.sim.errors import DesignError
 from evorobogami.sim.summary import ResultSummary
@@ -50,8 +51,6 @@ from evorobogami.study.errors import ReplayScriptError, StudyError
 from evorobogami.study.log import utc_now_iso
 from evorobogami.study.participant import validate_participant_id
 from evorobogami.study.protocol import PRACTICE_ENVIRONMENT, SimulationRecord, Stage, StudySession
-
-from evorobogami.files import MIB, read_user_json
 
 REPLAY_FORMAT = "evorobogami-replay"
 REPLAY_FORMAT_VERSION = 1

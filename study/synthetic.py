@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from evorobogami.sim.design import (
     BODY_SHAPE_IDS,
     LINK_SHAPE_IDS,

@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 
 import pytest
+from PIL import Image
+from test_evolution_campaign import write_config, write_dataset
+
 from evorobogami.evolution.analysis.paper import (
     RunSettings,
     beside,
@@ -16,8 +19,6 @@ from evorobogami.evolution.analysis.report import build_report
 from evorobogami.evolution.campaign import load_campaign, run_campaign
 from evorobogami.evolution.errors import AnalysisError
 from evorobogami.evolution.evaluation import SerialEvaluator
-from PIL import Image
-from test_evolution_campaign import write_config, write_dataset
 
 
 def test_the_shipped_figures_are_the_papers_tables_in_metres():

@@ -8,6 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
+from test_evolution_campaign import write_config, write_dataset
+
+from evorobogami.cli import main as cli_main
 from evorobogami.evolution.analysis.measures import (
     best_per_cell,
     coverage_milestones,
@@ -23,10 +27,6 @@ from evorobogami.evolution.campaign import load_campaign, run_campaign
 from evorobogami.evolution.errors import AnalysisError
 from evorobogami.evolution.evaluation import SerialEvaluator
 from evorobogami.evolution.run import RunConfig
-from PIL import Image
-from test_evolution_campaign import write_config, write_dataset
-
-from evorobogami.cli import main as cli_main
 
 
 def _grid(cells: dict[tuple[int, int], float]) -> np.ndarray:

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from evorobogami.cli import main
 from evorobogami.evolution.analysis.study_report import alleles_changed, build_study_report
 from evorobogami.evolution.run import RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import RunFolder
@@ -18,8 +20,6 @@ from evorobogami.study.export import export_dataset, write_dataset
 from evorobogami.study.log import read_events
 from evorobogami.study.registry import events_path, list_participants
 from evorobogami.study.replay import load_replay_script, replay_script_from_dict, run_replay_headless
-
-from evorobogami.cli import main
 
 REPLAYS = Path(__file__).resolve().parent.parent / "data" / "replays"
 

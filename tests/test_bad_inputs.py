@@ -22,6 +22,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+
+from evorobogami import data_file
+from evorobogami.cli import main
 from evorobogami.evolution.run import RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import (
     ARCHIVE_FILE,
@@ -32,9 +35,6 @@ from evorobogami.evolution.run_folder import (
 )
 from evorobogami.study.config import load_config
 from evorobogami.study.protocol import StudySession
-
-from evorobogami import data_file
-from evorobogami.cli import main
 
 DEMO_SCRIPT = data_file("replays", "demo.json")
 HUGE_BYTES = 600 * 1024 * 1024  # over every reading limit (design 1 MB ... run files 512 MB); sparse, so free

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from evorobogami.evolution.archive import (
     ARCHIVE_DIMS,
     QD_SCORE_OFFSET_M,

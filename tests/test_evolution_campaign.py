@@ -7,13 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from evorobogami.cli import main as cli_main
 from evorobogami.evolution.campaign import load_campaign, run_campaign
 from evorobogami.evolution.errors import CampaignConfigError
 from evorobogami.evolution.evaluation import SerialEvaluator
 from evorobogami.evolution.run_folder import ARCHIVE_FILE
 from evorobogami.sim.design import design_from_genome, design_to_dict
-
-from evorobogami.cli import main as cli_main
 
 REPO = Path(__file__).resolve().parent.parent
 

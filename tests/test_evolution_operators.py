@@ -5,11 +5,12 @@ from __future__ import annotations
 import random
 
 import numpy as np
-from evorobogami.evolution.operators import VariationParams, make_children, random_genomes, select_parents, vary
-from evorobogami.sim.design import GENOME_LENGTH, design_from_genome
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+
+from evorobogami.evolution.operators import VariationParams, make_children, random_genomes, select_parents, vary
+from evorobogami.sim.design import GENOME_LENGTH, design_from_genome
 
 genes = st.floats(min_value=0.0, max_value=1.0, allow_nan=False)
 # Edge genes (exactly 0, exactly 1, equal parents) are where bounded SBX divides by gaps.

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from evorobogami.cli import main as cli_main
 from evorobogami.evolution.archive import elites_by_index
 from evorobogami.evolution.evaluation import DaskEvaluator, ProcessPoolEvaluator, SerialEvaluator
 from evorobogami.evolution.run import RunConfig, run_map_elites
@@ -26,8 +28,6 @@ from evorobogami.evolution.run_folder import (
     RunFolder,
 )
 from evorobogami.sim.design import design_from_dict, design_from_genome, design_to_dict, design_to_genome
-
-from evorobogami.cli import main as cli_main
 
 TIMING_COLUMNS = ("eval_seconds", "wall_seconds")
 SMALL = {"env": "ground", "seed": 11, "batch_size": 4, "initial_population": 6, "duration_s": 0.5}

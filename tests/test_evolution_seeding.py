@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from evorobogami.evolution.errors import SeedDatasetError
 from evorobogami.evolution.seeding import (
     HumanDesign,

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
 from evorobogami.sim.design import design_from_dict, design_to_genome, neutral_design, set_allele
 from evorobogami.sim.simulate import simulate
 from evorobogami.study.config import StudyConfig, load_config

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from evorobogami import data_file
 from evorobogami.evolution.analysis.lineage_report import ancestors, elites_over_iterations, read_lineage, share_curve
 from evorobogami.evolution.analysis.report import build_report
 from evorobogami.evolution.archive import insert, make_archive
@@ -17,8 +19,6 @@ from evorobogami.evolution.operators import VariationTrace, make_children
 from evorobogami.evolution.run import RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import ARCHIVE_FILE, SEEDS_FILE
 from evorobogami.sim.design import GENOME_LENGTH, allele_paths, design_from_genome
-
-from evorobogami import data_file
 
 DESIGNS = data_file("experiments", "synthetic-designs.json")
 SMALL = {"env": "ground", "seed": 5, "batch_size": 6, "initial_population": 6, "humans": 3, "duration_s": 0.5}

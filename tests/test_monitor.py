@@ -12,6 +12,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from textual.widgets import DataTable
+
+from evorobogami.cli import main
 from evorobogami.sim.design import neutral_design
 from evorobogami.sim.summary import ResultSummary
 from evorobogami.study import monitor as monitor_module
@@ -23,9 +26,6 @@ from evorobogami.study.registry import events_path
 from evorobogami.study.replay import load_replay_script, run_replay_headless
 from evorobogami.tui.app import write_error_log
 from evorobogami.tui.monitor.app import MonitorApp
-from textual.widgets import DataTable
-
-from evorobogami.cli import main
 
 REPLAYS = Path(__file__).resolve().parent.parent / "data" / "replays"
 DAMAGED_TAIL = b'{"event": "simulation", "time": "2026-'

@@ -14,6 +14,8 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 import trimesh
+
+from evorobogami.cli import main
 from evorobogami.render import animate, animation_frames, export_mesh, frame_count, preview, preview_png_bytes
 from evorobogami.render.errors import RenderError
 from evorobogami.render.scene import RobotScene
@@ -22,8 +24,6 @@ from evorobogami.sim.design import load_design, neutral_design
 from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
 from evorobogami.sim.morphology import build_morphology
 from evorobogami.sim.simulate import rest_pose_transforms, simulate
-
-from evorobogami.cli import main
 
 REPO = Path(__file__).resolve().parent.parent
 NEUTRAL_JSON = REPO / "data" / "designs" / "neutral.json"

@@ -1,6 +1,7 @@
 """The workload benchmark's design set is what an H0 run evaluates first (no timing is tested)."""
 
 import numpy as np
+
 from evorobogami.evolution.seeding import initial_population
 from evorobogami.sim.bench import OLD_TERRAINS, workload_designs
 from evorobogami.sim.design import design_from_genome, neutral_design

@@ -6,6 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from evorobogami.sim.design import (
     GENOME_LENGTH,
     Design,
@@ -20,8 +23,6 @@ from evorobogami.sim.design import (
     neutral_design,
     set_allele,
 )
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 DATA = Path(__file__).resolve().parent.parent / "data" / "designs"
 genomes = st.lists(st.floats(0.0, 1.0), min_size=GENOME_LENGTH, max_size=GENOME_LENGTH)

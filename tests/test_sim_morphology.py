@@ -1,6 +1,7 @@
 """Morphology: parts, masses, leg positions, gait groups, features; environment names."""
 
 import pytest
+
 from evorobogami.sim.design import Design, neutral_design
 from evorobogami.sim.environments import load_environment
 from evorobogami.sim.errors import UnknownEnvironmentError

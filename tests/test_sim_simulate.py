@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from evorobogami.sim.design import neutral_design
 from evorobogami.sim.environments import load_environment
 from evorobogami.sim.morphology import build_morphology

@@ -7,6 +7,7 @@ import tempfile
 
 import numpy as np
 import pytest
+
 from evorobogami.sim import world
 from evorobogami.sim.design import neutral_design
 from evorobogami.sim.environments import ENVIRONMENT_NAMES, VARIANT_NAMES, load_environment

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+
 from evorobogami.study.config import DEFAULT_CONFIG_PATH, load_config
 from evorobogami.study.errors import ConfigError, ParticipantError, StudyError
 from evorobogami.study.participant import validate_participant_id

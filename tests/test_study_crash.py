@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
 from evorobogami.sim.design import design_from_dict
 from evorobogami.study.config import StudyConfig, load_config
 from evorobogami.study.errors import SessionLockedError

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
 from evorobogami.sim.design import neutral_design, set_allele
 from evorobogami.sim.simulate import simulate
 from evorobogami.sim.summary import ResultSummary

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+
 from evorobogami.sim.design import design_from_dict, design_from_genome, neutral_design, set_allele
 from evorobogami.study.config import StudyConfig, load_config
 from evorobogami.study.errors import ReplayScriptError

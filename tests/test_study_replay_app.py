@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from evorobogami.study.config import load_config
 from evorobogami.study.log import read_events
 from evorobogami.study.replay import load_replay_script, replay_script_from_dict, run_replay_headless

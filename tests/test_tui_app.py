@@ -14,6 +14,8 @@ import json
 from pathlib import Path
 
 import pytest
+from textual.widgets import Button, Input, Select, Static
+
 from evorobogami.sim.design import get_allele, neutral_design
 from evorobogami.study.config import load_config
 from evorobogami.study.errors import StudyError
@@ -33,7 +35,6 @@ from evorobogami.tui.screens.welcome import WelcomeScreen
 from evorobogami.tui.simulation import SimulationRunner
 from evorobogami.tui.widgets.allele_controls import AlleleSlider
 from evorobogami.tui.widgets.robot_view import RobotView
-from textual.widgets import Button, Input, Select, Static
 
 DEMO_SCRIPT = Path(__file__).resolve().parent.parent / "data" / "replays" / "demo.json"
 SIM_SECONDS = 0.5

@@ -16,6 +16,9 @@ import functools
 
 import numpy as np
 import pytest
+from textual.widgets import Static
+
+from evorobogami import data_file
 from evorobogami.render.stills import preview_scene
 from evorobogami.sim.design import Design, load_design, neutral_design, set_allele
 from evorobogami.study.config import load_config
@@ -31,9 +34,6 @@ from evorobogami.tui.rendering import (
 from evorobogami.tui.screens.robot_full_view import RobotFullView
 from evorobogami.tui.simulation import SimulationRunner
 from evorobogami.tui.widgets.robot_view import WALK_PLAYS, WATCH_AGAIN_HINT, RobotView
-from textual.widgets import Static
-
-from evorobogami import data_file
 
 PARTICIPANT = "robot-01"
 # Picture cells of the robot view in the designer: at 80x24 and 100x30 (today's layout), and a wider centre

@@ -21,6 +21,8 @@ import threading
 import time
 from pathlib import Path
 
+from textual.widgets import Input, Static
+
 from evorobogami.study.config import load_config
 from evorobogami.study.log import read_events
 from evorobogami.study.protocol import StudySession
@@ -32,7 +34,6 @@ from evorobogami.tui.screens.notices import SOMETHING_WENT_WRONG, EnlargeScreen,
 from evorobogami.tui.screens.tutorial import TutorialScreen
 from evorobogami.tui.screens.welcome import WelcomeScreen
 from evorobogami.tui.simulation import SimulationRunner
-from textual.widgets import Input, Static
 
 
 def run_async(test):

@@ -15,6 +15,7 @@ import json
 import time
 
 import pytest
+
 from evorobogami.study.config import load_config
 from evorobogami.study.protocol import StudySession
 from evorobogami.study.registry import SESSION_LOCK

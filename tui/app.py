@@ -24,6 +24,12 @@ import traceback
 from collections.abc import Callable
 from typing import ClassVar
 
+from textual import events, on
+from textual.app import App
+from textual.binding import Binding, BindingType
+from textual.screen import Screen
+from textual.worker import WorkerFailed
+
 from evorobogami.sim.design import Design
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import SessionLockedError, StudyError
@@ -49,11 +55,6 @@ from evorobogami.tui.screens.welcome import WelcomeScreen
 from evorobogami.tui.simulation import SimulationRunner
 from evorobogami.tui.widgets.designer import Designer
 from evorobogami.tui.widgets.tutorial_guide import guide_pages
-from textual import events, on
-from textual.app import App
-from textual.binding import Binding, BindingType
-from textual.screen import Screen
-from textual.worker import WorkerFailed
 
 ERRORS_LOG = "errors.log"
 # How long a take-over waits for the other connection's process to save and end.

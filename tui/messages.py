@@ -6,8 +6,9 @@ screen's internals.
 
 from __future__ import annotations
 
-from evorobogami.sim.design import Design
 from textual.message import Message
+
+from evorobogami.sim.design import Design
 
 
 class ParticipantEntered(Message):

@@ -38,13 +38,14 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
-from evorobogami.sim.design import Design
-from evorobogami.sim.simulate import Result
 from PIL import Image
 from rich.color import Color
 from rich.segment import Segment
 from rich.style import Style
 from textual.strip import Strip
+
+from evorobogami.sim.design import Design
+from evorobogami.sim.simulate import Result
 
 # Animation playback: the 30 s walk is shown sped up, this many frames a second.
 ANIMATION_FPS = 10.0

@@ -29,6 +29,9 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from textual.pilot import Pilot, WaitForScreenTimeout
+from textual.widgets import Checkbox, Input, Select, Static
+
 from evorobogami.sim.design import Design, allele_paths, get_allele
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import ReplayScriptError, StudyError
@@ -50,8 +53,6 @@ from evorobogami.tui.widgets.allele_controls import (
     scale_to_slider,
 )
 from evorobogami.tui.widgets.tutorial_guide import TutorialGuide
-from textual.pilot import Pilot, WaitForScreenTimeout
-from textual.widgets import Checkbox, Input, Select, Static
 
 # Big enough that every button of the left panel is on screen (Pilot clicks where a widget is drawn).
 REPLAY_TERMINAL_SIZE = (120, 40)

@@ -19,7 +19,6 @@ from concurrent.futures.process import BrokenProcessPool
 from evorobogami.sim.design import Design
 from evorobogami.sim.simulate import Result, simulate
 from evorobogami.study.errors import StudyError
-
 from evorobogami.workers import start_worker_pool
 
 # The fork server imports the simulator once, so a replacement worker starts warm.

@@ -22,6 +22,7 @@ import math
 from collections.abc import Iterable, Sequence
 
 import numpy as np
+
 from evorobogami.evolution.analysis.runs import RunRecord
 from evorobogami.evolution.archive import QD_SCORE_OFFSET_M
 

@@ -20,9 +20,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from evorobogami.evolution.errors import AnalysisError
 
 from evorobogami import data_file
+from evorobogami.evolution.errors import AnalysisError
 
 PAPER_FILE = ("paper", "gecco2022.toml")
 PAPER_FORMAT = "evorobogami-paper-figures"

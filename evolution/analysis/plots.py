@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
+
 from evorobogami.evolution.analysis.runs import RunRecord
 from evorobogami.evolution.archive import FEATURE_RANGES_CM
 

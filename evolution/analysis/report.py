@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from evorobogami.evolution.analysis import paper, plots
 from evorobogami.evolution.analysis.lineage_report import lineage_section
 from evorobogami.evolution.analysis.measures import (

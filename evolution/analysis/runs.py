@@ -8,12 +8,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from evorobogami.evolution.archive import fitness_grid
 from evorobogami.evolution.campaign import CAMPAIGN_FILE
 from evorobogami.evolution.errors import AnalysisError, EvolutionError
 from evorobogami.evolution.run import RunConfig, read_run_config
 from evorobogami.evolution.run_folder import ARCHIVE_FILE, RUN_FILE, RunFolder
-
 from evorobogami.files import MIB, read_user_json
 
 

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from evorobogami.evolution.errors import AnalysisError
 from evorobogami.sim.design import Design, allele_paths, design_from_dict, get_allele
 

@@ -11,12 +11,13 @@ from datetime import datetime
 from pathlib import Path
 from typing import ClassVar
 
-from evorobogami.study.monitor import ParticipantStatus, StudyMonitor
 from rich.text import Text
 from textual import work
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.widgets import DataTable, Footer, Static
+
+from evorobogami.study.monitor import ParticipantStatus, StudyMonitor
 
 COLUMNS = (("id", "ID"), ("number", "#"), ("order", "order"), ("stage", "stage"), ("sims", "sims"),
            ("last", "last"), ("best", "best"), ("time", "time"), ("conn", "conn"), ("warn", "warn"))

@@ -6,12 +6,13 @@ below, so its end is never hidden behind a small scrollbar only.
 
 from __future__ import annotations
 
-from evorobogami.tui.messages import ConsentGiven
 from textual import on
 from textual.app import ComposeResult
 from textual.containers import Vertical, VerticalScroll
 from textual.screen import Screen
 from textual.widgets import Button, Footer, Header, Static
+
+from evorobogami.tui.messages import ConsentGiven
 
 MORE_BELOW = "▼ More below: scroll with ↓ / PgDn or the mouse wheel"
 END_OF_TEXT = "End of the text."

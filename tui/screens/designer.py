@@ -14,6 +14,13 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, ClassVar
 
+from textual import on
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.screen import Screen
+from textual.timer import Timer
+from textual.widgets import Button, Footer, Header, Select
+
 from evorobogami.sim.design import Design
 from evorobogami.sim.simulate import Result
 from evorobogami.tui.messages import LoadRequested, SimulateRequested, StageFinished
@@ -21,12 +28,6 @@ from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.widgets.designer import Designer
 from evorobogami.tui.widgets.environment_panel import fitness_text
 from evorobogami.tui.widgets.robot_view import RobotView
-from textual import on
-from textual.app import ComposeResult
-from textual.binding import Binding, BindingType
-from textual.screen import Screen
-from textual.timer import Timer
-from textual.widgets import Button, Footer, Header, Select
 
 if TYPE_CHECKING:
     from evorobogami.study.protocol import SimulationRecord, StudySession

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, ClassVar
 
-from evorobogami.sim.environments import load_environment
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Vertical
 from textual.screen import Screen
 from textual.widgets import Button, Footer, Header, Static
+
+from evorobogami.sim.environments import load_environment
 
 if TYPE_CHECKING:
     from evorobogami.study.protocol import StudySession

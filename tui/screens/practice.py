@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+from textual.binding import Binding, BindingType
+
 from evorobogami.tui.screens.confirm import ConfirmScreen
 from evorobogami.tui.screens.designer import DesignerScreen, clock_text
-from textual.binding import Binding, BindingType
 
 
 class PracticeScreen(DesignerScreen):

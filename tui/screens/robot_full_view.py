@@ -9,13 +9,14 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from evorobogami.sim.design import Design
-from evorobogami.tui.rendering import PreviewRenderer, Walk
-from evorobogami.tui.widgets.robot_view import RobotView
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.screen import Screen
 from textual.widgets import Footer
+
+from evorobogami.sim.design import Design
+from evorobogami.tui.rendering import PreviewRenderer, Walk
+from evorobogami.tui.widgets.robot_view import RobotView
 
 
 class RobotFullView(Screen[None]):

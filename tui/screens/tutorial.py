@@ -10,18 +10,19 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from evorobogami.sim.design import Design
-from evorobogami.tui.messages import StageFinished
-from evorobogami.tui.rendering import PreviewRenderer
-from evorobogami.tui.screens.designer import VIEW_BINDINGS, ViewKeys
-from evorobogami.tui.widgets.designer import Designer
-from evorobogami.tui.widgets.tutorial_guide import GuidePage, TutorialGuide
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.screen import Screen
 from textual.widget import Widget
 from textual.widgets import Button, Footer, Header
+
+from evorobogami.sim.design import Design
+from evorobogami.tui.messages import StageFinished
+from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.screens.designer import VIEW_BINDINGS, ViewKeys
+from evorobogami.tui.widgets.designer import Designer
+from evorobogami.tui.widgets.tutorial_guide import GuidePage, TutorialGuide
 
 HIGHLIGHT_CLASS = "-tutorial-highlight"
 TUTORIAL_ENVIRONMENT = "practice"

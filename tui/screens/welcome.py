@@ -9,14 +9,15 @@ any problem with ``show_error``.
 
 from __future__ import annotations
 
-from evorobogami.study.errors import StudyError
-from evorobogami.study.participant import validate_participant_id
-from evorobogami.tui.messages import ParticipantEntered
 from textual import on
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.screen import Screen
 from textual.widgets import Button, Footer, Header, Input, Label, Static
+
+from evorobogami.study.errors import StudyError
+from evorobogami.study.participant import validate_participant_id
+from evorobogami.tui.messages import ParticipantEntered
 
 ID_HINT = "ASCII letters, digits, - and _; e.g. P07"
 

@@ -14,8 +14,6 @@ from __future__ import annotations
 import re
 from typing import Any
 
-from evorobogami.sim.design import BODY_SHAPE_IDS, LINK_SHAPE_IDS, Design, get_allele
-from evorobogami.sim.parts import BODY_SHAPES_CM, LEG_COUNTS, LINK_COUNTS, LINK_SHAPES_CM, SCALE_RANGE
 from textual import events, on
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -25,6 +23,9 @@ from textual.message import Message
 from textual.widget import Widget
 from textual.widgets import Checkbox, Collapsible, Label, Select, Static
 from textual_slider import Slider
+
+from evorobogami.sim.design import BODY_SHAPE_IDS, LINK_SHAPE_IDS, Design, get_allele
+from evorobogami.sim.parts import BODY_SHAPES_CM, LEG_COUNTS, LINK_COUNTS, LINK_SHAPES_CM, SCALE_RANGE
 
 # Scales are held by the slider as whole hundredths (textual-slider is integer-valued).
 SCALE_STEPS_PER_UNIT = 100

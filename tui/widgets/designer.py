@@ -12,6 +12,12 @@ countdown, last result) is the screen's business: it calls ``panel``.
 
 from __future__ import annotations
 
+from textual import on
+from textual.app import ComposeResult
+from textual.containers import Horizontal
+from textual.message import Message
+from textual.timer import Timer
+
 from evorobogami.render.errors import RenderError
 from evorobogami.sim.design import Design, DesignError, set_allele
 from evorobogami.sim.simulate import Result
@@ -19,11 +25,6 @@ from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.widgets.allele_controls import AlleleControls
 from evorobogami.tui.widgets.environment_panel import EnvironmentPanel
 from evorobogami.tui.widgets.robot_view import RobotView
-from textual import on
-from textual.app import ComposeResult
-from textual.containers import Horizontal
-from textual.message import Message
-from textual.timer import Timer
 
 # Edits are logged (for resume) once the participant pauses, not on every slider tick.
 DESIGN_LOG_DEBOUNCE_S = 0.5

@@ -6,12 +6,13 @@ what they mean.
 
 from __future__ import annotations
 
-from evorobogami.sim.environments import load_environment
-from evorobogami.sim.summary import ResultSummary
 from textual.app import ComposeResult
 from textual.containers import Vertical
 from textual.widgets import Button, ProgressBar, Select, Static
 from textual.widgets._select import SelectOverlay
+
+from evorobogami.sim.environments import load_environment
+from evorobogami.sim.summary import ResultSummary
 
 LOAD_PROMPT = "Earlier designs…"
 

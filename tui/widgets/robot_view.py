@@ -15,11 +15,6 @@ size (``tui.screens.robot_full_view``); ``watch_again`` replays the walk.
 
 from __future__ import annotations
 
-from evorobogami.render.errors import RenderError
-from evorobogami.sim.design import Design
-from evorobogami.sim.morphology import build_morphology
-from evorobogami.sim.simulate import Result
-from evorobogami.tui.rendering import ANIMATION_FPS, Picture, PreviewRenderer, Walk
 from textual.app import ComposeResult
 from textual.containers import Vertical
 from textual.events import Resize
@@ -27,6 +22,12 @@ from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
 from textual.widgets import Static
+
+from evorobogami.render.errors import RenderError
+from evorobogami.sim.design import Design
+from evorobogami.sim.morphology import build_morphology
+from evorobogami.sim.simulate import Result
+from evorobogami.tui.rendering import ANIMATION_FPS, Picture, PreviewRenderer, Walk
 
 PREVIEW_DEBOUNCE_S = 0.25
 # The walk is played this many times after a simulation, then rests on its last frame.
