@@ -19,9 +19,19 @@ step "building the wheel"
 wheel=("$work"/dist/evorobogami-*.whl)
 
 # One top-level package, and the data it reads at run time inside it.
-"$PYTHON" - "${wheel[0]}" <<'PY' || fail "wheel contents"
-import sys, zipfile
+"$PYTHON" - "${wheel[0]}" "$ROOT" <<'PY' || fail "wheel contents"
+import subprocess, sys, zipfile
 names = zipfile.ZipFile(sys.argv[1]).namelist()
+# Every module, stylesheet and data file of the checkout's product folders is in the wheel.
+mapped = {"sim": "evorobogami/sim", "render": "evorobogami/render", "study": "evorobogami/study",
+          "tui": "evorobogami/tui", "evolution": "evorobogami/evolution", "data": "evorobogami/data",
+          "evorobogami": "evorobogami"}
+tracked = subprocess.run(["git", "-C", sys.argv[2], "ls-files", *mapped], capture_output=True, text=True,
+                         check=True).stdout.split()
+for path in tracked:
+    if path.endswith((".py", ".tcss", ".toml", ".json")):
+        top, _, rest = path.partition("/")
+        assert f"{mapped[top]}/{rest}" in names, f"{path} is not in the wheel"
 tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith((".dist-info", ".data"))}
 assert tops == {"evorobogami"}, f"top-level entries besides evorobogami: {sorted(tops - {'evorobogami'})}"
 for needed in ("evorobogami/data/environments/ground.toml", "evorobogami/data/designs/neutral.json",
@@ -57,6 +67,9 @@ step "replay of the demo script"
 printf 'simulation_duration_s = 2\nmin_seconds_between_simulations = 0\n' > short.toml
 evorobogami replay "$data/replays/demo.json" --config short.toml --data study-data --no-preview || fail "replay"
 test -s study-data/participants/demo/events.jsonl || fail "replay wrote no capture log"
+step "monitor --once --json"
+evorobogami monitor --data study-data --once --json > monitor.json || fail "monitor"
+"$work/venv/bin/python" -c 'import json; json.load(open("monitor.json"))' || fail "monitor printed no JSON"
 step "a 2-iteration evolve"
 evorobogami evolve --env ground --iterations 2 --batch 4 --duration 2 --seed 1 --workers 1 --out run --no-progress ||
   fail "evolve"
