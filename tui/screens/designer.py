@@ -137,8 +137,15 @@ class DesignerScreen(ViewKeys, Screen[None]):
     def needs_clock(self) -> bool:
         return self.session.config.min_seconds_between_simulations > 0
 
+    def clock_pending(self) -> bool:
+        """Whether the status shows something that counts down (so the clock must keep ticking)."""
+        return self.session.can_simulate and self.session.seconds_until_next_simulation() > 0
+
     def tick(self) -> None:
         self.refresh_status()
+        # Nothing left to count: the clock rests until the next simulation starts a new wait.
+        if self._status_timer is not None and not self.running and not self.clock_pending():
+            self._status_timer.pause()
 
     # ------------------------------------------------------------ status
 
@@ -217,6 +224,8 @@ class DesignerScreen(ViewKeys, Screen[None]):
         """Called by the app once the record is on disk: show the fitness, then the walk."""
         self.running = False
         self._last_result = last_result_text(record)
+        if self._status_timer is not None:
+            self._status_timer.resume()  # the wait until the next simulation starts now
         self.refresh_status()
         self.refresh_history()
         self.designer.show_walk(result, record.design)

@@ -25,6 +25,9 @@ class PracticeScreen(DesignerScreen):
         clock = "" if left is None else f"\ntime left {clock_text(left)}"
         return f"Simulations\nunlimited{clock}"
 
+    def clock_pending(self) -> bool:
+        return self.session.config.practice_time_limit_s > 0 or super().clock_pending()
+
     def tick(self) -> None:
         super().tick()
         left = self.session.practice_seconds_left()

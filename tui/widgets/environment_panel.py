@@ -32,6 +32,7 @@ class EnvironmentPanel(Vertical):
         super().__init__(id=id)
         self.env_name = env_name
         self.next_label = next_label
+        self._shown: dict[str, str] = {}
 
     def compose(self) -> ComposeResult:
         env = load_environment(self.env_name)
@@ -48,6 +49,10 @@ class EnvironmentPanel(Vertical):
 
     def _show(self, selector: str, text: str) -> None:
         # An empty line takes no room: the buttons below stay where a short terminal shows them.
+        # The status clock calls this every tick: an unchanged line is not redrawn (an idle app stays idle).
+        if self._shown.get(selector) == text:
+            return
+        self._shown[selector] = text
         static = self.query_one(selector, Static)
         static.update(text)
         static.display = bool(text)
