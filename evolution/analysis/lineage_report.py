@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from evorobogami.evolution.analysis.tables import write_csv
 from evorobogami.evolution.lineage import LINEAGE_FILE
 
 
@@ -119,14 +120,6 @@ class RunLineage:
         }
 
 
-def _write_csv(path: Path, rows: list[dict[str, Any]], files: list[Path]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]) if rows else [], lineterminator="\n")
-        writer.writeheader()
-        writer.writerows(rows)
-    files.append(path)
-
 
 def _plot(env: str, curves: dict[str, list[np.ndarray]], trees: dict[str, list[tuple[LineageRecord, int]]],
           path: Path) -> None:
@@ -199,7 +192,7 @@ def lineage_section(groups: dict[str, list[Any]], env: str, runs_dir: Path, out:
     if not runs:
         return []
     summaries = [r.summary() for lineages in runs.values() for r in lineages]
-    _write_csv(out / "tables" / f"{env}-lineage.csv", summaries, files)
+    write_csv(out / "tables" / f"{env}-lineage.csv", summaries, files)
     trees, lines = {}, ["### Human genetic material (lineage)", ""]
     table = []
     for condition, lineages in runs.items():
@@ -211,7 +204,7 @@ def lineage_section(groups: dict[str, list[Any]], env: str, runs_dir: Path, out:
         rows = [{"id": r.id, "generations_back": d, "iteration": r.iteration, "operator": r.operator,
                  "origin": r.origin, "parents": ";".join(map(str, r.parents)), "fitness": r.fitness,
                  "human_share": r.human_share} for r, d in tree]
-        _write_csv(out / "tables" / f"{env}-{condition}-best-ancestors.csv", rows, files)
+        write_csv(out / "tables" / f"{env}-{condition}-best-ancestors.csv", rows, files)
         table.append([
             condition, str(len(lineages)), _mean_std([s["mean_human_share"] for s in mine]),
             _mean_std([s["fraction_with_human_ancestor"] for s in mine]),

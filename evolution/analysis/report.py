@@ -20,7 +20,6 @@ tying them together.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from dataclasses import dataclass, field
@@ -42,6 +41,7 @@ from evorobogami.evolution.analysis.measures import (
 )
 from evorobogami.evolution.analysis.runs import RunRecord, RunSet, load_runs
 from evorobogami.evolution.analysis.stats import compare, difference_cell, matrix_markdown, symbol_cell
+from evorobogami.evolution.analysis.tables import write_csv
 from evorobogami.evolution.archive import QD_SCORE_OFFSET_M
 from evorobogami.evolution.errors import AnalysisError
 
@@ -55,15 +55,6 @@ class Report:
     files: list[Path] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
-
-def _write_csv(path: Path, rows: list[dict[str, Any]], files: list[Path]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    columns = list(rows[0]) if rows else []
-    with open(path, "w", encoding="utf-8", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=columns, lineterminator="\n")
-        writer.writeheader()
-        writer.writerows(rows)
-    files.append(path)
 
 
 def _number(value: float, digits: int = 3) -> str:
@@ -111,7 +102,7 @@ class _EnvironmentSection:
                     values[name][condition].append(value)
                 rows.append({"condition": condition, "seed": record.config.seed,
                              "run": _relative(record.path, self.runs_dir), **measures})
-        _write_csv(self.out / "tables" / f"{self.env}-final.csv", rows, self.report.files)
+        write_csv(self.out / "tables" / f"{self.env}-final.csv", rows, self.report.files)
         return values
 
     def write(self, gifs: bool) -> list[str]:
@@ -157,7 +148,7 @@ class _EnvironmentSection:
             rows.append(row)
             table.append([condition, str(len(self.groups[condition]))]
                          + [_mean_std(values[m][condition]) for m in FINAL_MEASURES])
-        _write_csv(self.out / "tables" / f"{self.env}-summary.csv", rows, self.report.files)
+        write_csv(self.out / "tables" / f"{self.env}-summary.csv", rows, self.report.files)
         self.lines += [
             _markdown_table(["condition", "runs", *[m.replace("_", " ") for m in FINAL_MEASURES]], table), "",
             f"Mean ± standard deviation over repeats. Fitness in metres; QD-score with offset {QD_SCORE_OFFSET_M:g} m "
@@ -171,7 +162,7 @@ class _EnvironmentSection:
             for record, reached in zip(self.groups[condition], milestones, strict=True):
                 rows.append({"condition": condition, "seed": record.config.seed,
                              **{f"{round(level * 100)}%": value for level, value in reached.items()}})
-        _write_csv(self.out / "tables" / f"{self.env}-{kind}-milestones.csv", rows, self.report.files)
+        write_csv(self.out / "tables" / f"{self.env}-{kind}-milestones.csv", rows, self.report.files)
         header = [kind, *self.conditions]
         table = []
         for level in MILESTONE_LEVELS:
@@ -226,7 +217,7 @@ class _EnvironmentSection:
             fitness_rows += [{"test": label, "measure": title, **c.to_dict()} for c in comparisons]
             blocks.append(f"**{label}** ({title} of the final archive)\n\n"
                           + matrix_markdown(comparisons, self.conditions, label, symbol_cell))
-        _write_csv(self.out / "tables" / f"{self.env}-mannwhitney-fitness.csv", fitness_rows, self.report.files)
+        write_csv(self.out / "tables" / f"{self.env}-mannwhitney-fitness.csv", fitness_rows, self.report.files)
         coverage_rows = []
         for level in (0.5, 0.9):
             iterations = {c: [m[level] for m in self.coverage_reached[c]] for c in self.conditions}
@@ -234,7 +225,7 @@ class _EnvironmentSection:
             coverage_rows += [{"coverage": f"{round(level * 100)}%", **c.to_dict()} for c in comparisons]
             blocks.append(f"**{round(level * 100)}% coverage** (iterations, column minus row)\n\n"
                           + matrix_markdown(comparisons, self.conditions, f"{round(level * 100)}%", difference_cell))
-        _write_csv(self.out / "tables" / f"{self.env}-mannwhitney-coverage.csv", coverage_rows, self.report.files)
+        write_csv(self.out / "tables" / f"{self.env}-mannwhitney-coverage.csv", coverage_rows, self.report.files)
         self.lines += [
             "### Pairwise Mann-Whitney U tests", "",
             '"+": the column\'s mean is larger than the row\'s, "-": smaller, "~": within 0.5% of the smaller; '

@@ -33,7 +33,6 @@ Synthetic participants are marked everywhere and left out with
 
 from __future__ import annotations
 
-import csv
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -42,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from evorobogami.evolution.analysis.tables import write_csv
 from evorobogami.evolution.errors import AnalysisError
 from evorobogami.sim.design import Design, allele_paths, design_from_dict, get_allele
 
@@ -396,15 +396,6 @@ class StudyReport:
     notes: list[str] = field(default_factory=list)
 
 
-def _write_csv(path: Path, rows: list[dict[str, Any]], files: list[Path]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    columns = list(rows[0]) if rows else []
-    with open(path, "w", encoding="utf-8", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=columns, lineterminator="\n")
-        writer.writeheader()
-        writer.writerows(rows)
-    files.append(path)
-
 
 def _num(value: float, digits: int = 3) -> str:
     return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
@@ -435,7 +426,7 @@ def build_study_report(
     changes = design_changes(study)
     environments = study.environments
     table = environment_table(study, changes)
-    _write_csv(out / "tables" / "environments.csv", table, report.files)
+    write_csv(out / "tables" / "environments.csv", table, report.files)
     lines += ["## Designs per environment", "", _table(
         ["env", "participants", "simulations", "unique designs", "failed", "mean fitness (m)", "best fitness (m)",
          "time in env (s)", "design time per update (s)"],
@@ -452,7 +443,7 @@ def build_study_report(
     progression_rows = [{"participant": s.participant, "synthetic": s.synthetic, "env": s.env,
                          "version": s.version, "fitness": s.fitness}
                         for s in sorted(study.simulations, key=lambda s: (s.env, s.participant, s.version))]
-    _write_csv(out / "tables" / "progression.csv", progression_rows, report.files)
+    write_csv(out / "tables" / "progression.csv", progression_rows, report.files)
     lines += ["## Fitness over the design iterations", ""]
     for env in environments:
         path = out / "figures" / f"{env}-progression.png"
@@ -463,8 +454,8 @@ def build_study_report(
                   "(black).*", ""]
 
     summary = change_summary(changes, environments)
-    _write_csv(out / "tables" / "design-change.csv", changes, report.files)
-    _write_csv(out / "tables" / "design-change-summary.csv", summary, report.files)
+    write_csv(out / "tables" / "design-change.csv", changes, report.files)
+    write_csv(out / "tables" / "design-change-summary.csv", summary, report.files)
     path = out / "figures" / "design-change.png"
     plot_design_change(summary, environments, path)
     report.files.append(path)
@@ -489,7 +480,7 @@ def build_study_report(
         rows, conditions, notes = human_vs_evolution(study, runs_dir)
         report.notes += notes
         if rows:
-            _write_csv(out / "tables" / "human-vs-evolution.csv", rows, report.files)
+            write_csv(out / "tables" / "human-vs-evolution.csv", rows, report.files)
             header = ["env", "human", *[f"{c} {k}" for c in conditions for k in ("I", "F")], "human / final H0"]
             body = []
             for row in rows:

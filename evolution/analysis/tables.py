@@ -1,0 +1,17 @@
+"""The reports' CSV tables: one writer for the run report, the study report and the lineage section."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]], files: list[Path]) -> None:
+    """Write ``rows`` (columns from the first row) to ``path`` and add it to the report's ``files``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", encoding="utf-8", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]) if rows else [], lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    files.append(path)
