@@ -18,7 +18,6 @@ from textual.containers import Horizontal
 from textual.message import Message
 from textual.timer import Timer
 
-from evorobogami.render.errors import RenderError
 from evorobogami.sim.design import Design, DesignError, set_allele
 from evorobogami.sim.simulate import Result
 from evorobogami.tui.rendering import PreviewRenderer
@@ -123,17 +122,4 @@ class Designer(Horizontal):
         """Draw the walk of ``design`` (just simulated) and play it, unless the design was edited meanwhile."""
         if self.renderer.enabled:
             self.robot_view.stop_animation()
-            self.run_worker(self._play_walk(result, design), group="animation", exclusive=True)
-
-    async def _play_walk(self, result: Result, design: Design) -> None:
-        view = self.robot_view
-        width, height = view.animation_size()
-        view.show_render_problem("drawing the walk…")
-        try:
-            frames = await self.renderer.animation(result, design, self.env_name, width=width, height=height)
-        except RenderError as exc:
-            view.show_render_problem(f"(no animation: {exc})")
-            return
-        view.show_render_problem("")
-        if design == self.design:  # not edited while the frames were drawn
-            view.play(frames)
+            self.robot_view.show_walk(result, design)
