@@ -27,4 +27,8 @@ if [ ${#test_apt[@]} -gt 0 ] && [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev
 fi
 
 ruff check .
-exec python -m pytest -q "$@"
+python -m pytest -q "$@"
+# With no arguments (as CI runs it): the installed wheel, from outside the checkout.
+if [ $# -eq 0 ]; then
+  bash scripts/check-wheel.sh
+fi
