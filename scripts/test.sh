@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The whole test suite (and ruff), after the same set-up as the main job.
+# The whole test suite (ruff, then pytest), after the same set-up as the main job; with no arguments (as
+# CI runs it) it then checks the installed wheel from outside the checkout (scripts/check-wheel.sh).
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
 cd "$ROOT"
