@@ -205,8 +205,14 @@ def test_participant_in_a_browser_reaches_a_practice_fitness(server: tuple[int, 
                  lambda: f"the practice designer; {shot()}")
             mark("practice designer")
             pause(1)  # let the screen settle before clicking
-            click("Simulate", since=practice_drawn)
-            wait(lambda: "simulation" in kinds(log), 60, lambda: f"a simulation record in the log; {shot()}")
+
+            def simulated() -> bool:  # the layout may still move after the first drawing: look again, click again
+                if "simulation" not in kinds(log):
+                    click("Simulate", since=practice_drawn)
+                    pause(4)
+                return "simulation" in kinds(log)
+
+            wait(simulated, 60, lambda: f"a simulation record in the log; {shot()}")
             mark("simulation recorded")
             record = next(event for event in events(log) if event["event"] == "simulation")
             assert record["environment"] == "practice"
