@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import json
 import os
 import pty
 import struct
@@ -114,3 +115,17 @@ def kill_all(processes: Sequence[psutil.Process]) -> None:
         with contextlib.suppress(psutil.NoSuchProcess):
             process.kill()
     psutil.wait_procs(processes, timeout=5)
+
+
+# ---------------------------------------------------------------- what they wrote
+
+
+def events(log: Path) -> list[dict]:
+    """The capture log's events as a process under test left them (none if it wrote nothing yet)."""
+    if not log.exists():
+        return []
+    return [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+
+
+def kinds(log: Path) -> list[str]:
+    return [event["event"] for event in events(log)]

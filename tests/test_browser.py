@@ -15,7 +15,6 @@ builds are never downloaded: Playwright uses the system Chromium).
 
 from __future__ import annotations
 
-import json
 import re
 import shutil
 import socket
@@ -26,7 +25,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from processes import EVOROBOGAMI, ROOT, describe, end_within, kill_all, wait_until
+from processes import EVOROBOGAMI, ROOT, describe, end_within, events, kill_all, kinds, wait_until
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -117,16 +116,6 @@ def server(tmp_path: Path) -> Iterator[tuple[int, Path]]:
         seen = describe(survivors)
         kill_all(survivors)
         assert not survivors, f"left behind by textual-serve's app:\n{seen}"
-
-
-def events(log: Path) -> list[dict]:
-    if not log.exists():
-        return []
-    return [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
-
-
-def kinds(log: Path) -> list[str]:
-    return [event["event"] for event in events(log)]
 
 
 def test_participant_in_a_browser_reaches_a_practice_fitness(server: tuple[int, Path], tmp_path: Path):

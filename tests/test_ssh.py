@@ -14,7 +14,6 @@ openssh-server, acl and tmux when it runs as root.
 
 from __future__ import annotations
 
-import json
 import os
 import pwd
 import shutil
@@ -28,7 +27,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-from processes import ROOT, describe, living, wait_until
+from processes import ROOT, describe, events, kinds, living, wait_until
 
 SETUP = ROOT / "scripts" / "setup-ssh-study.sh"
 SSHD = Path("/usr/sbin/sshd")
@@ -162,16 +161,6 @@ class Tmux:
 def account_processes(account: str) -> list[psutil.Process]:
     """The account's living processes (a zombie has ended; it waits only for its parent to collect it)."""
     return living([p for p in psutil.process_iter(["username"]) if p.info["username"] == account])
-
-
-def events(log: Path) -> list[dict]:
-    if not log.exists():
-        return []
-    return [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
-
-
-def kinds(log: Path) -> list[str]:
-    return [event["event"] for event in events(log)]
 
 
 def test_participant_logs_in_over_ssh_and_simulates(study: Study, sshd: Path):
