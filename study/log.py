@@ -19,11 +19,13 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from evorobogami.files import fsync_dir, nan_to_none
+from evorobogami.files import fsync_dir, nan_to_none, read_user_bytes
 from evorobogami.study.errors import LogFormatError, StudyError
 from evorobogami.study.events import Event, format_version_problem, parse_event
 
 EVENTS_FILE = "events.jsonl"
+# A participant's log is a few hundred KB after a full session; a file far past that is not one.
+MAX_LOG_BYTES = 256 * 1024 * 1024
 
 
 def utc_now_iso() -> str:
@@ -108,12 +110,10 @@ def read_events(path: str | Path) -> tuple[list[dict[str, Any]], list[str]]:
 def read_numbered_events(path: str | Path) -> tuple[list[tuple[int, dict[str, Any]]], list[str]]:
     """As ``read_events``, each event with its line number (for messages about its content)."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
+    if not path.exists():
         return [], []
-    except OSError as exc:
-        raise StudyError(f"cannot read capture log {path}: {exc.strerror or exc}") from exc
+    # A FIFO or a device in the log's place is refused before it is opened (opening one could wait for ever).
+    data = read_user_bytes(path, what="capture log", max_bytes=MAX_LOG_BYTES, error=StudyError)
     lines = data.split(b"\n")
     events: list[tuple[int, dict[str, Any]]] = []
     warnings: list[str] = []

@@ -51,9 +51,15 @@ from evorobogami.study.events import (
 )
 from evorobogami.study.lock import recorded_holder
 from evorobogami.study.log import iso_to_epoch, read_log
-from evorobogami.study.registry import REGISTRY_FILE, SESSION_LOCK, events_path, list_participants, participant_dir
+from evorobogami.study.registry import (
+    ERRORS_LOG,
+    REGISTRY_FILE,
+    SESSION_LOCK,
+    events_path,
+    list_participants,
+    participant_dir,
+)
 
-ERRORS_LOG = "errors.log"
 PROC_LOCKS = Path("/proc/locks")
 
 # Stages as the monitor names them; a task environment is named by itself ("ground", ...).

@@ -30,6 +30,7 @@ REGISTRY_FILE = "registry.jsonl"
 REGISTRY_LOCK = "registry.lock"
 PARTICIPANTS_DIR = "participants"
 SESSION_LOCK = "session.lock"
+ERRORS_LOG = "errors.log"  # the study app appends unexpected errors here; the monitor reads them
 
 
 def participants_dir(data_dir: Path) -> Path:
@@ -127,8 +128,12 @@ def _line_count(path: Path) -> int:
 
 
 def list_participants(data_dir: Path) -> list[str]:
-    """IDs with a capture log in this data folder, sorted."""
+    """IDs with a capture log in this data folder, sorted.
+
+    Anything named like a log counts (a FIFO or a folder in its place too), so
+    that reading it says what is wrong instead of the participant vanishing.
+    """
     folder = participants_dir(data_dir)
     if not folder.is_dir():
         return []
-    return sorted(p.name for p in folder.iterdir() if (p / EVENTS_FILE).is_file())
+    return sorted(p.name for p in folder.iterdir() if (p / EVENTS_FILE).exists())

@@ -35,6 +35,7 @@ from evorobogami.evolution.run_folder import (
 )
 from evorobogami.study.config import load_config
 from evorobogami.study.protocol import StudySession
+from evorobogami.study.registry import events_path
 
 DEMO_SCRIPT = data_file("replays", "demo.json")
 HUGE_BYTES = 600 * 1024 * 1024  # over every reading limit (design 1 MB ... run files 512 MB); sparse, so free
@@ -270,6 +271,7 @@ def test_study_with_a_config_that_is_not_utf8_in_a_real_process(inputs: Path, da
         ("out's folder is missing", "does not exist"),
         ("data is a file", "is not a folder"),
         ("data is missing", "does not exist"),
+        ("a capture log is a FIFO", "it is a FIFO"),
     ],
 )
 def test_export_bad_folders(case: str, message: str, data: Path, inputs: Path, capsys) -> None:
@@ -281,6 +283,10 @@ def test_export_bad_folders(case: str, message: str, data: Path, inputs: Path, c
     elif case == "data is a file":
         data_arg = inputs / "not-a-folder"
         data_arg.write_text("x")
+    elif case == "a capture log is a FIFO":  # opening one would wait for a writer for ever
+        log = events_path(data, "P01")
+        log.unlink()
+        os.mkfifo(log)
     else:
         data_arg = inputs / "missing"
     assert_one_line_exit_2(in_process(capsys, ["export", "--data", data_arg, "--out", out]), message, data)

@@ -35,6 +35,7 @@ from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import SessionLockedError, StudyError
 from evorobogami.study.log import utc_now_iso
 from evorobogami.study.protocol import Stage, StudySession, take_over_session
+from evorobogami.study.registry import ERRORS_LOG
 from evorobogami.tui.messages import (
     ConsentGiven,
     LoadRequested,
@@ -56,7 +57,6 @@ from evorobogami.tui.simulation import SimulationRunner
 from evorobogami.tui.widgets.designer import Designer
 from evorobogami.tui.widgets.tutorial_guide import guide_pages
 
-ERRORS_LOG = "errors.log"
 # How long a take-over waits for the other connection's process to save and end.
 TAKE_OVER_TIMEOUT_S = 15.0
 STUDY_TITLE = "EvoRobogami robot design study"
