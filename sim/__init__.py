@@ -7,25 +7,34 @@ renderer reads too), the gait controller and ``simulate(design, env) -> Result``
 It imports no other EvoRobogami package.
 """
 
-from evorobogami.sim.design import (
-    GENOME_LENGTH,
-    SCHEMA_VERSION,
-    Design,
-    Leg,
-    Link,
-    design_from_dict,
-    design_from_genome,
-    design_to_dict,
-    design_to_genome,
-    load_design,
-    neutral_design,
-    save_design,
-)
-from evorobogami.sim.environments import ENVIRONMENT_NAMES, Environment, load_environment
-from evorobogami.sim.errors import DesignError, SimulationError, UnknownEnvironmentError
-from evorobogami.sim.morphology import Morphology, build_morphology, features
-from evorobogami.sim.simulate import Result, simulate
-from evorobogami.sim.summary import ResultSummary
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# Loaded when first used (PEP 562), so that importing one module of sim (the
+# design schema, the errors) does not load DART and trimesh: every command's
+# start, and its refusal of a bad argument, would wait seconds for them.
+_PUBLIC = {
+    **dict.fromkeys(
+        ("GENOME_LENGTH", "SCHEMA_VERSION", "Design", "Leg", "Link", "design_from_dict", "design_from_genome",
+         "design_to_dict", "design_to_genome", "load_design", "neutral_design", "save_design"),
+        "evorobogami.sim.design",
+    ),
+    **dict.fromkeys(("ENVIRONMENT_NAMES", "Environment", "load_environment"), "evorobogami.sim.environments"),
+    **dict.fromkeys(("DesignError", "SimulationError", "UnknownEnvironmentError"), "evorobogami.sim.errors"),
+    **dict.fromkeys(("Morphology", "build_morphology", "features"), "evorobogami.sim.morphology"),
+    **dict.fromkeys(("Result", "simulate"), "evorobogami.sim.simulate"),
+    "ResultSummary": "evorobogami.sim.summary",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _PUBLIC.get(name)
+    if module is None:
+        raise AttributeError(f"module 'evorobogami.sim' has no attribute '{name}'")
+    return getattr(importlib.import_module(module), name)
+
 
 __all__ = [
     "ENVIRONMENT_NAMES",

@@ -20,13 +20,15 @@ import itertools
 import math
 import tomllib
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import trimesh
 
 from evorobogami import data_file
 from evorobogami.sim.errors import UnknownEnvironmentError
+
+if TYPE_CHECKING:
+    import trimesh
 
 DATA_DIR = data_file("environments")
 ENVIRONMENT_NAMES = ("ground", "sine", "valley", "practice")
@@ -199,6 +201,8 @@ def _polyline_boxes(env: Environment) -> tuple[TerrainBox, ...]:
 
 @functools.cache
 def _platform_mesh(env: Environment) -> trimesh.Trimesh:
+    import trimesh  # 1-2 s to import: only where a mesh is built, not for the names (every command's options)
+
     boxes = env.boxes()
     if boxes is not None:
         return trimesh.util.concatenate(

@@ -13,10 +13,28 @@ no-UI actions), ``monitor`` (a read-only view of a running study) and
 simulator). It knows nothing about screens.
 """
 
-from evorobogami.study.config import DEFAULT_CONFIG_PATH, StudyConfig, load_config
-from evorobogami.study.errors import StudyError
-from evorobogami.study.participant import validate_participant_id
-from evorobogami.study.protocol import PRACTICE_ENVIRONMENT, SimulationRecord, Stage, StudySession
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# Loaded when first used (PEP 562): the error classes and the config stay cheap to import (see sim/__init__.py).
+_PUBLIC = {
+    **dict.fromkeys(("DEFAULT_CONFIG_PATH", "StudyConfig", "load_config"), "evorobogami.study.config"),
+    "StudyError": "evorobogami.study.errors",
+    "validate_participant_id": "evorobogami.study.participant",
+    **dict.fromkeys(
+        ("PRACTICE_ENVIRONMENT", "SimulationRecord", "Stage", "StudySession"), "evorobogami.study.protocol"
+    ),
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _PUBLIC.get(name)
+    if module is None:
+        raise AttributeError(f"module 'evorobogami.study' has no attribute '{name}'")
+    return getattr(importlib.import_module(module), name)
+
 
 __all__ = [
     "DEFAULT_CONFIG_PATH",

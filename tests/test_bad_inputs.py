@@ -190,6 +190,22 @@ def run_dir(finished_run: Path, tmp_path: Path) -> Path:
     return copy
 
 
+# ---------------------------------------------------------------- refused before the heavy imports
+
+
+def test_parsing_any_command_loads_neither_dart_nor_trimesh_nor_textual() -> None:
+    """A bad argument is refused in a fraction of a second: the parser and the error classes import nothing heavy."""
+    code = (
+        "import sys\n"
+        "from evorobogami.cli import _user_errors, build_parser\n"
+        "build_parser()\n"
+        "_user_errors()\n"
+        "print(sorted(m for m in ('dartpy', 'trimesh', 'textual', 'pyrender', 'ribs', 'scipy') if m in sys.modules))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "[]", result.stdout
+
+
 # ---------------------------------------------------------------- simulate and render
 
 
