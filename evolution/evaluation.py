@@ -120,7 +120,7 @@ class SerialEvaluator(_ClosingContext):
 class ProcessPoolEvaluator(_ClosingContext):
     def __init__(self, workers: int) -> None:
         if workers < 1:
-            raise EvolutionError(f"--workers must be at least 1, got {workers}")
+            raise EvolutionError(f"the number of workers must be at least 1, got {workers}")
         self.workers = workers
         self.description = f"process pool of {workers} worker{'s' if workers > 1 else ''}"
         self._executor = start_worker_pool(
@@ -154,7 +154,7 @@ class DaskEvaluator(_ClosingContext):
 
         if client is None:
             if not address:
-                raise EvolutionError("--dask needs a scheduler address such as tcp://HOST:8786")
+                raise EvolutionError("a Dask cluster needs its scheduler address, such as tcp://HOST:8786")
             try:
                 client = Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
             except (OSError, TimeoutError, ValueError) as exc:
@@ -177,7 +177,7 @@ class DaskEvaluator(_ClosingContext):
             return list(self._client.gather(futures))
         except (KilledWorker, OSError) as exc:
             raise EvolutionError(
-                f"the Dask cluster lost an evaluation ({exc}); the checkpoint is intact: continue with --resume"
+                f"the Dask cluster lost an evaluation ({exc}); the checkpoint is intact: resume the run from it"
             ) from exc
 
     def close(self) -> None:
@@ -188,12 +188,12 @@ class DaskEvaluator(_ClosingContext):
 def make_evaluator(*, workers: int | None = None, dask_address: str | None = None) -> Evaluator:
     """The back-end the options ask for: Dask if an address is given, else a pool of ``workers``."""
     if dask_address and workers is not None:
-        raise EvolutionError("give either --workers or --dask, not both")
+        raise EvolutionError("give either a number of workers or a Dask scheduler address, not both")
     if dask_address:
         return DaskEvaluator(dask_address)
     count = default_workers() if workers is None else workers
     if count < 1:
-        raise EvolutionError(f"--workers must be at least 1, got {count}")
+        raise EvolutionError(f"the number of workers must be at least 1, got {count}")
     if count == 1:
         return SerialEvaluator()
     return ProcessPoolEvaluator(count)

@@ -225,12 +225,6 @@ class StudySession:
         return max(state.budgets[state.current_environment] - used, 0)
 
     @property
-    def environment_budget(self) -> int:
-        """The current task environment's budget as it was when it started (0 outside TASK)."""
-        env = self._state.current_environment
-        return self._state.budgets.get(env, 0) if self._state.stage is Stage.TASK and env else 0
-
-    @property
     def can_simulate(self) -> bool:
         return self._state.stage is Stage.PRACTICE or self.remaining_simulations > 0
 

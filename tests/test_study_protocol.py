@@ -71,7 +71,7 @@ def test_whole_protocol_end_to_end(tmp_path: Path) -> None:
         assert session.stage is Stage.TASK
         assert session.current_environment == env and session.environment_index == index
         assert session.current_design == neutral_design()
-        assert session.remaining_simulations == session.environment_budget == 3
+        assert session.remaining_simulations == 3
         first = simulate_now(session)
         assert (first.environment, first.version) == (env, 0)
         assert first.genome == (0.5,) * 53
