@@ -94,7 +94,8 @@ async def one_participant(index: int, data_dir: str, idle_s: float) -> dict[str,
                 view = app.screen.query_one(RobotView)
                 while view.query_one("#robot-image").picture is None:
                     await asyncio.sleep(0.02)
-                app.set_interval(TICK_S, tick)
+                last[0] = time.perf_counter()  # pauses count from here, not from the app's start
+                probe = app.set_interval(TICK_S, tick)
 
                 async def simulate_once() -> None:
                     result_line = app.screen.query_one("#last-result", Static)
@@ -114,9 +115,13 @@ async def one_participant(index: int, data_dir: str, idle_s: float) -> dict[str,
                     await asyncio.sleep(0.05)
                 report["walk_cpu_percent"] = 100 * (tree_cpu_seconds(me) - cpu) / (time.perf_counter() - started)
                 report["walk_s"] = time.perf_counter() - started
+                # Idle is the app alone: the probe's own 100 wake-ups a second would be most of it.
+                probe.pause()
                 cpu, started = tree_cpu_seconds(me), time.perf_counter()
                 await asyncio.sleep(idle_s)
                 report["idle_cpu_percent"] = 100 * (tree_cpu_seconds(me) - cpu) / (time.perf_counter() - started)
+                last[0] = time.perf_counter()
+                probe.resume()
                 report["rss_mb"], report["uss_mb"] = tree_memory_mb(me)
                 while session.seconds_until_next_simulation() > 0:
                     await asyncio.sleep(0.1)

@@ -336,7 +336,7 @@ async def test_practice_time_limit_moves_on_to_the_task(tmp_path, runner):
         async with make_app(shown, runner, session=session).run_test(size=(80, 24)) as pilot:
             await wait_for_screen(pilot, PracticeScreen)
             budget = str(pilot.app.screen.query_one("#budget", Static).render())
-            assert "time left 10:00" in budget or "time left 9:5" in budget
+            assert "time left 10 min" in budget
     # ... and a limit that runs out: the task starts by itself.
     config = small_config(tmp_path, practice_time_limit_s=1.0)
     session = StudySession.open(config, "P07")

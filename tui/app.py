@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import signal
 import traceback
 from collections.abc import Callable
@@ -113,6 +114,9 @@ class StudyApp(App[None]):
     # ------------------------------------------------------------ stages
 
     def on_mount(self) -> None:
+        # Textual's, DART's and the libraries' objects live as long as the app: leave them out of
+        # the collector's full scans (see tui.rendering.long_lived_objects).
+        self.call_after_refresh(gc.freeze)
         if self.handle_signals:
             loop = asyncio.get_running_loop()
             for signum in (signal.SIGTERM, signal.SIGHUP):

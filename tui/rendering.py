@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -289,8 +291,33 @@ class PreviewRenderer:
                 supersample=TERMINAL_SUPERSAMPLE,
             )
             styles = _StyleCache()
-            frames = tuple(Picture(cells, lines=terminal_lines(image, self.glyphs, styles)) for image in images)
+            with long_lived_objects():
+                frames = tuple(Picture(cells, lines=terminal_lines(image, self.glyphs, styles)) for image in images)
         return Walk(result, design, env_name, frames, captions, captions[-1].split(" · ", 1)[-1] if captions else "")
+
+
+@contextlib.contextmanager
+def long_lived_objects() -> Iterator[None]:
+    """Objects made inside are kept out of the garbage collector's full scans from then on.
+
+    A walk is about 100,000 small objects (its frames' segments), kept until the
+    next simulation. Each full collection scans every object the collector has
+    not been told to leave alone, and one ran every few seconds in the app at
+    100-250 ms: the app's longest pauses (`bench/bench_study_load.py`). No
+    collection runs while they are made; then the young ones are collected and
+    everything left alive is frozen (``gc.freeze``). Frozen objects are still
+    freed by reference counting (a walk's frames when the next walk replaces
+    them); only a cycle among them would outlive its use.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.collect(1)
+        gc.freeze()
+        if enabled:
+            gc.enable()
 
 
 def _warm_up() -> None:

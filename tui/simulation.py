@@ -17,7 +17,9 @@ import asyncio
 from concurrent.futures.process import BrokenProcessPool
 
 from evorobogami.sim.design import Design
+from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
 from evorobogami.sim.simulate import Result, simulate
+from evorobogami.sim.world import build_terrain
 from evorobogami.study.errors import StudyError
 from evorobogami.workers import start_worker_pool
 
@@ -27,6 +29,13 @@ PRELOAD = ("evorobogami.sim.simulate",)
 
 def _warm_up() -> bool:
     return True
+
+
+def _load_terrains() -> None:
+    """Every environment's terrain built once in the worker: a mesh takes about 0.5 s to load into DART,
+    which the participant's first simulation there would otherwise wait for."""
+    for name in ENVIRONMENT_NAMES:
+        build_terrain(load_environment(name))
 
 
 def _simulate_in_worker(design: Design, env_name: str, duration_s: float) -> Result:
@@ -40,6 +49,7 @@ class SimulationRunner:
         # As with spawn, a worker imports the __main__ module: a script that uses this needs a main guard.
         self._executor = start_worker_pool(1, preload=PRELOAD)
         self._executor.submit(_warm_up).result()  # fork server and worker up before the app takes the terminal
+        self._executor.submit(_load_terrains)  # not waited for: the app starts meanwhile, a simulation queues behind it
 
     async def simulate(self, design: Design, env_name: str, *, duration_s: float) -> Result:
         """Simulate in the worker; a crashed worker is replaced and reported as a StudyError."""

@@ -48,7 +48,15 @@ def last_result_text(record: SimulationRecord) -> str:
 
 
 def clock_text(seconds: float) -> str:
+    """Minutes while more than one is left ("10 min"), then the last minute's seconds ("0:42").
+
+    The text then changes once a minute, not every second: an idle participant's
+    app redraws nothing for a minute at a time (a second-by-second clock cost
+    about 0.9% of a core, most of an idle app's CPU).
+    """
     seconds = max(0, math.ceil(seconds))
+    if seconds > 60:
+        return f"{math.ceil(seconds / 60)} min"
     return f"{seconds // 60}:{seconds % 60:02d}"
 
 
@@ -98,6 +106,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
         self.running = False
         self._status_timer: Timer | None = None
         self._moved_on = False
+        self._shown_status: tuple[object, ...] | None = None  # what refresh_status last put on the panel
 
     # ------------------------------------------------------------ layout
 
@@ -153,16 +162,24 @@ class DesignerScreen(ViewKeys, Screen[None]):
         raise NotImplementedError
 
     def refresh_status(self) -> None:
-        panel = self.designer.panel
-        panel.set_running(self.running)
-        panel.show_budget(self.budget_text())
         can_simulate = self.session.can_simulate
         wait = self.session.seconds_until_next_simulation() if can_simulate else 0.0
-        panel.show_countdown(f"next in {math.ceil(wait)} s" if wait > 0 and not self.running else "")
-        panel.show_last_result(self._last_result)
-        panel.query_one("#simulate", Button).disabled = self.running or not can_simulate or wait > 0
+        status = (
+            self.running, self.budget_text(), f"next in {math.ceil(wait)} s" if wait > 0 and not self.running else "",
+            self._last_result, self.running or not can_simulate or wait > 0, can_simulate,
+        )
+        if status == self._shown_status:  # the clock ticks twice a second; most ticks change nothing
+            return
+        self._shown_status = status
+        running, budget, countdown, last_result, simulate_disabled, _ = status
+        panel = self.designer.panel
+        panel.set_running(running)
+        panel.show_budget(budget)
+        panel.show_countdown(countdown)
+        panel.show_last_result(last_result)
+        panel.query_one("#simulate", Button).disabled = simulate_disabled
         next_button = panel.query_one("#next", Button)
-        next_button.disabled = self.running
+        next_button.disabled = running
         next_button.variant = "success" if not can_simulate else "default"
 
     def refresh_history(self) -> None:
@@ -171,6 +188,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
 
     def on_screen_resume(self) -> None:
         self.refresh_history()
+        self._shown_status = None  # back from another screen: put everything on the panel again
         self.refresh_status()
 
     # ------------------------------------------------------------ earlier designs
