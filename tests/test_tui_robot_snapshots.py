@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import functools
+import gc
 
 import numpy as np
 import pytest
@@ -180,6 +181,10 @@ async def test_walk_plays_twice_then_rests_and_plays_again_on_request(config, ru
         await pilot.press("s")
         await wait_for(pilot, lambda: view.walk is not None)
         walk = view.walk
+        # Its ~100,000 segments are frozen out of the collector's full scans (they were its longest pauses).
+        line = walk.frames[0].lines[0]
+        assert gc.isenabled() and gc.is_tracked(line)
+        assert not any(obj is line for obj in gc.get_objects()), "a walk's frames are left to reference counting"
         await wait_for(pilot, lambda: not view.playing)
         assert len(shown) == WALK_PLAYS * len(walk), "the walk is played a bounded number of times"
         assert shown[-1] is walk.frames[-1]  # resting on the last frame
