@@ -9,8 +9,9 @@ waits for its preview, simulates, watches the walk play (twice, then it
 rests), stays idle ``--idle`` seconds, then simulates again after the minimum
 gap and quits.
 
-Printed per N: p50/p95 time from pressing Simulate to the fitness on screen
-(over every simulation of every participant), the longest event-loop pause
+Printed per N: p50/p95 time from pressing Simulate to the fitness in the panel
+(over every simulation of every participant; Textual paints it on its next
+refresh, within the longest pause), the longest event-loop pause
 (a 10 ms timer in each app), CPU per participant (app + its worker, in % of
 one core) while idle and while a walk plays, and memory per participant
 (resident, and unique to it: shared library pages counted once), with the
@@ -104,7 +105,9 @@ async def one_participant(index: int, data_dir: str, idle_s: float) -> dict[str,
                     await pilot.press("s")
                     while app.simulations_recorded == recorded or str(result_line.render()) == before:
                         await asyncio.sleep(0.005)
-                    await pilot.pause()  # the fitness painted
+                    # The fitness is in the panel: Textual paints it on its next refresh (within the longest
+                    # pause below). Not `pilot.pause()`: that waits for the app to go idle, which includes the
+                    # walk's frames being drawn, about a second after the fitness is there.
                     report["simulate_to_fitness_s"].append(time.perf_counter() - started)
 
                 await simulate_once()
