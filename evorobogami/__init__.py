@@ -7,8 +7,11 @@ The product's packages install beneath this one (``evorobogami.sim``,
 
 from __future__ import annotations
 
+import importlib
+from collections.abc import Callable, Mapping
 from importlib import metadata, resources
 from pathlib import Path
+from typing import Any
 
 try:
     __version__ = metadata.version("evorobogami")
@@ -22,3 +25,16 @@ def data_file(*parts: str) -> Path:
     The package installs unzipped (wheel or editable), so the resource is a real file.
     """
     return Path(str(resources.files("evorobogami.data").joinpath(*parts)))
+
+
+def lazy_getattr(package: str, public: Mapping[str, str]) -> Callable[[str], Any]:
+    """A package's module ``__getattr__`` (PEP 562): ``public`` maps each name to the module it is imported from
+    when first used, so importing the package (or one light module of it) loads nothing heavy."""
+
+    def attribute(name: str) -> Any:
+        module = public.get(name)
+        if module is None:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        return getattr(importlib.import_module(module), name)
+
+    return attribute

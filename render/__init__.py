@@ -17,10 +17,9 @@ and works without libOSMesa::
 
 from __future__ import annotations
 
-import importlib
 import os
-from typing import Any
 
+from evorobogami import lazy_getattr
 from evorobogami.render.errors import OSMesaUnavailableError, RenderError
 
 # Before anything in the process imports OpenGL or starts Mesa, unless the user chose otherwise (see render.context).
@@ -43,8 +42,4 @@ _PUBLIC = {
 __all__ = ["OSMesaUnavailableError", "RenderError", *_PUBLIC]
 
 
-def __getattr__(name: str) -> Any:
-    module = _PUBLIC.get(name)
-    if module is None:
-        raise AttributeError(f"module 'render' has no attribute '{name}'")
-    return getattr(importlib.import_module(module), name)
+__getattr__ = lazy_getattr(__name__, _PUBLIC)

@@ -9,8 +9,7 @@ It imports no other EvoRobogami package.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from evorobogami import lazy_getattr
 
 # Loaded when first used (PEP 562), so that importing one module of sim (the
 # design schema, the errors) does not load DART and trimesh: every command's
@@ -29,11 +28,7 @@ _PUBLIC = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    module = _PUBLIC.get(name)
-    if module is None:
-        raise AttributeError(f"module 'evorobogami.sim' has no attribute '{name}'")
-    return getattr(importlib.import_module(module), name)
+__getattr__ = lazy_getattr(__name__, _PUBLIC)
 
 
 __all__ = [

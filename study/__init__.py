@@ -15,8 +15,7 @@ simulator). It knows nothing about screens.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from evorobogami import lazy_getattr
 
 # Loaded when first used (PEP 562): the error classes and the config stay cheap to import (see sim/__init__.py).
 _PUBLIC = {
@@ -29,11 +28,7 @@ _PUBLIC = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    module = _PUBLIC.get(name)
-    if module is None:
-        raise AttributeError(f"module 'evorobogami.study' has no attribute '{name}'")
-    return getattr(importlib.import_module(module), name)
+__getattr__ = lazy_getattr(__name__, _PUBLIC)
 
 
 __all__ = [
