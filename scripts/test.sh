@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The whole test suite (ruff, then pytest), after the same set-up as the main job; with no arguments (as
-# CI runs it) it then checks the installed wheel from outside the checkout (scripts/check-wheel.sh).
+# The whole test suite (ruff, the documentation site built with --strict, then pytest), after the same set-up
+# as the main job; with no arguments (as CI runs it) it then checks the installed wheel from outside the checkout
+# (scripts/check-wheel.sh).
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
 cd "$ROOT"
@@ -28,6 +29,7 @@ if [ ${#test_apt[@]} -gt 0 ] && [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev
 fi
 
 ruff check .
+bash scripts/docs.sh --strict   # a broken link, a missing page or an unmakeable reference fails here
 python -m pytest -q "$@"
 # With no arguments (as CI runs it): the installed wheel, from outside the checkout.
 if [ $# -eq 0 ]; then

@@ -1,0 +1,357 @@
+"""The documentation's generated reference: a mkdocs hook that fills in markers from the code itself.
+
+A page holds a marker such as ``<!-- generated: cli -->`` on a line of its own;
+at build time ``on_page_markdown`` replaces it with the Markdown that the
+matching function below makes from the installed package: the argparse parser
+(the CLI reference), the study config's parsers and defaults, the capture log's
+event dataclasses and the formats' module docstrings. The reference therefore
+cannot drift from the code: a new subcommand, config key or event kind appears
+by itself, and one the generator cannot describe fails the build.
+
+mkdocs.yml names this file under ``hooks:``; tests/test_docs.py imports it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import inspect
+import re
+import textwrap
+import tomllib
+import typing
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+MARKER = re.compile(r"^<!-- generated: ([a-z-]+) -->$", re.MULTILINE)
+USAGE_WIDTH = 88
+ROOT = Path(__file__).resolve().parents[2]
+
+
+class GeneratorError(Exception):
+    """A marker or a piece of code the generator cannot turn into Markdown (fails the build)."""
+
+
+# ---------------------------------------------------------------- docstrings (reST-ish) to Markdown
+
+
+def rst_to_markdown(text: str) -> str:
+    """The project's docstrings as Markdown: ``code`` to `code`, and ``::`` literal blocks to fenced blocks."""
+    lines = textwrap.dedent(text).strip("\n").splitlines()
+    out: list[str] = []
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        if line.rstrip().endswith("::"):
+            stripped = line.rstrip()[:-2].rstrip()
+            if stripped:
+                out.append(_inline(stripped) + ":")
+            i += 1
+            block: list[str] = []
+            while i < len(lines) and (not lines[i].strip() or lines[i].startswith((" ", "\t"))):
+                block.append(lines[i])
+                i += 1
+            while block and not block[-1].strip():
+                block.pop()
+            out += ["", "```text", *textwrap.dedent("\n".join(block)).strip("\n").splitlines(), "```", ""]
+            continue
+        out.append(_inline(line))
+        i += 1
+    return "\n".join(out).strip() + "\n"
+
+
+def _inline(line: str) -> str:
+    return re.sub(r"``(.+?)``", r"`\1`", line)
+
+
+def module_doc(module: Any) -> str:
+    return rst_to_markdown(inspect.getdoc(module) or "")
+
+
+# ---------------------------------------------------------------- CLI reference
+
+
+def subcommands(parser: argparse.ArgumentParser | None = None) -> dict[str, argparse.ArgumentParser]:
+    """Every subcommand of ``evorobogami``, name -> its parser, in ``--help`` order."""
+    from evorobogami.cli import build_parser
+
+    parser = parser or build_parser()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    raise GeneratorError("the evorobogami parser has no subcommands")
+
+
+def _summaries(parser: argparse.ArgumentParser) -> dict[str, str]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return {choice.dest: choice.help or "" for choice in action._choices_actions}
+    return {}
+
+
+def _options(parser: argparse.ArgumentParser) -> Iterator[argparse.Action]:
+    for action in parser._actions:
+        if not isinstance(action, argparse._HelpAction):
+            yield action
+
+
+def _formatter(parser: argparse.ArgumentParser) -> argparse.HelpFormatter:
+    return parser.formatter_class(prog=parser.prog, width=USAGE_WIDTH)
+
+
+def _sentence(text: str) -> str:
+    text = " ".join(text.split())
+    return text[:1].upper() + text[1:] + ("" if text.endswith(".") else ".")
+
+
+def _cell(text: str) -> str:
+    return " ".join(text.split()).replace("|", "\\|")
+
+
+def cli_reference() -> str:
+    from evorobogami.cli import build_parser
+
+    parser = build_parser()
+    summaries = _summaries(parser)
+    parts = []
+    for name, sub in subcommands(parser).items():
+        formatter = _formatter(sub)
+        usage = formatter._format_usage(sub.usage, sub._actions, sub._mutually_exclusive_groups, "").strip()
+        rows = []
+        for action in _options(sub):
+            if action.option_strings:
+                flag = ", ".join(f"`{option}`" for option in action.option_strings)
+                if action.nargs != 0:
+                    flag += f" `{formatter._format_args(action, formatter._get_default_metavar_for_optional(action))}`"
+            else:
+                flag = f"`{formatter._format_args(action, formatter._get_default_metavar_for_positional(action))}`"
+            help_text = formatter._expand_help(action) if action.help else ""
+            if action.required and action.option_strings:
+                help_text = f"(required) {help_text}"
+            if action.choices is not None and action.option_strings:
+                help_text += f" (one of: {', '.join(map(str, action.choices))})"
+            rows.append(f"| {flag} | {_cell(help_text)} |")
+        parts.append("\n".join([
+            f"## evorobogami {name}",
+            "",
+            _sentence(summaries.get(name, "")),
+            "",
+            "```text",
+            usage,
+            "```",
+            "",
+            _cell(sub.description or ""),
+            "",
+            "| argument | meaning |",
+            "|---|---|",
+            *rows,
+        ]))
+    return "\n\n".join(parts) + "\n"
+
+
+# ---------------------------------------------------------------- study config
+
+
+# Keys whose line in data/study.toml carries no comment: what they mean.
+CONFIG_MEANINGS = {
+    "consent_text": "shown on the consent screen until the participant agrees; recorded in the `consent` event",
+    "practice_enabled": "practice on the Practice environment (unlimited simulations) before the tasks",
+    "simulation_duration_s": "simulated seconds per simulation",
+    "seed": "seeds the `random` environment order (with the participant ID)",
+    "data_dir": "the data folder; relative to the current folder; `--data` overrides it",
+}
+
+
+def _config_comments() -> dict[str, str]:
+    """The comment lines right above each key of the embedded data/study.toml."""
+    from evorobogami import data_file
+
+    comments: dict[str, str] = {}
+    pending: list[str] = []
+    for line in data_file("study.toml").read_text(encoding="utf-8").splitlines():
+        if line.startswith("#"):
+            pending.append(line.lstrip("#").strip())
+            continue
+        match = re.match(r"^([a-z_]+)\s*=", line)
+        if match and pending:
+            comments[match.group(1)] = " ".join(pending)
+        pending = []
+    return comments
+
+
+def _closure(fn: Callable[..., Any]) -> dict[str, Any]:
+    return dict(zip(fn.__code__.co_freevars, (cell.cell_contents for cell in fn.__closure__ or ()), strict=True))
+
+
+def _allowed(parser: Callable[..., Any]) -> str:
+    from evorobogami.sim.environments import TASK_ENVIRONMENTS
+    from evorobogami.study import config
+
+    name = parser.__qualname__.split(".")[0]
+    if name in ("_integer", "_number"):
+        bounds = _closure(parser)
+        low, high = bounds["low"], bounds["high"]
+        kind = "whole number" if name == "_integer" else "number"
+        opening = "(" if bounds.get("low_open") else "["
+        return f"{kind} in {opening}{_number_text(low)}, {_number_text(high)}]"
+    named = {
+        "_boolean": "`true` or `false`",
+        "_consent": "non-empty text",
+        "_order_mode": "one of " + ", ".join(f'`"{mode}"`' for mode in config.ORDER_MODES),
+        "_environments": "a non-empty list of distinct names from " + ", ".join(f"`{e}`" for e in TASK_ENVIRONMENTS),
+        "_data_dir": "a non-empty path",
+    }
+    if name not in named:
+        raise GeneratorError(f"study config parser {parser.__qualname__} is not described in docs/hooks/reference.py")
+    return named[name]
+
+
+def _number_text(value: float) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return "(the text in data/study.toml)" if "\n" in value else f'"{value}"'
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(item) for item in value) + "]"
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def config_keys() -> tuple[str, ...]:
+    from evorobogami.study.config import CONFIG_KEYS
+
+    return CONFIG_KEYS
+
+
+def config_reference() -> str:
+    from evorobogami import data_file
+    from evorobogami.study import config
+
+    defaults = tomllib.loads(data_file("study.toml").read_text(encoding="utf-8"))
+    comments = _config_comments()
+    hints = typing.get_type_hints(config.StudyConfig)
+    rows = ["| key | type | allowed | default | meaning |", "|---|---|---|---|---|"]
+    for key in config.CONFIG_KEYS:
+        meaning = comments.get(key) or CONFIG_MEANINGS.get(key)
+        if not meaning:
+            raise GeneratorError(f"study config key '{key}' has no comment in data/study.toml and no meaning here")
+        type_name = getattr(hints[key], "__name__", str(hints[key]))
+        if key == "environments":
+            type_name = "list of text"
+        type_name = {"str": "text", "int": "whole number", "float": "number", "bool": "boolean",
+                     "Path": "path"}.get(type_name, type_name)
+        rows.append(f"| `{key}` | {type_name} | {_cell(_allowed(config._PARSERS[key]))} | "
+                    f"`{_cell(_toml_value(defaults[key]))}` | {_cell(meaning)} |")
+    return "\n".join(rows) + "\n"
+
+
+# ---------------------------------------------------------------- formats
+
+
+def _type_name(annotation: Any) -> str:
+    text = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", repr(annotation))
+    return text.replace("typing.", "").replace("collections.abc.", "")
+
+
+def _field_rows(cls: type, *, skip: tuple[str, ...] = ()) -> list[str]:
+    rows = []
+    for f in dataclasses.fields(cls):
+        if f.name in skip:
+            continue
+        if f.default is not dataclasses.MISSING:
+            default = f"`{f.default!r}`" if f.default != () else "derived"
+        elif f.default_factory is not dataclasses.MISSING:
+            default = "derived" if f.name == "genome" else "(default)"
+        else:
+            default = "required"
+        rows.append(f"| `{f.name}` | `{_type_name(f.type)}` | {default} |")
+    return rows
+
+
+def events_reference() -> str:
+    from evorobogami.study import events
+
+    parts = [f"Current capture-log format version: **{events.FORMAT_VERSION}** "
+             f"(readable here: {', '.join(map(str, events.READABLE_FORMAT_VERSIONS))}).", ""]
+    for kind, cls in events.EVENT_TYPES.items():
+        own = cls.__doc__ or ""
+        doc = None if own.startswith(cls.__name__ + "(") else inspect.cleandoc(own)  # dataclass's own signature
+        parts += [f"### `{kind}`", "", f"`{cls.__module__.replace('evorobogami.', '')}.{cls.__name__}`"
+                  + (f": {_inline(doc)}" if doc else ""), ""]
+        rows = _field_rows(cls, skip=("time",))
+        if rows:
+            parts += ["| field | type | default |", "|---|---|---|", *rows, ""]
+        else:
+            parts += ["No fields besides `event` and `time`.", ""]
+    return "\n".join(parts)
+
+
+def events_module() -> str:
+    from evorobogami.study import events
+
+    return module_doc(events)
+
+
+def replay_module() -> str:
+    from evorobogami.study import replay
+
+    return module_doc(replay)
+
+
+def export_module() -> str:
+    from evorobogami.study import export
+
+    return module_doc(export)
+
+
+def run_folder_module() -> str:
+    from evorobogami.evolution import run_folder
+
+    columns = ", ".join(f"`{name}`" for name in run_folder.METRIC_COLUMNS)
+    return (module_doc(run_folder) + f"\nThe run folder's format version is {run_folder.FORMAT_VERSION}, "
+            f"the checkpoint's {run_folder.CHECKPOINT_VERSION}. `metrics.csv` columns: {columns}.\n")
+
+
+def campaign_module() -> str:
+    from evorobogami.evolution import campaign
+
+    rows = ["| key | type | default |", "|---|---|---|", *_field_rows(campaign.CampaignConfig)]
+    return module_doc(campaign) + "\n" + "\n".join(rows) + "\n"
+
+
+GENERATORS: dict[str, Callable[[], str]] = {
+    "cli": cli_reference,
+    "study-config": config_reference,
+    "events": events_reference,
+    "events-module": events_module,
+    "replay-module": replay_module,
+    "export-module": export_module,
+    "run-folder-module": run_folder_module,
+    "campaign-module": campaign_module,
+}
+
+
+def expand(markdown: str) -> str:
+    """``markdown`` with every marker replaced by its generated text; an unknown marker is a GeneratorError."""
+
+    def replace(match: re.Match[str]) -> str:
+        name = match.group(1)
+        if name not in GENERATORS:
+            raise GeneratorError(f"unknown marker 'generated: {name}' (known: {', '.join(GENERATORS)})")
+        return GENERATORS[name]().rstrip("\n")
+
+    return MARKER.sub(replace, markdown)
+
+
+def on_page_markdown(markdown: str, **_: Any) -> str:
+    """mkdocs hook: fill in the page's generated sections."""
+    try:
+        return expand(markdown)
+    except GeneratorError as exc:
+        from mkdocs.exceptions import PluginError
+
+        raise PluginError(str(exc)) from exc
