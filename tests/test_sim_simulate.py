@@ -24,7 +24,7 @@ from evorobogami.sim.simulate import (
     simulate,
 )
 
-# The neutral robot walks 8.6 cm forward on Ground in 30 s (README, "Simulation");
+# The neutral robot walks 8.6 cm forward on Ground in 30 s (docs/simulation.md, "Simulation");
 # the test asks for more than half of that.
 NEUTRAL_GROUND_MIN_DX_M = 0.05
 

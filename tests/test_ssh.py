@@ -1,4 +1,4 @@
-"""The README's SSH recipe as a test: scripts/setup-ssh-study.sh, a real sshd on loopback, a participant's login.
+"""docs/study/running.md's SSH recipe as a test: scripts/setup-ssh-study.sh, a real sshd on loopback, a login.
 
 The test runs the setup script for a throw-away account and folders, starts
 Debian's OpenSSH server on a free 127.0.0.1 port with a generated host key and

@@ -109,10 +109,11 @@ def _cell(text: str) -> str:
     return " ".join(text.split()).replace("|", "\\|")
 
 
-def cli_reference() -> str:
+def cli_reference(parser: argparse.ArgumentParser | None = None) -> str:
+    """A section per subcommand of ``parser`` (default: the installed ``evorobogami``): usage and every argument."""
     from evorobogami.cli import build_parser
 
-    parser = build_parser()
+    parser = parser or build_parser()
     summaries = _summaries(parser)
     parts = []
     for name, sub in subcommands(parser).items():
@@ -215,7 +216,7 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
-        return "(the text in data/study.toml)" if "\n" in value else f'"{value}"'
+        return f'"{value}"'
     if isinstance(value, list | tuple):
         return "[" + ", ".join(_toml_value(item) for item in value) + "]"
     return f"{value:g}" if isinstance(value, float) else str(value)
@@ -244,8 +245,11 @@ def config_reference() -> str:
             type_name = "list of text"
         type_name = {"str": "text", "int": "whole number", "float": "number", "bool": "boolean",
                      "Path": "path"}.get(type_name, type_name)
-        rows.append(f"| `{key}` | {type_name} | {_cell(_allowed(config._PARSERS[key]))} | "
-                    f"`{_cell(_toml_value(defaults[key]))}` | {_cell(meaning)} |")
+        value = defaults[key]
+        default = "the text in `data/study.toml`" if isinstance(value, str) and "\n" in value else (
+            f"`{_cell(_toml_value(value))}`")
+        allowed = _cell(_allowed(config._PARSERS[key]))
+        rows.append(f"| `{key}` | {type_name} | {allowed} | {default} | {_cell(meaning)} |")
     return "\n".join(rows) + "\n"
 
 

@@ -1,0 +1,295 @@
+"""The documentation says what the code does: its commands parse, its runnable blocks run, its reference is complete.
+
+- Every ``evorobogami ...`` line in a shell block of README.md or docs/ is
+  parsed by the CLI's real argparse parser (nothing is run).
+- Blocks marked ``<!-- runnable -->`` (the line before the fence) are run with
+  bash in a temporary folder that sees the repository's ``data/``.
+- The generated reference (docs/hooks/reference.py) lists every subcommand with
+  every option, every study config key and every capture-log event kind.
+- The front page is at most 200 lines and its links and pictures exist; no page
+  reads as a work log; ``--version``, CHANGELOG.md and CITATION.cff agree.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.metadata
+import importlib.util
+import os
+import re
+import shlex
+import subprocess
+import sys
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+import yaml
+
+from evorobogami.cli import build_parser
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+README = ROOT / "README.md"
+SHELL_LANGUAGES = {"bash", "sh", "shell", "console", ""}
+RUNNABLE_MARKER = "<!-- runnable -->"
+FENCE = re.compile(r"^(?P<indent>\s*)(?P<fence>```+)(?P<lang>[\w-]*)\s*$")
+WORK_LOG = re.compile(r"\bissue \d+|\(issue|this session|measured in issue|\bPR #?\d+", re.IGNORECASE)
+
+
+def _reference() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("docs_reference", DOCS / "hooks" / "reference.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+reference = _reference()
+
+
+@dataclass(frozen=True)
+class Block:
+    path: Path
+    line: int
+    lang: str
+    text: str
+    runnable: bool
+
+
+def doc_files() -> list[Path]:
+    return [README, *sorted(DOCS.rglob("*.md"))]
+
+
+def code_blocks(path: Path) -> list[Block]:
+    """The fenced blocks of a Markdown file (indented fences in list items included)."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    blocks = []
+    i = 0
+    while i < len(lines):
+        match = FENCE.match(lines[i])
+        if not match:
+            i += 1
+            continue
+        previous = next((line.strip() for line in reversed(lines[:i]) if line.strip()), "")
+        start, indent, fence = i, match["indent"], match["fence"]
+        body = []
+        i += 1
+        while i < len(lines) and lines[i].strip() != fence:
+            body.append(lines[i][len(indent):] if lines[i].startswith(indent) else lines[i])
+            i += 1
+        blocks.append(Block(path, start + 1, match["lang"], "\n".join(body), previous == RUNNABLE_MARKER))
+        i += 1
+    return blocks
+
+
+def shell_commands(block: Block) -> list[list[str]]:
+    """The ``evorobogami`` command lines of a shell block, as argument lists (continuations joined, comments cut).
+
+    In a transcript (some lines start with ``$ ``) only those lines are commands; the rest is output.
+    """
+    commands = []
+    lines = block.text.replace("\\\n", " ").splitlines()
+    if any(line.startswith("$ ") for line in lines):  # a transcript: only the prompted lines are commands
+        lines = [line.removeprefix("$ ") for line in lines if line.startswith("$ ")]
+    for line in lines:
+        words = shlex.split(line, comments=True)
+        if words[:2] == ["bash", "scripts/run.sh"]:  # run.sh runs `evorobogami ARGS`, or the study with none
+            words = ["evorobogami", *(words[2:] or ["study"])]
+        if words and words[0] == "evorobogami":
+            commands.append(words[1:])
+    return commands
+
+
+def all_commands() -> list[tuple[str, list[str]]]:
+    found = []
+    for path in doc_files():
+        for block in code_blocks(path):
+            if block.lang in SHELL_LANGUAGES:
+                where = f"{path.relative_to(ROOT)}:{block.line}"
+                found += [(where, words) for words in shell_commands(block)]
+    return found
+
+
+COMMANDS = all_commands()
+RUNNABLE = [block for path in doc_files() for block in code_blocks(path) if block.runnable]
+
+
+def test_the_docs_show_commands_of_every_subcommand() -> None:
+    shown = {words[0] for _, words in COMMANDS if words and not words[0].startswith("-")}
+    assert set(reference.subcommands()) <= shown, f"not shown in any example: {set(reference.subcommands()) - shown}"
+
+
+@pytest.mark.parametrize(("where", "words"), COMMANDS, ids=[f"{w}:{' '.join(a)[:40]}" for w, a in COMMANDS])
+def test_every_command_in_the_docs_parses(where: str, words: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    try:
+        args = build_parser().parse_args(words)
+    except SystemExit as exc:
+        if exc.code == 0 and words[-1:] in (["--help"], ["--version"]):
+            return
+        pytest.fail(f"{where}: `evorobogami {shlex.join(words)}` does not parse: {capsys.readouterr().err.strip()}")
+    assert callable(args.handler)
+
+
+def test_the_parse_check_rejects_a_wrong_command(capsys: pytest.CaptureFixture[str]) -> None:
+    transcript = "$ evorobogami simulate design.json \\\n  --speed 3\nevorobogami: an output line"
+    block = Block(Path("x.md"), 1, "console", transcript, False)
+    (words,) = shell_commands(block)
+    assert words == ["simulate", "design.json", "--speed", "3"]
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(words)
+    assert "--speed" in capsys.readouterr().err
+
+
+def test_some_blocks_are_runnable() -> None:
+    assert len(RUNNABLE) >= 2
+    assert all(block.lang in SHELL_LANGUAGES for block in RUNNABLE)
+
+
+@pytest.mark.parametrize("block", RUNNABLE, ids=[f"{b.path.relative_to(ROOT)}:{b.line}" for b in RUNNABLE])
+def test_runnable_blocks_run(block: Block, tmp_path: Path) -> None:
+    (tmp_path / "data").symlink_to(ROOT / "data")
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+           "PYOPENGL_PLATFORM": "osmesa"}
+    result = subprocess.run(["bash", "-euo", "pipefail", "-c", block.text], cwd=tmp_path, env=env,
+                            capture_output=True, text=True, timeout=300, check=False)
+    assert result.returncode == 0, f"{block.path.name}:{block.line} failed:\n{result.stdout}\n{result.stderr}"
+
+
+# ---------------------------------------------------------------- the generated reference
+
+
+def _sections(markdown: str) -> dict[str, str]:
+    parts = re.split(r"^## evorobogami (\S+)$", markdown, flags=re.MULTILINE)
+    return dict(zip(parts[1::2], parts[2::2], strict=True))
+
+
+def test_the_cli_reference_has_every_subcommand_with_every_option() -> None:
+    sections = _sections(reference.cli_reference())
+    parsers = reference.subcommands()
+    assert list(sections) == list(parsers)
+    for name, sub in parsers.items():
+        for action in sub._actions:
+            for option in action.option_strings:
+                if option not in ("-h", "--help"):
+                    assert f"`{option}`" in sections[name], f"evorobogami {name} {option} is not in the reference"
+    assert "<!-- generated: cli -->" in (DOCS / "reference" / "cli.md").read_text(encoding="utf-8")
+
+
+def test_the_cli_reference_follows_the_parser() -> None:
+    parser = build_parser()
+    subparsers = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    extra = subparsers.add_parser("made-up", help="a subcommand only this test has")
+    extra.add_argument("--made-up-option", metavar="N", help="its option (default: %(default)s)", default=7)
+    section = _sections(reference.cli_reference(parser))["made-up"]
+    assert "`--made-up-option` `N`" in section and "(default: 7)" in section
+
+
+def test_the_config_reference_has_every_key_with_its_range_and_default() -> None:
+    from evorobogami.study.config import CONFIG_KEYS, load_config
+    from evorobogami.study.errors import ConfigError
+
+    table = reference.config_reference()
+    rows = {match[1]: match[0] for match in re.finditer(r"^\| `(\w+)` \|.*$", table, flags=re.MULTILINE)}
+    assert list(rows) == list(CONFIG_KEYS)
+    defaults = tomllib.loads((ROOT / "data" / "study.toml").read_text(encoding="utf-8"))
+    for key, row in rows.items():
+        bounds = re.search(r"(whole number|number) in [\[(](\S+), (\S+)\]", row)
+        if not bounds:
+            continue
+        high = float(bounds[3])
+        step = 1 if bounds[1] == "whole number" else 0.5
+        top = int(high) if step == 1 else high
+        assert getattr(load_config(overrides={key: top}), key) == top, f"{key}: the stated maximum is refused"
+        with pytest.raises(ConfigError):
+            load_config(overrides={key: top + step})
+        assert f"`{defaults[key]}`" in row, f"{key}: the default is not {defaults[key]}"
+
+
+def test_the_config_reference_refuses_a_parser_it_cannot_describe(monkeypatch: pytest.MonkeyPatch) -> None:
+    from evorobogami.study import config
+
+    monkeypatch.setitem(config._PARSERS, "seed", lambda value: value)
+    with pytest.raises(reference.GeneratorError, match=r"lambda.*is not described"):
+        reference.config_reference()
+
+
+def test_the_events_reference_has_every_kind_and_field() -> None:
+    from evorobogami.study.events import EVENT_TYPES, FORMAT_VERSION
+
+    text = reference.events_reference()
+    assert f"format version: **{FORMAT_VERSION}**" in text
+    for kind, cls in EVENT_TYPES.items():
+        section = text.split(f"### `{kind}`", 1)[1].split("### ", 1)[0]
+        for f in fields(cls):
+            if f.name != "time":
+                assert f"`{f.name}`" in section, f"{kind}.{f.name} is not in the reference"
+
+
+def test_every_marker_expands_and_an_unknown_one_fails() -> None:
+    for path in doc_files():
+        text = path.read_text(encoding="utf-8")
+        expanded = reference.expand(text)
+        assert "<!-- generated:" not in expanded, path
+    with pytest.raises(reference.GeneratorError, match="unknown marker"):
+        reference.expand("<!-- generated: nothing-like-this -->")
+
+
+def test_docstrings_become_markdown() -> None:
+    text = reference.rst_to_markdown("Keys::\n\n    a = 1\n    b = 2\n\nUse ``a``.\n")
+    assert text == "Keys:\n\n```text\na = 1\nb = 2\n```\n\nUse `a`.\n"
+
+
+# ---------------------------------------------------------------- the front page and the project files
+
+
+def test_the_readme_is_a_short_front_page_whose_links_and_pictures_exist() -> None:
+    text = README.read_text(encoding="utf-8")
+    assert len(text.splitlines()) <= 200
+    targets = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text) + re.findall(r'<img src="([^"]+)"', text)
+    local = [target for target in targets if not re.match(r"[a-z]+:", target)]
+    assert any(target.endswith(".gif") for target in local) and any(target.endswith(".png") for target in local)
+    assert sum(target.startswith("docs/") and target.endswith(".md") for target in local) >= 5
+    for target in local:
+        assert (ROOT / target).exists(), f"README.md links to {target}, which does not exist"
+
+
+def test_nothing_reads_as_a_work_log() -> None:
+    for path in [*doc_files(), ROOT / "CHANGELOG.md"]:
+        for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            assert not WORK_LOG.search(line), f"{path.relative_to(ROOT)}:{number}: {line.strip()}"
+
+
+def test_version_matches_the_changelog_and_the_citation(capsys: pytest.CaptureFixture[str]) -> None:
+    changelog = (ROOT / "CHANGELOG.md").read_text(encoding="utf-8")
+    newest = re.search(r"^## \[(\d+\.\d+\.\d+)\] - \d{4}-\d{2}-\d{2}$", changelog, flags=re.MULTILINE)
+    assert newest, "CHANGELOG.md has no released version"
+    with pytest.raises(SystemExit) as exit_info:
+        build_parser().parse_args(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"evorobogami {newest[1]}"
+    assert importlib.metadata.version("evorobogami") == newest[1]
+    citation = yaml.safe_load((ROOT / "CITATION.cff").read_text(encoding="utf-8"))
+    assert str(citation["version"]) == newest[1]
+    assert citation["preferred-citation"]["doi"] == "10.1145/3512290.3528867"
+    assert (ROOT / "LICENSE").read_text(encoding="utf-8").startswith("MIT License")
+
+
+def test_the_site_config_names_every_page_and_builds_offline() -> None:
+    config = yaml.safe_load((ROOT / "mkdocs.yml").read_text(encoding="utf-8"))
+    assert config["theme"]["font"] is False  # no web fonts fetched at build or view time
+
+    def pages(nav: object) -> list[str]:
+        if isinstance(nav, str):
+            return [nav]
+        if isinstance(nav, list):
+            return [page for item in nav for page in pages(item)]
+        if isinstance(nav, dict):
+            return [page for value in nav.values() for page in pages(value)]
+        return []
+
+    named = set(pages(config["nav"]))
+    on_disk = {str(path.relative_to(DOCS)) for path in DOCS.rglob("*.md")}
+    assert named == on_disk
