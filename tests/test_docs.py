@@ -222,7 +222,7 @@ def test_the_events_reference_has_every_kind_and_field() -> None:
     text = reference.events_reference()
     assert f"format version: **{FORMAT_VERSION}**" in text
     for kind, cls in EVENT_TYPES.items():
-        section = text.split(f"### `{kind}`", 1)[1].split("### ", 1)[0]
+        section = text.split(f"#### `{kind}`", 1)[1].split("#### ", 1)[0]
         for f in fields(cls):
             if f.name != "time":
                 assert f"`{f.name}`" in section, f"{kind}.{f.name} is not in the reference"
@@ -254,6 +254,21 @@ def test_the_readme_is_a_short_front_page_whose_links_and_pictures_exist() -> No
     assert sum(target.startswith("docs/") and target.endswith(".md") for target in local) >= 5
     for target in local:
         assert (ROOT / target).exists(), f"README.md links to {target}, which does not exist"
+
+
+def test_every_picture_has_a_caption_with_its_command_machine_and_date() -> None:
+    for path in doc_files():
+        if path == README:
+            continue
+        paragraphs = re.split(r"\n\s*\n", path.read_text(encoding="utf-8"))
+        for index, paragraph in enumerate(paragraphs):
+            if paragraph.startswith("!["):
+                caption = paragraphs[index + 1] if index + 1 < len(paragraphs) else ""
+                where = f"{path.relative_to(ROOT)}: {paragraph[:60]}"
+                assert caption.startswith("*") and caption.rstrip().endswith("*"), f"{where}: no caption"
+                assert "`evorobogami " in caption or "`tmux " in caption, f"{where}: the caption names no command"
+                assert "2-core VM" in caption, f"{where}: the caption names no machine"
+                assert re.search(r"\b20\d\d-\d\d-\d\d\b", caption), f"{where}: the caption has no date"
 
 
 def test_nothing_reads_as_a_work_log() -> None:

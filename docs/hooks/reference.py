@@ -284,7 +284,7 @@ def events_reference() -> str:
     for kind, cls in events.EVENT_TYPES.items():
         own = cls.__doc__ or ""
         doc = None if own.startswith(cls.__name__ + "(") else inspect.cleandoc(own)  # dataclass's own signature
-        parts += [f"### `{kind}`", "", f"`{cls.__module__.replace('evorobogami.', '')}.{cls.__name__}`"
+        parts += [f"#### `{kind}`", "", f"`{cls.__module__.replace('evorobogami.', '')}.{cls.__name__}`"
                   + (f": {_inline(doc)}" if doc else ""), ""]
         rows = _field_rows(cls, skip=("time",))
         if rows:
