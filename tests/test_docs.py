@@ -271,6 +271,11 @@ def test_every_picture_has_a_caption_with_its_command_machine_and_date() -> None
                 assert re.search(r"\b20\d\d-\d\d-\d\d\b", caption), f"{where}: the caption has no date"
 
 
+def test_the_readme_says_what_each_subcommand_is_for() -> None:
+    rows = re.findall(r"^\| `evorobogami ([\w-]+)` \| .+ \|$", README.read_text(encoding="utf-8"), flags=re.MULTILINE)
+    assert rows == list(reference.subcommands())
+
+
 def test_nothing_reads_as_a_work_log() -> None:
     for path in [*doc_files(), ROOT / "CHANGELOG.md"]:
         for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
