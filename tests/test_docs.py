@@ -228,6 +228,20 @@ def test_the_events_reference_has_every_kind_and_field() -> None:
                 assert f"`{f.name}`" in section, f"{kind}.{f.name} is not in the reference"
 
 
+def test_the_capture_log_example_is_read_by_the_log_parser() -> None:
+    import json
+
+    from evorobogami.study.events import EVENT_TYPES, SessionStart, format_version_problem, parse_event
+
+    lines = (DOCS / "reference" / "formats.md").read_text(encoding="utf-8").splitlines()
+    start = lines.index("<!-- capture-log-example -->")
+    (block,) = [b for b in code_blocks(DOCS / "reference" / "formats.md") if b.line == start + 2]
+    events = [parse_event(json.loads(line)) for line in block.text.splitlines()]
+    assert isinstance(events[0], SessionStart) and format_version_problem(events[0]) is None
+    assert {event.KIND for event in events} <= set(EVENT_TYPES)
+    assert [event.to_json() for event in events] == [json.loads(line) for line in block.text.splitlines()]
+
+
 def test_every_marker_expands_and_an_unknown_one_fails() -> None:
     for path in doc_files():
         text = path.read_text(encoding="utf-8")
