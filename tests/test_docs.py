@@ -242,6 +242,20 @@ def test_the_capture_log_example_is_read_by_the_log_parser() -> None:
     assert [event.to_json() for event in events] == [json.loads(line) for line in block.text.splitlines()]
 
 
+@pytest.mark.parametrize(("page", "kind"), [("study/config.md", "study"), ("analysis.md", "campaign")])
+def test_the_toml_examples_load(page: str, kind: str, tmp_path: Path) -> None:
+    from evorobogami.evolution.campaign import load_campaign
+    from evorobogami.study.config import load_config
+
+    blocks = [block for block in code_blocks(DOCS / page) if block.lang == "toml"]
+    assert blocks
+    for number, block in enumerate(blocks):
+        path = tmp_path / f"example-{number}.toml"
+        path.write_text(block.text, encoding="utf-8")
+        loaded = load_config(path) if kind == "study" else load_campaign(path)
+        assert loaded is not None
+
+
 def test_every_marker_expands_and_an_unknown_one_fails() -> None:
     for path in doc_files():
         text = path.read_text(encoding="utf-8")
