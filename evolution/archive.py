@@ -188,6 +188,46 @@ def archive_to_json(archive: GridArchive, **header: Any) -> dict[str, Any]:
     }
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def archive_json_problem(document: Any) -> str | None:
+    """What makes ``document`` not an ``archive_to_json`` document (None: it is one), for a one-line message.
+
+    The analysis reads a final archive handed over with a run folder: each elite's cell must lie in the grid
+    and its numbers be numbers, so a hand-edited file is refused by name instead of failing deep in a plot.
+    """
+    if not isinstance(document, dict):
+        return "not a JSON object"
+    if document.get("dims", list(ARCHIVE_DIMS)) != list(ARCHIVE_DIMS):
+        return f"'dims' is {document.get('dims')!r}, not {list(ARCHIVE_DIMS)}"
+    elites = document.get("elites")
+    if not isinstance(elites, list):
+        return f"'elites' is {type(elites).__name__}, not a list"
+    for number, elite in enumerate(elites):
+        where = f"elite {number}"
+        if not isinstance(elite, dict):
+            return f"{where} is not a JSON object"
+        cell = elite.get("cell")
+        if not (isinstance(cell, list) and len(cell) == len(ARCHIVE_DIMS)
+                and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c < d
+                        for c, d in zip(cell, ARCHIVE_DIMS, strict=True))):
+            return f"{where}: 'cell' {cell!r} is not a cell of the {ARCHIVE_DIMS[0]}x{ARCHIVE_DIMS[1]} grid"
+        if not _is_number(elite.get("fitness")):
+            return f"{where}: 'fitness' {elite.get('fitness')!r} is not a number"
+        for key in ("features", "genome"):
+            values = elite.get(key)
+            if not (isinstance(values, list) and all(_is_number(v) for v in values)):
+                return f"{where}: '{key}' is not a list of numbers"
+        if not isinstance(elite.get("design"), dict):
+            return f"{where}: 'design' is not a JSON object"
+    if "iteration" in document and not (isinstance(document["iteration"], int)
+                                        and not isinstance(document["iteration"], bool)):
+        return f"'iteration' {document['iteration']!r} is not a whole number"
+    return None
+
+
 def fitness_grid(archive_json: dict[str, Any]) -> np.ndarray:
     """(20, 20) fitness per cell from an ``archive_to_json`` document; NaN for empty cells."""
     dims = tuple(archive_json.get("dims", ARCHIVE_DIMS))
@@ -196,3 +236,76 @@ def fitness_grid(archive_json: dict[str, Any]) -> np.ndarray:
         i, j = elite["cell"]
         grid[i, j] = elite["fitness"]
     return grid
+
+
+# ---------------------------------------------------------------- the archive in a checkpoint (data only)
+
+ARCHIVE_STATE_PREFIX = "archive."
+
+
+class ArchiveStateError(ValueError):
+    """A checkpoint's archive arrays or fields that do not make an archive of this code's shape."""
+
+
+def archive_state(archive: GridArchive) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The archive as JSON-able fields and arrays (``ARCHIVE_STATE_PREFIX`` + field name), for a checkpoint.
+
+    Arrays hold every stored field of every elite in pyribs' storage order (the
+    order elites were first placed), so ``restore_archive`` rebuilds the same
+    store; the running sum of objectives that pyribs keeps (its QD-score and
+    mean come from it, not from a fresh sum) and its own generator's state are
+    fields, so a resumed run's metrics are the same bits as an uninterrupted one's.
+    """
+    data = archive.data()  # pyribs' storage order
+    arrays = {ARCHIVE_STATE_PREFIX + name: np.ascontiguousarray(values) for name, values in data.items()}
+    stats = archive.stats
+    fields = {
+        "elites": len(archive),
+        "objective_sum": float(archive._objective_sum),  # pyribs keeps it incrementally; no public accessor
+        "obj_max": None if stats.obj_max is None else float(stats.obj_max),
+        "qd_score": float(stats.qd_score),
+        "rng_state": archive._rng.bit_generator.state,
+    }
+    return fields, arrays
+
+
+def restore_archive(fields: dict[str, Any], arrays: dict[str, np.ndarray]) -> GridArchive:
+    """The archive ``archive_state`` described; ArchiveStateError names what does not fit."""
+    archive = make_archive()
+    expected = archive.dtypes
+    count = fields.get("elites")
+    if isinstance(count, bool) or not isinstance(count, int) or not 0 <= count <= archive.cells:
+        raise ArchiveStateError(f"elite count {count!r} is not in [0, {archive.cells}]")
+    columns: dict[str, np.ndarray] = {}
+    for name, dtype in expected.items():
+        values = arrays.get(ARCHIVE_STATE_PREFIX + name)
+        if values is None:
+            raise ArchiveStateError(f"the array {name!r} is missing")
+        if values.dtype != np.dtype(dtype) or len(values) != count:
+            raise ArchiveStateError(f"the array {name!r} is {values.dtype}[{len(values)}], "
+                                    f"not {np.dtype(dtype)}[{count}]")
+        columns[name] = values
+    shapes = {"solution": (count, GENOME_LENGTH), "measures": (count, len(ARCHIVE_DIMS))}
+    for name, values in columns.items():
+        if values.shape != shapes.get(name, (count,)):
+            raise ArchiveStateError(f"the array {name!r} has shape {values.shape}")
+    index = columns.pop("index")
+    if count and (index.min() < 0 or index.max() >= archive.cells or len(np.unique(index)) != count):
+        raise ArchiveStateError("the cell indices are out of range or repeated")
+    # One at a time, in the saved order: pyribs' storage order (its occupied list) is then the same as before.
+    for row in range(count):
+        archive._store.add(index[row:row + 1], {name: values[row:row + 1] for name, values in columns.items()})
+    try:
+        objective_sum = float(fields["objective_sum"])
+        if count:
+            best = int(index[int(np.argmax(columns["objective"]))])
+            archive._stats_update(np.asarray(objective_sum, dtype=expected["objective"]), best)
+        archive._rng.bit_generator.state = fields["rng_state"]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ArchiveStateError(f"bad field {exc}") from exc
+    stats = archive.stats
+    saved = (fields.get("obj_max"), fields.get("qd_score"))
+    now = (None if stats.obj_max is None else float(stats.obj_max), float(stats.qd_score))
+    if saved != now:
+        raise ArchiveStateError(f"best fitness and QD-score {saved} do not match the elites' {now}")
+    return archive

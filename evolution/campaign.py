@@ -280,10 +280,12 @@ def run_campaign(
     evaluator: Evaluator | None = None,
     progress: bool = True,
     notify: Callable[[str], None] | None = None,
+    trust_pickle: bool = False,
 ) -> CampaignSummary:
     """Run every (environment, condition, repeat) not yet finished; see the module docstring.
 
-    ``notify`` receives each run's notes (``run_map_elites``; they name the run's files).
+    ``notify`` receives each run's notes (``run_map_elites``; they name the run's files); ``trust_pickle``
+    lets an interrupted run resume from a checkpoint of version 1 or 2 (a pickle).
     """
     from tqdm import tqdm
 
@@ -302,7 +304,7 @@ def run_campaign(
                 run, path = item
                 run_map_elites(run, path, evaluator=evaluator, resume=True,
                                progress=progress and config.parallel_runs == 1,
-                               notify=notify)
+                               notify=notify, trust_pickle=trust_pickle)
                 bar.update(1)
 
             if config.parallel_runs == 1:

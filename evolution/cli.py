@@ -58,6 +58,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     again.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     again.add_argument("--restart", action="store_true",
                        help="delete the run in --out (its metrics, checkpoints and archive) and start it again")
+    evolve.add_argument("--trust-pickle", action="store_true", dest="trust_pickle",
+                        help="with --resume: read a checkpoint of version 1 or 2 (a pickle, which can run any code "
+                        "when read; only for a run folder you trust)")
     evolve.add_argument("--no-progress", action="store_true", help="no progress bar")
     evolve.set_defaults(handler=run_evolve)
 
@@ -67,6 +70,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     engine = experiment.add_mutually_exclusive_group()
     engine.add_argument("--workers", type=int, help="local worker processes (overrides the config)")
     engine.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address (overrides the config)")
+    experiment.add_argument("--trust-pickle", action="store_true", dest="trust_pickle",
+                            help="resume interrupted runs from checkpoints of version 1 or 2 (pickles, which can "
+                            "run any code when read; only for run folders you trust)")
     experiment.add_argument("--no-progress", action="store_true", help="no progress bars")
     experiment.set_defaults(handler=run_experiment)
 
@@ -137,7 +143,8 @@ def run_evolve(args: argparse.Namespace) -> int:
         print(f"evolve: {config.env} {config.label} seed {config.seed}, {config.iterations} iterations of "
               f"{config.batch_size}, evaluations on {evaluator.description}, into {args.out}")
         result = run_map_elites(config, args.out, evaluator=evaluator, resume=args.resume, restart=args.restart,
-                                progress=not args.no_progress, notify=_note("evolve"))
+                                progress=not args.no_progress, notify=_note("evolve"),
+                                trust_pickle=args.trust_pickle)
     metrics = result.metrics
     print(
         f"{config.env} {config.label}: {result.iteration} iterations, {result.evaluations} evaluations "
@@ -164,7 +171,7 @@ def run_experiment(args: argparse.Namespace) -> int:
               f"{len(config.conditions)} conditions x {config.repeats} repeats) into {out}, "
               f"evaluations on {evaluator.description}")
         summary = run_campaign(config, out, evaluator=evaluator, progress=not args.no_progress,
-                               notify=_note("experiment"))
+                               notify=_note("experiment"), trust_pickle=args.trust_pickle)
     print(f"experiment {config.name}: {summary.started} runs started, {summary.resumed} resumed, "
           f"{summary.skipped} already finished; analyse with: evorobogami analyze {out} --out REPORT_DIR")
     return 0

@@ -20,7 +20,7 @@ the genes its design uses (the first ``len(allele_paths(design))``; the tail of
 the 53 is ignored by the decoder). ``human_ancestor`` is whether any human seed
 is among its ancestors at all (the OR over its parents).
 
-State for resume (``LineageState``, pickled in the run's checkpoint): the next
+State for resume (``LineageState``, kept as data in the run's checkpoint): the next
 id, the id of each cell's elite, h and the human-ancestor flag of the current
 elites (the only possible parents), and the length of ``lineage.csv``; the file
 is cut back to that length on resume, as ``metrics.csv`` is, so a resumed run's
@@ -37,7 +37,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,7 +48,8 @@ from evorobogami.evolution.archive import elites_by_index
 from evorobogami.evolution.errors import RunDirectoryError
 from evorobogami.evolution.evaluation import Evaluation
 from evorobogami.evolution.operators import VariationTrace
-from evorobogami.evolution.run_folder import LINEAGE_FILE
+from evorobogami.evolution.run_folder import LINEAGE_FILE, RunFolder, read_csv_rows
+from evorobogami.files import decode_user_text
 from evorobogami.sim.design import allele_paths, design_from_genome
 
 LINEAGE_COLUMNS = ("id", "iteration", "parents", "operator", "origin", "fitness", "cell", "entered", "human_share",
@@ -66,6 +66,48 @@ class LineageState:
     shares: dict[int, np.ndarray] = field(default_factory=dict)  # elite id -> h per gene
     human_ancestor: dict[int, bool] = field(default_factory=dict)  # elite id -> any human seed among its ancestors
     file_offset: int = 0
+
+    def to_data(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """JSON-able fields and arrays for a checkpoint (the tables as pairs, in their order)."""
+        ids = list(self.shares)
+        shares = np.array([self.shares[i] for i in ids], dtype=float) if ids else np.zeros((0, 0))
+        fields = {"next_id": self.next_id, "cell_elite": [[cell, elite] for cell, elite in self.cell_elite.items()],
+                  "share_ids": ids, "human_ancestor": [[elite, flag] for elite, flag in self.human_ancestor.items()],
+                  "file_offset": self.file_offset}
+        return fields, {LINEAGE_SHARES_ARRAY: shares}
+
+    @staticmethod
+    def from_data(fields: dict[str, Any], arrays: dict[str, np.ndarray]) -> LineageState:
+        """The state ``to_data`` described; ValueError names what does not fit."""
+        try:
+            ids = [_whole(i) for i in fields["share_ids"]]
+            shares = arrays[LINEAGE_SHARES_ARRAY]
+            if shares.dtype != np.float64 or shares.ndim != 2 or len(shares) != len(ids):
+                raise ValueError(f"the shares array is {shares.dtype}{list(shares.shape)} for {len(ids)} elites")
+            return LineageState(
+                next_id=_whole(fields["next_id"]),
+                cell_elite={_whole(cell): _whole(elite) for cell, elite in fields["cell_elite"]},
+                shares={elite: shares[row].copy() for row, elite in enumerate(ids)},
+                human_ancestor={_whole(elite): _flag(flag) for elite, flag in fields["human_ancestor"]},
+                file_offset=_whole(fields["file_offset"]),
+            )
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"bad lineage field {exc}") from exc
+
+
+LINEAGE_SHARES_ARRAY = "lineage.shares"
+
+
+def _whole(value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(f"{value!r} is not a whole number")
+    return value
+
+
+def _flag(value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ValueError(f"{value!r} is not true or false")
+    return value
 
 
 @dataclass(frozen=True)
@@ -99,16 +141,15 @@ class Lineage:
     """Keeps a run's lineage; the run calls ``initial`` or ``children``, then ``settle`` after inserting."""
 
     def __init__(self, folder: Path, state: LineageState | None = None) -> None:
-        self.path = Path(folder) / LINEAGE_FILE
+        self.folder = RunFolder(folder)
+        self.path = self.folder.file(LINEAGE_FILE)
         self.state = state if state is not None else LineageState()
 
     # ------------------------------------------------------------ the file
 
     def cut_file(self) -> None:
         """Drop the rows after the checkpoint's point (the iteration being redone)."""
-        if not self.path.is_file() or self.path.stat().st_size < self.state.file_offset:
-            raise RunDirectoryError(f"{self.path} is shorter than its checkpoint says; the run folder was changed")
-        os.truncate(self.path, self.state.file_offset)
+        self.folder.cut_file(LINEAGE_FILE, self.state.file_offset)
 
     # ------------------------------------------------------------ batches
 
@@ -215,8 +256,50 @@ class Lineage:
         fresh = self.state.file_offset == 0
         if fresh:
             data = (",".join(LINEAGE_COLUMNS) + "\n").encode() + data
-        with open(self.path, "wb" if fresh else "ab") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
+        self.folder.append_bytes(LINEAGE_FILE, data, create=fresh)
         self.state.file_offset += len(data)
+
+
+def read_lineage_rows(run_dir: Path, *, up_to: int | None = None) -> list[dict[str, Any]]:
+    """``lineage.csv`` (its first ``up_to`` bytes) as typed rows; any row that does not parse names its line.
+
+    Keys are ``LINEAGE_COLUMNS``: ids, iteration and cell as int, parents a tuple of ids, fitness a float (NaN
+    for a failed evaluation), entered and human_ancestor bool, human_share a float.
+    """
+    folder = RunFolder(run_dir)
+    path = folder.file(LINEAGE_FILE)
+    data = folder.read_bytes(LINEAGE_FILE, what="lineage file")
+    if up_to is not None:
+        if len(data) < up_to:
+            raise RunDirectoryError(f"{path} is shorter than its checkpoint says; the run folder was changed")
+        data = data[:up_to]
+    if not data:
+        return []
+    text = decode_user_text(data, where=f"lineage file {path}", error=RunDirectoryError)
+    typed = []
+    for line, row in read_csv_rows(text, path=path, columns=LINEAGE_COLUMNS):
+        cells = dict(zip(LINEAGE_COLUMNS, row, strict=True))
+        try:
+            typed.append({
+                "id": int(cells["id"]), "iteration": int(cells["iteration"]),
+                "parents": tuple(int(p) for p in cells["parents"].split(";") if p),
+                "operator": _choice(cells["operator"], OPERATORS), "origin": cells["origin"],
+                "fitness": float(cells["fitness"]) if cells["fitness"] else math.nan, "cell": int(cells["cell"]),
+                "entered": _bit(cells["entered"]), "human_share": float(cells["human_share"]),
+                "human_ancestor": _bit(cells["human_ancestor"]),
+            })
+        except ValueError as exc:
+            raise RunDirectoryError(f"{path} line {line}: {exc}") from None
+    return typed
+
+
+def _choice(value: str, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise ValueError(f"{value[:40]!r} is not one of {', '.join(allowed)}")
+    return value
+
+
+def _bit(value: str) -> bool:
+    if value not in ("0", "1"):
+        raise ValueError(f"{value[:40]!r} is not 0 or 1")
+    return value == "1"

@@ -40,9 +40,9 @@ from evorobogami.evolution.archive import (
 )
 from evorobogami.evolution.errors import EvolutionError, RunConfigError, RunDirectoryError
 from evorobogami.evolution.evaluation import Evaluator, SerialEvaluator
-from evorobogami.evolution.lineage import Batch, Lineage
+from evorobogami.evolution.lineage import Batch, Lineage, read_lineage_rows
 from evorobogami.evolution.operators import VariationParams, VariationTrace, make_children
-from evorobogami.evolution.run_folder import RUN_FILE, RunFolder, RunState
+from evorobogami.evolution.run_folder import RUN_FILE, Checkpoint, RunFolder, RunState
 from evorobogami.evolution.seeding import HumanDesign, default_cap, initial_population, load_designs, select_humans
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
@@ -220,6 +220,10 @@ class _Run:
             raise RunDirectoryError(
                 f"{self.folder} is already at iteration {state.iteration}; ask for at least that many iterations"
             )
+        # Every row the checkpoint covers must parse: an edited one would otherwise be kept and refused later.
+        self.folder.read_metrics(up_to=state.metrics_offset)
+        if state.lineage is not None and state.lineage.file_offset:
+            read_lineage_rows(self.folder.path, up_to=state.lineage.file_offset)
         self.folder.cut_metrics(state.metrics_offset)
         if state.lineage is not None:
             self.lineage = Lineage(self.folder.path, state.lineage)
@@ -310,6 +314,21 @@ def check_run_folder(config: RunConfig, out_dir: str | Path, *, resume: bool = F
     return "start"  # killed during the initial population: nothing was computed yet
 
 
+def _check_checkpoint_settings(folder: RunFolder, config: RunConfig, checkpoint: Checkpoint) -> None:
+    """The run's settings (``run.json``, as ``config`` holds them) must be those its checkpoint was made with."""
+    try:
+        made_with = RunConfig.from_dict(checkpoint.config)
+    except RunConfigError as exc:
+        raise RunDirectoryError(f"{folder}: its checkpoint holds bad settings ({exc})") from exc
+    different = made_with.differences(config)
+    if different:
+        key = different[0]
+        raise RunDirectoryError(
+            f"{folder.file(RUN_FILE)} says {key}={config.to_dict()[key]!r} but the checkpoint was made with "
+            f"{key}={made_with.to_dict()[key]!r}; the run folder was changed (restore {RUN_FILE}, or --restart)"
+        )
+
+
 def run_map_elites(
     config: RunConfig,
     out_dir: str | Path,
@@ -319,16 +338,20 @@ def run_map_elites(
     restart: bool = False,
     progress: bool = False,
     notify: Callable[[str], None] | None = None,
+    trust_pickle: bool = False,
 ) -> RunResult:
     """Run (``resume``: continue; ``restart``: delete and start again) MAP-Elites into ``out_dir``.
 
     ``notify`` receives a line for anything the user should know that is not an
     error (a damaged checkpoint replaced by the previous one); the same lines
-    are in ``RunResult.notes``. See the module docstring.
+    are in ``RunResult.notes``. ``trust_pickle``: a checkpoint of version 1 or 2
+    (a pickle, which runs code when read) may be read. See the module docstring.
     """
     folder = RunFolder(out_dir)
     how = check_run_folder(config, folder.path, resume=resume, restart=restart)
-    checkpoint = folder.load_checkpoint() if how == "resume" else None
+    checkpoint = folder.load_checkpoint(trust_pickle=trust_pickle) if how == "resume" else None
+    if checkpoint is not None:
+        _check_checkpoint_settings(folder, config, checkpoint)
     notes = (checkpoint.note,) if checkpoint is not None and checkpoint.note else ()
     for note in notes:
         if notify is not None:

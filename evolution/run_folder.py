@@ -8,15 +8,20 @@ A run lives in one folder:
   version, recorded fitness) then random genomes.
 - ``metrics.csv``: one row per iteration (0 = the initial population), appended
   and fsynced as it happens: ``METRIC_COLUMNS``.
-- ``checkpoint.pkl``: after every iteration, written atomically (a temporary
-  file, fsync, ``os.replace``, fsync of the folder): a header line with the
-  payload's length and sha256, then the pickled payload: the pyribs archive
-  object itself, the numpy generator's state (the run's only random state,
-  see ``evolution.operators``), the iteration, the counters and the length of
-  ``metrics.csv`` at that point. The checkpoint it replaces is kept as
-  ``checkpoint.previous.pkl``, so a damaged last checkpoint (the checksum does
-  not match) falls back one iteration; the iteration is redone with the same
-  random draws, so the run still ends bit for bit as an uninterrupted one.
+- ``checkpoint.ckpt``: after every iteration, written atomically (a temporary
+  file, fsync, ``os.replace``, fsync of the folder): a header line
+  ``evorobogami-checkpoint 3 LENGTH SHA256`` then LENGTH bytes of ``.npz``
+  (numpy's uncompressed zip of arrays, read with ``allow_pickle=False``): the
+  archive's stored fields per elite (``evolution.archive.archive_state``), the
+  lineage's per-gene human shares, and ``document``, the UTF-8 JSON of
+  everything else: the run's settings, the iteration, the counters, the length
+  of ``metrics.csv`` and ``lineage.csv`` at that point, the numpy generator's
+  state (the run's only random state, see ``evolution.operators``) and the
+  archive's own. It holds data only: reading one never runs code. The
+  checkpoint it replaces is kept as ``checkpoint.previous.ckpt``, so a damaged
+  last checkpoint (the checksum does not match) falls back one iteration, with
+  a note saying so; the iteration is redone with the same random draws, so the
+  run still ends bit for bit as an uninterrupted one.
 - ``archive.json``: when the run reaches its last iteration, every elite's
   cell, fitness, features, genome and design JSON (``evolution.archive``).
 - ``lineage.csv``: every evaluated design's id, parents, operator and
@@ -24,8 +29,19 @@ A run lives in one folder:
   cut back (to the checkpoint's ``lineage.file_offset``) by
   ``evolution.lineage``; its state is in the checkpoint.
 
-Every file is read as a user's file (``evorobogami.files``): a damaged or
-hand-edited one is a ``RunDirectoryError`` naming it, never a traceback.
+Checkpoint versions 1 (a bare pickle) and 2 (the header, then a pickle) were
+``checkpoint.pkl`` and ``checkpoint.previous.pkl``. Unpickling runs whatever
+code the file names, and run folders are handed from one researcher to
+another, so they are read only when the caller says it trusts the folder
+(``evolve --resume --trust-pickle``); the next checkpoint is written as
+version 3.
+
+On resume the checkpoint's settings must be ``run.json``'s, and every row of
+``metrics.csv`` and ``lineage.csv`` it covers must parse; otherwise the
+folder was changed and is refused. Every file is read as a user's file
+(``evorobogami.files``) and no symbolic link inside the folder is followed: a
+damaged, hand-edited or linked one is a ``RunDirectoryError`` naming it,
+never a traceback.
 """
 
 from __future__ import annotations
@@ -36,6 +52,9 @@ import io
 import json
 import os
 import pickle
+import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -43,7 +62,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from evorobogami.evolution.errors import RunDirectoryError
-from evorobogami.files import MIB, atomic_write_bytes, nan_to_none, read_user_bytes, read_user_json, read_user_text
+from evorobogami.files import (
+    MIB,
+    atomic_write_bytes,
+    decode_user_text,
+    nan_to_none,
+    open_in_folder,
+    parse_user_json,
+    read_user_bytes,
+    read_user_json,
+    refuse_links,
+)
 
 if TYPE_CHECKING:  # pyribs (and numba under it) takes seconds to import: not needed to refuse a bad folder
     from ribs.archives import GridArchive
@@ -53,18 +82,26 @@ if TYPE_CHECKING:  # pyribs (and numba under it) takes seconds to import: not ne
 RUN_FILE = "run.json"
 SEEDS_FILE = "seeds.json"
 METRICS_FILE = "metrics.csv"
-CHECKPOINT_FILE = "checkpoint.pkl"
-PREVIOUS_CHECKPOINT_FILE = "checkpoint.previous.pkl"
+CHECKPOINT_FILE = "checkpoint.ckpt"
+PREVIOUS_CHECKPOINT_FILE = "checkpoint.previous.ckpt"
+PICKLE_CHECKPOINT_FILE = "checkpoint.pkl"  # versions 1 and 2
+PREVIOUS_PICKLE_CHECKPOINT_FILE = "checkpoint.previous.pkl"
 ARCHIVE_FILE = "archive.json"
 LINEAGE_FILE = "lineage.csv"
-RUN_FILES = (RUN_FILE, SEEDS_FILE, METRICS_FILE, CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE, ARCHIVE_FILE, LINEAGE_FILE)
+CHECKPOINT_FILES = (CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE, PICKLE_CHECKPOINT_FILE, PREVIOUS_PICKLE_CHECKPOINT_FILE)
+RUN_FILES = (RUN_FILE, SEEDS_FILE, METRICS_FILE, *CHECKPOINT_FILES, ARCHIVE_FILE, LINEAGE_FILE)
 
 RUN_FORMAT = "evorobogami-run"
 CHECKPOINT_FORMAT = "evorobogami-checkpoint"
 FORMAT_VERSION = 1
-# Version 1 was the bare pickle; version 2 puts "evorobogami-checkpoint 2 LENGTH SHA256\n" before it.
-CHECKPOINT_VERSION = 2
-_CHECKPOINT_MAGIC = CHECKPOINT_FORMAT.encode() + b" "
+# Version 1 was the bare pickle, version 2 the header then a pickle, version 3 the header then an .npz.
+CHECKPOINT_VERSION = 3
+PICKLE_CHECKPOINT_VERSIONS = (1, 2)
+CHECKPOINT_MAGIC = CHECKPOINT_FORMAT.encode() + b" "
+_DOCUMENT_ARRAY = "document"
+# A last checkpoint -> the one its save keeps: a missing last one beside its previous one is worth a note.
+_NEWER_OF = {CHECKPOINT_FILE: PREVIOUS_CHECKPOINT_FILE, PICKLE_CHECKPOINT_FILE: PREVIOUS_PICKLE_CHECKPOINT_FILE}
+_PICKLE_MAGIC = b"\x80"  # every pickle of protocol 2 or later starts with PROTO
 
 # Limits for reading the folder's own files back: far above what a run writes
 # (2000 iterations of metrics are ~0.4 MB, a full 20x20 archive ~1.5 MB).
@@ -105,7 +142,21 @@ class RunState:
 @dataclass(frozen=True)
 class Checkpoint:
     state: RunState
-    note: str | None  # set when the last checkpoint was unusable and the previous one was taken
+    config: dict[str, Any]  # the settings the checkpoint was made with
+    note: str | None  # set when the last checkpoint was unusable and an older one was taken
+
+
+class PickleCheckpointError(RunDirectoryError):
+    """A version 1 or 2 checkpoint (a pickle) met without ``trust_pickle``: never fallen back from, never read."""
+
+
+@contextmanager
+def writing(path: Path) -> Iterator[None]:
+    """An ``OSError`` while writing ``path`` (a full disk, a read-only folder) as one line naming it."""
+    try:
+        yield
+    except OSError as exc:
+        raise RunDirectoryError(f"cannot write {exc.filename or path}: {exc.strerror or exc}") from exc
 
 
 class RunFolder:
@@ -129,7 +180,7 @@ class RunFolder:
         return [name for name in RUN_FILES if self.file(name).exists()]
 
     def has_checkpoint(self) -> bool:
-        return self.file(CHECKPOINT_FILE).exists() or self.file(PREVIOUS_CHECKPOINT_FILE).exists()
+        return any(os.path.lexists(self.file(name)) for name in CHECKPOINT_FILES)
 
     def has_results(self) -> bool:
         """Whether anything computed is saved: a checkpoint, a final archive or a metrics row."""
@@ -168,9 +219,49 @@ class RunFolder:
             raise RunDirectoryError(f"cannot make run folder {self.path}: {exc.strerror or exc}") from exc
 
     def remove_run(self) -> None:
-        """Delete the run's files (only those this module names), for an explicit restart."""
+        """Delete the run's files (only those this module names), for an explicit restart.
+
+        A link among them is removed itself (``unlink`` never follows one): what it pointed at is untouched.
+        """
         for name in RUN_FILES:
-            self.file(name).unlink(missing_ok=True)
+            with writing(self.file(name)):
+                self.file(name).unlink(missing_ok=True)
+
+    def open_file(self, name: str, flags: int) -> int:
+        """A descriptor on one of the folder's files, no link followed (``RunDirectoryError`` names one)."""
+        path = self.file(name)
+        with writing(path):
+            return open_in_folder(path, flags, root=self.path, what="a run file", error=RunDirectoryError)
+
+    def append_bytes(self, name: str, data: bytes, *, create: bool = False) -> None:
+        """Append ``data`` to a file of the folder and fsync it (``create``: start the file, replacing it)."""
+        flags = os.O_WRONLY | (os.O_CREAT | os.O_TRUNC if create else os.O_APPEND)
+        fd = self.open_file(name, flags)
+        try:
+            with writing(self.file(name)):
+                view = memoryview(data)
+                while view:
+                    view = view[os.write(fd, view):]
+                os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def cut_file(self, name: str, offset: int) -> None:
+        """Cut a file of the folder back to ``offset`` bytes (the point of its checkpoint)."""
+        path = self.file(name)
+        fd = self.open_file(name, os.O_WRONLY)
+        try:
+            if os.fstat(fd).st_size < offset:
+                raise RunDirectoryError(f"{path} is shorter than its checkpoint says; the run folder was changed")
+            with writing(path):
+                os.ftruncate(fd, offset)
+                os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def read_bytes(self, name: str, *, what: str, max_bytes: int = MAX_LARGE_FILE_BYTES) -> bytes:
+        return read_user_bytes(self.file(name), what=what, max_bytes=max_bytes, error=RunDirectoryError,
+                               root=self.path)
 
     def write_run(self, config: dict[str, Any]) -> None:
         self._write_json(RUN_FILE, {"format": RUN_FORMAT, "format_version": FORMAT_VERSION, "config": config})
@@ -184,7 +275,7 @@ class RunFolder:
     def start_metrics(self) -> int:
         """A metrics file holding only its header; returns its length in bytes."""
         header = _metrics_header()
-        atomic_write_bytes(self.file(METRICS_FILE), header)
+        self._write_bytes(METRICS_FILE, header)
         return len(header)
 
     def append_metrics(self, values: dict[str, Any]) -> int:
@@ -192,51 +283,57 @@ class RunFolder:
         buffer = io.StringIO()
         csv.writer(buffer, lineterminator="\n").writerow([_format_cell(values[column]) for column in METRIC_COLUMNS])
         row = buffer.getvalue().encode()
-        with open(self.file(METRICS_FILE), "ab") as handle:
-            handle.write(row)
-            handle.flush()
-            os.fsync(handle.fileno())
+        self.append_bytes(METRICS_FILE, row)
         return len(row)
 
     def cut_metrics(self, offset: int) -> None:
         """Drop the rows after a checkpoint's point (the iterations it is about to redo)."""
-        metrics = self.file(METRICS_FILE)
-        if not metrics.is_file() or metrics.stat().st_size < offset:
-            raise RunDirectoryError(f"{metrics} is shorter than its checkpoint says; the run folder was changed")
-        os.truncate(metrics, offset)
+        self.cut_file(METRICS_FILE, offset)
 
     def save_checkpoint(self, config: dict[str, Any], state: RunState) -> None:
-        payload = pickle.dumps(
-            {
-                "format": CHECKPOINT_FORMAT,
-                "format_version": CHECKPOINT_VERSION,
-                "config": config,
-                "iteration": state.iteration,
-                "evaluations": state.evaluations,
-                "failed_evaluations": state.failed_evaluations,
-                "metrics_offset": state.metrics_offset,
-                "wall_seconds": state.wall_seconds,
-                "rng_state": state.rng.bit_generator.state,
-                "archive": state.archive,
-                "lineage": state.lineage,
-            },
-            protocol=pickle.HIGHEST_PROTOCOL,
-        )
+        from evorobogami.evolution.archive import archive_state
+
+        archive_fields, arrays = archive_state(state.archive)
+        lineage_fields = None
+        if state.lineage is not None:
+            lineage_fields, lineage_arrays = state.lineage.to_data()
+            arrays.update(lineage_arrays)
+        document = {
+            "format": CHECKPOINT_FORMAT,
+            "format_version": CHECKPOINT_VERSION,
+            "config": config,
+            "iteration": state.iteration,
+            "evaluations": state.evaluations,
+            "failed_evaluations": state.failed_evaluations,
+            "metrics_offset": state.metrics_offset,
+            "wall_seconds": state.wall_seconds,
+            "rng_state": state.rng.bit_generator.state,
+            "archive": archive_fields,
+            "lineage": lineage_fields,
+        }
+        text = json.dumps(document, allow_nan=False).encode("utf-8")
+        buffer = io.BytesIO()
+        np.savez(buffer, **arrays, **{_DOCUMENT_ARRAY: np.frombuffer(text, dtype=np.uint8)})
+        payload = buffer.getvalue()
         digest = hashlib.sha256(payload).hexdigest()
-        header = _CHECKPOINT_MAGIC + f"{CHECKPOINT_VERSION} {len(payload)} {digest}\n".encode()
+        header = CHECKPOINT_MAGIC + f"{CHECKPOINT_VERSION} {len(payload)} {digest}\n".encode()
         current = self.file(CHECKPOINT_FILE)
-        if current.exists():
+        if os.path.lexists(current):
             # A crash between this rename and the write below leaves only the previous checkpoint: still a
-            # consistent point (metrics.csv is cut back to it on resume).
-            os.replace(current, self.file(PREVIOUS_CHECKPOINT_FILE))
-        atomic_write_bytes(current, header + payload)
+            # consistent point (metrics.csv is cut back to it on resume). A link is refused before the rename.
+            for name in (CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE):
+                refuse_links(self.file(name), root=self.path, what="a run file", error=RunDirectoryError)
+            with writing(current):
+                os.replace(current, self.file(PREVIOUS_CHECKPOINT_FILE))
+        self._write_bytes(CHECKPOINT_FILE, header + payload)
 
     # ------------------------------------------------------------ reading
 
     def read_run(self) -> dict[str, Any]:
         """The configuration stored in ``run.json`` (as written by ``write_run``)."""
         path = self.file(RUN_FILE)
-        document = read_user_json(path, what="run file", max_bytes=MAX_SMALL_FILE_BYTES, error=RunDirectoryError)
+        document = read_user_json(path, what="run file", max_bytes=MAX_SMALL_FILE_BYTES, error=RunDirectoryError,
+                                  root=self.path)
         if not isinstance(document, dict) or document.get("format") != RUN_FORMAT:
             raise RunDirectoryError(f"{path}: not an evolution run file")
         if document.get("format_version") != FORMAT_VERSION:
@@ -248,42 +345,94 @@ class RunFolder:
         return config
 
     def read_archive(self) -> dict[str, Any]:
+        """``archive.json``, its shape checked (elites with a cell in the grid and numbers where numbers belong)."""
+        from evorobogami.evolution.archive import archive_json_problem
+
         path = self.file(ARCHIVE_FILE)
-        document = read_user_json(path, what="final archive", max_bytes=MAX_LARGE_FILE_BYTES, error=RunDirectoryError)
-        if not isinstance(document, dict):
-            raise RunDirectoryError(f"{path}: not a final archive")
+        document = read_user_json(path, what="final archive", max_bytes=MAX_LARGE_FILE_BYTES,
+                                  error=RunDirectoryError, root=self.path)
+        problem = archive_json_problem(document)
+        if problem is not None:
+            raise RunDirectoryError(f"{path}: not a final archive ({problem})")
         return document
 
-    def read_metrics(self) -> dict[str, np.ndarray]:
-        """``metrics.csv`` as one float array per column."""
+    def read_metrics(self, *, up_to: int | None = None) -> dict[str, np.ndarray]:
+        """``metrics.csv`` (its first ``up_to`` bytes) as one float array per column; a bad row names its line."""
         path = self.file(METRICS_FILE)
-        text = read_user_text(path, what="metrics file", max_bytes=MAX_LARGE_FILE_BYTES, error=RunDirectoryError)
-        rows = list(csv.DictReader(io.StringIO(text, newline="")))
-        try:
-            return {column: np.array([float(row[column]) for row in rows]) for column in METRIC_COLUMNS}
-        except (KeyError, TypeError, ValueError) as exc:
-            raise RunDirectoryError(f"{path}: malformed metrics ({exc})") from exc
+        data = self.read_bytes(METRICS_FILE, what="metrics file")
+        if up_to is not None:
+            if len(data) < up_to:
+                raise RunDirectoryError(f"{path} is shorter than its checkpoint says; the run folder was changed")
+            data = data[:up_to]
+        text = decode_user_text(data, where=f"metrics file {path}", error=RunDirectoryError)
+        rows = read_csv_rows(text, path=path, columns=METRIC_COLUMNS)
+        values: dict[str, list[float]] = {column: [] for column in METRIC_COLUMNS}
+        for line, row in rows:
+            for column, cell in zip(METRIC_COLUMNS, row, strict=True):
+                try:
+                    values[column].append(float(cell))
+                except ValueError:
+                    raise RunDirectoryError(f"{path} line {line}: {column} is {cell[:40]!r}, not a number") from None
+        return {column: np.array(column_values) for column, column_values in values.items()}
 
-    def load_checkpoint(self) -> Checkpoint:
-        """The last checkpoint, or the previous one when the last is missing or damaged (the note says which)."""
-        current, previous = self.file(CHECKPOINT_FILE), self.file(PREVIOUS_CHECKPOINT_FILE)
-        try:
-            return Checkpoint(_read_checkpoint(current), note=None)
-        except RunDirectoryError as exc:
-            problem = str(exc)
-            if not previous.exists():
+    def load_checkpoint(self, *, trust_pickle: bool = False) -> Checkpoint:
+        """The newest usable checkpoint; an unusable newer one is named in the note (one line).
+
+        Versions 1 and 2 (pickles) are read only with ``trust_pickle``; without it the first one met is
+        refused (``PickleCheckpointError``), never skipped for an older one.
+        """
+        problems: list[str] = []
+        for name in CHECKPOINT_FILES:
+            path = self.file(name)
+            if not os.path.lexists(path):
+                if name in _NEWER_OF and os.path.lexists(self.file(_NEWER_OF[name])):
+                    problems.append(f"{path} is missing")  # a crash between the two renames of a save
+                continue
+            try:
+                state, config = _read_checkpoint(self, name, trust_pickle=trust_pickle)
+            except PickleCheckpointError:
                 raise
-        try:
-            state = _read_checkpoint(previous)
-        except RunDirectoryError as exc:
-            raise RunDirectoryError(f"{problem}; the previous one is unusable too ({exc})") from exc
-        note = (f"{problem}; resuming from {previous.name}, one iteration back (iteration {state.iteration}), "
-                "which is redone with the same random draws")
-        return Checkpoint(state, note=note)
+            except RunDirectoryError as exc:
+                problems.append(str(exc))
+                continue
+            note = None
+            if problems:
+                note = (f"{'; '.join(problems)}; resuming from {name} instead (iteration {state.iteration}), "
+                        "whose later iterations are redone with the same random draws")
+            return Checkpoint(state, config=config, note=note)
+        if not problems:
+            raise RunDirectoryError(f"{self.file(CHECKPOINT_FILE)} is missing")
+        if len(problems) == 1:
+            raise RunDirectoryError(problems[0])
+        raise RunDirectoryError(f"{problems[0]}; the previous one is unusable too ({'; '.join(problems[1:])})")
 
     def _write_json(self, name: str, document: dict[str, Any]) -> None:
         text = json.dumps(nan_to_none(document), indent=1, allow_nan=False) + "\n"
-        atomic_write_bytes(self.file(name), text.encode("utf-8"))
+        self._write_bytes(name, text.encode("utf-8"))
+
+    def _write_bytes(self, name: str, data: bytes) -> None:
+        with writing(self.file(name)):
+            atomic_write_bytes(self.file(name), data, root=self.path, what="a run file", error=RunDirectoryError)
+
+
+def read_csv_rows(text: str, *, path: Path, columns: tuple[str, ...]) -> list[tuple[int, list[str]]]:
+    """The rows after a header that must be ``columns``, with their line numbers; every problem names its line.
+
+    A field over the csv module's limit (128 KB; a run writes a few dozen bytes) is a damaged file, not a crash.
+    """
+    rows: list[tuple[int, list[str]]] = []
+    reader = csv.reader(io.StringIO(text, newline=""))
+    try:
+        header = next(reader, None)
+        if header is None or tuple(header) != columns:
+            raise RunDirectoryError(f"{path} line 1: not the header of this file ({', '.join(columns[:3])}, ...)")
+        for row in reader:
+            if len(row) != len(columns):
+                raise RunDirectoryError(f"{path} line {reader.line_num}: {len(row)} fields, not {len(columns)}")
+            rows.append((reader.line_num, row))
+    except csv.Error as exc:
+        raise RunDirectoryError(f"{path} line {reader.line_num}: not a CSV row ({exc})") from exc
+    return rows
 
 
 def _metrics_header() -> bytes:
@@ -295,11 +444,75 @@ def _format_cell(value: Any) -> str:
     return repr(float(value)) if isinstance(value, float) else str(value)
 
 
-def _read_checkpoint(path: Path) -> RunState:
-    if not path.exists():
-        raise RunDirectoryError(f"{path} is missing")
-    data = read_user_bytes(path, what="checkpoint", max_bytes=MAX_LARGE_FILE_BYTES, error=RunDirectoryError)
-    payload = _verified_payload(path, data)
+def _trust_message(path: Path, version: int) -> str:
+    return (f"{path} is a version {version} checkpoint, a Python pickle, which can run any code when it is "
+            "read; resume with --trust-pickle only if you trust whoever made this run folder")
+
+
+def _read_checkpoint(folder: RunFolder, name: str, *, trust_pickle: bool) -> tuple[RunState, dict[str, Any]]:
+    path = folder.file(name)
+    data = folder.read_bytes(name, what="checkpoint")
+    version, payload = _verified_payload(path, data)
+    if version in PICKLE_CHECKPOINT_VERSIONS:
+        if not trust_pickle:
+            raise PickleCheckpointError(_trust_message(path, version))
+        return _read_pickle_checkpoint(path, payload)
+    return _read_data_checkpoint(path, payload)
+
+
+def _verified_payload(path: Path, data: bytes) -> tuple[int, bytes]:
+    """The checkpoint's version and payload after checking the header's length and sha256 (version 1: bare)."""
+    if not data.startswith(CHECKPOINT_MAGIC):
+        if data.startswith(_PICKLE_MAGIC):
+            return 1, data  # version 1, written before checkpoints carried a checksum
+        raise RunDirectoryError(f"{path}: not an evolution checkpoint")
+    header, _, payload = data.partition(b"\n")
+    try:
+        _, version, length, digest = header.decode("ascii").split(" ")
+        version_number, expected_length = int(version), int(length)
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise RunDirectoryError(f"{path}: damaged checkpoint (unreadable header)") from exc
+    if version_number not in (*PICKLE_CHECKPOINT_VERSIONS, CHECKPOINT_VERSION):
+        raise RunDirectoryError(f"{path}: checkpoint version {version_number} is not supported "
+                                f"(this version reads {CHECKPOINT_VERSION})")
+    if len(payload) != expected_length:
+        raise RunDirectoryError(f"{path}: damaged checkpoint ({len(payload)} bytes, its header says {expected_length})")
+    if hashlib.sha256(payload).hexdigest() != digest:
+        raise RunDirectoryError(f"{path}: damaged checkpoint (its sha256 does not match)")
+    return version_number, payload
+
+
+def _read_data_checkpoint(path: Path, payload: bytes) -> tuple[RunState, dict[str, Any]]:
+    """Version 3: an .npz of plain arrays (no object arrays: ``allow_pickle=False``) and a JSON document."""
+    from evorobogami.evolution.archive import ArchiveStateError, restore_archive
+    from evorobogami.evolution.lineage import LineageState
+
+    try:
+        with np.load(io.BytesIO(payload), allow_pickle=False) as npz:
+            for info in npz.zip.infolist():  # sizes first: a crafted member must not be inflated into memory
+                if info.file_size > MAX_LARGE_FILE_BYTES:
+                    raise RunDirectoryError(f"{path}: damaged checkpoint (member {info.filename} is too large)")
+            arrays = {name: npz[name] for name in npz.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise RunDirectoryError(f"{path}: damaged checkpoint ({exc})") from exc
+    raw = arrays.pop(_DOCUMENT_ARRAY, None)
+    if raw is None or raw.dtype != np.uint8 or raw.ndim != 1:
+        raise RunDirectoryError(f"{path}: damaged checkpoint (no document)")
+    text = decode_user_text(raw.tobytes(), where=f"checkpoint {path}", error=RunDirectoryError)
+    document = parse_user_json(text, where=f"checkpoint {path}", error=RunDirectoryError)
+    if not isinstance(document, dict) or document.get("format") != CHECKPOINT_FORMAT:
+        raise RunDirectoryError(f"{path}: not an evolution checkpoint")
+    try:
+        archive = restore_archive(document["archive"], arrays)
+        lineage = document.get("lineage")
+        lineage_state = None if lineage is None else LineageState.from_data(lineage, arrays)
+        return _run_state(document, archive, lineage_state), _config_of(document)
+    except (ArchiveStateError, KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise RunDirectoryError(f"{path}: damaged checkpoint (bad field {exc})") from exc
+
+
+def _read_pickle_checkpoint(path: Path, payload: bytes) -> tuple[RunState, dict[str, Any]]:
+    """Versions 1 and 2, for a caller that trusts the folder (see the module docstring)."""
     try:
         document = pickle.loads(payload)
     except Exception as exc:  # a version-1 checkpoint has no checksum: unpickling damaged bytes fails in many ways
@@ -307,37 +520,38 @@ def _read_checkpoint(path: Path) -> RunState:
     if not isinstance(document, dict) or document.get("format") != CHECKPOINT_FORMAT:
         raise RunDirectoryError(f"{path}: not an evolution checkpoint")
     try:
-        rng = np.random.default_rng()
-        rng.bit_generator.state = document["rng_state"]
-        return RunState(
-            archive=document["archive"],
-            rng=rng,
-            iteration=int(document["iteration"]),
-            evaluations=int(document["evaluations"]),
-            failed_evaluations=int(document["failed_evaluations"]),
-            metrics_offset=int(document["metrics_offset"]),
-            wall_seconds=float(document["wall_seconds"]),
-            lineage=document.get("lineage"),
-        )
+        return _run_state(document, document["archive"], document.get("lineage")), _config_of(document)
     except (KeyError, TypeError, ValueError) as exc:
         raise RunDirectoryError(f"{path}: damaged checkpoint (bad field {exc})") from exc
 
 
-def _verified_payload(path: Path, data: bytes) -> bytes:
-    """The pickled payload after checking the header's length and sha256 (version 1: the bare pickle)."""
-    if not data.startswith(_CHECKPOINT_MAGIC):
-        return data  # version 1, written before checkpoints carried a checksum
-    header, _, payload = data.partition(b"\n")
-    try:
-        _, version, length, digest = header.decode("ascii").split(" ")
-        version_number, expected_length = int(version), int(length)
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise RunDirectoryError(f"{path}: damaged checkpoint (unreadable header)") from exc
-    if version_number != CHECKPOINT_VERSION:
-        raise RunDirectoryError(f"{path}: checkpoint version {version_number} is not supported "
-                                f"(this version reads {CHECKPOINT_VERSION})")
-    if len(payload) != expected_length:
-        raise RunDirectoryError(f"{path}: damaged checkpoint ({len(payload)} bytes, its header says {expected_length})")
-    if hashlib.sha256(payload).hexdigest() != digest:
-        raise RunDirectoryError(f"{path}: damaged checkpoint (its sha256 does not match)")
-    return payload
+def _config_of(document: dict[str, Any]) -> dict[str, Any]:
+    config = document.get("config")
+    if not isinstance(config, dict):
+        raise ValueError("'config'")
+    return config
+
+
+def _whole(document: dict[str, Any], key: str) -> int:
+    value = document[key]
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(repr(key))
+    return value
+
+
+def _run_state(document: dict[str, Any], archive: GridArchive, lineage: LineageState | None) -> RunState:
+    rng = np.random.default_rng()
+    rng.bit_generator.state = document["rng_state"]
+    wall = document["wall_seconds"]
+    if isinstance(wall, bool) or not isinstance(wall, int | float):
+        raise ValueError("'wall_seconds'")
+    return RunState(
+        archive=archive,
+        rng=rng,
+        iteration=_whole(document, "iteration"),
+        evaluations=_whole(document, "evaluations"),
+        failed_evaluations=_whole(document, "failed_evaluations"),
+        metrics_offset=_whole(document, "metrics_offset"),
+        wall_seconds=float(wall),
+        lineage=lineage,
+    )

@@ -9,10 +9,18 @@ these becomes the caller's package error (``error``) with one line naming the
 file and the problem, so a CLI prints that line and exits 2. ``sim`` may use
 this module: it belongs to the top-level package, not to another product
 package, and imports nothing of theirs.
+
+Data of record (a study's data folder, a run folder) is opened as SQLite
+opens its files: ``root`` names the folder, and no symbolic link inside it is
+followed, neither a file nor a folder on the way to it (``refuse_links``,
+``open_in_folder``, and ``read_user_bytes`` / ``atomic_write_bytes`` with
+``root``): a link planted there could otherwise make a write land outside the
+folder, or make one participant's log be read as another's.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -24,6 +32,11 @@ from pathlib import Path
 from typing import Any
 
 ErrorFactory = Callable[[str], Exception]
+
+
+class FileRefusedError(Exception):
+    """A path refused before anything was read or written (a link in a data folder); the CLI prints it, exit 2."""
+
 
 KIB = 1024
 MIB = 1024 * KIB
@@ -56,15 +69,22 @@ def _file_kind(mode: int) -> str:
     return "not a regular file"
 
 
-def read_user_bytes(path: str | Path, *, what: str, max_bytes: int, error: ErrorFactory) -> bytes:
+def read_user_bytes(path: str | Path, *, what: str, max_bytes: int, error: ErrorFactory,
+                    root: str | Path | None = None) -> bytes:
     """The bytes of a regular file of at most ``max_bytes``; anything else raises ``error(one line)``.
 
     The file's kind is checked before it is opened (opening a FIFO waits for a
     writer, a device may never end), and its size before it is read whole.
+    With ``root`` (the data or run folder the file belongs to), a symbolic link
+    anywhere below ``root`` is refused and never followed.
     """
     path = Path(path)
+    nofollow = 0
+    if root is not None:
+        refuse_links(path, root=root, what=what, error=error)
+        nofollow = os.O_NOFOLLOW
     try:
-        info = os.stat(path)
+        info = os.lstat(path) if root is not None else os.stat(path)
     except OSError as exc:
         raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from exc
     except ValueError as exc:  # an embedded NUL byte in the path
@@ -75,8 +95,10 @@ def read_user_bytes(path: str | Path, *, what: str, max_bytes: int, error: Error
         raise error(f"{what} {path} is {_size_text(info.st_size)}, over the limit of {_size_text(max_bytes)}")
     try:
         # O_NONBLOCK: if a FIFO was swapped in after the stat, opening it does not wait for a writer.
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC | nofollow | getattr(os, "O_NOCTTY", 0))
     except OSError as exc:
+        if exc.errno == errno.ELOOP and nofollow:
+            raise error(_link_message(what, path)) from exc
         raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from exc
     try:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
@@ -103,9 +125,10 @@ def decode_user_text(data: bytes, *, where: str, error: ErrorFactory) -> str:
         raise error(f"{where}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})") from exc
 
 
-def read_user_text(path: str | Path, *, what: str, max_bytes: int, error: ErrorFactory) -> str:
+def read_user_text(path: str | Path, *, what: str, max_bytes: int, error: ErrorFactory,
+                   root: str | Path | None = None) -> str:
     """The UTF-8 text of a user's file (see ``read_user_bytes``); every problem is ``error(one line)``."""
-    data = read_user_bytes(path, what=what, max_bytes=max_bytes, error=error)
+    data = read_user_bytes(path, what=what, max_bytes=max_bytes, error=error, root=root)
     return decode_user_text(data, where=f"{what} {path}", error=error)
 
 
@@ -126,9 +149,10 @@ def parse_user_json(text: str, *, where: str, error: ErrorFactory) -> Any:
         raise error(f"{where}: not valid JSON ({problem})") from exc
 
 
-def read_user_json(path: str | Path, *, what: str, max_bytes: int, error: ErrorFactory) -> Any:
+def read_user_json(path: str | Path, *, what: str, max_bytes: int, error: ErrorFactory,
+                   root: str | Path | None = None) -> Any:
     """The parsed JSON of a user's file; not a file, too big, not UTF-8, not JSON, too deep: ``error``."""
-    text = read_user_text(path, what=what, max_bytes=max_bytes, error=error)
+    text = read_user_text(path, what=what, max_bytes=max_bytes, error=error, root=root)
     return parse_user_json(text, where=f"{what} {path}", error=error)
 
 
@@ -143,6 +167,57 @@ def read_user_toml(path: str | Path, *, what: str, max_bytes: int, error: ErrorF
         raise error(f"{what} {path}: not valid TOML (nested too deeply)") from exc
 
 
+# ---------------------------------------------------------------- data of record: no link followed
+
+
+def _link_message(what: str, link: Path) -> str:
+    return (f"{link} is a symbolic link; {what} is never read or written through a link "
+            "(replace the link with the real file or folder)")
+
+
+def refuse_links(path: str | Path, *, root: str | Path, what: str, error: ErrorFactory) -> None:
+    """``error(one line)`` if ``path`` is not below ``root`` or any of its components below ``root`` is a link.
+
+    ``root`` itself is the folder the user named and may be reached through a
+    link; what lies inside it is the tool's own. Components that do not exist
+    yet are fine (they will be created by the tool, not through a link).
+    """
+    path, root = Path(path), Path(root)
+    try:
+        relative = path.relative_to(root)
+    except ValueError:
+        raise error(f"{what} {path} is not inside the folder {root}") from None
+    probe = root
+    for part in relative.parts:
+        if part in ("..", "."):
+            raise error(f"{what} {path} is not inside the folder {root}")
+        probe = probe / part
+        try:
+            info = os.lstat(probe)
+        except FileNotFoundError:
+            return
+        except OSError as exc:
+            raise error(f"cannot read {what} {probe}: {exc.strerror or exc}") from exc
+        if stat.S_ISLNK(info.st_mode):
+            raise error(_link_message(what, probe))
+
+
+def open_in_folder(path: str | Path, flags: int, *, root: str | Path, what: str, error: ErrorFactory,
+                   mode: int = 0o644) -> int:
+    """``os.open`` of a file of a data or run folder: no link below ``root`` followed (``error`` names it).
+
+    Other failures are the ``OSError`` of ``os.open``, for the caller to word.
+    """
+    path = Path(path)
+    refuse_links(path, root=root, what=what, error=error)
+    try:
+        return os.open(path, flags | os.O_NOFOLLOW | os.O_CLOEXEC, mode)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:  # a link swapped in after the check
+            raise error(_link_message(what, path)) from exc
+        raise
+
+
 # ---------------------------------------------------------------- writing
 
 
@@ -155,30 +230,46 @@ def fsync_dir(path: str | Path) -> None:
         os.close(fd)
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+def atomic_write_bytes(path: str | Path, data: bytes, *, root: str | Path | None = None,
+                       what: str = "file", error: ErrorFactory = FileRefusedError) -> None:
     """Replace ``path`` with ``data`` so a crash leaves the old file or the new one, never a part.
 
     A temporary file in the same folder is written and fsynced, renamed over
     ``path``, then the folder is fsynced so the rename itself survives a crash.
+    A link in ``path``'s place is refused (``error``), as is any link below
+    ``root`` when it is given. A failed write (a full disk) removes the
+    temporary file and raises the ``OSError`` with ``path`` as its file name.
     """
     path = Path(path)
+    if root is not None:
+        refuse_links(path, root=root, what=what, error=error)
+    elif path.is_symlink():
+        raise error(_link_message(what, path))
     temporary = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
-    fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies, as for open()
+    try:
+        # O_EXCL: never opens an existing file or a link; the umask applies, as for open().
+        fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, str(path)) from exc
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(temporary, path)
+    except OSError as exc:
+        temporary.unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror, str(path)) from exc
     except BaseException:
         temporary.unlink(missing_ok=True)
         raise
     fsync_dir(path.parent)
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
+def atomic_write_text(path: str | Path, text: str, *, root: str | Path | None = None, what: str = "file",
+                      error: ErrorFactory = FileRefusedError) -> None:
     """``atomic_write_bytes`` of UTF-8 text."""
-    atomic_write_bytes(path, text.encode("utf-8"))
+    atomic_write_bytes(path, text.encode("utf-8"), root=root, what=what, error=error)
 
 
 def nan_to_none(value: Any) -> Any:

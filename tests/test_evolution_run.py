@@ -22,9 +22,12 @@ from evorobogami.evolution.run_folder import (
     CHECKPOINT_FILE,
     METRIC_COLUMNS,
     METRICS_FILE,
+    PICKLE_CHECKPOINT_FILE,
     PREVIOUS_CHECKPOINT_FILE,
+    PREVIOUS_PICKLE_CHECKPOINT_FILE,
     RUN_FILE,
     SEEDS_FILE,
+    PickleCheckpointError,
     RunFolder,
 )
 from evorobogami.sim.design import design_from_dict, design_from_genome, design_to_dict, design_to_genome
@@ -145,17 +148,43 @@ def test_a_crash_between_the_checkpoint_renames_resumes_from_the_previous(refere
     _assert_same_run(reference, out)
 
 
-def test_a_checkpoint_from_before_checksums_is_still_read(reference: Path, tmp_path: Path):
-    out = tmp_path / "version-1"
+def _as_pickle_checkpoints(out: Path, version: int) -> None:
+    """Replace a run's checkpoints by the version 1 (bare pickle) or 2 (header + pickle) files they once were."""
+    import hashlib
+    import pickle
+
+    from evorobogami.evolution.run_folder import _read_checkpoint
+
+    folder = RunFolder(out)
+    for name, old_name in ((CHECKPOINT_FILE, PICKLE_CHECKPOINT_FILE),
+                           (PREVIOUS_CHECKPOINT_FILE, PREVIOUS_PICKLE_CHECKPOINT_FILE)):
+        state, config = _read_checkpoint(folder, name, trust_pickle=False)
+        payload = pickle.dumps({
+            "format": "evorobogami-checkpoint", "format_version": version, "config": config,
+            "iteration": state.iteration, "evaluations": state.evaluations,
+            "failed_evaluations": state.failed_evaluations, "metrics_offset": state.metrics_offset,
+            "wall_seconds": state.wall_seconds, "rng_state": state.rng.bit_generator.state,
+            "archive": state.archive, "lineage": state.lineage,
+        })
+        header = f"evorobogami-checkpoint 2 {len(payload)} {hashlib.sha256(payload).hexdigest()}\n".encode()
+        (out / old_name).write_bytes(payload if version == 1 else header + payload)
+        (out / name).unlink()
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_a_pickle_checkpoint_is_read_only_when_trusted_and_then_resumes_bit_for_bit(reference: Path, tmp_path: Path,
+                                                                                     version: int):
+    out = tmp_path / f"version-{version}"
     run_map_elites(_config(iterations=3), out)
-    for name in (CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE):
-        header, _, payload = (out / name).read_bytes().partition(b"\n")
-        assert header.startswith(b"evorobogami-checkpoint 2 ")
-        (out / name).write_bytes(payload)  # the version-1 layout: the bare pickle
+    _as_pickle_checkpoints(out, version)
+    assert sorted(p.name for p in out.glob("checkpoint*")) == [PICKLE_CHECKPOINT_FILE, PREVIOUS_PICKLE_CHECKPOINT_FILE]
+    with pytest.raises(PickleCheckpointError, match="--trust-pickle"):
+        run_map_elites(_config(iterations=6), out, resume=True)
     notes: list[str] = []
-    run_map_elites(_config(iterations=6), out, resume=True, notify=notes.append)
+    run_map_elites(_config(iterations=6), out, resume=True, notify=notes.append, trust_pickle=True)
     assert notes == []
     _assert_same_run(reference, out)
+    assert (out / CHECKPOINT_FILE).read_bytes().startswith(b"evorobogami-checkpoint 3 ")
 
 
 def test_resume_without_a_checkpoint_is_refused_and_restart_starts_again(reference: Path, tmp_path: Path):

@@ -18,8 +18,8 @@ with a note.
 
 from __future__ import annotations
 
-import csv
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from evorobogami.evolution.analysis.tables import write_csv
-from evorobogami.evolution.lineage import LINEAGE_FILE
+from evorobogami.evolution.lineage import LINEAGE_FILE, read_lineage_rows
 
 
 @dataclass(frozen=True)
@@ -47,21 +47,10 @@ class LineageRecord:
 
 
 def read_lineage(run_dir: Path) -> list[LineageRecord] | None:
-    """A run's lineage rows in order, or None where the run has no ``lineage.csv``."""
-    path = Path(run_dir) / LINEAGE_FILE
-    if not path.is_file():
+    """A run's lineage rows in order, or None where the run has no ``lineage.csv``; a bad row names its line."""
+    if not os.path.lexists(Path(run_dir) / LINEAGE_FILE):
         return None
-    with open(path, encoding="utf-8", newline="") as handle:
-        return [
-            LineageRecord(
-                id=int(row["id"]), iteration=int(row["iteration"]),
-                parents=tuple(int(p) for p in row["parents"].split(";") if p), operator=row["operator"],
-                origin=row["origin"], fitness=float(row["fitness"]) if row["fitness"] else math.nan,
-                cell=int(row["cell"]), entered=row["entered"] == "1", human_share=float(row["human_share"]),
-                human_ancestor=row["human_ancestor"] == "1",
-            )
-            for row in csv.DictReader(handle)
-        ]
+    return [LineageRecord(**row) for row in read_lineage_rows(run_dir)]
 
 
 def elites_over_iterations(records: list[LineageRecord]) -> list[dict[int, LineageRecord]]:
