@@ -52,7 +52,7 @@ def collect_dataset(data_dir: str | Path) -> tuple[dict[str, Any], list[str]]:
     raw_counts: dict[str, int] = dict.fromkeys(TASK_ENVIRONMENTS, 0)
     people: dict[str, set[str]] = {env: set() for env in TASK_ENVIRONMENTS}
     for participant in participants:
-        contents = read_log(events_path(data_dir, participant))
+        contents = read_log(events_path(data_dir, participant), root=data_dir)
         warnings += contents.warnings
         events = [event for _line, event in contents.events]
         synthetic = _is_synthetic(events)

@@ -5,7 +5,9 @@ file right after it takes the flock (and empties it on release), so another
 connection with the same ID can say "P07 is open in another connection since
 16:40" and, on request, ask that process to end (``protocol.take_over_session``).
 The flock is the truth about whether the session is held; the file's content
-only says by whom. The lock goes with its process, however it ends.
+only says by whom. The lock goes with its process, however it ends. Inside
+the data folder (``root``) the lock file is never reached through a link,
+and a folder in its place is refused, not waited on.
 """
 
 from __future__ import annotations
@@ -15,17 +17,20 @@ import fcntl
 import json
 import os
 import socket
+import stat
 import time
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
+from evorobogami.files import open_in_folder, read_user_bytes
 from evorobogami.study.errors import StudyError
 
 # A probe holds the flock (shared) for microseconds; an opener retries for this long before saying "locked".
 _LOCK_RETRY_S = 0.25
 # A holder writes its pid just after taking the flock; a probe waits this long for it.
 _HOLDER_WRITE_WAIT_S = 1.0
+_MAX_RECORD_BYTES = 4096  # a holder record is one short JSON line
 
 
 @dataclass(frozen=True)
@@ -53,12 +58,29 @@ class LockHolder:
         return True
 
 
-def acquire(path: Path) -> int | None:
-    """The descriptor holding ``path``'s flock (and our pid written in it), or None if another process holds it."""
+def open_lock_file(path: Path, flags: int, *, root: Path | None) -> int:
+    """A descriptor on a lock file: inside ``root`` no link is followed; a folder in its place is refused.
+
+    Shared by the session lock and the registry lock (``study.registry``).
+    """
     try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        if root is None:
+            fd = os.open(path, flags | os.O_CLOEXEC, 0o644)
+        else:
+            fd = open_in_folder(path, flags, root=root, what="a lock file", error=StudyError)
+    except IsADirectoryError as exc:
+        raise StudyError(f"lock file {path} is a folder, not a file (remove it)") from exc
     except OSError as exc:
-        raise StudyError(f"cannot create lock file {path}: {exc.strerror or exc}") from exc
+        raise StudyError(f"cannot open lock file {path}: {exc.strerror or exc}") from exc
+    if stat.S_ISDIR(os.fstat(fd).st_mode):  # opened read-only, a folder does not fail: refuse it all the same
+        os.close(fd)
+        raise StudyError(f"lock file {path} is a folder, not a file (remove it)")
+    return fd
+
+
+def acquire(path: Path, *, root: Path | None = None) -> int | None:
+    """The descriptor holding ``path``'s flock (and our pid written in it), or None if another process holds it."""
+    fd = open_lock_file(path, os.O_RDWR | os.O_CREAT, root=root)
     deadline = time.monotonic() + _LOCK_RETRY_S
     while True:
         try:
@@ -86,14 +108,16 @@ def release(fd: int) -> None:
     os.close(fd)
 
 
-def holder(path: Path) -> LockHolder | None:
+def holder(path: Path, *, root: Path | None = None) -> LockHolder | None:
     """Who holds ``path``'s flock, without taking it; None if nobody does (or the file does not exist)."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except FileNotFoundError:
+    if not os.path.lexists(path):
         return None
-    except OSError as exc:
-        raise StudyError(f"cannot read lock file {path}: {exc.strerror or exc}") from exc
+    try:
+        fd = open_lock_file(path, os.O_RDONLY, root=root)
+    except StudyError as exc:
+        if not os.path.lexists(path):
+            return None  # removed meanwhile
+        raise exc
     try:
         deadline = time.monotonic() + _HOLDER_WRITE_WAIT_S
         while True:
@@ -103,7 +127,7 @@ def holder(path: Path) -> LockHolder | None:
                 pass
             else:
                 return None  # nobody holds it (the shared probe is dropped when fd closes)
-            found = _read_holder(path)
+            found = _read_holder(path, root)
             if found is not None and found.alive():
                 return found
             if time.monotonic() > deadline:
@@ -113,17 +137,18 @@ def holder(path: Path) -> LockHolder | None:
         os.close(fd)
 
 
-def recorded_holder(path: Path) -> LockHolder | None:
+def recorded_holder(path: Path, *, root: Path | None = None) -> LockHolder | None:
     """What the lock file says about its holder, taking no lock at all (for the read-only monitor); None: nothing.
 
     The record outlives a holder killed with SIGKILL: check ``alive()`` (and, to be sure, the kernel's lock table).
     """
-    return _read_holder(path)
+    return _read_holder(path, root)
 
 
-def _read_holder(path: Path) -> LockHolder | None:
+def _read_holder(path: Path, root: Path | None) -> LockHolder | None:
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        raw = read_user_bytes(path, what="lock file", max_bytes=_MAX_RECORD_BYTES, error=StudyError, root=root)
+        data = json.loads(raw.decode("utf-8"))
         return LockHolder(pid=int(data["pid"]), host=str(data["host"]), since=datetime.fromisoformat(data["since"]))
-    except (OSError, ValueError, KeyError, TypeError):
+    except (StudyError, ValueError, KeyError, TypeError):
         return None

@@ -6,7 +6,8 @@ opened with ``O_APPEND`` (no Python-side buffer to lose) followed by
 is created, so a completed append is on disk. The one thing a crash can leave is
 a truncated last line; the reader reports it and skips it, and the next writer
 first ends that line so new events never get glued to it. Nothing is ever
-rewritten or deleted.
+rewritten or deleted. Within a data folder (``root``) no link is followed, to the
+log or to a folder on the way to it (``evorobogami.files.open_in_folder``).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from evorobogami.files import fsync_dir, nan_to_none, read_user_bytes
+from evorobogami.files import fsync_dir, nan_to_none, open_in_folder, read_user_bytes
 from evorobogami.study.errors import LogFormatError, StudyError
 from evorobogami.study.events import Event, format_version_problem, parse_event
 
@@ -45,17 +46,22 @@ class CaptureLog:
         self._fd: int | None = fd
 
     @classmethod
-    def open(cls, path: str | Path) -> CaptureLog:
+    def open(cls, path: str | Path, *, root: str | Path | None = None) -> CaptureLog:
+        """Open (create) the log for appending; ``root``: the data folder, inside which no link is followed."""
         path = Path(path)
-        created = not path.exists()
+        created = not os.path.lexists(path)
+        flags = os.O_RDWR | os.O_APPEND | os.O_CREAT
         try:
-            fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+            if root is None:
+                fd = os.open(path, flags | os.O_CLOEXEC, 0o644)
+            else:
+                fd = open_in_folder(path, flags, root=root, what="the capture log", error=StudyError)
         except OSError as exc:
             raise StudyError(f"cannot open capture log {path}: {exc.strerror or exc}") from exc
         log = cls(path, fd)
         if created:
             fsync_dir(path.parent)
-        elif not _ends_with_newline(path):
+        elif not _ends_with_newline(fd):
             log._write(b"\n", durable=True)
         return log
 
@@ -92,28 +98,28 @@ class CaptureLog:
             self._fd = None
 
 
-def _ends_with_newline(path: Path) -> bool:
-    with path.open("rb") as handle:
-        handle.seek(0, os.SEEK_END)
-        if handle.tell() == 0:
-            return True
-        handle.seek(-1, os.SEEK_END)
-        return handle.read(1) == b"\n"
+def _ends_with_newline(fd: int) -> bool:
+    size = os.fstat(fd).st_size
+    return size == 0 or os.pread(fd, 1, size - 1) == b"\n"
 
 
-def read_events(path: str | Path) -> tuple[list[dict[str, Any]], list[str]]:
+def read_events(path: str | Path, *, root: str | Path | None = None) -> tuple[list[dict[str, Any]], list[str]]:
     """Every well-formed event of a log, in order, and one warning per bad line (skipped). No file: no events."""
-    numbered, warnings = read_numbered_events(path)
+    numbered, warnings = read_numbered_events(path, root=root)
     return [event for _line, event in numbered], warnings
 
 
-def read_numbered_events(path: str | Path) -> tuple[list[tuple[int, dict[str, Any]]], list[str]]:
-    """As ``read_events``, each event with its line number (for messages about its content)."""
+def read_numbered_events(path: str | Path, *, root: str | Path | None = None,
+                         ) -> tuple[list[tuple[int, dict[str, Any]]], list[str]]:
+    """As ``read_events``, each event with its line number (for messages about its content).
+
+    ``root``: the data folder the log is in; a link inside it is refused (StudyError), never followed.
+    """
     path = Path(path)
-    if not path.exists():
+    if not os.path.lexists(path):
         return [], []
     # A FIFO or a device in the log's place is refused before it is opened (opening one could wait for ever).
-    data = read_user_bytes(path, what="capture log", max_bytes=MAX_LOG_BYTES, error=StudyError)
+    data = read_user_bytes(path, what="capture log", max_bytes=MAX_LOG_BYTES, error=StudyError, root=root)
     lines = data.split(b"\n")
     events: list[tuple[int, dict[str, Any]]] = []
     warnings: list[str] = []
@@ -153,13 +159,14 @@ class LogContents:
     warnings: list[str] = field(default_factory=list)
 
 
-def read_log(path: str | Path) -> LogContents:
+def read_log(path: str | Path, *, root: str | Path | None = None) -> LogContents:
     """Every event of a capture log (or registry) through ``events.parse_event``; damaged lines are skipped.
 
     LogFormatError if a ``session_start`` names a format version this code cannot read (nothing is half-read).
+    ``root``: the data folder, inside which no link is followed (see ``read_numbered_events``).
     """
     path = Path(path)
-    numbered, warnings = read_numbered_events(path)
+    numbered, warnings = read_numbered_events(path, root=root)
     contents = LogContents(warnings=warnings)
     for line, data in numbered:
         try:

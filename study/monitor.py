@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from evorobogami.files import read_user_bytes
 from evorobogami.study.errors import StudyError
 from evorobogami.study.events import (
     PRACTICE_ENVIRONMENT,
@@ -50,7 +51,7 @@ from evorobogami.study.events import (
     SimulationRecord,
 )
 from evorobogami.study.lock import recorded_holder
-from evorobogami.study.log import iso_to_epoch, read_log
+from evorobogami.study.log import MAX_LOG_BYTES, iso_to_epoch, read_log
 from evorobogami.study.registry import (
     ERRORS_LOG,
     REGISTRY_FILE,
@@ -203,17 +204,17 @@ def _pid_alive(pid: int) -> bool:
 
 def _flock_holder(lock_path: Path, held: dict[tuple[int, int, int], int]) -> int | None:
     try:
-        info = lock_path.stat()
+        info = lock_path.lstat()  # a link's target is not the participant's lock
     except FileNotFoundError:
         return None
     return held.get((os.major(info.st_dev), os.minor(info.st_dev), info.st_ino))
 
 
 def _connection(
-    lock_path: Path, progress: _Progress, held: dict[tuple[int, int, int], int] | None
+    lock_path: Path, progress: _Progress, held: dict[tuple[int, int, int], int] | None, root: Path,
 ) -> tuple[bool, int | None, str | None, str]:
     """(connected, pid, since, how it was checked); see the module docstring."""
-    record = recorded_holder(lock_path)
+    record = recorded_holder(lock_path, root=root)
     if record is not None and record.pid is not None:
         alive = record.alive()
         since = record.since.isoformat() if record.since else None
@@ -243,11 +244,14 @@ class ErrorEntry:
     last_line: str
 
 
-def read_errors_log(path: Path) -> list[ErrorEntry]:
-    """The entries of an ``errors.log`` (none if there is no such file)."""
+def read_errors_log(path: Path, *, root: Path | None = None) -> list[ErrorEntry]:
+    """The entries of an ``errors.log`` (none if there is no such file, or it cannot be read: a link is not read)."""
+    if not os.path.lexists(path):
+        return []
     try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError:
+        text = read_user_bytes(path, what="errors log", max_bytes=MAX_LOG_BYTES, error=StudyError,
+                               root=root).decode("utf-8", errors="replace")
+    except StudyError:
         return []
     entries: list[ErrorEntry] = []
     header: list[str] | None = None
@@ -290,7 +294,7 @@ class StudyMonitor:
     def _progress(self, participant: str) -> tuple[_Progress, list[str]]:
         path = events_path(self.data_dir, participant)
         try:
-            info = path.stat()
+            info = path.lstat()
         except FileNotFoundError:
             return _Progress(), []
         key = (info.st_size, info.st_mtime_ns)
@@ -298,7 +302,7 @@ class StudyMonitor:
         if cached is not None and cached[0] == key:
             return cached[1], cached[2]
         try:
-            contents = read_log(path)
+            contents = read_log(path, root=self.data_dir)
         except StudyError as exc:  # a newer log format (or an unreadable file): say so, read nothing
             progress = _Progress(warnings=[str(exc).replace(str(path), path.name)])
             self._cache[participant] = (key, progress, [])
@@ -310,7 +314,7 @@ class StudyMonitor:
 
     def _registry_numbers(self) -> dict[str, int]:
         try:
-            contents = read_log(self.data_dir / REGISTRY_FILE)
+            contents = read_log(self.data_dir / REGISTRY_FILE, root=self.data_dir)
         except StudyError:
             return {}
         return {e.participant: e.number for _line, e in contents.events if isinstance(e, Registered)}
@@ -320,13 +324,13 @@ class StudyMonitor:
         now = time.time() if now is None else now
         held = held_flocks()
         numbers = self._registry_numbers()
-        errors = read_errors_log(self.data_dir / ERRORS_LOG)
+        errors = read_errors_log(self.data_dir / ERRORS_LOG, root=self.data_dir)
         self.unattributed_errors = sum(entry.participant is None for entry in errors)
         statuses = []
         for participant in list_participants(self.data_dir):
             progress, damaged = self._progress(participant)
             connected, pid, since, check = _connection(
-                participant_dir(self.data_dir, participant) / SESSION_LOCK, progress, held
+                participant_dir(self.data_dir, participant) / SESSION_LOCK, progress, held, self.data_dir
             )
             statuses.append(_status(participant, progress, damaged, numbers, (connected, pid, since, check), now,
                                     _errors_warnings(errors, participant)))

@@ -121,17 +121,17 @@ class StudySession:
         """
         participant_id = validate_participant_id(participant_id)
         folder = participant_dir(config.data_dir, participant_id)
-        ensure_dir(folder)
-        lock_fd = _take_session_lock(folder / SESSION_LOCK, participant_id)
+        ensure_dir(folder, root=config.data_dir)
+        lock_fd = _take_session_lock(folder / SESSION_LOCK, participant_id, config.data_dir)
         session = cls(config, participant_id, lock_fd)
         try:
-            contents = read_log(session.log_path)
+            contents = read_log(session.log_path, root=config.data_dir)
             session.warnings = contents.warnings
             if any(isinstance(event, SessionEnd) for _line, event in contents.events):
                 raise _complete_error(participant_id, folder)
             for line, event in contents.events:
                 session._apply_logged(event, line)
-            session._log = CaptureLog.open(session.log_path)
+            session._log = CaptureLog.open(session.log_path, root=config.data_dir)
             session._log_session_start(synthetic)
             if session._state.stage is Stage.TASK and not session._state.environment_open:
                 # The previous process ended an environment but stopped before starting the next.
@@ -446,10 +446,10 @@ class StudySession:
             self._lock_fd = None
 
 
-def _take_session_lock(path: Path, participant_id: str) -> int:
-    fd = lock.acquire(path)
+def _take_session_lock(path: Path, participant_id: str, data_dir: Path) -> int:
+    fd = lock.acquire(path, root=data_dir)
     if fd is None:
-        raise _locked_error(participant_id, lock.holder(path))
+        raise _locked_error(participant_id, lock.holder(path, root=data_dir))
     return fd
 
 
@@ -469,7 +469,7 @@ def session_lock_holder(config: StudyConfig, participant_id: str) -> LockHolder 
     For the welcome screen: checked as soon as the ID is entered, before consent.
     """
     participant_id = validate_participant_id(participant_id)
-    return lock.holder(participant_dir(config.data_dir, participant_id) / SESSION_LOCK)
+    return lock.holder(participant_dir(config.data_dir, participant_id) / SESSION_LOCK, root=config.data_dir)
 
 
 def take_over_session(
@@ -483,7 +483,7 @@ def take_over_session(
     """
     participant_id = validate_participant_id(participant_id)
     path = participant_dir(config.data_dir, participant_id) / SESSION_LOCK
-    holder = lock.holder(path)
+    holder = lock.holder(path, root=config.data_dir)
     if holder is not None:
         if not holder.alive():
             raise _locked_error(participant_id, holder)
@@ -498,7 +498,7 @@ def take_over_session(
                 since=holder.since,
             ) from exc
         deadline = time.monotonic() + timeout_s
-        while lock.holder(path) is not None:
+        while lock.holder(path, root=config.data_dir) is not None:
             if time.monotonic() > deadline:
                 error = _locked_error(participant_id, holder)
                 raise SessionLockedError(

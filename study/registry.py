@@ -12,6 +12,10 @@ Numbers start at 1 and are never reused; a participant registered twice
 A registry that was deleted or damaged is completed from the participants'
 logs (their first ``session_start`` records the number) before a new number
 is handed out.
+
+Every file and folder below ``DATA`` is opened without following a link
+(``evorobogami.files.open_in_folder``): a link there is refused by name, so
+nothing is read from or written to a place outside the data folder.
 """
 
 from __future__ import annotations
@@ -21,10 +25,11 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-from evorobogami.files import fsync_dir
+from evorobogami.files import fsync_dir, read_user_bytes, refuse_links
 from evorobogami.study.errors import StudyError
 from evorobogami.study.events import Registered, SessionStart
-from evorobogami.study.log import EVENTS_FILE, CaptureLog, read_log
+from evorobogami.study.lock import open_lock_file
+from evorobogami.study.log import EVENTS_FILE, MAX_LOG_BYTES, CaptureLog, read_log
 
 REGISTRY_FILE = "registry.jsonl"
 REGISTRY_LOCK = "registry.lock"
@@ -45,8 +50,14 @@ def events_path(data_dir: Path, participant_id: str) -> Path:
     return participant_dir(data_dir, participant_id) / EVENTS_FILE
 
 
-def ensure_dir(path: Path) -> None:
-    """mkdir -p, fsyncing each parent that gained an entry; errors become StudyError."""
+def ensure_dir(path: Path, *, root: Path | None = None) -> None:
+    """mkdir -p, fsyncing each parent that gained an entry; errors become StudyError.
+
+    ``root``: the data folder ``path`` lies in; a link below it (``participants`` or a participant's folder
+    made a link) is refused, not followed.
+    """
+    if root is not None:
+        refuse_links(path, root=root, what="the data folder's content", error=StudyError)
     missing = []
     probe = path
     while not probe.exists():
@@ -75,10 +86,10 @@ def register_participant(data_dir: Path, participant_id: str) -> int:
     data_dir = Path(data_dir)
     ensure_dir(data_dir)
     registry = data_dir / REGISTRY_FILE
-    lock_fd = os.open(data_dir / REGISTRY_LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+    lock_fd = open_lock_file(data_dir / REGISTRY_LOCK, os.O_RDWR | os.O_CREAT, root=data_dir)
     try:
         fcntl.flock(lock_fd, fcntl.LOCK_EX)
-        contents = read_log(registry)
+        contents = read_log(registry, root=data_dir)
         numbers: dict[str, int] = {}
         for _line, event in contents.events:
             if isinstance(event, Registered):
@@ -91,10 +102,10 @@ def register_participant(data_dir: Path, participant_id: str) -> int:
             numbers[event.participant] = event.number
         new: list[Registered] = []
         if participant_id not in numbers:
-            floor = max(_line_count(registry), max(numbers.values(), default=0))
+            floor = max(_line_count(registry, data_dir), max(numbers.values(), default=0))
             new.append(Registered(participant=participant_id, number=floor + 1))
         if recovered or new:
-            log = CaptureLog.open(registry)
+            log = CaptureLog.open(registry, root=data_dir)
             try:
                 log.append_many([*recovered, *new])
             finally:
@@ -111,29 +122,30 @@ def _numbers_in_logs(data_dir: Path, *, skip: Iterable[str]) -> dict[str, int]:
     for other in list_participants(data_dir):
         if other in skipped:
             continue
-        for _line, event in read_log(events_path(data_dir, other)).events:
+        for _line, event in read_log(events_path(data_dir, other), root=data_dir).events:
             if isinstance(event, SessionStart) and not event.resumed and event.participant_number is not None:
                 found[other] = event.participant_number
                 break
     return found
 
 
-def _line_count(path: Path) -> int:
-    try:
-        return sum(1 for line in path.read_bytes().split(b"\n") if line.strip())
-    except FileNotFoundError:
+def _line_count(path: Path, data_dir: Path) -> int:
+    if not os.path.lexists(path):
         return 0
-    except OSError as exc:
-        raise StudyError(f"cannot read participant registry {path}: {exc.strerror or exc}") from exc
+    data = read_user_bytes(path, what="participant registry", max_bytes=MAX_LOG_BYTES, error=StudyError,
+                           root=data_dir)
+    return sum(1 for line in data.split(b"\n") if line.strip())
 
 
 def list_participants(data_dir: Path) -> list[str]:
     """IDs with a capture log in this data folder, sorted.
 
-    Anything named like a log counts (a FIFO or a folder in its place too), so
-    that reading it says what is wrong instead of the participant vanishing.
+    Anything named like a log counts (a FIFO, a folder or a link in its place
+    too), so that reading it says what is wrong instead of the participant
+    vanishing. A link in ``participants``' place is refused (StudyError).
     """
     folder = participants_dir(data_dir)
+    refuse_links(folder, root=data_dir, what="the data folder's content", error=StudyError)
     if not folder.is_dir():
         return []
-    return sorted(p.name for p in folder.iterdir() if (p / EVENTS_FILE).exists())
+    return sorted(p.name for p in folder.iterdir() if os.path.lexists(p / EVENTS_FILE))

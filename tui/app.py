@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import gc
+import os
 import signal
 import traceback
 from collections.abc import Callable
@@ -31,6 +32,7 @@ from textual.binding import Binding, BindingType
 from textual.screen import Screen
 from textual.worker import WorkerFailed
 
+from evorobogami.files import open_in_folder
 from evorobogami.sim.design import Design
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import SessionLockedError, StudyError
@@ -365,7 +367,12 @@ class StudyApp(App[None]):
 def write_error_log(config: StudyConfig, error: BaseException, participant_id: str | None) -> None:
     """Append ``error``'s traceback to errors.log in the data folder (never shown to the participant)."""
     text = "".join(traceback.format_exception(error))
-    with contextlib.suppress(OSError):
+    entry = f"--- {utc_now_iso()} participant {participant_id or '(none yet)'}\n{text}\n".encode()
+    with contextlib.suppress(OSError, StudyError):  # a full disk or a link in its place: the error stays unlogged
         config.data_dir.mkdir(parents=True, exist_ok=True)
-        with open(config.data_dir / ERRORS_LOG, "a", encoding="utf-8") as log:
-            log.write(f"--- {utc_now_iso()} participant {participant_id or '(none yet)'}\n{text}\n")
+        fd = open_in_folder(config.data_dir / ERRORS_LOG, os.O_WRONLY | os.O_APPEND | os.O_CREAT,
+                            root=config.data_dir, what="the errors log", error=StudyError)
+        try:
+            os.write(fd, entry)
+        finally:
+            os.close(fd)

@@ -126,7 +126,7 @@ def load_study(data_dir: str | Path, *, exclude_synthetic: bool = False) -> Stud
     study = StudyData(data_dir=data_dir, simulations=[], synthetic={}, environment_seconds={}, unique={},
                       warnings=list(warnings))
     for participant in list_participants(data_dir):
-        events = [event for _line, event in read_log(events_path(data_dir, participant)).events]
+        events = [event for _line, event in read_log(events_path(data_dir, participant), root=data_dir).events]
         first = next((e for e in events if isinstance(e, SessionStart) and e.environment_order is not None), None)
         synthetic = bool(first is not None and first.synthetic)
         duration = (first.config or {}).get("simulation_duration_s") if first is not None else None
