@@ -35,6 +35,7 @@ import numpy as np
 from ribs.archives import GridArchive
 
 from evorobogami.evolution.evaluation import Evaluation
+from evorobogami.evolution.run_folder import ARCHIVE_FORMAT, ARCHIVE_FORMAT_VERSION
 from evorobogami.sim.design import GENOME_LENGTH, design_from_genome, design_to_dict
 from evorobogami.sim.morphology import BODY_LENGTH_RANGE_CM, LEG_LENGTH_STD_RANGE_CM
 
@@ -44,8 +45,6 @@ FEATURE_NAMES = ("body_length", "leg_length_std")
 FEATURE_RANGES_CM = (BODY_LENGTH_RANGE_CM, LEG_LENGTH_STD_RANGE_CM)
 QD_SCORE_OFFSET_M = -2.0
 ELITE_FRACTION = 0.1
-ARCHIVE_FORMAT = "evorobogami-archive"
-ARCHIVE_FORMAT_VERSION = 1
 
 _EXTRA_FIELDS = {
     "dx": ((), np.float64),

@@ -45,11 +45,10 @@ from evorobogami.evolution.errors import CampaignConfigError, EvolutionError, Ru
 from evorobogami.evolution.evaluation import Evaluator, make_evaluator
 from evorobogami.evolution.operators import VariationParams
 from evorobogami.evolution.run import MAX_DURATION_S, RunConfig, run_map_elites
-from evorobogami.evolution.run_folder import RunFolder
+from evorobogami.evolution.run_folder import CAMPAIGN_FILE, RunFolder
 from evorobogami.files import MIB, atomic_write_text, read_user_toml
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
-CAMPAIGN_FILE = "campaign.json"  # in the runs folder: the campaign's settings, for the analysis
 MAX_CAMPAIGN_FILE_BYTES = MIB
 MAX_REPEATS = 1000  # the paper's is 10; also the most runs in flight at once
 MAX_WORKERS = 4096

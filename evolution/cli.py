@@ -82,6 +82,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     analyze.add_argument("--skip-iterations", type=int, dest="skip_iterations",
                          help="iterations ignored by the fitness milestones (the initial dip; default: 25 per 2000)")
     analyze.add_argument("--no-gifs", action="store_true", help="do not re-simulate and animate the best elites")
+    analyze.add_argument("--force", action="store_true",
+                         help="write the report even inside a data, run or campaign folder")
     analyze.set_defaults(handler=run_analyze)
 
     study = subparsers.add_parser("analyze-study", help="report on a study's data folder: the paper's human-data "
@@ -90,6 +92,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     study.add_argument("--out", required=True, help="report folder (report.md, figures/, tables/)")
     study.add_argument("--runs", help="folder of runs: adds the human / initial / final fitness table")
     study.add_argument("--exclude-synthetic", action="store_true", help="leave out synthetic participants")
+    study.add_argument("--force", action="store_true",
+                       help="write the report even inside a data, run or campaign folder")
     study.set_defaults(handler=run_analyze_study)
 
 
@@ -177,9 +181,18 @@ def run_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report_folder(args: argparse.Namespace) -> None:
+    """Refuse a report folder aimed at saved data, before anything is read or drawn."""
+    from evorobogami.evolution.errors import AnalysisError
+    from evorobogami.records import refuse_output_over_records
+
+    refuse_output_over_records(args.out, force=args.force, error=AnalysisError)
+
+
 def run_analyze(args: argparse.Namespace) -> int:
     from evorobogami.evolution.analysis.report import build_report
 
+    _report_folder(args)
     report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs)
     print(f"analyze: {report.runs} runs, {len(report.files)} files; report in {report.report_path}")
     for note in report.notes:
@@ -190,6 +203,7 @@ def run_analyze(args: argparse.Namespace) -> int:
 def run_analyze_study(args: argparse.Namespace) -> int:
     from evorobogami.evolution.analysis.study_report import build_study_report
 
+    _report_folder(args)
     report = build_study_report(args.data, args.out, runs_dir=args.runs, exclude_synthetic=args.exclude_synthetic)
     print(f"analyze-study: {report.participants} participants, {len(report.files)} files; report in "
           f"{report.report_path}")

@@ -91,7 +91,11 @@ LINEAGE_FILE = "lineage.csv"
 CHECKPOINT_FILES = (CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE, PICKLE_CHECKPOINT_FILE, PREVIOUS_PICKLE_CHECKPOINT_FILE)
 RUN_FILES = (RUN_FILE, SEEDS_FILE, METRICS_FILE, *CHECKPOINT_FILES, ARCHIVE_FILE, LINEAGE_FILE)
 
+CAMPAIGN_FILE = "campaign.json"  # in a campaign's runs folder: its settings, for the analysis
+
 RUN_FORMAT = "evorobogami-run"
+ARCHIVE_FORMAT = "evorobogami-archive"  # archive.json (``evolution.archive.archive_to_json``)
+ARCHIVE_FORMAT_VERSION = 1
 CHECKPOINT_FORMAT = "evorobogami-checkpoint"
 FORMAT_VERSION = 1
 # Version 1 was the bare pickle, version 2 the header then a pickle, version 3 the header then an .npz.

@@ -31,6 +31,7 @@ ERROR_CLASSES = (
     ("evorobogami.render.errors", "RenderError"),
     ("evorobogami.study.errors", "StudyError"),
     ("evorobogami.evolution.errors", "EvolutionError"),
+    ("evorobogami.files", "FileRefusedError"),
 )
 
 

@@ -51,8 +51,18 @@ def frame_count(duration_s: float, speedup: float, fps: float) -> int:
     return math.floor(duration_s * fps / speedup + 1e-9) + 1
 
 
+def check_frame_count(duration_s: float, speedup: float, fps: float) -> None:
+    """RenderError unless the walk fits ``MAX_FRAMES``: checked before any array of frame times is made."""
+    _check_rates(speedup, fps)
+    frames = duration_s * fps / speedup  # a float: a tiny speed-up gives a huge (or infinite) count, not an error
+    if not frames + 1 <= MAX_FRAMES:
+        raise RenderError(f"{duration_s:g} s at speed-up {speedup:g} and {fps:g} fps is {frames + 1:.3g} frames, "
+                          f"too many (at most {MAX_FRAMES}): raise --speedup or lower --fps")
+
+
 def frame_sample_indices(times: np.ndarray, speedup: float, fps: float) -> np.ndarray:
     """Trajectory sample shown by each frame: the one nearest to the frame's simulated time."""
+    check_frame_count(float(times[-1]), speedup, fps)
     frame_times = np.arange(frame_count(float(times[-1]), speedup, fps)) * (speedup / fps)
     after = np.clip(np.searchsorted(times, frame_times), 1, len(times) - 1)
     before = after - 1

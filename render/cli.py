@@ -29,6 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     render.add_argument("--height", type=int, default=240, help="image height in pixels (default: 240)")
     render.add_argument("--speedup", type=float, default=None, help="playback speed-up of a .gif (default: 3)")
     render.add_argument("--fps", type=float, default=None, help="frames per second of a .gif (default: 10)")
+    render.add_argument("--force", action="store_true",
+                        help="write --out even inside a data or run folder, or over a file of saved data")
     render.set_defaults(handler=run_render)
 
 
@@ -46,6 +48,9 @@ def run_render(args: argparse.Namespace) -> int:
         raise RenderError(f"{' and '.join(given)} {verb} only to a .gif")
     if not out.parent.is_dir():
         raise RenderError(f"cannot write {out}: folder {out.parent} does not exist")
+    from evorobogami.records import refuse_output_over_records
+
+    refuse_output_over_records(out, force=args.force, error=RenderError)
 
     from evorobogami.sim.design import load_design
 
@@ -67,16 +72,17 @@ def run_render(args: argparse.Namespace) -> int:
 
 
 def _render_walk(args: argparse.Namespace, design: Design, out: Path) -> int:
-    from evorobogami.render.animation import DEFAULT_FPS, DEFAULT_SPEEDUP, save_animation
+    from evorobogami.render.animation import DEFAULT_FPS, DEFAULT_SPEEDUP, check_frame_count, save_animation
     from evorobogami.render.errors import RenderError
     from evorobogami.sim.simulate import DURATION_S, simulate
 
     duration = DURATION_S if args.duration is None else args.duration
     if not 0 < duration <= 600:
         raise RenderError(f"--duration must be in (0, 600] seconds, got {duration}")
-    result = simulate(design, args.env, duration_s=duration)
     speedup = DEFAULT_SPEEDUP if args.speedup is None else args.speedup
     fps = DEFAULT_FPS if args.fps is None else args.fps
+    check_frame_count(duration, speedup, fps)  # before the simulation, and before any frame array is made
+    result = simulate(design, args.env, duration_s=duration)
     save_animation(result, design, args.env, out, width=args.width, height=args.height, speedup=speedup, fps=fps)
     outcome = f"failed evaluation ({result.reason})" if result.failed else f"fitness {result.fitness:.4f} m"
     print(f"wrote {out} (walk on {args.env}, {result.sim_seconds:.1f} s simulated, {outcome})")

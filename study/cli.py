@@ -15,12 +15,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     export.add_argument("--data", default="study-data", help="study data folder (default: study-data)")
     export.add_argument("--out", required=True, help="output JSON file, e.g. designs.json")
+    export.add_argument("--force", action="store_true",
+                        help="write --out even inside a data or run folder, or over a file of saved data")
     export.set_defaults(handler=run_export)
 
 
 def run_export(args: argparse.Namespace) -> int:
+    from evorobogami.records import refuse_output_over_records
+    from evorobogami.study.errors import StudyError
     from evorobogami.study.export import collect_dataset, format_summary, write_dataset
 
+    refuse_output_over_records(args.out, force=args.force, error=StudyError)
     dataset, warnings = collect_dataset(args.data)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)

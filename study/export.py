@@ -91,7 +91,7 @@ def write_dataset(dataset: dict[str, Any], path: str | Path) -> None:
     if not path.parent.is_dir():
         raise StudyError(f"cannot write {path}: folder {path.parent} does not exist")
     try:
-        atomic_write_text(path, json.dumps(dataset, indent=1) + "\n")
+        atomic_write_text(path, json.dumps(dataset, indent=1) + "\n", what="the dataset", error=StudyError)
     except OSError as exc:
         raise StudyError(f"cannot write {path}: {exc.strerror or exc}") from exc
 
