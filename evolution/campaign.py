@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from evorobogami.evolution.errors import CampaignConfigError, EvolutionError, RunConfigError
-from evorobogami.evolution.evaluation import Evaluator, make_evaluator
+from evorobogami.evolution.evaluation import MAX_WORKERS, Evaluator, make_evaluator
 from evorobogami.evolution.operators import VariationParams
 from evorobogami.evolution.run import MAX_DURATION_S, RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import CAMPAIGN_FILE, RunFolder
@@ -51,7 +51,6 @@ from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
 MAX_CAMPAIGN_FILE_BYTES = MIB
 MAX_REPEATS = 1000  # the paper's is 10; also the most runs in flight at once
-MAX_WORKERS = 4096
 _CONDITION_NAME = re.compile(r"H(\d+)")
 _KEYS = {
     "name", "designs", "environments", "conditions", "repeats", "seed", "iterations", "batch_size",

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -133,9 +134,18 @@ def _note(command: str) -> Callable[[str], None]:
     return note
 
 
+def _check_workers(args: argparse.Namespace) -> None:
+    from evorobogami.evolution.errors import EvolutionError
+    from evorobogami.evolution.evaluation import MAX_WORKERS
+
+    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
+        raise EvolutionError(f"--workers must be in [1, {MAX_WORKERS}], got {args.workers}")
+
+
 def run_evolve(args: argparse.Namespace) -> int:
     from evorobogami.evolution.run_folder import RunFolder
 
+    _check_workers(args)
     RunFolder(args.out).check_can_hold_a_run()  # before the seconds it takes to import pyribs and the simulator
     from evorobogami.evolution.evaluation import make_evaluator
     from evorobogami.evolution.run import check_run_folder, run_map_elites
@@ -163,6 +173,7 @@ def run_experiment(args: argparse.Namespace) -> int:
     from evorobogami.evolution.campaign import load_campaign, run_campaign
     from evorobogami.evolution.evaluation import make_evaluator
 
+    _check_workers(args)
     config = load_campaign(args.config)
     out = Path(args.out or config.out or Path("runs") / config.name)
     if args.workers is not None or args.dask:
@@ -189,11 +200,28 @@ def _report_folder(args: argparse.Namespace) -> None:
     refuse_output_over_records(args.out, force=args.force, error=AnalysisError)
 
 
+@contextmanager
+def _writing_report(out: str) -> Iterator[None]:
+    """A failed write while the report is made (a full disk, a read-only folder): one line naming the file."""
+    from evorobogami.evolution.errors import AnalysisError
+
+    try:
+        yield
+    except OSError as exc:
+        raise AnalysisError(f"cannot write the report in {out}: {exc.filename or ''}{': ' if exc.filename else ''}"
+                            f"{exc.strerror or exc}") from exc
+
+
 def run_analyze(args: argparse.Namespace) -> int:
     from evorobogami.evolution.analysis.report import build_report
+    from evorobogami.evolution.errors import AnalysisError
+    from evorobogami.evolution.run import MAX_ITERATIONS
 
+    if args.skip_iterations is not None and not 0 <= args.skip_iterations <= MAX_ITERATIONS:
+        raise AnalysisError(f"--skip-iterations must be in [0, {MAX_ITERATIONS}], got {args.skip_iterations}")
     _report_folder(args)
-    report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs)
+    with _writing_report(args.out):
+        report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs)
     print(f"analyze: {report.runs} runs, {len(report.files)} files; report in {report.report_path}")
     for note in report.notes:
         print(f"note: {note}")
@@ -204,7 +232,9 @@ def run_analyze_study(args: argparse.Namespace) -> int:
     from evorobogami.evolution.analysis.study_report import build_study_report
 
     _report_folder(args)
-    report = build_study_report(args.data, args.out, runs_dir=args.runs, exclude_synthetic=args.exclude_synthetic)
+    with _writing_report(args.out):
+        report = build_study_report(args.data, args.out, runs_dir=args.runs,
+                                    exclude_synthetic=args.exclude_synthetic)
     print(f"analyze-study: {report.participants} participants, {len(report.files)} files; report in "
           f"{report.report_path}")
     for note in report.notes:

@@ -185,6 +185,10 @@ class DaskEvaluator(_ClosingContext):
             self._client.close()
 
 
+# Far above any machine's cores; a process pool asked for more fails deep in the OS (a semaphore overflows).
+MAX_WORKERS = 4096
+
+
 def make_evaluator(*, workers: int | None = None, dask_address: str | None = None) -> Evaluator:
     """The back-end the options ask for: Dask if an address is given, else a pool of ``workers``."""
     if dask_address and workers is not None:
@@ -192,8 +196,8 @@ def make_evaluator(*, workers: int | None = None, dask_address: str | None = Non
     if dask_address:
         return DaskEvaluator(dask_address)
     count = default_workers() if workers is None else workers
-    if count < 1:
-        raise EvolutionError(f"the number of workers must be at least 1, got {count}")
+    if not 1 <= count <= MAX_WORKERS:
+        raise EvolutionError(f"the number of workers must be in [1, {MAX_WORKERS}], got {count}")
     if count == 1:
         return SerialEvaluator()
     return ProcessPoolEvaluator(count)

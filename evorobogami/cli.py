@@ -4,8 +4,9 @@ Each package's ``cli`` module has ``register(subparsers)``, which adds its
 subcommands with ``set_defaults(handler=...)``; a handler takes the parsed
 arguments and returns the exit status. Handlers import their heavy
 dependencies themselves, so ``--help`` stays fast. A user error (any of the
-packages' error families) is printed as one line and exits 2; an operating
-system error nobody anticipated (a full disk) is one line and exits 1.
+packages' error families) is printed as one line and exits 2; so is an
+operating system error nobody anticipated (a full disk, a read-only folder),
+with the file it concerns: it too is for the user to fix.
 """
 
 from __future__ import annotations
@@ -75,9 +76,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except user_errors as exc:
         print(f"evorobogami {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except OSError as exc:  # the machine's doing, not the input's (disk full, a folder made read-only mid-run)
+    except OSError as exc:  # the machine's state (disk full, a folder made read-only mid-run): the user can fix it
         print(f"evorobogami {args.command}: error: {_describe_os_error(exc)}", file=sys.stderr)
-        return 1
+        return 2
     except KeyboardInterrupt:
         print(f"evorobogami {args.command}: interrupted", file=sys.stderr)
         return 130

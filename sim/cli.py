@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+MAX_BENCH_REPEATS = 1000  # evaluations per environment: a thousand is an hour or more already
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     from evorobogami.sim.environments import ENVIRONMENT_NAMES, TASK_ENVIRONMENTS, VARIANT_NAMES
@@ -18,7 +20,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     simulate.set_defaults(handler=run_simulate)
 
     bench = subparsers.add_parser("bench", help="benchmark the simulator (us per step, evaluations per second)")
-    bench.add_argument("--repeats", type=int, default=3, help="evaluations per environment (default: 3)")
+    bench.add_argument("--repeats", type=int, default=3,
+                       help=f"evaluations per environment, 1-{MAX_BENCH_REPEATS} (default: 3)")
     bench.add_argument("--env", choices=ENVIRONMENT_NAMES, action="append", help="only these environments")
     bench.add_argument("--physics", action="store_true", help="also compare the collision detectors")
     bench.add_argument("--workload", action="store_true",
@@ -52,10 +55,10 @@ def run_simulate(args: argparse.Namespace) -> int:
 def run_bench(args: argparse.Namespace) -> int:
     from evorobogami.sim.bench import print_benchmark
 
-    if args.repeats < 1:
+    if not 1 <= args.repeats <= MAX_BENCH_REPEATS:
         from evorobogami.sim.errors import SimError
 
-        raise SimError(f"--repeats must be at least 1, got {args.repeats}")
+        raise SimError(f"--repeats must be in [1, {MAX_BENCH_REPEATS}], got {args.repeats}")
     if args.workload:
         from evorobogami.sim.bench import print_workload
         from evorobogami.sim.errors import SimError

@@ -7,6 +7,8 @@ import os
 import sys
 from pathlib import Path
 
+MAX_PORT = 65535
+MAX_STEP_TIMEOUT_S = 7 * 24 * 3600.0  # a week: past that a step is not slow, it hangs
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     study = subparsers.add_parser(
@@ -29,8 +31,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Serve the study app over HTTP with textual-serve. It has no login: keep it on localhost "
         "behind an SSH tunnel or an authenticating TLS reverse proxy (then give --public-url).",
     )
-    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default: 127.0.0.1)")
-    serve.add_argument("--port", type=int, default=8000, help="port (default: 8000)")
+    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default: 127.0.0.1; "
+                       "another than loopback needs --public)")
+    serve.add_argument("--port", type=int, default=8000, help="port, 1-65535, or 0 for a free one (default: 8000)")
+    serve.add_argument("--public", action="store_true",
+                       help="allow a --host that is not loopback: anyone who can reach the port can take part")
     serve.add_argument("--public-url", metavar="URL", help="the address browsers use, when behind a proxy")
     serve.add_argument("--config", metavar="FILE", help="study config TOML (default: the embedded data/study.toml)")
     serve.add_argument("--data", metavar="DIR", help="data folder (default: the config's data_dir)")
@@ -155,10 +160,20 @@ def _run_app(config, args: argparse.Namespace, session):  # type: ignore[no-unty
 def run_serve(args: argparse.Namespace) -> int:
     import shlex
 
+    from evorobogami.study.errors import StudyError
     from evorobogami.tui.app import STUDY_TITLE
-    from evorobogami.tui.serve import study_server
+    from evorobogami.tui.serve import is_loopback, study_server
 
+    if not 0 <= args.port <= MAX_PORT:
+        raise StudyError(f"--port must be in [0, {MAX_PORT}] (0: a free port), got {args.port}")
+    loopback = is_loopback(args.host)
+    if not loopback and not args.public:
+        raise StudyError(f"--host {args.host} is not a loopback address and the study has no login; keep it on "
+                         "127.0.0.1 behind an SSH tunnel or a proxy, or pass --public to let anyone who can reach "
+                         "the port take part")
     config = _load_config(args)  # a bad config is one line here, not in every browser tab
+    if config.data_dir.exists() and not config.data_dir.is_dir():
+        raise StudyError(f"--data {config.data_dir} is not a folder")
     command = [sys.executable, "-m", "evorobogami.cli", "study", "--data", str(config.data_dir.resolve())]
     if args.config:
         command += ["--config", str(Path(args.config).resolve())]
@@ -166,6 +181,10 @@ def run_serve(args: argparse.Namespace) -> int:
         command.append("--no-preview")
     server = study_server(shlex.join(command), host=args.host, port=args.port, title=STUDY_TITLE,
                           public_url=args.public_url)
+    if not loopback:
+        print(f"warning: serving on {args.host}:{server.port} with --public: anyone who can reach this port can "
+              "take part in the study (there is no login)", file=sys.stderr, flush=True)
+    print(f"serve: listening on {args.host}:{server.port}; browsers open {server.public_url}", flush=True)
     server.serve()
     return 0
 
@@ -179,8 +198,8 @@ def run_replay(args: argparse.Namespace) -> int:
     from evorobogami.tui.replay import replay_in_app
     from evorobogami.tui.simulation import SimulationRunner
 
-    if args.step_timeout is not None and not (0 < args.step_timeout < float("inf")):
-        raise StudyError(f"--step-timeout must be a positive number of seconds, got {args.step_timeout:g}")
+    if args.step_timeout is not None and not (0 < args.step_timeout <= MAX_STEP_TIMEOUT_S):
+        raise StudyError(f"--step-timeout must be in (0, {MAX_STEP_TIMEOUT_S:g}] seconds, got {args.step_timeout:g}")
     config = _load_config(args)
     scripts = [load_replay_script(path) for path in args.scripts]  # every script checked before any runs
     renderer = PreviewRenderer(enabled=not args.no_preview)

@@ -17,6 +17,7 @@ from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.widgets import DataTable, Footer, Static
 
+from evorobogami.study.errors import StudyError
 from evorobogami.study.monitor import ParticipantStatus, StudyMonitor
 
 COLUMNS = (("id", "ID"), ("number", "#"), ("order", "order"), ("stage", "stage"), ("sims", "sims"),
@@ -118,6 +119,9 @@ class MonitorApp(App[None]):
     def _poll(self) -> None:
         try:
             statuses = self.monitor.poll()
+        except StudyError as exc:  # the data folder itself is refused (a link in participants' place)
+            self.call_from_thread(self.query_one("#monitor-heading", Static).update, f"cannot read: {exc}")
+            return
         finally:
             self._polling = False
         self.call_from_thread(self.show_statuses, statuses)

@@ -10,6 +10,10 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from evorobogami.study.monitor import ParticipantStatus
 
+# Below a tenth of a second the table redraws faster than anyone reads it and polling starves the keys (q).
+MIN_INTERVAL_S = 0.1
+MAX_INTERVAL_S = 3600.0
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     monitor = subparsers.add_parser(
@@ -21,7 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     monitor.add_argument("--data", metavar="DIR", required=True, help="the study's data folder")
     monitor.add_argument("--once", action="store_true", help="print one snapshot as a text table and exit")
     monitor.add_argument("--json", action="store_true", help="print one snapshot as JSON and exit (implies --once)")
-    monitor.add_argument("--interval", type=float, default=1.0, metavar="S", help="seconds between refreshes")
+    monitor.add_argument("--interval", type=float, default=1.0, metavar="S",
+                         help=f"seconds between refreshes, {MIN_INTERVAL_S:g}-{MAX_INTERVAL_S:g} (default: 1)")
     monitor.set_defaults(handler=run_monitor)
 
 
@@ -29,8 +34,9 @@ def run_monitor(args: argparse.Namespace) -> int:
     from evorobogami.study.errors import StudyError
     from evorobogami.study.monitor import StudyMonitor
 
-    if not args.interval > 0:
-        raise StudyError(f"--interval must be a positive number of seconds, got {args.interval}")
+    if not MIN_INTERVAL_S <= args.interval <= MAX_INTERVAL_S:
+        raise StudyError(f"--interval must be in [{MIN_INTERVAL_S:g}, {MAX_INTERVAL_S:g}] seconds, "
+                         f"got {args.interval:g}")
     if args.once or args.json:
         monitor = StudyMonitor(args.data)
         statuses = monitor.poll()
