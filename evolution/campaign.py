@@ -41,12 +41,12 @@ from typing import Any
 
 import numpy as np
 
-from evorobogami.evolution.errors import CampaignConfigError, EvolutionError, RunConfigError
+from evorobogami.evolution.errors import CampaignConfigError, EvolutionError, RunConfigError, RunDirectoryError
 from evorobogami.evolution.evaluation import MAX_WORKERS, Evaluator, make_evaluator
 from evorobogami.evolution.operators import VariationParams
 from evorobogami.evolution.run import MAX_DURATION_S, RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import CAMPAIGN_FILE, RunFolder
-from evorobogami.files import MIB, atomic_write_text, read_user_toml
+from evorobogami.files import MIB, atomic_write_text, read_user_toml, refuse_links
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
 MAX_CAMPAIGN_FILE_BYTES = MIB
@@ -289,8 +289,11 @@ def run_campaign(
 
     out_dir = Path(out_dir)
     _make_runs_folder(out_dir)
-    atomic_write_text(out_dir / CAMPAIGN_FILE, json.dumps(config.to_dict(), indent=1) + "\n")
+    atomic_write_text(out_dir / CAMPAIGN_FILE, json.dumps(config.to_dict(), indent=1) + "\n", root=out_dir,
+                      what="the campaign file", error=EvolutionError)
     planned = config.runs(out_dir)
+    for _run, path in planned:  # a link on the way to a run (ENV/CONDITION/rep-RR) would put it elsewhere
+        refuse_links(path, root=out_dir, what="a run folder", error=RunDirectoryError)
     pending = [(run, path) for run, path in planned if not RunFolder(path).is_complete(run.iterations)]
     resumed = sum(1 for _, path in pending if RunFolder(path).has_run())
     own_evaluator = evaluator is None

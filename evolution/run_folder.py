@@ -193,8 +193,13 @@ class RunFolder:
         metrics = self.file(METRICS_FILE)
         return metrics.exists() and metrics.stat().st_size > len(_metrics_header())
 
+    def refuse_links(self) -> None:
+        """Refuse the folder when any of its run files is a link, before anything is read, computed or written."""
+        for name in RUN_FILES:
+            refuse_links(self.file(name), root=self.path, what="a run file", error=RunDirectoryError)
+
     def check_can_hold_a_run(self) -> None:
-        """Refuse a path that is a file, or lies under one, before anything is computed or made."""
+        """Refuse a path that is a file, or lies under one, or holds a link among its files, before anything else."""
         if self.path.exists() and not self.path.is_dir():
             raise RunDirectoryError(f"run folder {self.path} is a file, not a folder")
         for parent in self.path.parents:
@@ -202,6 +207,8 @@ class RunFolder:
                 if not parent.is_dir():
                     raise RunDirectoryError(f"cannot make run folder {self.path}: {parent} is a file, not a folder")
                 break
+        if self.path.is_dir():
+            self.refuse_links()
 
     def is_complete(self, iterations: int | None = None) -> bool:
         """Whether the folder holds a finished run (of at least ``iterations`` iterations)."""

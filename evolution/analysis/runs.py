@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -10,11 +11,10 @@ from typing import Any
 import numpy as np
 
 from evorobogami.evolution.archive import fitness_grid
-from evorobogami.evolution.campaign import CAMPAIGN_FILE
-from evorobogami.evolution.errors import AnalysisError, EvolutionError
+from evorobogami.evolution.errors import AnalysisError, EvolutionError, RunDirectoryError
 from evorobogami.evolution.run import RunConfig, read_run_config
-from evorobogami.evolution.run_folder import ARCHIVE_FILE, RUN_FILE, RunFolder
-from evorobogami.files import MIB, read_user_json
+from evorobogami.evolution.run_folder import ARCHIVE_FILE, CAMPAIGN_FILE, RUN_FILE, RunFolder
+from evorobogami.files import MIB, read_user_json, refuse_links
 
 
 @dataclass
@@ -89,15 +89,20 @@ def load_runs(runs_dir: str | Path) -> RunSet:
     records, incomplete = [], []
     for run_file in sorted(runs_dir.rglob(RUN_FILE)):
         folder = run_file.parent
+        # A link among a run's files, or on the way to it, is refused by name: it is never read, nor skipped.
+        refuse_links(folder, root=runs_dir, what="a run folder", error=RunDirectoryError)
+        RunFolder(folder).refuse_links()
         try:
             config = read_run_config(folder)
         except EvolutionError:
             incomplete.append(folder)
             continue
-        if RunFolder(folder).is_complete(config.iterations):
+        # A final archive that does not read is a damaged run, named, not a run still in progress.
+        if (os.path.lexists(folder / ARCHIVE_FILE)
+                and int(RunFolder(folder).read_archive().get("iteration", -1)) >= config.iterations):
             records.append(_load_record(folder))
-        else:
-            incomplete.append(folder)
+            continue
+        incomplete.append(folder)
     if not records:
         raise AnalysisError(f"{runs_dir} holds no finished runs (a run folder has {RUN_FILE} and a final "
                             f"{ARCHIVE_FILE})")
