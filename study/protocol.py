@@ -52,7 +52,14 @@ from evorobogami.study.lock import LockHolder
 from evorobogami.study.log import CaptureLog, iso_to_epoch, read_log
 from evorobogami.study.order import environment_order
 from evorobogami.study.participant import validate_participant_id
-from evorobogami.study.registry import SESSION_LOCK, ensure_dir, events_path, participant_dir, register_participant
+from evorobogami.study.registry import (
+    SESSION_LOCK,
+    check_data_folder,
+    ensure_dir,
+    events_path,
+    participant_dir,
+    register_participant,
+)
 
 __all__ = ["PRACTICE_ENVIRONMENT", "LockHolder", "SimulationRecord", "Stage", "StudySession",
            "session_lock_holder", "take_over_session"]
@@ -121,6 +128,7 @@ class StudySession:
         """
         participant_id = validate_participant_id(participant_id)
         folder = participant_dir(config.data_dir, participant_id)
+        check_data_folder(config.data_dir, participant_id)  # before anything is created in it
         ensure_dir(folder, root=config.data_dir)
         lock_fd = _take_session_lock(folder / SESSION_LOCK, participant_id, config.data_dir)
         session = cls(config, participant_id, lock_fd)

@@ -75,6 +75,22 @@ def ensure_dir(path: Path, *, root: Path | None = None) -> None:
         fsync_dir(folder.parent)
 
 
+def check_data_folder(data_dir: Path, participant_id: str) -> None:
+    """Refuse, before anything is created, a data folder where a session for this participant would meet a link
+    (the registry, its lock, the errors log, ``participants``, the participant's folder, log or lock) or a
+    folder where a lock file belongs; StudyError names the path. The opens themselves refuse links again.
+    """
+    data_dir = Path(data_dir)
+    folder = participant_dir(data_dir, participant_id)
+    paths = (data_dir / REGISTRY_FILE, data_dir / REGISTRY_LOCK, data_dir / ERRORS_LOG,
+             folder / EVENTS_FILE, folder / SESSION_LOCK)
+    for path in paths:
+        refuse_links(path, root=data_dir, what="the data folder's content", error=StudyError)
+    for lock in (data_dir / REGISTRY_LOCK, folder / SESSION_LOCK):
+        if lock.is_dir():
+            raise StudyError(f"lock file {lock} is a folder, not a file (remove it)")
+
+
 def register_participant(data_dir: Path, participant_id: str) -> int:
     """This participant's number (1-based, order of first registration); registers them if new.
 

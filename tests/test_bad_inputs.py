@@ -29,13 +29,23 @@ from evorobogami.evolution.run import RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import (
     ARCHIVE_FILE,
     CHECKPOINT_FILE,
+    LINEAGE_FILE,
     METRICS_FILE,
+    PICKLE_CHECKPOINT_FILE,
     PREVIOUS_CHECKPOINT_FILE,
     RUN_FILE,
+    SEEDS_FILE,
 )
 from evorobogami.study.config import load_config
 from evorobogami.study.protocol import StudySession
-from evorobogami.study.registry import events_path
+from evorobogami.study.registry import (
+    ERRORS_LOG,
+    PARTICIPANTS_DIR,
+    REGISTRY_FILE,
+    REGISTRY_LOCK,
+    SESSION_LOCK,
+    events_path,
+)
 
 DEMO_SCRIPT = data_file("replays", "demo.json")
 HUGE_BYTES = 600 * 1024 * 1024  # over every reading limit (design 1 MB ... run files 512 MB); sparse, so free
@@ -101,12 +111,18 @@ def bad_file(folder: Path, kind: str, suffix: str) -> Path:
 
 
 def snapshot(*folders: Path) -> dict[str, str]:
-    """relative path -> sha256 (or the kind of a non-file) of everything under the folders."""
+    """relative path -> sha256 (a link: its target; else the kind) of everything under the folders.
+
+    Links are not followed (``rglob`` does not descend into them): what they point at is watched as its own
+    folder (``outside``), so a write through a link shows up there.
+    """
     seen: dict[str, str] = {}
     for folder in folders:
         for path in sorted(folder.rglob("*")):
             key = str(path.relative_to(folder.parent))
-            if path.is_symlink() or not path.is_file():
+            if path.is_symlink():
+                seen[key] = f"link to {os.readlink(path)}"
+            elif not path.is_file():
                 seen[key] = "folder" if path.is_dir() else "other"
             else:
                 seen[key] = hashlib.sha256(path.read_bytes()).hexdigest()
@@ -461,3 +477,356 @@ def test_experiment_bad_settings_speak_in_its_keys(change: str, message: str, in
 def test_simulate_a_utf16_design_in_a_real_process(inputs: Path) -> None:
     design = bad_file(inputs, "utf-16 with BOM", ".json")
     assert_one_line_exit_2(in_subprocess(["simulate", design], inputs), "UTF-16 text, not UTF-8")
+
+
+# ---------------------------------------------------------------- links, outputs over saved data, crafted files
+#
+# Each case below also watches a folder outside the data or run folder (``outside``): a link planted inside
+# points there, and nothing in it may change.
+
+
+@pytest.fixture()
+def outside(tmp_path: Path) -> Path:
+    folder = tmp_path / "outside"
+    (folder / "sub").mkdir(parents=True)
+    (folder / "target.txt").write_text("not the tool's\n")
+    return folder
+
+
+def _link(link: Path, target: Path) -> None:
+    """Put a symbolic link at ``link`` (replacing a file there, or a folder moved into ``target``'s place)."""
+    if link.is_dir() and not link.is_symlink():
+        shutil.move(link, target)
+    elif link.exists():
+        link.unlink()
+    link.parent.mkdir(parents=True, exist_ok=True)
+    link.symlink_to(target)
+
+
+DATA_LINKS = {
+    # where the link is -> where it points (OUT: the outside folder)
+    f"{PARTICIPANTS_DIR}/demo/events.jsonl": "OUT/target.txt",
+    f"{PARTICIPANTS_DIR}/demo/{SESSION_LOCK}": "OUT/target.txt",
+    f"{PARTICIPANTS_DIR}/demo": "OUT/sub",
+    PARTICIPANTS_DIR: "OUT/moved",
+    REGISTRY_FILE: "OUT/target.txt",
+    REGISTRY_LOCK: "OUT/target.txt",
+    ERRORS_LOG: "OUT/target.txt",
+}
+
+
+@pytest.mark.parametrize("where", DATA_LINKS)
+def test_replay_refuses_a_link_in_the_data_folder(where: str, data: Path, outside: Path, capsys) -> None:
+    if where == f"{PARTICIPANTS_DIR}/demo/{SESSION_LOCK}":
+        (data / PARTICIPANTS_DIR / "demo").mkdir()
+    target = Path(DATA_LINKS[where].replace("OUT", str(outside)))
+    _link(data / where, target)
+    args = ["replay", DEMO_SCRIPT, "--data", data, "--no-preview"]
+    assert_one_line_exit_2(in_process(capsys, args), "is a symbolic link", data, outside)
+
+
+@pytest.mark.parametrize("lock", [REGISTRY_LOCK, f"{PARTICIPANTS_DIR}/demo/{SESSION_LOCK}"])
+def test_replay_refuses_a_lock_path_that_is_a_folder(lock: str, data: Path, capsys) -> None:
+    (data / lock).unlink(missing_ok=True)
+    (data / lock).mkdir(parents=True)  # a registry.lock folder made a replay hang (the error went to errors.log)
+    args = ["replay", DEMO_SCRIPT, "--data", data, "--no-preview"]
+    assert_one_line_exit_2(in_process(capsys, args), "is a folder, not a file", data)
+
+
+@pytest.mark.parametrize("case", ["log links outside", "log links to another participant's", "participants links"])
+def test_export_refuses_a_link_in_the_data_folder(case: str, data: Path, outside: Path, inputs: Path,
+                                                  capsys) -> None:
+    log = events_path(data, "P01")
+    if case == "log links outside":
+        shutil.copy(log, outside / "events.jsonl")
+        _link(log, outside / "events.jsonl")
+    elif case == "log links to another participant's":  # p2 -> ../P01: P01's simulations would count twice
+        (data / PARTICIPANTS_DIR / "p2").mkdir()
+        (data / PARTICIPANTS_DIR / "p2" / "events.jsonl").symlink_to(Path("..") / "P01" / "events.jsonl")
+    else:
+        _link(data / PARTICIPANTS_DIR, outside / "moved")
+    args = ["export", "--data", data, "--out", inputs / "designs.json"]
+    assert_one_line_exit_2(in_process(capsys, args), "is a symbolic link", data, outside, inputs)
+
+
+def test_the_monitor_warns_of_a_linked_log_and_reads_nothing_through_it(data: Path, capsys) -> None:
+    (data / PARTICIPANTS_DIR / "p2").mkdir()
+    (data / PARTICIPANTS_DIR / "p2" / "events.jsonl").symlink_to(Path("..") / "P01" / "events.jsonl")
+    assert main(["monitor", "--data", str(data), "--json"]) == 0
+    import json
+
+    rows = {row["participant"]: row for row in json.loads(capsys.readouterr().out)["participants"]}
+    assert rows["p2"]["number"] is None and rows["p2"]["stage"] == "not started"
+    assert any("symbolic link" in warning for warning in rows["p2"]["warnings"])
+    assert rows["P01"]["number"] == 1
+
+
+def test_the_errors_log_is_never_written_through_a_link(data: Path, outside: Path) -> None:
+    from evorobogami.tui.app import write_error_log
+
+    _link(data / ERRORS_LOG, outside / "target.txt")
+    before = snapshot(data, outside)
+    write_error_log(load_config(overrides={"data_dir": data}), RuntimeError("boom"), "P01")
+    assert snapshot(data, outside) == before
+
+
+RUN_LINKS = (RUN_FILE, SEEDS_FILE, METRICS_FILE, CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE, ARCHIVE_FILE, LINEAGE_FILE)
+
+
+@pytest.mark.parametrize("name", RUN_LINKS)
+def test_evolve_resume_refuses_a_link_in_the_run_folder(name: str, run_dir: Path, outside: Path, capsys) -> None:
+    shutil.copy(run_dir / name, outside / name)
+    _link(run_dir / name, outside / name)
+    args = ["evolve", "--out", run_dir, "--resume", "--iterations", "2", "--workers", "1", "--no-progress"]
+    assert_one_line_exit_2(in_process(capsys, args), "is a symbolic link", run_dir.parent, outside)
+
+
+@pytest.mark.parametrize("name", [RUN_FILE, METRICS_FILE, ARCHIVE_FILE, LINEAGE_FILE, "the run folder"])
+def test_analyze_refuses_a_link_in_the_run_folder(name: str, run_dir: Path, outside: Path, inputs: Path,
+                                                  capsys) -> None:
+    if name == "the run folder":
+        _link(run_dir, outside / "moved")
+    else:
+        shutil.copy(run_dir / name, outside / name)
+        _link(run_dir / name, outside / name)
+    args = ["analyze", run_dir.parent, "--out", inputs / "report", "--no-gifs"]
+    message = "is a symbolic link" if name != "the run folder" else "holds no finished runs"
+    assert_one_line_exit_2(in_process(capsys, args), message, run_dir.parent, outside, inputs)
+
+
+@pytest.mark.parametrize(
+    ("command", "out"),
+    [
+        ("export", f"DATA/{PARTICIPANTS_DIR}/P01/events.jsonl"),
+        ("export", f"DATA/{REGISTRY_FILE}"),
+        ("export", "DATA/designs.json"),
+        ("export", f"RUN/{ARCHIVE_FILE}"),
+        ("export", f"RUN/{CHECKPOINT_FILE}"),
+        ("export", "COPY"),  # a capture log copied elsewhere: known by its content
+        ("render", "RUN/elite.png"),
+        ("render", "COPY"),
+        ("analyze", "RUN/report"),
+        ("analyze", "DATA/report"),
+        ("analyze-study", "DATA/report"),
+        ("analyze-study", "RUN"),
+    ],
+)
+def test_an_output_aimed_at_saved_data_is_refused_without_force(command: str, out: str, data: Path, run_dir: Path,
+                                                                inputs: Path, capsys) -> None:
+    copy = inputs / "kept.log"
+    shutil.copy(events_path(data, "P01"), copy)
+    target = out.replace("DATA", str(data)).replace("RUN", str(run_dir)).replace("COPY", str(copy))
+    if command == "render":
+        target = target if target.endswith(".png") else str(copy.with_suffix(".png"))
+        if "COPY" in out:
+            shutil.copy(events_path(data, "P01"), target)
+        args = ["render", data_file("designs", "neutral.json"), "--out", target]
+    elif command == "export":
+        args = ["export", "--data", data, "--out", target]
+    elif command == "analyze":
+        args = ["analyze", run_dir.parent, "--out", target, "--no-gifs"]
+    else:
+        args = ["analyze-study", "--data", data, "--out", target]
+    message = "holds data this tool saved" if "COPY" in out else "whose files are data of record"
+    line = assert_one_line_exit_2(in_process(capsys, args), message, data, run_dir.parent, inputs)
+    assert "--force" in line
+
+
+def test_export_with_force_writes_inside_the_data_folder(data: Path, capsys) -> None:
+    assert main(["export", "--data", str(data), "--out", str(data / "designs.json"), "--force"]) == 0
+    assert (data / "designs.json").is_file()
+
+
+# ---------------------------------------------------------------- checkpoints that would run code
+
+
+def _crafted_pickle(marker: Path) -> bytes:
+    """A version-2 checkpoint, header and sha256 right, whose pickle writes ``marker`` when it is loaded."""
+    import pickle
+
+    class Exploit:
+        def __reduce__(self):  # type: ignore[no-untyped-def]
+            return (os.system, (f"touch {marker}",))
+
+    payload = pickle.dumps({"format": "evorobogami-checkpoint", "format_version": 2, "archive": Exploit()})
+    return f"evorobogami-checkpoint 2 {len(payload)} {hashlib.sha256(payload).hexdigest()}\n".encode() + payload
+
+
+@pytest.mark.parametrize("where", ["as checkpoint.pkl, the only checkpoint", "as the last checkpoint",
+                                   "as a bare pickle"])
+def test_a_crafted_pickle_checkpoint_never_runs(where: str, run_dir: Path, outside: Path, capsys) -> None:
+    marker = outside / "marker"
+    crafted = _crafted_pickle(marker)
+    if where == "as checkpoint.pkl, the only checkpoint":
+        (run_dir / CHECKPOINT_FILE).unlink()
+        (run_dir / PREVIOUS_CHECKPOINT_FILE).unlink()
+        (run_dir / PICKLE_CHECKPOINT_FILE).write_bytes(crafted)
+    elif where == "as the last checkpoint":  # the previous one is fine: no quiet fall-back to it either
+        (run_dir / CHECKPOINT_FILE).write_bytes(crafted)
+    else:
+        (run_dir / CHECKPOINT_FILE).write_bytes(crafted.partition(b"\n")[2])
+    for args in (["evolve", "--out", run_dir, "--resume", "--iterations", "2", "--workers", "1", "--no-progress"],
+                 ["analyze", run_dir.parent, "--out", outside / "report", "--no-gifs", "--force"]):
+        if args[0] == "analyze":
+            assert in_process(capsys, args)()[0] == 0  # analysis reads no checkpoint at all
+            shutil.rmtree(outside / "report")
+            continue
+        line = assert_one_line_exit_2(in_process(capsys, args), "--trust-pickle", run_dir.parent, outside)
+        assert "pickle" in line and "can run any code" in line
+    assert not marker.exists()
+
+
+# ---------------------------------------------------------------- edited run files
+
+
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("seed changed in run.json", "but the checkpoint was made with seed=3"),
+        ("batch changed in run.json", "but the checkpoint was made with batch_size=3"),
+        ("a metrics cell is abc", "not a number"),
+        ("a metrics row has a field too many", "fields, not"),
+        ("a lineage operator is unknown", "is not one of"),
+        ("a lineage id is abc", "invalid literal"),
+    ],
+)
+def test_evolve_resume_refuses_edited_run_files(case: str, message: str, run_dir: Path, capsys) -> None:
+    import json
+
+    if "run.json" in case:
+        document = json.loads((run_dir / RUN_FILE).read_text())
+        key, value = ("seed", 4) if "seed" in case else ("batch_size", 5)
+        document["config"][key] = value
+        (run_dir / RUN_FILE).write_text(json.dumps(document))
+    elif "metrics" in case:
+        lines = (run_dir / METRICS_FILE).read_text().split("\n")
+        cells = lines[1].split(",")
+        if "abc" in case:
+            cells[3] = "abc"[:len(cells[3])].ljust(len(cells[3]), "c")  # as long as before: only its content is wrong
+        else:
+            cells.append("1")
+        lines[1] = ",".join(cells)
+        (run_dir / METRICS_FILE).write_text("\n".join(lines))
+    else:
+        lines = (run_dir / LINEAGE_FILE).read_text().split("\n")
+        cells = lines[1].split(",")
+        if "operator" in case:
+            cells[3] = "z" * len(cells[3])  # as long as before, so the file is the length its checkpoint says
+        else:
+            cells[0] = "a" * len(cells[0])
+        lines[1] = ",".join(cells)
+        (run_dir / LINEAGE_FILE).write_text("\n".join(lines))
+    args = ["evolve", "--out", run_dir, "--resume", "--iterations", "2", "--workers", "1", "--no-progress"]
+    assert_one_line_exit_2(in_process(capsys, args), message, run_dir.parent)
+
+
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("a 10 MB field in metrics.csv", "not a CSV row"),
+        ("a 10 MB field in lineage.csv", "not a CSV row"),
+        ("elites is a string", "'elites' is str, not a list"),
+        ("an elite's cell is a string", "'cell' 'x' is not a cell"),
+        ("an elite's cell is off the grid", "is not a cell of the 20x20 grid"),
+        ("an elite's fitness is high", "'fitness' 'high' is not a number"),
+        ("a metrics cell is abc", "not a number"),
+    ],
+)
+def test_analyze_names_a_damaged_run_file(case: str, message: str, run_dir: Path, inputs: Path, capsys) -> None:
+    import json
+
+    if "10 MB" in case:
+        name = METRICS_FILE if "metrics" in case else LINEAGE_FILE
+        with open(run_dir / name, "a") as handle:
+            handle.write('"' + "x" * 10_000_000 + '"\n')
+    elif case == "a metrics cell is abc":
+        lines = (run_dir / METRICS_FILE).read_text().split("\n")
+        lines[1] = "abc" + lines[1][1:]
+        (run_dir / METRICS_FILE).write_text("\n".join(lines))
+    else:
+        document = json.loads((run_dir / ARCHIVE_FILE).read_text())
+        if "elites" in case:
+            document["elites"] = "x"
+        elif "string" in case:
+            document["elites"][0]["cell"] = "x"
+        elif "off the grid" in case:
+            document["elites"][0]["cell"] = [20, 0]
+        else:
+            document["elites"][0]["fitness"] = "high"
+        (run_dir / ARCHIVE_FILE).write_text(json.dumps(document))
+    args = ["analyze", run_dir.parent, "--out", inputs / "report", "--no-gifs"]
+    assert_one_line_exit_2(in_process(capsys, args), message, run_dir.parent)
+
+
+# ---------------------------------------------------------------- numeric extremes of every flag
+
+HUGE = str(10**20)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        *[(["serve", "--port", port], "--port must be in [0, 65535]") for port in ("-1", "65536", HUGE)],
+        (["serve", "--host", "0.0.0.0"], "is not a loopback address"),
+        (["serve", "--data", "FILE"], "is not a folder"),
+        *[([*EVOLVE, "--workers", n, "--out", "RUNS/new"], "--workers must be in [1, 4096]") for n in ("0", HUGE)],
+        (["experiment", "CAMPAIGN", "--workers", HUGE, "--out", "RUNS/c"], "--workers must be in [1, 4096]"),
+        *[(["monitor", "--data", "DATA", "--interval", v], "--interval must be in [0.1, 3600]")
+          for v in ("1e-300", "0", "nan", "1e300", "-1")],
+        *[(["bench", "--repeats", n], "--repeats must be in [1, 1000]") for n in ("0", HUGE)],
+        *[(["render", "NEUTRAL", "--out", "RUNS/x.gif", "--speedup", v, "--duration", "1"], "too many")
+          for v in ("1e-10", "1e-300")],
+        (["render", "NEUTRAL", "--out", "RUNS/x.gif", "--fps", "1e300"], "fps must be in (0, 50]"),
+        (["render", "NEUTRAL", "--out", "RUNS/x.png", "--width", HUGE], "image size must be between"),
+        *[(["analyze", "RUNS", "--out", "RUNS/../report", "--skip-iterations", v], "--skip-iterations must be in")
+          for v in ("-1", HUGE)],
+        (["replay", DEMO_SCRIPT, "--data", "DATA", "--step-timeout", "1e308"], "--step-timeout must be in"),
+        (["simulate", "NEUTRAL", "--duration", "-1"], "--duration must be in (0, 600]"),
+        ([*EVOLVE, "--iterations", HUGE, "--out", "RUNS/new"], "--iterations must be a whole number of at most"),
+        ([*EVOLVE, "--batch", HUGE, "--out", "RUNS/new"], "--batch must be a whole number of at most"),
+        ([*EVOLVE, "--duration", "1e308", "--out", "RUNS/new"], "--duration must be in (0, 600]"),
+    ],
+)
+def test_numeric_extremes_are_one_line(args: list[str], message: str, data: Path, tmp_path: Path,
+                                       inputs: Path, capsys) -> None:
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    (inputs / "campaign.toml").write_text(CAMPAIGN)
+    (inputs / "file").write_text("x")
+    replace = {"RUNS": str(runs), "DATA": str(data), "CAMPAIGN": str(inputs / "campaign.toml"),
+               "FILE": str(inputs / "file"), "NEUTRAL": str(data_file("designs", "neutral.json"))}
+    args = [replace.get(a, a) if a in replace else a for a in map(str, args)]
+    args = [a.replace("RUNS/", f"{runs}/") for a in args]
+    assert_one_line_exit_2(in_process(capsys, args), message, data, runs)
+    assert sorted(runs.iterdir()) == []
+
+
+def test_serve_names_a_port_in_use(data: Path, capsys) -> None:
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        args = ["serve", "--data", data, "--port", port]
+        assert_one_line_exit_2(in_process(capsys, args), f"cannot listen on 127.0.0.1:{port}", data)
+
+
+def test_serve_with_port_0_prints_the_port_it_took_and_public_warns(data: Path, tmp_path: Path) -> None:
+    """A real `serve` process: the port it prints is listening; --public says anyone can take part."""
+    import socket
+
+    process = subprocess.Popen([sys.executable, "-m", "evorobogami.cli", "serve", "--data", str(data), "--port", "0",
+                                "--host", "0.0.0.0", "--public"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, cwd=tmp_path)
+    try:
+        warning = process.stderr.readline()  # type: ignore[union-attr]
+        line = process.stdout.readline()  # type: ignore[union-attr]
+        assert "anyone who can reach this port can take part" in warning
+        port = int(line.split("listening on 0.0.0.0:")[1].split(";")[0])
+        assert port > 0
+        with socket.create_connection(("127.0.0.1", port), timeout=10):
+            pass
+    finally:
+        process.terminate()
+        process.wait(timeout=30)
