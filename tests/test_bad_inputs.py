@@ -18,7 +18,7 @@ import os
 import shutil
 import subprocess
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -830,3 +830,81 @@ def test_serve_with_port_0_prints_the_port_it_took_and_public_warns(data: Path, 
     finally:
         process.terminate()
         process.wait(timeout=30)
+
+
+# ---------------------------------------------------------------- a full disk and a read-only folder
+
+
+@pytest.fixture()
+def small_disk(tmp_path: Path) -> Iterator[Path]:
+    """A 2 MB tmpfs of its own (a real full disk, ENOSPC from the kernel); skipped where it cannot be mounted."""
+    if os.geteuid() != 0:
+        pytest.skip("mounting a small tmpfs needs root")
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(disk)], capture_output=True,
+                             text=True)
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
+    try:
+        yield disk
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
+def _fill(disk: Path) -> Path:
+    """Fill ``disk`` to the last byte with one file, returned (remove it to free the space)."""
+    filler = disk / "filler"
+    fd = os.open(filler, os.O_WRONLY | os.O_CREAT)
+    try:
+        for size in (65536, 1):  # big blocks, then byte by byte for the last one
+            try:
+                while True:
+                    os.write(fd, b"\0" * size)
+            except OSError:
+                pass
+    finally:
+        os.close(fd)
+    return filler
+
+
+def test_evolve_resume_on_a_full_disk_names_the_file_and_the_folder_still_resumes(finished_run: Path,
+                                                                                  small_disk: Path, capsys) -> None:
+    run = small_disk / "run"
+    shutil.copytree(finished_run, run)
+    filler = _fill(small_disk)
+    args = ["evolve", "--out", run, "--resume", "--iterations", "2", "--workers", "1", "--no-progress"]
+    line = assert_one_line_exit_2(in_process(capsys, args), "No space left on device", run)
+    assert str(run) in line
+    filler.unlink()
+    assert in_process(capsys, args)()[0] == 0  # nothing was half-written: the same folder resumes
+
+
+@pytest.mark.parametrize("command", ["export", "render", "analyze", "experiment"])
+def test_outputs_on_a_full_disk_are_one_line_and_leave_no_partial_file(command: str, data: Path, run_dir: Path,
+                                                                        inputs: Path, small_disk: Path,
+                                                                        capsys) -> None:
+    out = small_disk / "out"
+    out.mkdir()
+    (inputs / "campaign.toml").write_text(CAMPAIGN)
+    args = {
+        "export": ["export", "--data", data, "--out", out / "designs.json"],
+        "render": ["render", data_file("designs", "neutral.json"), "--out", out / "x.png"],
+        "analyze": ["analyze", run_dir.parent, "--out", out / "report", "--no-gifs"],
+        "experiment": ["experiment", inputs / "campaign.toml", "--out", out / "c", "--no-progress"],
+    }[command]
+    _fill(small_disk)
+    assert_one_line_exit_2(in_process(capsys, args), "No space left on device", data, run_dir.parent)
+    left = [p for p in out.rglob("*") if p.is_file()]
+    assert all(p.stat().st_size > 0 for p in left), left  # no 0-byte outputs
+    if command in ("export", "render"):
+        assert left == []
+
+
+def test_evolve_resume_in_a_read_only_folder_names_the_file(finished_run: Path, small_disk: Path, capsys) -> None:
+    run = small_disk / "run"
+    shutil.copytree(finished_run, run)
+    subprocess.run(["mount", "-o", "remount,ro", str(small_disk)], check=True)
+    args = ["evolve", "--out", run, "--resume", "--iterations", "2", "--workers", "1", "--no-progress"]
+    line = assert_one_line_exit_2(in_process(capsys, args), "Read-only file system", run)
+    assert str(run) in line

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from evorobogami.evolution.analysis.tables import write_csv
+from evorobogami.evolution.analysis.tables import save_figure, write_csv
 from evorobogami.evolution.lineage import LINEAGE_FILE, read_lineage_rows
 
 
@@ -158,7 +158,7 @@ def _plot(env: str, curves: dict[str, list[np.ndarray]], trees: dict[str, list[t
     if trees:
         figure.colorbar(mappable, ax=axes[0][1:].tolist(), label="human-ancestry share")
     figure.suptitle(f"{env.title()}: human genetic material in the archive (*: human seed, square: random)")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     plt.close(figure)
 
 

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from evorobogami import data_file
+from evorobogami.evolution.analysis.tables import save_figure
 from evorobogami.evolution.errors import AnalysisError
 
 PAPER_FILE = ("paper", "gecco2022.toml")
@@ -200,7 +201,7 @@ def plot_coverage_against_paper(
     axes.legend(fontsize=7, loc="lower right")
     figure.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path)
+    save_figure(figure, path)
     plt.close(figure)
     return True
 

@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from evorobogami.evolution.analysis.runs import RunRecord
+from evorobogami.evolution.analysis.tables import save_figure
 from evorobogami.evolution.archive import FEATURE_RANGES_CM
 
 CURVES = (
@@ -55,7 +56,7 @@ def plot_curves(groups: dict[str, list[RunRecord]], env: str, path: Path) -> Non
     axes.flat[0].legend(loc="best", fontsize="small")
     axes.flat[-1].axis("off")
     figure.suptitle(f"{env.title()}: archive metrics over iterations (mean and +-1 std over repeats)")
-    figure.savefig(path, dpi=DPI)
+    save_figure(figure, path, dpi=DPI)
     plt.close(figure)
 
 
@@ -68,7 +69,7 @@ def plot_boxes(values: dict[str, dict[str, list[float]]], conditions: Sequence[s
         axis.set_title(label)
         axis.grid(alpha=0.3, axis="y")
     figure.suptitle(f"{env.title()}: final archives")
-    figure.savefig(path, dpi=DPI)
+    save_figure(figure, path, dpi=DPI)
     plt.close(figure)
 
 
@@ -92,5 +93,5 @@ def plot_heatmaps(grids: dict[str, np.ndarray], titles: dict[str, str], env: str
     if image is not None:
         figure.colorbar(image, ax=axes[0].tolist(), label="fitness (m)")
     figure.suptitle(f"{env.title()}: archive maps")
-    figure.savefig(path, dpi=DPI)
+    save_figure(figure, path, dpi=DPI)
     plt.close(figure)

@@ -41,7 +41,7 @@ from evorobogami.evolution.analysis.measures import (
 )
 from evorobogami.evolution.analysis.runs import RunRecord, RunSet, load_runs
 from evorobogami.evolution.analysis.stats import compare, difference_cell, matrix_markdown, symbol_cell
-from evorobogami.evolution.analysis.tables import write_csv
+from evorobogami.evolution.analysis.tables import write_csv, write_text
 from evorobogami.evolution.archive import QD_SCORE_OFFSET_M
 from evorobogami.evolution.errors import AnalysisError
 
@@ -254,7 +254,7 @@ class _EnvironmentSection:
             record, elite = max(((r, e) for r in records for e in r.archive["elites"]), key=lambda p: p[1]["fitness"])
             path = self.out / "best-elites" / f"{self.env}-{condition}.json"
             path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(elite["design"], indent=2) + "\n", encoding="utf-8")
+            write_text(path, json.dumps(elite["design"], indent=2) + "\n")
             self.report.files.append(path)
             row = [condition, _number(elite["fitness"], 4), f"{record.config.seed}", str(elite["cell"]),
                    f"[design]({_relative(path, self.out)})"]
@@ -318,7 +318,7 @@ def build_report(
         report.notes.append(f"runs of unequal length (curves cut to the shortest): {', '.join(uneven)}")
     if report.notes:
         lines += ["## Notes", "", *[f"- {note}" for note in report.notes], ""]
-    report.report_path.write_text("\n".join(lines), encoding="utf-8")
+    write_text(report.report_path, "\n".join(lines))
     report.files.append(report.report_path)
     return report
 

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from evorobogami.evolution.analysis.tables import write_csv
+from evorobogami.evolution.analysis.tables import save_figure, write_csv, write_text
 from evorobogami.evolution.errors import AnalysisError
 from evorobogami.sim.design import Design, allele_paths, design_from_dict, get_allele
 
@@ -314,7 +314,7 @@ def plot_progression(study: StudyData, env: str, path: Path) -> None:
     axis.grid(alpha=0.3)
     axis.legend(fontsize="x-small", ncol=2, loc="best")
     axis.set_title(f"{env.title()}: fitness over the design iterations (*: synthetic, dashed)")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     plt.close(figure)
 
 
@@ -332,7 +332,7 @@ def plot_design_change(summary: list[dict[str, Any]], environments: list[str], p
         axis.grid(alpha=0.3)
     axes[0].legend()
     figure.suptitle("How much each update changed the design, mean over participants")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     plt.close(figure)
 
 
@@ -381,7 +381,7 @@ def plot_human_archives(study: StudyData, path: Path) -> None:
     if image is not None:
         figure.colorbar(image, ax=axes[0][:-1].tolist(), label="fitness (m)")
     figure.suptitle("Human designs on the evolution archive's 20x20 features")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     plt.close(figure)
 
 
@@ -499,6 +499,6 @@ def build_study_report(
                       "grows with the simulated time, so compare like with like.", ""]
     if report.notes:
         lines += ["## Notes", "", *[f"- {note}" for note in report.notes], ""]
-    report.report_path.write_text("\n".join(lines), encoding="utf-8")
+    write_text(report.report_path, "\n".join(lines))
     report.files.append(report.report_path)
     return report

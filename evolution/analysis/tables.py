@@ -1,17 +1,41 @@
-"""The reports' CSV tables: one writer for the run report, the study report and the lineage section."""
+"""The reports' files: one writer each for CSV tables, figures and text, for the run, study and lineage reports.
+
+Every file is written atomically (``evorobogami.files.atomic_write_bytes``): a
+full disk leaves the previous file or none, never a partial or empty one.
+"""
 
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+from evorobogami.files import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]], files: list[Path]) -> None:
     """Write ``rows`` (columns from the first row) to ``path`` and add it to the report's ``files``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]) if rows else [], lineterminator="\n")
-        writer.writeheader()
-        writer.writerows(rows)
+    buffer = io.StringIO(newline="")
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]) if rows else [], lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(path, buffer.getvalue())
     files.append(path)
+
+
+def write_text(path: Path, text: str) -> None:
+    """A report's text file (its folder made if need be), UTF-8."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(path, text.encode("utf-8"), what="a report file")
+
+
+def save_figure(figure: Figure, path: Path, **options: Any) -> None:
+    """``figure.savefig(path, **options)``, drawn in memory first so that only a whole file is ever written."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format=path.suffix.lstrip(".") or "png", **options)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(path, buffer.getvalue(), what="a report file")
