@@ -42,3 +42,11 @@ class ProtocolError(StudyError):
 
 class ReplayScriptError(StudyError, ValueError):
     """A replay script is malformed; the message names the step."""
+
+
+class StorageError(StudyError):
+    """The data folder could not be written (a full disk, a read-only folder): ``str()`` has the file and the cause,
+    for errors.log and the experimenter; ``participant_message`` says it without paths, for the participant."""
+
+    participant_message = ("Your last step could not be saved: the study computer has a storage problem. "
+                           "Everything saved before is kept; please tell the experimenter.")

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from evorobogami.files import fsync_dir, nan_to_none, open_in_folder, read_user_bytes
-from evorobogami.study.errors import LogFormatError, StudyError
+from evorobogami.study.errors import LogFormatError, StorageError, StudyError
 from evorobogami.study.events import Event, format_version_problem, parse_event
 
 EVENTS_FILE = "events.jsonl"
@@ -90,7 +90,7 @@ class CaptureLog:
             if durable:
                 os.fsync(self._fd)
         except OSError as exc:
-            raise StudyError(f"cannot write capture log {self.path}: {exc.strerror or exc}") from exc
+            raise StorageError(f"cannot write capture log {self.path}: {exc.strerror or exc}") from exc
 
     def close(self) -> None:
         if self._fd is not None:

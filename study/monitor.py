@@ -290,6 +290,7 @@ class StudyMonitor:
             raise StudyError(f"data folder {self.data_dir} does not exist (or is not a folder)")
         self._cache: dict[str, tuple[tuple[int, int], _Progress, list[str]]] = {}
         self.unattributed_errors = 0  # errors.log entries from before a participant ID was known
+        self.free_bytes: int | None = None  # space left on the data folder's disk at the last poll
 
     def _progress(self, participant: str) -> tuple[_Progress, list[str]]:
         path = events_path(self.data_dir, participant)
@@ -325,6 +326,7 @@ class StudyMonitor:
         held = held_flocks()
         numbers = self._registry_numbers()
         errors = read_errors_log(self.data_dir / ERRORS_LOG, root=self.data_dir)
+        self.free_bytes = _free_bytes(self.data_dir)
         self.unattributed_errors = sum(entry.participant is None for entry in errors)
         statuses = []
         for participant in list_participants(self.data_dir):
@@ -336,6 +338,26 @@ class StudyMonitor:
                                     _errors_warnings(errors, participant)))
         statuses.sort(key=lambda s: (s.number is None, s.number or 0, s.participant))
         return statuses
+
+
+# Below this the next capture-log lines may not fit: the experimenter is told (a full disk cannot log its own error).
+LOW_DISK_BYTES = 16 * 1024 * 1024
+
+
+def _free_bytes(folder: Path) -> int | None:
+    try:
+        info = os.statvfs(folder)
+    except OSError:
+        return None
+    return info.f_bavail * info.f_frsize
+
+
+def disk_warning(free_bytes: int | None, data_dir: Path) -> str | None:
+    """A line for the experimenter when the data folder's disk is (nearly) full, else None."""
+    if free_bytes is None or free_bytes >= LOW_DISK_BYTES:
+        return None
+    return (f"the disk of {data_dir} has {free_bytes // 1024} KB free: participants' steps may not be saved "
+            "(free some space; they can resume)")
 
 
 def _status(

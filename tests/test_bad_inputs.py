@@ -908,3 +908,30 @@ def test_evolve_resume_in_a_read_only_folder_names_the_file(finished_run: Path, 
     args = ["evolve", "--out", run, "--resume", "--iterations", "2", "--workers", "1", "--no-progress"]
     line = assert_one_line_exit_2(in_process(capsys, args), "Read-only file system", run)
     assert str(run) in line
+
+
+def test_a_full_disk_mid_session_tells_the_participant_without_paths_and_the_monitor_warns(small_disk: Path,
+                                                                                          capsys) -> None:
+    from evorobogami.study.errors import StorageError
+
+    data = small_disk / "data"
+    config = load_config(overrides={"data_dir": data})
+    with StudySession.open(config, "P01") as session:
+        session.accept_consent()
+        log = events_path(data, "P01")
+        # Blank lines (skipped by every reader) up to a page boundary: tmpfs would still fit the next event in the
+        # log's last page, and the point is the write that finds no room.
+        with open(log, "ab") as handle:
+            handle.write(b"\n" * (-log.stat().st_size % 4096))
+        kept = log.read_bytes()
+        filler = _fill(small_disk)
+        with pytest.raises(StorageError) as caught:
+            session.finish_tutorial()
+    assert str(log) in str(caught.value) and "No space left on device" in str(caught.value)
+    assert "/" not in caught.value.participant_message and "experimenter" in caught.value.participant_message
+    assert log.read_bytes().startswith(kept)  # every complete line is still there
+    assert main(["monitor", "--data", str(data), "--once"]) == 0
+    assert "KB free" in capsys.readouterr().out
+    filler.unlink()
+    with StudySession.open(config, "P01") as session:  # and the participant resumes where they were
+        session.finish_tutorial()

@@ -35,7 +35,7 @@ from textual.worker import WorkerFailed
 from evorobogami.files import open_in_folder
 from evorobogami.sim.design import Design
 from evorobogami.study.config import StudyConfig
-from evorobogami.study.errors import SessionLockedError, StudyError
+from evorobogami.study.errors import SessionLockedError, StorageError, StudyError
 from evorobogami.study.log import utc_now_iso
 from evorobogami.study.protocol import Stage, StudySession, take_over_session
 from evorobogami.study.registry import ERRORS_LOG
@@ -244,9 +244,17 @@ class StudyApp(App[None]):
         try:
             action()
         except StudyError as exc:
-            self.notify(str(exc), severity="error", timeout=10)
+            self.notify(self._participant_text(exc), severity="error", timeout=10)
             return
         self.show_stage()
+
+    def _participant_text(self, error: StudyError) -> str:
+        """What the participant reads about ``error``: a storage problem without paths (its details go to
+        errors.log, which the monitor shows the experimenter), anything else as it is."""
+        if isinstance(error, StorageError):
+            write_error_log(self.config, error, self.session.participant_id if self.session else None)
+            return error.participant_message
+        return str(error)
 
     # ------------------------------------------------------------ designer
 
@@ -260,7 +268,7 @@ class StudyApp(App[None]):
         try:
             self.session.set_design(design)
         except StudyError as exc:
-            self.notify(f"design edit not saved: {exc}", severity="error")
+            self.notify(f"design edit not saved: {self._participant_text(exc)}", severity="error")
 
     @on(LoadRequested)
     async def _load_requested(self, event: LoadRequested) -> None:
@@ -292,7 +300,7 @@ class StudyApp(App[None]):
         try:
             record = self.session.record_simulation(design, result.summary(), started_at, finished_at)
         except StudyError as exc:
-            self._simulation_failed(screen, f"The simulation could not be saved: {exc}")
+            self._simulation_failed(screen, f"The simulation could not be saved: {self._participant_text(exc)}")
             return
         self.simulations_recorded += 1
         screen.simulation_finished(record, result)

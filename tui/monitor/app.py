@@ -18,7 +18,7 @@ from textual.binding import Binding, BindingType
 from textual.widgets import DataTable, Footer, Static
 
 from evorobogami.study.errors import StudyError
-from evorobogami.study.monitor import ParticipantStatus, StudyMonitor
+from evorobogami.study.monitor import ParticipantStatus, StudyMonitor, disk_warning
 
 COLUMNS = (("id", "ID"), ("number", "#"), ("order", "order"), ("stage", "stage"), ("sims", "sims"),
            ("last", "last"), ("best", "best"), ("time", "time"), ("conn", "conn"), ("warn", "warn"))
@@ -143,9 +143,10 @@ class MonitorApp(App[None]):
         clock = datetime.now().strftime("%H:%M:%S")
         unattributed = self.monitor.unattributed_errors
         errors = f"{unattributed} errors before an ID · " if unattributed else ""
+        disk = disk_warning(self.monitor.free_bytes, self.monitor.data_dir)
         self.query_one("#monitor-heading", Static).update(
             f"{clock}  {len(statuses)} participants · {connected} connected · {finished} finished · "
-            f"{warned} warned · {errors}{self.monitor.data_dir}"
+            f"{warned} warned · {errors}{self.monitor.data_dir}" + (f"\n! {disk}" if disk else "")
         )
         self._show_details()
 

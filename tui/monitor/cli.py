@@ -32,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_monitor(args: argparse.Namespace) -> int:
     from evorobogami.study.errors import StudyError
-    from evorobogami.study.monitor import StudyMonitor
+    from evorobogami.study.monitor import StudyMonitor, disk_warning
 
     if not MIN_INTERVAL_S <= args.interval <= MAX_INTERVAL_S:
         raise StudyError(f"--interval must be in [{MIN_INTERVAL_S:g}, {MAX_INTERVAL_S:g}] seconds, "
@@ -40,11 +40,13 @@ def run_monitor(args: argparse.Namespace) -> int:
     if args.once or args.json:
         monitor = StudyMonitor(args.data)
         statuses = monitor.poll()
+        disk = disk_warning(monitor.free_bytes, monitor.data_dir)
         if args.json:
             print(json.dumps({"data": str(args.data), "participants": [s.to_json() for s in statuses],
-                              "errors_without_participant": monitor.unattributed_errors}, indent=1))
+                              "errors_without_participant": monitor.unattributed_errors,
+                              "free_bytes": monitor.free_bytes, "disk_warning": disk}, indent=1))
         else:
-            print(snapshot_table(statuses))
+            print(snapshot_table(statuses) + (f"\nwarning: {disk}" if disk else ""))
         return 0
     if not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise StudyError("the monitor needs a terminal; use --once or --json for a snapshot")
