@@ -307,7 +307,7 @@ def test_human_designs_seed_the_run_and_random_ones_change_with_the_seed(dataset
         (["--iterations", "-2"], "--iterations must be a whole number of at least 0, got -2"),
         (["--initial-population", "1000000000"], "--initial-population must be a whole number of at most 100000"),
         (["--duration", "-1"], "--duration must be in"),
-        (["--workers", "0"], "the number of workers must be at least 1"),
+        (["--workers", "0"], "--workers must be in [1, 4096], got 0"),
         (["--humans", "3", "--designs", "/nonexistent/designs.json"], "does not exist"),
         (["--batch", "0"], "batch must be a whole number"),
         (["--humans", "40"], "more than the initial population"),
