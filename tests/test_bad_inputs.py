@@ -901,11 +901,13 @@ def test_outputs_on_a_full_disk_are_one_line_and_leave_no_partial_file(command: 
         assert left == []
 
 
-def test_evolve_resume_in_a_read_only_folder_names_the_file(finished_run: Path, small_disk: Path, capsys) -> None:
+@pytest.mark.parametrize("again", ["--resume", "--restart"])
+def test_evolve_again_in_a_read_only_folder_names_the_file(again: str, finished_run: Path, small_disk: Path,
+                                                          capsys) -> None:
     run = small_disk / "run"
     shutil.copytree(finished_run, run)
     subprocess.run(["mount", "-o", "remount,ro", str(small_disk)], check=True)
-    args = ["evolve", "--out", run, "--resume", "--iterations", "2", "--workers", "1", "--no-progress"]
+    args = ["evolve", "--out", run, again, "--iterations", "2", "--workers", "1", "--no-progress"]
     line = assert_one_line_exit_2(in_process(capsys, args), "Read-only file system", run)
     assert str(run) in line
 
