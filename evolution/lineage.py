@@ -48,7 +48,7 @@ from evorobogami.evolution.archive import elites_by_index
 from evorobogami.evolution.errors import RunDirectoryError
 from evorobogami.evolution.evaluation import Evaluation
 from evorobogami.evolution.operators import VariationTrace
-from evorobogami.evolution.run_folder import LINEAGE_FILE, RunFolder, read_csv_rows
+from evorobogami.evolution.run_folder import LINEAGE_FILE, RunFolder, read_csv_rows, whole_number
 from evorobogami.files import decode_user_text
 from evorobogami.sim.design import allele_paths, design_from_genome
 
@@ -80,28 +80,24 @@ class LineageState:
     def from_data(fields: dict[str, Any], arrays: dict[str, np.ndarray]) -> LineageState:
         """The state ``to_data`` described; ValueError names what does not fit."""
         try:
-            ids = [_whole(i) for i in fields["share_ids"]]
+            ids = [whole_number(i, "elite id") for i in fields["share_ids"]]
             shares = arrays[LINEAGE_SHARES_ARRAY]
             if shares.dtype != np.float64 or shares.ndim != 2 or len(shares) != len(ids):
                 raise ValueError(f"the shares array is {shares.dtype}{list(shares.shape)} for {len(ids)} elites")
             return LineageState(
-                next_id=_whole(fields["next_id"]),
-                cell_elite={_whole(cell): _whole(elite) for cell, elite in fields["cell_elite"]},
+                next_id=whole_number(fields["next_id"], "next id"),
+                cell_elite={whole_number(cell, "cell"): whole_number(elite, "elite id")
+                            for cell, elite in fields["cell_elite"]},
                 shares={elite: shares[row].copy() for row, elite in enumerate(ids)},
-                human_ancestor={_whole(elite): _flag(flag) for elite, flag in fields["human_ancestor"]},
-                file_offset=_whole(fields["file_offset"]),
+                human_ancestor={whole_number(elite, "elite id"): _flag(flag)
+                                for elite, flag in fields["human_ancestor"]},
+                file_offset=whole_number(fields["file_offset"], "file offset"),
             )
         except (KeyError, TypeError) as exc:
             raise ValueError(f"bad lineage field {exc}") from exc
 
 
 LINEAGE_SHARES_ARRAY = "lineage.shares"
-
-
-def _whole(value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-        raise ValueError(f"{value!r} is not a whole number")
-    return value
 
 
 def _flag(value: Any) -> bool:

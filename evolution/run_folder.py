@@ -543,11 +543,15 @@ def _config_of(document: dict[str, Any]) -> dict[str, Any]:
     return config
 
 
-def _whole(document: dict[str, Any], key: str) -> int:
-    value = document[key]
+def whole_number(value: Any, what: str) -> int:
+    """``value`` if it is a JSON whole number of at least 0 (not a bool), else ValueError naming ``what``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-        raise ValueError(repr(key))
+        raise ValueError(f"{what} {value!r} is not a whole number")
     return value
+
+
+def _whole(document: dict[str, Any], key: str) -> int:
+    return whole_number(document[key], repr(key))
 
 
 def _run_state(document: dict[str, Any], archive: GridArchive, lineage: LineageState | None) -> RunState:

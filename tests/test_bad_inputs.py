@@ -937,3 +937,28 @@ def test_a_full_disk_mid_session_tells_the_participant_without_paths_and_the_mon
     filler.unlink()
     with StudySession.open(config, "P01") as session:  # and the participant resumes where they were
         session.finish_tutorial()
+
+
+def test_a_version_3_checkpoint_holding_an_object_array_is_never_unpickled(run_dir: Path, outside: Path,
+                                                                          capsys) -> None:
+    """An .npz member may hold a pickle (an object array): loaded with allow_pickle=False it is refused."""
+    import io
+
+    import numpy as np
+
+    marker = outside / "marker"
+
+    class Exploit:
+        def __reduce__(self):  # type: ignore[no-untyped-def]
+            return (os.system, (f"touch {marker}",))
+
+    buffer = io.BytesIO()
+    np.savez(buffer, document=np.array([Exploit()], dtype=object))
+    payload = buffer.getvalue()
+    assert b"system" in payload  # the member really is a pickle naming os.system
+    crafted = f"evorobogami-checkpoint 3 {len(payload)} {hashlib.sha256(payload).hexdigest()}\n".encode() + payload
+    for name in (CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE):
+        (run_dir / name).write_bytes(crafted)
+    args = ["evolve", "--out", run_dir, "--resume", "--iterations", "2", "--workers", "1", "--no-progress"]
+    assert_one_line_exit_2(in_process(capsys, args), "damaged checkpoint", run_dir.parent, outside)
+    assert not marker.exists()
