@@ -85,4 +85,4 @@ def test_cli_refuses_a_step_timeout_that_is_not_positive(tmp_path: Path, capsys:
 
     assert main(["replay", str(DEMO_SCRIPT), "--data", str(tmp_path), "--step-timeout", "0"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--step-timeout must be a positive number of seconds, got 0" in err
+    assert err.count("\n") == 1 and "--step-timeout must be in (0, 604800] seconds, got 0" in err
