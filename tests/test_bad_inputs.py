@@ -768,6 +768,8 @@ HUGE = str(10**20)
     [
         *[(["serve", "--port", port], "--port must be in [0, 65535]") for port in ("-1", "65536", HUGE)],
         (["serve", "--host", "0.0.0.0"], "is not a loopback address"),
+        (["serve", "--host", "no-such-host.invalid", "--public", "--port", "0"],
+         "cannot listen on no-such-host.invalid:0"),
         (["serve", "--data", "FILE"], "is not a folder"),
         *[([*EVOLVE, "--workers", n, "--out", "RUNS/new"], "--workers must be in [1, 4096]") for n in ("0", HUGE)],
         (["experiment", "CAMPAIGN", "--workers", HUGE, "--out", "RUNS/c"], "--workers must be in [1, 4096]"),

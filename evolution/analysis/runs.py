@@ -71,7 +71,8 @@ def _condition_order(runs_dir: Path, records: list[RunRecord]) -> list[str]:
     campaign = runs_dir / CAMPAIGN_FILE
     if campaign.exists():
         try:
-            document = read_user_json(campaign, what="campaign file", max_bytes=MIB, error=AnalysisError)
+            document = read_user_json(campaign, what="campaign file", max_bytes=MIB, error=AnalysisError,
+                                      root=runs_dir)
             order = [c["name"] for c in document["conditions"]]
         except (AnalysisError, KeyError, TypeError):
             order = []  # the order is a nicety: without it, conditions sort by their number of humans
