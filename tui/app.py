@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import gc
+import os
 import signal
 import traceback
 from collections.abc import Callable
@@ -31,9 +32,10 @@ from textual.binding import Binding, BindingType
 from textual.screen import Screen
 from textual.worker import WorkerFailed
 
+from evorobogami.files import open_in_folder
 from evorobogami.sim.design import Design
 from evorobogami.study.config import StudyConfig
-from evorobogami.study.errors import SessionLockedError, StudyError
+from evorobogami.study.errors import SessionLockedError, StorageError, StudyError
 from evorobogami.study.log import utc_now_iso
 from evorobogami.study.protocol import Stage, StudySession, take_over_session
 from evorobogami.study.registry import ERRORS_LOG
@@ -242,9 +244,17 @@ class StudyApp(App[None]):
         try:
             action()
         except StudyError as exc:
-            self.notify(str(exc), severity="error", timeout=10)
+            self.notify(self._participant_text(exc), severity="error", timeout=10)
             return
         self.show_stage()
+
+    def _participant_text(self, error: StudyError) -> str:
+        """What the participant reads about ``error``: a storage problem without paths (its details go to
+        errors.log, which the monitor shows the experimenter), anything else as it is."""
+        if isinstance(error, StorageError):
+            write_error_log(self.config, error, self.session.participant_id if self.session else None)
+            return error.participant_message
+        return str(error)
 
     # ------------------------------------------------------------ designer
 
@@ -258,7 +268,7 @@ class StudyApp(App[None]):
         try:
             self.session.set_design(design)
         except StudyError as exc:
-            self.notify(f"design edit not saved: {exc}", severity="error")
+            self.notify(f"design edit not saved: {self._participant_text(exc)}", severity="error")
 
     @on(LoadRequested)
     async def _load_requested(self, event: LoadRequested) -> None:
@@ -290,7 +300,7 @@ class StudyApp(App[None]):
         try:
             record = self.session.record_simulation(design, result.summary(), started_at, finished_at)
         except StudyError as exc:
-            self._simulation_failed(screen, f"The simulation could not be saved: {exc}")
+            self._simulation_failed(screen, f"The simulation could not be saved: {self._participant_text(exc)}")
             return
         self.simulations_recorded += 1
         screen.simulation_finished(record, result)
@@ -365,7 +375,12 @@ class StudyApp(App[None]):
 def write_error_log(config: StudyConfig, error: BaseException, participant_id: str | None) -> None:
     """Append ``error``'s traceback to errors.log in the data folder (never shown to the participant)."""
     text = "".join(traceback.format_exception(error))
-    with contextlib.suppress(OSError):
+    entry = f"--- {utc_now_iso()} participant {participant_id or '(none yet)'}\n{text}\n".encode()
+    with contextlib.suppress(OSError, StudyError):  # a full disk or a link in its place: the error stays unlogged
         config.data_dir.mkdir(parents=True, exist_ok=True)
-        with open(config.data_dir / ERRORS_LOG, "a", encoding="utf-8") as log:
-            log.write(f"--- {utc_now_iso()} participant {participant_id or '(none yet)'}\n{text}\n")
+        fd = open_in_folder(config.data_dir / ERRORS_LOG, os.O_WRONLY | os.O_APPEND | os.O_CREAT,
+                            root=config.data_dir, what="the errors log", error=StudyError)
+        try:
+            os.write(fd, entry)
+        finally:
+            os.close(fd)

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from evorobogami.evolution.analysis.tables import write_csv
+from evorobogami.evolution.analysis.tables import save_figure, write_csv, write_text
 from evorobogami.evolution.errors import AnalysisError
 from evorobogami.sim.design import Design, allele_paths, design_from_dict, get_allele
 
@@ -126,7 +126,7 @@ def load_study(data_dir: str | Path, *, exclude_synthetic: bool = False) -> Stud
     study = StudyData(data_dir=data_dir, simulations=[], synthetic={}, environment_seconds={}, unique={},
                       warnings=list(warnings))
     for participant in list_participants(data_dir):
-        events = [event for _line, event in read_log(events_path(data_dir, participant)).events]
+        events = [event for _line, event in read_log(events_path(data_dir, participant), root=data_dir).events]
         first = next((e for e in events if isinstance(e, SessionStart) and e.environment_order is not None), None)
         synthetic = bool(first is not None and first.synthetic)
         duration = (first.config or {}).get("simulation_duration_s") if first is not None else None
@@ -314,7 +314,7 @@ def plot_progression(study: StudyData, env: str, path: Path) -> None:
     axis.grid(alpha=0.3)
     axis.legend(fontsize="x-small", ncol=2, loc="best")
     axis.set_title(f"{env.title()}: fitness over the design iterations (*: synthetic, dashed)")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     plt.close(figure)
 
 
@@ -332,7 +332,7 @@ def plot_design_change(summary: list[dict[str, Any]], environments: list[str], p
         axis.grid(alpha=0.3)
     axes[0].legend()
     figure.suptitle("How much each update changed the design, mean over participants")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     plt.close(figure)
 
 
@@ -381,7 +381,7 @@ def plot_human_archives(study: StudyData, path: Path) -> None:
     if image is not None:
         figure.colorbar(image, ax=axes[0][:-1].tolist(), label="fitness (m)")
     figure.suptitle("Human designs on the evolution archive's 20x20 features")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     plt.close(figure)
 
 
@@ -499,6 +499,6 @@ def build_study_report(
                       "grows with the simulated time, so compare like with like.", ""]
     if report.notes:
         lines += ["## Notes", "", *[f"- {note}" for note in report.notes], ""]
-    report.report_path.write_text("\n".join(lines), encoding="utf-8")
+    write_text(report.report_path, "\n".join(lines))
     report.files.append(report.report_path)
     return report

@@ -17,7 +17,8 @@ from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.widgets import DataTable, Footer, Static
 
-from evorobogami.study.monitor import ParticipantStatus, StudyMonitor
+from evorobogami.study.errors import StudyError
+from evorobogami.study.monitor import ParticipantStatus, StudyMonitor, disk_warning
 
 COLUMNS = (("id", "ID"), ("number", "#"), ("order", "order"), ("stage", "stage"), ("sims", "sims"),
            ("last", "last"), ("best", "best"), ("time", "time"), ("conn", "conn"), ("warn", "warn"))
@@ -118,6 +119,9 @@ class MonitorApp(App[None]):
     def _poll(self) -> None:
         try:
             statuses = self.monitor.poll()
+        except StudyError as exc:  # the data folder itself is refused (a link in participants' place)
+            self.call_from_thread(self.query_one("#monitor-heading", Static).update, f"cannot read: {exc}")
+            return
         finally:
             self._polling = False
         self.call_from_thread(self.show_statuses, statuses)
@@ -139,9 +143,10 @@ class MonitorApp(App[None]):
         clock = datetime.now().strftime("%H:%M:%S")
         unattributed = self.monitor.unattributed_errors
         errors = f"{unattributed} errors before an ID · " if unattributed else ""
+        disk = disk_warning(self.monitor.free_bytes, self.monitor.data_dir)
         self.query_one("#monitor-heading", Static).update(
             f"{clock}  {len(statuses)} participants · {connected} connected · {finished} finished · "
-            f"{warned} warned · {errors}{self.monitor.data_dir}"
+            f"{warned} warned · {errors}{self.monitor.data_dir}" + (f"\n! {disk}" if disk else "")
         )
         self._show_details()
 
