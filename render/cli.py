@@ -1,4 +1,8 @@
-"""render's subcommand: `render DESIGN.json --env ENV --out FILE` (.png preview, .gif walk, .glb/.stl mesh)."""
+"""render's subcommand: `render DESIGN.json --env ENV --out FILE` (.png preview, .gif walk, .glb/.stl mesh).
+
+``--highlight PATH`` draws one part of a .png preview in the highlight colour,
+as the study app does for the part being edited.
+"""
 
 from __future__ import annotations
 
@@ -29,6 +33,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     render.add_argument("--height", type=int, default=240, help="image height in pixels (default: 240)")
     render.add_argument("--speedup", type=float, default=None, help="playback speed-up of a .gif (default: 3)")
     render.add_argument("--fps", type=float, default=None, help="frames per second of a .gif (default: 10)")
+    render.add_argument(
+        "--highlight", metavar="PATH", default=None,
+        help="draw this part of a .png in yellow, as the study app shows the part being edited: body, legs[2] "
+        "(a whole leg) or legs[2].links[1] (one link); 0-based, as in the design's error messages",
+    )
     render.set_defaults(handler=run_render)
 
 
@@ -44,6 +53,8 @@ def run_render(args: argparse.Namespace) -> int:
     if given and suffix != ".gif":
         verb = "applies" if len(given) == 1 else "apply"
         raise RenderError(f"{' and '.join(given)} {verb} only to a .gif")
+    if args.highlight is not None and suffix != ".png":
+        raise RenderError("--highlight applies only to a .png")
     if not out.parent.is_dir():
         raise RenderError(f"cannot write {out}: folder {out.parent} does not exist")
 
@@ -59,9 +70,14 @@ def run_render(args: argparse.Namespace) -> int:
     if suffix == ".png":
         from evorobogami.render.files import write_output
         from evorobogami.render.stills import preview_png_bytes
+        from evorobogami.sim.morphology import build_morphology
 
-        write_output(out, preview_png_bytes(design, env=args.env, width=args.width, height=args.height))
-        print(f"wrote {out} (preview on {args.env}, {args.width}x{args.height})")
+        morphology = build_morphology(design)
+        highlight = () if args.highlight is None else morphology.parts_at(args.highlight)
+        image = preview_png_bytes(morphology, env=args.env, width=args.width, height=args.height, highlight=highlight)
+        write_output(out, image)
+        shown = "" if args.highlight is None else f", {args.highlight} highlighted"
+        print(f"wrote {out} (preview on {args.env}, {args.width}x{args.height}{shown})")
         return 0
     return _render_walk(args, design, out)
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+from collections.abc import Collection
 
 import numpy as np
 from PIL import Image
@@ -171,6 +172,16 @@ def _environment_mesh(env: Environment, pid: int) -> pyrender.Mesh:
     return pyrender.Mesh(primitives=[primitive], name=f"environment:{env.name}")
 
 
+@functools.cache
+def _environment_silhouette(env: Environment, pid: int) -> pyrender.Mesh:
+    """The terrain in black (part id 0): it hides what it hides in the picture, and names no part."""
+    positions = env.mesh().vertices[env.mesh().faces].reshape(-1, 3)
+    primitive = pyrender.Primitive(
+        positions=positions, color_0=_with_alpha(np.zeros((len(positions), 3))), material=_unlit_material()
+    )
+    return pyrender.Mesh(primitives=[primitive], name=f"silhouette:{env.name}")
+
+
 class RobotScene:
     """A robot on its environment and a camera; pose parts and camera, then render.
 
@@ -195,14 +206,27 @@ class RobotScene:
         # Unshared vertices, three per triangle, so every face keeps its own normal and shade.
         self._local_positions = np.stack([box.vertices[box.faces].reshape(-1, 3) for box in boxes])
         self._local_normals = np.stack([np.repeat(box.face_normals, 3, axis=0) for box in boxes])
-        colors = np.asarray(part_colors_srgb(morphology), dtype=float) / 255.0
-        self._vertex_colors = np.repeat(colors, self._local_positions.shape[1], axis=0)
+        self._vertices_per_part = self._local_positions.shape[1]
+        self.set_highlight(())
         self._robot_material = _unlit_material()
         self._robot_node: pyrender.Node | None = None
         camera = pyrender.PerspectiveCamera(
             yfov=math.radians(FIELD_OF_VIEW_DEG), aspectRatio=width / height, znear=0.01, zfar=50.0
         )
         self.camera_node = self.scene.add(camera)
+        # Which part each pixel shows (for a click on the picture): the same geometry, flat, a colour per part.
+        self._id_scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 1.0))
+        self._id_scene.add(_environment_silhouette(env, os.getpid()))
+        self._id_camera_node = self._id_scene.add(camera)
+        ids = (np.arange(len(morphology.parts)) + 1) / 255.0  # red channel = part index + 1; 0 is no part
+        self._id_colors = np.repeat(np.column_stack([ids, np.zeros((len(ids), 2))]), self._vertices_per_part, axis=0)
+        self._id_node: pyrender.Node | None = None
+        self._world_positions: np.ndarray | None = None
+
+    def set_highlight(self, parts: Collection[int]) -> None:
+        """Draw the parts with these indices in the highlight colour (from the next ``set_part_transforms``)."""
+        colors = np.asarray(part_colors_srgb(self.morphology, highlight=parts), dtype=float) / 255.0
+        self._vertex_colors = np.repeat(colors, self._vertices_per_part, axis=0)
 
     def set_part_transforms(self, transforms: np.ndarray) -> None:
         """Place every part: ``transforms`` (P, 4, 4), world frame, metres."""
@@ -220,6 +244,10 @@ class RobotScene:
         if self._robot_node is not None:
             self.scene.remove_node(self._robot_node)
         self._robot_node = self.scene.add(pyrender.Mesh(primitives=[primitive], name="robot"))
+        self._world_positions = positions.reshape(-1, 3)
+        if self._id_node is not None:  # rebuilt when next asked for
+            self._id_scene.remove_node(self._id_node)
+            self._id_node = None
 
     def show_robot(self, visible: bool) -> None:
         """Hide or show the robot (a picture of the terrain alone tells which pixels are the robot's)."""
@@ -229,7 +257,9 @@ class RobotScene:
     def aim_camera(self, target: np.ndarray, distance_m: float, azimuth_deg: float, elevation_deg: float) -> None:
         target = np.asarray(target, dtype=float)
         eye = target + distance_m * view_direction(azimuth_deg, elevation_deg)
-        self.scene.set_pose(self.camera_node, look_at_pose(eye, target))
+        pose = look_at_pose(eye, target)
+        self.scene.set_pose(self.camera_node, pose)
+        self._id_scene.set_pose(self._id_camera_node, pose)
 
     def project(self, points: np.ndarray) -> np.ndarray:
         """(N, 2) pixel (column, row) of world ``points`` (N, 3) in the current view (row 0 at the top)."""
@@ -248,3 +278,20 @@ class RobotScene:
             return big
         # Pillow's box reduction: the exact rounded mean of each block, several times faster than numpy here.
         return np.asarray(Image.fromarray(big).reduce(factor))
+
+    def render_part_ids(self, width: int | None = None, height: int | None = None) -> np.ndarray:
+        """(height, width) int: the index into ``morphology.parts`` that each pixel shows, -1 for none.
+
+        Drawn at one sample a pixel (default: this scene's size; the aspect ratio
+        should be this scene's), flat, one exact colour per part, so nothing blends.
+        """
+        if self._world_positions is None:
+            raise RenderError("place the parts (set_part_transforms) before asking which part a pixel shows")
+        if self._id_node is None:
+            primitive = pyrender.Primitive(
+                positions=self._world_positions, color_0=_with_alpha(self._id_colors), material=self._robot_material
+            )
+            self._id_node = self._id_scene.add(pyrender.Mesh(primitives=[primitive], name="robot-ids"))
+        width, height = width or self.width, height or self.height
+        image = offscreen_context().render(self._id_scene, width, height, int(RenderFlags.FLAT))
+        return image[..., 0].astype(int) - 1

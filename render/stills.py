@@ -1,15 +1,23 @@
-"""Still pictures: a three-quarter preview of a design standing at its start pose.
+"""Still pictures: a preview of a design standing at its start pose.
 
-The camera looks from the robot's front-left (where the red leg is) and
-above (higher where the terrain would hide a part), framed on the robot's
-projected bounding box so that the robot spans ``PREVIEW_FILL`` of the view's
-width or height, whichever binds: at a terminal's few pixels every pixel
+The camera looks from the robot's front, a little to its left (where the red
+leg is), and well above (higher where the terrain would hide a part): from
+there every leg shows beside the body. From the three-quarter view used
+before (45 degrees round, 35 up) a leg behind the body was hidden: 1 of the
+neutral robot's 4, 2 of a 6-leg robot's 6. Measured on the neutral robot, a
+6-leg one and 40 random designs at the 80x24 preview's pixels, with each leg
+alone counted (``RobotScene.render_part_ids``): from this view the fewest
+pixels any leg of the two gets is 131 and no random design's leg gets fewer
+than 4. ``azimuth_deg`` and ``elevation_deg`` turn the view. The preview is
+framed on the robot's projected bounding box so that the robot spans
+``PREVIEW_FILL`` of the view's width or height, whichever binds: at a terminal's few pixels every pixel
 spent on floor is one not spent on a leg. Without an environment the robot
 stands on the flat Ground.
 """
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -21,8 +29,9 @@ from evorobogami.sim.morphology import Morphology, build_morphology
 if TYPE_CHECKING:
     from evorobogami.render.scene import RobotScene
 
-PREVIEW_AZIMUTH_DEG = 45.0
-PREVIEW_ELEVATION_DEG = 35.0
+PREVIEW_AZIMUTH_DEG = 10.0
+PREVIEW_ELEVATION_DEG = 65.0
+TOP_VIEW_ELEVATION_DEG = 89.0  # straight down the camera's up vector is undefined: just short of it
 PREVIEW_FILL = 0.96
 DEFAULT_ENVIRONMENT = "ground"
 
@@ -45,8 +54,15 @@ def preview_scene(
     width: int = 320,
     height: int = 240,
     supersample: int | None = None,
+    highlight: Collection[int] = (),
+    azimuth_deg: float = PREVIEW_AZIMUTH_DEG,
+    elevation_deg: float = PREVIEW_ELEVATION_DEG,
 ) -> RobotScene:
-    """The preview's scene, posed and framed, not yet drawn (``preview`` draws it)."""
+    """The preview's scene, posed and framed, not yet drawn (``preview`` draws it).
+
+    ``highlight``: indices of the parts to draw in the highlight colour (``Morphology.parts_at``).
+    ``azimuth_deg``, ``elevation_deg``: where the camera looks from (raised where the terrain would hide a part).
+    """
     from evorobogami.render.robot_mesh import box_corners
     from evorobogami.render.scene import SUPERSAMPLE, RobotScene, fit_camera, unoccluded_elevation
     from evorobogami.sim.simulate import rest_pose_transforms
@@ -55,15 +71,16 @@ def preview_scene(
     environment = resolve_environment(env)
     factor = SUPERSAMPLE if supersample is None else supersample
     scene = RobotScene(morphology, environment, width=width, height=height, supersample=factor)
+    scene.set_highlight(highlight)
     transforms = rest_pose_transforms(morphology, environment)
     scene.set_part_transforms(transforms)
     corners = box_corners(morphology, transforms)
     aspect = width / height
-    target, distance = fit_camera(corners, PREVIEW_AZIMUTH_DEG, PREVIEW_ELEVATION_DEG, aspect, PREVIEW_FILL)
-    elevation = unoccluded_elevation(environment, corners, distance, PREVIEW_AZIMUTH_DEG, PREVIEW_ELEVATION_DEG)
-    if elevation != PREVIEW_ELEVATION_DEG:
-        target, distance = fit_camera(corners, PREVIEW_AZIMUTH_DEG, elevation, aspect, PREVIEW_FILL)
-    scene.aim_camera(target, distance, PREVIEW_AZIMUTH_DEG, elevation)
+    target, distance = fit_camera(corners, azimuth_deg, elevation_deg, aspect, PREVIEW_FILL)
+    elevation = unoccluded_elevation(environment, corners, distance, azimuth_deg, elevation_deg)
+    if elevation != elevation_deg:
+        target, distance = fit_camera(corners, azimuth_deg, elevation, aspect, PREVIEW_FILL)
+    scene.aim_camera(target, distance, azimuth_deg, elevation)
     return scene
 
 
@@ -74,20 +91,33 @@ def preview(
     width: int = 320,
     height: int = 240,
     supersample: int | None = None,
+    highlight: Collection[int] = (),
+    azimuth_deg: float = PREVIEW_AZIMUTH_DEG,
+    elevation_deg: float = PREVIEW_ELEVATION_DEG,
 ) -> np.ndarray:
     """(height, width, 3) uint8 RGB: the design at its start pose on ``env`` (default: flat ground).
 
     ``supersample``: draw at this many times the size and average (default ``scene.SUPERSAMPLE``); a
     terminal picture of a few dozen pixels is drawn at 4x so thin legs keep their share of colour.
+    ``highlight``, ``azimuth_deg``, ``elevation_deg``: as for ``preview_scene``.
     """
-    return preview_scene(design, env=env, width=width, height=height, supersample=supersample).render()
+    scene = preview_scene(
+        design, env=env, width=width, height=height, supersample=supersample, highlight=highlight,
+        azimuth_deg=azimuth_deg, elevation_deg=elevation_deg,
+    )
+    return scene.render()
 
 
 def preview_png_bytes(
-    design: Design | Morphology, *, env: Environment | str | None = None, width: int = 320, height: int = 240
+    design: Design | Morphology,
+    *,
+    env: Environment | str | None = None,
+    width: int = 320,
+    height: int = 240,
+    highlight: Collection[int] = (),
 ) -> bytes:
     """``preview`` encoded as PNG."""
-    return png_bytes(preview(design, env=env, width=width, height=height))
+    return png_bytes(preview(design, env=env, width=width, height=height, highlight=highlight))
 
 
 def warm_up() -> None:

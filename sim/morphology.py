@@ -20,11 +20,13 @@ lengths (sum of a leg's link lengths) over [0, 10] cm.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
 
 from evorobogami.sim.design import Design
+from evorobogami.sim.errors import DesignError
 from evorobogami.sim.parts import BODY_SHAPES_CM, LINK_SHAPES_CM, box_mass_kg, cm_to_m
 
 LEG_POSITIONS: dict[int, tuple[float, ...]] = {
@@ -80,12 +82,60 @@ class Morphology:
         """Indices into ``parts`` of a leg's links, hip first."""
         return [i for i, part in enumerate(self.parts) if part.leg == leg]
 
+    def leg_position(self, leg: int) -> str:
+        """Where leg ``leg`` (0-based) sits on the body, as a participant would say it: 'front left', 'rear right'.
+
+        Read from the leg's outline fraction, so it follows the leg count and the
+        layout flag: along its side, the front third is 'front', the back third 'rear'.
+        """
+        fraction = self.leg_fractions[leg]
+        side = "left" if self.leg_sides[leg] == 1 else "right"
+        # 0 at the front of its side, 1 at the back (the left side runs front to back, the right back to front).
+        along = fraction / 0.5 if side == "left" else 1.0 - (fraction - 0.5) / 0.5
+        where = "front" if along < 1 / 3 else "rear" if along > 2 / 3 else "middle"
+        return f"{where} {side}"
+
+    def parts_at(self, path: str) -> tuple[int, ...]:
+        """Indices into ``parts`` of the part a path names: 'body', 'legs[2]' (its links), 'legs[2].links[1]'.
+
+        Paths are 0-based, as in the design's error messages; a bad one raises
+        ``DesignError`` naming what is wrong.
+        """
+        match = re.fullmatch(r"body|legs\[(\d+)\](?:\.links\[(\d+)\])?", path.strip())
+        if match is None:
+            raise DesignError(f"part path '{path}': malformed (examples: body, legs[2], legs[2].links[1])")
+        if match.group(1) is None:
+            return (0,)
+        leg, legs = int(match.group(1)), self.design.num_legs
+        if leg >= legs:
+            raise DesignError(f"part path '{path}': the design has {legs} legs (legs[0] to legs[{legs - 1}])")
+        links = self.joint_parts(leg)
+        if match.group(2) is None:
+            return tuple(links)
+        link = int(match.group(2))
+        if link >= len(links):
+            raise DesignError(
+                f"part path '{path}': legs[{leg}] has {len(links)} links (links[0] to links[{len(links) - 1}])"
+            )
+        return (links[link],)
+
     def part_colors(self) -> list[str]:
         """'body', 'front_left' or 'leg' per part (render/ maps these to colours)."""
         return [
             "body" if part.leg < 0 else ("front_left" if part.leg == self.front_left_leg else "leg")
             for part in self.parts
         ]
+
+
+def part_path_of_allele(allele_path: str) -> str | None:
+    """The part an allele shapes, as a ``Morphology.parts_at`` path; None for the leg count and the layout flag.
+
+    'body_scale.x' -> 'body', 'legs[2].num_links' -> 'legs[2]', 'legs[2].links[1].shape' -> 'legs[2].links[1]'.
+    """
+    if allele_path.startswith("body_"):
+        return "body"
+    match = re.match(r"legs\[\d+\](?:\.links\[\d+\])?", allele_path)
+    return match.group(0) if match is not None else None
 
 
 def leg_fractions(design: Design) -> tuple[float, ...]:

@@ -20,10 +20,11 @@ from evorobogami.render import animate, animation_frames, export_mesh, frame_cou
 from evorobogami.render.errors import RenderError
 from evorobogami.render.scene import RobotScene
 from evorobogami.render.stills import preview_scene
-from evorobogami.sim.design import load_design, neutral_design
+from evorobogami.sim.design import GENOME_LENGTH, design_from_genome, load_design, neutral_design, set_allele
 from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
 from evorobogami.sim.morphology import build_morphology
 from evorobogami.sim.simulate import rest_pose_transforms, simulate
+from evorobogami.tui.rendering import QUADRANT, TERMINAL_SUPERSAMPLE, picture_pixels, to_glyph_grid
 
 REPO = Path(__file__).resolve().parent.parent
 NEUTRAL_JSON = REPO / "data" / "designs" / "neutral.json"
@@ -314,3 +315,87 @@ def test_mesh_export_works_without_osmesa(tmp_path):
     completed = run_without_osmesa(tmp_path, "-c", script)
     assert completed.returncode == 0, completed.stderr
     assert len(trimesh.load(io.BytesIO((tmp_path / "r.stl").read_bytes()), file_type="stl").faces) > 0
+
+
+# ---------------------------------------------------------------- highlight, default view, which part a pixel shows
+
+# The preview's size in cells on the practice screen at 80x24 (RobotView.picture_cells there).
+PREVIEW_CELLS_AT_80X24 = (29, 18)
+SIX_LEGS = set_allele(neutral_design(), "num_legs", 6)
+
+
+def yellow_mask(image: np.ndarray) -> np.ndarray:
+    """The highlight's pixels, lit or in shade: red and green high together, little blue."""
+    r, g, b = (image[..., channel].astype(int) for channel in range(3))
+    return (r > 100) & (g > 0.7 * r) & (b < 0.45 * g)
+
+
+def terminal_preview(design, **options) -> np.ndarray:
+    """The preview at the 80x24 practice screen's glyph pixels, as the app draws it."""
+    width, height = picture_pixels(PREVIEW_CELLS_AT_80X24, QUADRANT)
+    image = preview(design, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options)
+    return to_glyph_grid(image, QUADRANT)
+
+
+@pytest.mark.parametrize(
+    ("design", "fewest"),
+    [(neutral_design(), 40), (SIX_LEGS, 40)]
+    # A random design may hang a 1 cm thin leg beside a wide body: it shows, in a few pixels.
+    + [(design_from_genome(np.random.default_rng(seed).random(GENOME_LENGTH)), 2) for seed in range(3)],
+    ids=["neutral", "six-legs", "random-0", "random-1", "random-2"],
+)
+def test_every_leg_highlighted_alone_shows_from_the_default_view(design, fewest):
+    morphology = build_morphology(design)
+    counts = [
+        int(yellow_mask(terminal_preview(design, highlight=morphology.parts_at(f"legs[{leg}]"))).sum())
+        for leg in range(design.num_legs)
+    ]
+    assert min(counts) >= fewest, f"highlight pixels per leg at 80x24: {counts}"
+
+
+def test_the_old_three_quarter_view_hid_a_leg():
+    # What the default view fixes, so the count above can fail: from 45 degrees round and 35 up, one leg is hidden.
+    morphology = build_morphology(neutral_design())
+    hidden = [
+        leg
+        for leg in range(4)
+        if not yellow_mask(
+            terminal_preview(
+                morphology, highlight=morphology.parts_at(f"legs[{leg}]"), azimuth_deg=45.0, elevation_deg=35.0
+            )
+        ).any()
+    ]
+    assert hidden == [2]
+
+
+@pytest.mark.parametrize("env", ENVIRONMENT_NAMES)
+@pytest.mark.parametrize(
+    "design", [neutral_design(), SIX_LEGS, load_design(TUTORIAL_JSON)], ids=["neutral", "six", "tutorial"]
+)
+def test_no_part_but_the_highlighted_one_is_yellow(env, design):
+    assert not yellow_mask(preview(design, env=env)).any(), "yellow without a highlight"
+    body = yellow_mask(preview(design, env=env, highlight=(0,)))
+    assert body.sum() > 2000
+
+
+def test_part_ids_say_which_part_each_pixel_shows():
+    morphology = build_morphology(SIX_LEGS)
+    scene = preview_scene(morphology, supersample=1)
+    ids = scene.render_part_ids()
+    assert set(np.unique(ids)) == {-1, *range(len(morphology.parts))}
+    for leg in range(SIX_LEGS.num_legs):
+        parts = morphology.parts_at(f"legs[{leg}]")
+        scene.set_highlight(parts)
+        scene.set_part_transforms(rest_pose_transforms(morphology, load_environment("ground")))
+        drawn, named = yellow_mask(scene.render()), np.isin(ids, parts)
+        assert (drawn & named).sum() / (drawn | named).sum() > 0.9, f"leg {leg}: the ids disagree with the picture"
+
+
+def test_cli_highlights_a_part_and_refuses_a_bad_path(tmp_path, capsys):
+    png = tmp_path / "robot.png"
+    assert main(["render", str(NEUTRAL_JSON), "--out", str(png), "--highlight", "legs[2].links[1]"]) == 0
+    assert 20 < yellow_mask(iio.imread(png)).sum() < 2000
+    capsys.readouterr()
+    assert main(["render", str(NEUTRAL_JSON), "--out", str(png), "--highlight", "legs[4]"]) == 2
+    err = capsys.readouterr().err
+    assert "'legs[4]': the design has 4 legs (legs[0] to legs[3])" in err and err.count("\n") == 1

@@ -1,11 +1,13 @@
 """Morphology: parts, masses, leg positions, gait groups, features; environment names."""
 
+import re
+
 import pytest
 
-from evorobogami.sim.design import Design, neutral_design
+from evorobogami.sim.design import Design, neutral_design, set_allele
 from evorobogami.sim.environments import load_environment
-from evorobogami.sim.errors import UnknownEnvironmentError
-from evorobogami.sim.morphology import build_morphology, features
+from evorobogami.sim.errors import DesignError, UnknownEnvironmentError
+from evorobogami.sim.morphology import build_morphology, features, part_path_of_allele
 
 
 def _design(num_legs, mirrored=False, links=((4, 1.0), (4, 1.0), (4, 1.0))):
@@ -80,3 +82,51 @@ def test_unknown_environment_names_the_allowed_ones():
     allowed = "allowed: ground, sine, valley, practice, sine-smooth, valley-wide"
     with pytest.raises(UnknownEnvironmentError, match=allowed):
         load_environment("moon")
+
+
+@pytest.mark.parametrize(
+    ("num_legs", "mirrored", "positions"),
+    [
+        (2, False, ["middle left", "middle right"]),
+        (3, False, ["front left", "middle right", "rear left"]),
+        (3, True, ["front right", "middle left", "rear right"]),
+        (4, False, ["front left", "rear left", "rear right", "front right"]),
+        (5, True, ["front right", "rear right", "rear left", "front left", "middle right"]),
+        (6, False, ["front left", "middle left", "rear left", "rear right", "middle right", "front right"]),
+    ],
+)
+def test_legs_are_named_by_where_they_sit(num_legs, mirrored, positions):
+    design = set_allele(set_allele(neutral_design(), "num_legs", num_legs), "mirrored_layout", mirrored)
+    morphology = build_morphology(design)
+    assert [morphology.leg_position(leg) for leg in range(num_legs)] == positions
+    # The name agrees with the geometry: front legs ahead of the body's centre, left legs at +y.
+    for leg, name in enumerate(positions):
+        x, y, _ = morphology.parts[morphology.joint_parts(leg)[0]].rest_center_m
+        assert (y > 0) == name.endswith("left")
+        if name.startswith("front"):
+            assert x > 0
+        if name.startswith("rear"):
+            assert x < 0
+
+
+def test_part_paths_name_the_body_a_leg_or_a_link():
+    morphology = build_morphology(neutral_design())
+    assert morphology.parts_at("body") == (0,)
+    assert morphology.parts_at("legs[2]") == tuple(morphology.joint_parts(2))
+    assert morphology.parts_at("legs[2].links[1]") == (morphology.joint_parts(2)[1],)
+    alleles = ("body_scale.x", "num_legs", "legs[2].num_links", "legs[2].links[1].shape")
+    assert [part_path_of_allele(p) for p in alleles] == ["body", None, "legs[2]", "legs[2].links[1]"]
+
+
+@pytest.mark.parametrize(
+    ("path", "message"),
+    [
+        ("legs[4]", "the design has 4 legs (legs[0] to legs[3])"),
+        ("legs[0].links[3]", "legs[0] has 3 links (links[0] to links[2])"),
+        ("legs[-1]", "malformed"),
+        ("wheel", "malformed"),
+    ],
+)
+def test_a_bad_part_path_says_what_is_wrong(path, message):
+    with pytest.raises(DesignError, match=re.escape(message)):
+        build_morphology(neutral_design()).parts_at(path)
