@@ -1,17 +1,19 @@
 """The walk of a simulation result as an animated GIF, sped up, with time and fitness overlaid.
 
 Frame k shows simulated time ``k * speedup / fps`` (the trajectory sample
-nearest to it), from 0 up to the end of the run, so a 30 s run at 3x and
-10 fps has ``frame_count(30, 3, 10) == 101`` frames, 100 ms each, with the last
-frame held for ``FINAL_HOLD_MS`` so the final fitness can be read. The scene is
-built once per animation and only its poses change per frame. The camera looks
-from a fixed direction (the robot's left, a little ahead; raised where the
-terrain would hide a part, as in the Valley), framed on the robot's projected
-bounding box at the start (spanning ``CAMERA_FILL`` of the view, room for the
-gait's reach), then following the body's path smoothed over
-``CAMERA_SMOOTHING_S`` so the gait's bounce does not shake the picture.
+nearest to it), from 0 up to the end of the run, and the last frame shows the
+end itself, so a 30 s run at 3x and 10 fps has ``frame_count(30, 3, 10) == 101``
+frames, 100 ms each, with the last frame held for ``FINAL_HOLD_MS`` so the
+final fitness can be read. The scene is built once per animation and only its
+poses change per frame. The camera looks from a fixed direction (the robot's
+left, a little ahead, unless the caller turns it; raised where the terrain
+would hide a part, as in the Valley) and follows the body's path smoothed over
+``CAMERA_SMOOTHING_S`` so the gait's bounce does not shake the picture; it is
+framed so that the robot at the start and at the end spans at most
+``CAMERA_FILL`` of the view (a robot that ends sprawled or tipped is not cut).
 The caption gives the simulated time and the fitness so far (the paper's
-dx - 0.5 |dy| of the body), which at the last frame is the result's fitness:
+dx - 0.5 |dy| of the body); the last frame's is the result's recorded fitness,
+and says when the robot fell over (ended tipped more than ``FELL_OVER_TILT_DEG``):
 drawn into the GIF's frames, or (``caption=False``, for a terminal, where
 text inside a picture of a few dozen pixels cannot be read) returned by
 ``frame_captions`` to be shown as text beside the picture.
@@ -44,16 +46,20 @@ CAMERA_SMOOTHING_S = 1.0
 MAX_FRAMES = 2000
 PALETTE_SAMPLE_FRAMES = 6
 MAX_SAMPLE_GAP_S = 1.0
+FELL_OVER_TILT_DEG = 60.0
 
 
 def frame_count(duration_s: float, speedup: float, fps: float) -> int:
-    """Frames for ``duration_s`` of simulated time: one every ``speedup / fps`` s, both ends included."""
-    return math.floor(duration_s * fps / speedup + 1e-9) + 1
+    """Frames for ``duration_s`` of simulated time: one every ``speedup / fps`` s, both ends included (the
+    last one sooner when the duration is not a whole number of steps)."""
+    return math.ceil(duration_s * fps / speedup - 1e-9) + 1
 
 
 def frame_sample_indices(times: np.ndarray, speedup: float, fps: float) -> np.ndarray:
-    """Trajectory sample shown by each frame: the one nearest to the frame's simulated time."""
-    frame_times = np.arange(frame_count(float(times[-1]), speedup, fps)) * (speedup / fps)
+    """Trajectory sample shown by each frame: the one nearest to the frame's simulated time; the last frame
+    shows the last sample, where the recorded fitness was taken."""
+    end = float(times[-1])
+    frame_times = np.minimum(np.arange(frame_count(end, speedup, fps)) * (speedup / fps), end)
     after = np.clip(np.searchsorted(times, frame_times), 1, len(times) - 1)
     before = after - 1
     nearer_before = (frame_times - times[before]) <= (times[after] - frame_times)
@@ -78,24 +84,43 @@ def _smoothed_path(times: np.ndarray, positions: np.ndarray) -> np.ndarray:
     return np.column_stack([np.convolve(padded[:, axis], kernel, mode="valid") for axis in range(3)])
 
 
+def fell_over(result: Result) -> bool:
+    """Whether the body ended tipped more than ``FELL_OVER_TILT_DEG`` from upright (on its side or back)."""
+    body_up = result.trajectory.transforms(len(result.trajectory.times) - 1)[0, :3, 2]
+    return bool(body_up[2] < math.cos(math.radians(FELL_OVER_TILT_DEG)))
+
+
+def final_outcome(result: Result) -> str:
+    """The end of a walk in words: the recorded fitness, and how it ended when not on its feet."""
+    if result.failed:
+        return f"failed evaluation ({result.reason})"
+    notes = [note for note, happened in (("fell off", result.fell_off), ("the robot fell over", fell_over(result)))
+             if happened]
+    return f"fitness {result.fitness:+.3f} m" + "".join(f" · {note}" for note in notes)
+
+
 def _caption(result: Result, time_s: float, body_start: np.ndarray, body_now: np.ndarray, speedup: float) -> str:
     top = f"t {time_s:5.1f} s  ({speedup:g}x)"
     if result.failed:
         return f"{top}\nfailed evaluation ({result.reason})"
     fitness = fitness_of(float(body_now[0] - body_start[0]), float(body_now[1] - body_start[1]))
-    note = "  fell off" if result.fell_off and time_s >= result.sim_seconds - 1e-9 else ""
-    return f"{top}\nfitness {fitness:+.3f} m{note}"
+    return f"{top}\nfitness {fitness:+.3f} m"
 
 
 def frame_captions(result: Result, *, speedup: float = DEFAULT_SPEEDUP, fps: float = DEFAULT_FPS) -> list[str]:
-    """Each frame's caption (two lines: time, fitness so far), as ``animation_frames`` would draw it."""
+    """Each frame's caption (two lines: time, fitness so far), as ``animation_frames`` would draw it.
+
+    The last frame's second line is ``final_outcome``: the recorded fitness, not one worked out again.
+    """
     _check_rates(speedup, fps)
     trajectory = result.trajectory
     body_path = trajectory.positions[:, 0, :]
-    return [
+    captions = [
         _caption(result, float(trajectory.times[sample]), body_path[0], body_path[sample], speedup)
         for sample in frame_sample_indices(trajectory.times, speedup, fps)
     ]
+    captions[-1] = f"{captions[-1].split(chr(10))[0]}\n{final_outcome(result)}"
+    return captions
 
 
 def _draw_caption(image: np.ndarray, text: str) -> np.ndarray:
@@ -133,12 +158,14 @@ def animation_frames(
     fps: float = DEFAULT_FPS,
     caption: bool = True,
     supersample: int | None = None,
+    azimuth_deg: float = CAMERA_AZIMUTH_DEG,
+    elevation_deg: float = CAMERA_ELEVATION_DEG,
 ) -> list[np.ndarray]:
     """The walk as (height, width, 3) uint8 RGB frames; ``frame_count(last sample time, speedup, fps)`` of them.
 
     ``env`` defaults to the result's own environment; it must be the one that was simulated.
     ``caption``: draw time and fitness into each frame (else see ``frame_captions``).
-    ``supersample``: as for ``render.preview``.
+    ``supersample``: as for ``render.preview``; ``azimuth_deg``, ``elevation_deg``: where the camera looks from.
     """
     from evorobogami.render.context import offscreen_context
     from evorobogami.render.robot_mesh import box_corners
@@ -164,15 +191,23 @@ def animation_frames(
     if len(samples) > MAX_FRAMES:
         raise RenderError(f"{len(samples)} frames is too many (at most {MAX_FRAMES}): raise speedup or lower fps")
 
-    corners = box_corners(morphology, trajectory.transforms(0))
     aspect = width / height
-    _, distance = fit_camera(corners, CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG, aspect, CAMERA_FILL)
     body_path = trajectory.positions[:, 0, :]
     camera_path = _smoothed_path(trajectory.times, body_path)
+    # The first and the last frame's corners, the last carried back by how far the camera has followed the body:
+    # fitting both frames the start and the resting pose (a robot that ends sprawled or tipped is not cut off).
+    last = int(samples[-1])
+    corners = np.concatenate(
+        [
+            box_corners(morphology, trajectory.transforms(0)),
+            box_corners(morphology, trajectory.transforms(last)) - (camera_path[last] - camera_path[0]),
+        ]
+    )
+    _, distance = fit_camera(corners, azimuth_deg, elevation_deg, aspect, CAMERA_FILL)
     # One elevation for the whole walk, high enough to see every part's centre at every frame: a steady camera.
     part_centres = trajectory.positions[samples].reshape(-1, 3)
-    elevation = unoccluded_elevation(environment, part_centres, distance, CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG)
-    start_target, distance = fit_camera(corners, CAMERA_AZIMUTH_DEG, elevation, aspect, CAMERA_FILL)
+    elevation = unoccluded_elevation(environment, part_centres, distance, azimuth_deg, elevation_deg)
+    start_target, distance = fit_camera(corners, azimuth_deg, elevation, aspect, CAMERA_FILL)
     # The framed point keeps its offset from the (smoothed) body as the camera follows it.
     offset = start_target - camera_path[0]
 
@@ -183,7 +218,7 @@ def animation_frames(
     with offscreen_context().held():
         for index, sample in enumerate(samples):
             scene.set_part_transforms(trajectory.transforms(int(sample)))
-            scene.aim_camera(camera_path[sample] + offset, distance, CAMERA_AZIMUTH_DEG, elevation)
+            scene.aim_camera(camera_path[sample] + offset, distance, azimuth_deg, elevation)
             image = scene.render()
             frames.append(image if captions is None else _draw_caption(image, captions[index]))
     return frames

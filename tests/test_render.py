@@ -150,17 +150,29 @@ def test_gif_has_the_expected_frames_and_opens_with_imageio(short_walk):
     assert red_mask(frames[0][..., :3]).any()
 
 
-def test_last_caption_gives_the_results_fitness(short_walk):
-    from evorobogami.render.animation import _caption
+def test_last_caption_gives_the_recorded_fitness_at_the_end_of_the_run(short_walk):
+    from evorobogami.render.animation import frame_captions, frame_sample_indices
 
     _, result = short_walk
-    body = result.trajectory.positions[:, 0, :]
-    caption = _caption(result, float(result.trajectory.times[-1]), body[0], body[-1], 3.0)
-    assert caption.splitlines() == ["t   2.0 s  (3x)", f"fitness {result.fitness:+.3f} m"]
+    # 2 s is not a whole number of 0.3 s frame steps: the last frame still shows the end, not 1.8 s.
+    assert frame_sample_indices(result.trajectory.times, 3.0, 10.0)[-1] == len(result.trajectory.times) - 1
+    assert frame_captions(result)[-1].splitlines() == ["t   2.0 s  (3x)", f"fitness {result.fitness:+.3f} m"]
+
+
+def test_a_robot_that_ends_on_its_back_is_said_to_have_fallen_over(short_walk):
+    from evorobogami.render.animation import frame_captions
+
+    _, result = short_walk
+    quaternions = result.trajectory.quaternions.copy()
+    quaternions[-1, 0] = (0.0, 1.0, 0.0, 0.0)  # the body turned half round about x: upside down
+    flipped = dataclasses.replace(result, trajectory=dataclasses.replace(result.trajectory, quaternions=quaternions))
+    assert frame_captions(flipped)[-1].endswith("· the robot fell over")
+    assert "fell over" not in frame_captions(result)[-1]
 
 
 def test_default_gif_shows_thirty_seconds_three_times_faster():
     assert frame_count(30.0, 3.0, 10.0) == 101  # 10 s of GIF, both ends included
+    assert frame_count(5.0, 3.0, 10.0) == 18  # 0 to 4.8 s, then the end
 
 
 def test_animating_the_same_result_twice_gives_identical_bytes(short_walk):
@@ -174,7 +186,7 @@ def test_animating_the_same_result_twice_gives_identical_bytes(short_walk):
 def test_animation_frames_match_the_gif_frame_count_and_size(short_walk):
     design, result = short_walk
     frames = animation_frames(result, design, width=160, height=120)
-    assert len(frames) == frame_count(2.0, 3.0, 10.0) == 7
+    assert len(frames) == frame_count(2.0, 3.0, 10.0) == 8  # 0, 0.3, ... 1.8 s and the end, 2.0 s
     assert all(frame.shape == (120, 160, 3) and frame.dtype == np.uint8 for frame in frames)
 
 

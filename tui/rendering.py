@@ -38,6 +38,7 @@ import gc
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from PIL import Image
@@ -47,8 +48,14 @@ from rich.style import Style
 from textual.strip import Strip
 
 from evorobogami.sim.design import Design
+from evorobogami.sim.errors import DesignError
 from evorobogami.sim.simulate import Result
 
+if TYPE_CHECKING:
+    from evorobogami.sim.morphology import Morphology
+
+# One press of a turn key turns the view this far about the vertical.
+TURN_STEP_DEG = 45.0
 # Animation playback: the 30 s walk is shown sped up, this many frames a second.
 ANIMATION_FPS = 10.0
 # Pictures are drawn at this many times the square-pixel grid and averaged: thin legs keep their colour.
@@ -72,11 +79,37 @@ _QUADRANT_MASKS = np.array([[(mask >> bit) & 1 for bit in range(4)] for mask in 
 @dataclass(frozen=True)
 class Picture:
     """One picture ready for the screen: ``lines`` (one Strip per row of cells) or, for a graphics
-    protocol, ``image``; ``cells`` is its (columns, rows)."""
+    protocol, ``image``; ``cells`` is its (columns, rows). A preview also has ``part_ids``: (H, W) int,
+    the part each of its pixels shows (-1 none), at any size of the picture's aspect, for a click."""
 
     cells: tuple[int, int]
     lines: tuple[Strip, ...] = ()
     image: Image.Image | None = None
+    part_ids: np.ndarray | None = field(default=None, compare=False)
+
+    def part_at(self, column: int, row: int) -> int | None:
+        """The part shown in cell (``column``, ``row``): the one most of the cell's pixels show, legs first.
+
+        A leg is a few pixels wide at a terminal's size: where a cell holds a leg
+        and the body, the leg is the likelier aim.
+        """
+        if self.part_ids is None or not (0 <= column < self.cells[0] and 0 <= row < self.cells[1]):
+            return None
+        rows = _cell_span(row, self.cells[1], self.part_ids.shape[0])
+        columns = _cell_span(column, self.cells[0], self.part_ids.shape[1])
+        block = self.part_ids[rows, columns]
+        shown = block[block >= 0]
+        legs = shown[shown > 0]
+        for candidates in (legs, shown):
+            if candidates.size:
+                return int(np.bincount(candidates).argmax())
+        return None
+
+
+def _cell_span(cell: int, cells: int, pixels: int) -> slice:
+    """The pixels of cell number ``cell`` of ``cells`` across ``pixels`` (at least one)."""
+    start = cell * pixels // cells
+    return slice(start, max((cell + 1) * pixels // cells, start + 1))
 
 
 @dataclass(frozen=True)
@@ -95,6 +128,32 @@ class Walk:
 
     def __bool__(self) -> bool:
         return bool(self.frames)
+
+
+@dataclass(frozen=True)
+class View:
+    """How the robot is shown: turned ``turns`` steps of ``TURN_STEP_DEG`` about the vertical (positive: the
+    camera goes round to the robot's left), from straight above when ``from_above``, with the part at
+    ``highlight`` (a ``Morphology.parts_at`` path) drawn in the highlight colour."""
+
+    turns: int = 0
+    from_above: bool = False
+    highlight: str | None = None
+
+    def camera(self) -> dict[str, float]:
+        from evorobogami.render.stills import PREVIEW_AZIMUTH_DEG, PREVIEW_ELEVATION_DEG, TOP_VIEW_ELEVATION_DEG
+
+        elevation = TOP_VIEW_ELEVATION_DEG if self.from_above else PREVIEW_ELEVATION_DEG
+        return {"azimuth_deg": PREVIEW_AZIMUTH_DEG + self.turns * TURN_STEP_DEG, "elevation_deg": elevation}
+
+    def parts(self, morphology: Morphology) -> tuple[int, ...]:
+        """The highlighted parts' indices; none when the path names a part this design no longer has."""
+        if self.highlight is None:
+            return ()
+        try:
+            return morphology.parts_at(self.highlight)
+        except DesignError:
+            return ()
 
 
 def picture_pixels(cells: tuple[int, int], glyphs: str) -> tuple[int, int]:
@@ -238,12 +297,16 @@ class PreviewRenderer:
             # The context and its shaders take about 0.5 s: make them while the participant reads the welcome.
             self._executor.submit(_warm_up)
 
-    async def preview(self, design: Design, env_name: str, *, width: int, height: int) -> Picture | None:
+    async def preview(
+        self, design: Design, env_name: str, *, width: int, height: int, view: View | None = None
+    ) -> Picture | None:
         """The design on ``env_name`` as a picture ``width`` x ``height`` cells (None when drawing is off)."""
         if self._executor is None:
             return None
         loop = asyncio.get_running_loop()
-        return await loop.run_in_executor(self._executor, self._draw_preview, design, env_name, (width, height))
+        return await loop.run_in_executor(
+            self._executor, self._draw_preview, design, env_name, (width, height), view or View()
+        )
 
     async def animation(self, result: Result, design: Design, env_name: str, *, width: int, height: int) -> Walk:
         """The walk of ``result`` as frames ``width`` x ``height`` cells (no frames when drawing is off)."""
@@ -260,15 +323,19 @@ class PreviewRenderer:
 
     # ------------------------------------------------------------ on the render thread
 
-    def _draw_preview(self, design: Design, env_name: str, cells: tuple[int, int]) -> Picture:
-        from evorobogami import render
+    def _draw_preview(self, design: Design, env_name: str, cells: tuple[int, int], view: View) -> Picture:
+        from evorobogami.render.stills import preview_scene
+        from evorobogami.sim.morphology import build_morphology
 
+        morphology = build_morphology(design)
+        options = {"env": env_name, "highlight": view.parts(morphology), **view.camera()}
         if self.graphics_protocol:
             width, height = _protocol_pixels(cells)
-            return Picture(cells, image=_to_image(render.preview(design, env=env_name, width=width, height=height)))
+            scene = preview_scene(morphology, width=width, height=height, **options)
+            return Picture(cells, image=_to_image(scene.render()), part_ids=scene.render_part_ids())
         width, height = picture_pixels(cells, self.glyphs)
-        image = render.preview(design, env=env_name, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE)
-        return Picture(cells, lines=terminal_lines(image, self.glyphs))
+        scene = preview_scene(morphology, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options)
+        return Picture(cells, lines=terminal_lines(scene.render(), self.glyphs), part_ids=scene.render_part_ids())
 
     def _draw_walk(self, result: Result, design: Design, env_name: str, cells: tuple[int, int]) -> Walk:
         from evorobogami import render
