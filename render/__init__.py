@@ -35,6 +35,8 @@ _PUBLIC = {
     "save_animation": "evorobogami.render.animation",
     "frame_count": "evorobogami.render.animation",
     "frame_captions": "evorobogami.render.animation",
+    "fell_over": "evorobogami.render.animation",
+    "recorded_fitness_text": "evorobogami.render.animation",
     "export_mesh": "evorobogami.render.mesh_export",
     "offscreen_context": "evorobogami.render.context",
 }

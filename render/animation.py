@@ -90,13 +90,16 @@ def fell_over(result: Result) -> bool:
     return bool(body_up[2] < math.cos(math.radians(FELL_OVER_TILT_DEG)))
 
 
-def final_outcome(result: Result) -> str:
-    """The end of a walk in words: the recorded fitness, and how it ended when not on its feet."""
+def recorded_fitness_text(result: Result) -> str:
+    """'fitness +0.017 m' (the result's recorded fitness; 'fell off' when it did), or why there is none."""
     if result.failed:
         return f"failed evaluation ({result.reason})"
-    notes = [note for note, happened in (("fell off", result.fell_off), ("the robot fell over", fell_over(result)))
-             if happened]
-    return f"fitness {result.fitness:+.3f} m" + "".join(f" · {note}" for note in notes)
+    return f"fitness {result.fitness:+.3f} m" + (" · fell off" if result.fell_off else "")
+
+
+def final_outcome(result: Result) -> str:
+    """The end of a walk in words: the recorded fitness, and 'the robot fell over' when it ended tipped."""
+    return recorded_fitness_text(result) + (" · the robot fell over" if not result.failed and fell_over(result) else "")
 
 
 def _caption(result: Result, time_s: float, body_start: np.ndarray, body_now: np.ndarray, speedup: float) -> str:

@@ -1,18 +1,20 @@
 """Still pictures: a preview of a design standing at its start pose.
 
-The camera looks from the robot's front, a little to its left (where the red
-leg is), and well above (higher where the terrain would hide a part): from
-there every leg shows beside the body. From the three-quarter view used
-before (45 degrees round, 35 up) a leg behind the body was hidden: 1 of the
-neutral robot's 4, 2 of a 6-leg robot's 6. Measured on the neutral robot, a
-6-leg one and 40 random designs at the 80x24 preview's pixels, with each leg
-alone counted (``RobotScene.render_part_ids``): from this view the fewest
-pixels any leg of the two gets is 131 and no random design's leg gets fewer
-than 4. ``azimuth_deg`` and ``elevation_deg`` turn the view. The preview is
-framed on the robot's projected bounding box so that the robot spans
-``PREVIEW_FILL`` of the view's width or height, whichever binds: at a terminal's few pixels every pixel
-spent on floor is one not spent on a leg. Without an environment the robot
-stands on the flat Ground.
+The camera looks from the robot's front, turned 20 degrees to its left (where
+the red leg is), from above, at the elevation among ``PREVIEW_ELEVATIONS_DEG``
+from which the design's least visible leg shows most (raised further where
+the terrain would hide a part). A leg can hide behind the body: from the
+three-quarter view used before (45 degrees round, 35 up) one of the neutral
+robot's 4 legs and two of a 6-leg robot's 6 were hidden, while the tutorial's
+long thin legs need a low camera and the neutral robot's short wide ones a
+high one. Which part each pixel shows (``RobotScene.render_part_ids``, a
+small picture per candidate) decides, so every leg of a design is in view.
+``azimuth_deg`` turns the view; an explicit ``elevation_deg`` (a view from
+above) skips the choice. The preview is framed on the robot's projected
+bounding box so that the robot spans ``PREVIEW_FILL`` of the view's width or
+height, whichever binds: at a terminal's few pixels every pixel spent on
+floor is one not spent on a leg. Without an environment the robot stands on
+the flat Ground.
 """
 
 from __future__ import annotations
@@ -29,8 +31,11 @@ from evorobogami.sim.morphology import Morphology, build_morphology
 if TYPE_CHECKING:
     from evorobogami.render.scene import RobotScene
 
-PREVIEW_AZIMUTH_DEG = 10.0
-PREVIEW_ELEVATION_DEG = 65.0
+PREVIEW_AZIMUTH_DEG = 20.0
+# Tried in this order; the first of those that show the least visible leg best wins (so a tie goes high).
+PREVIEW_ELEVATIONS_DEG = (55.0, 65.0, 45.0, 35.0, 25.0)
+# The width in pixels of the pictures of part ids the elevation is chosen with (a few ms each).
+CHOICE_WIDTH_PX = 48
 TOP_VIEW_ELEVATION_DEG = 89.0  # straight down the camera's up vector is undefined: just short of it
 PREVIEW_FILL = 0.96
 DEFAULT_ENVIRONMENT = "ground"
@@ -56,12 +61,13 @@ def preview_scene(
     supersample: int | None = None,
     highlight: Collection[int] = (),
     azimuth_deg: float = PREVIEW_AZIMUTH_DEG,
-    elevation_deg: float = PREVIEW_ELEVATION_DEG,
+    elevation_deg: float | None = None,
 ) -> RobotScene:
     """The preview's scene, posed and framed, not yet drawn (``preview`` draws it).
 
     ``highlight``: indices of the parts to draw in the highlight colour (``Morphology.parts_at``).
-    ``azimuth_deg``, ``elevation_deg``: where the camera looks from (raised where the terrain would hide a part).
+    ``azimuth_deg``, ``elevation_deg``: where the camera looks from (raised where the terrain would hide a part);
+    no elevation: the one of ``PREVIEW_ELEVATIONS_DEG`` that shows every leg best.
     """
     from evorobogami.render.robot_mesh import box_corners
     from evorobogami.render.scene import SUPERSAMPLE, RobotScene, fit_camera, unoccluded_elevation
@@ -76,11 +82,25 @@ def preview_scene(
     scene.set_part_transforms(transforms)
     corners = box_corners(morphology, transforms)
     aspect = width / height
-    target, distance = fit_camera(corners, azimuth_deg, elevation_deg, aspect, PREVIEW_FILL)
-    elevation = unoccluded_elevation(environment, corners, distance, azimuth_deg, elevation_deg)
-    if elevation != elevation_deg:
-        target, distance = fit_camera(corners, azimuth_deg, elevation, aspect, PREVIEW_FILL)
-    scene.aim_camera(target, distance, azimuth_deg, elevation)
+
+    def aim(elevation_deg: float) -> None:
+        target, distance = fit_camera(corners, azimuth_deg, elevation_deg, aspect, PREVIEW_FILL)
+        elevation = unoccluded_elevation(environment, corners, distance, azimuth_deg, elevation_deg)
+        if elevation != elevation_deg:
+            target, distance = fit_camera(corners, azimuth_deg, elevation, aspect, PREVIEW_FILL)
+        scene.aim_camera(target, distance, azimuth_deg, elevation)
+
+    if elevation_deg is None:
+        small = (CHOICE_WIDTH_PX, max(1, round(CHOICE_WIDTH_PX / aspect)))
+        legs = [morphology.joint_parts(leg) for leg in range(morphology.design.num_legs)]
+
+        def least_visible_leg(elevation_deg: float) -> int:
+            aim(elevation_deg)
+            ids = scene.render_part_ids(*small)
+            return min(int(np.isin(ids, parts).sum()) for parts in legs)
+
+        elevation_deg = max(PREVIEW_ELEVATIONS_DEG, key=least_visible_leg)
+    aim(elevation_deg)
     return scene
 
 
@@ -93,7 +113,7 @@ def preview(
     supersample: int | None = None,
     highlight: Collection[int] = (),
     azimuth_deg: float = PREVIEW_AZIMUTH_DEG,
-    elevation_deg: float = PREVIEW_ELEVATION_DEG,
+    elevation_deg: float | None = None,
 ) -> np.ndarray:
     """(height, width, 3) uint8 RGB: the design at its start pose on ``env`` (default: flat ground).
 

@@ -60,17 +60,12 @@ def test_preview_is_an_rgb_picture_with_robot_and_floor(env):
 @pytest.mark.parametrize("name", sorted(DESIGNS))
 def test_red_pixels_are_on_the_front_left_leg_in_the_preview(name):
     morphology = build_morphology(DESIGNS[name])
-    scene = preview_scene(morphology)
+    scene = preview_scene(morphology, supersample=1)
     red = red_mask(scene.render())
     assert red.sum() > 100, "the front-left leg is not drawn red"
-    # Where each leg's links land in this camera; the red blob must sit on the front-left one.
-    transforms = rest_pose_transforms(morphology, load_environment("ground"))
-    leg_centres = [
-        transforms[morphology.joint_parts(leg), :3, 3].mean(axis=0) for leg in range(morphology.design.num_legs)
-    ]
-    projected = scene.project(np.asarray(leg_centres))
-    nearest = int(np.argmin(np.linalg.norm(projected - centroid(red), axis=1)))
-    assert nearest == morphology.front_left_leg
+    # Which part each red pixel shows: the front-left leg's links.
+    on_front_left = np.isin(scene.render_part_ids(), morphology.joint_parts(morphology.front_left_leg))
+    assert (red & on_front_left).sum() / red.sum() > 0.95
 
 
 @pytest.mark.parametrize("name", sorted(DESIGNS))
@@ -351,10 +346,9 @@ def terminal_preview(design, **options) -> np.ndarray:
 
 @pytest.mark.parametrize(
     ("design", "fewest"),
-    [(neutral_design(), 40), (SIX_LEGS, 40)]
-    # A random design may hang a 1 cm thin leg beside a wide body: it shows, in a few pixels.
-    + [(design_from_genome(np.random.default_rng(seed).random(GENOME_LENGTH)), 2) for seed in range(3)],
-    ids=["neutral", "six-legs", "random-0", "random-1", "random-2"],
+    [(neutral_design(), 40), (SIX_LEGS, 40), (load_design(TUTORIAL_JSON), 20)]
+    + [(design_from_genome(np.random.default_rng(seed).random(GENOME_LENGTH)), 8) for seed in range(3)],
+    ids=["neutral", "six-legs", "tutorial", "random-0", "random-1", "random-2"],
 )
 def test_every_leg_highlighted_alone_shows_from_the_default_view(design, fewest):
     morphology = build_morphology(design)

@@ -121,7 +121,8 @@ class Walk:
     env_name: str
     frames: tuple[Picture, ...]
     captions: tuple[str, ...]
-    fitness_text: str = field(default="")
+    fitness_text: str = field(default="")  # the recorded fitness in words, as the last frame's caption gives it
+    fell_over: bool = False
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -140,11 +141,23 @@ class View:
     from_above: bool = False
     highlight: str | None = None
 
-    def camera(self) -> dict[str, float]:
-        from evorobogami.render.stills import PREVIEW_AZIMUTH_DEG, PREVIEW_ELEVATION_DEG, TOP_VIEW_ELEVATION_DEG
+    def camera(self) -> dict[str, float | None]:
+        """The preview's camera direction (``render.preview``'s keywords; no elevation: the preview's choice)."""
+        from evorobogami.render.stills import PREVIEW_AZIMUTH_DEG
 
-        elevation = TOP_VIEW_ELEVATION_DEG if self.from_above else PREVIEW_ELEVATION_DEG
-        return {"azimuth_deg": PREVIEW_AZIMUTH_DEG + self.turns * TURN_STEP_DEG, "elevation_deg": elevation}
+        return self._turned(PREVIEW_AZIMUTH_DEG, None)
+
+    def walk_camera(self) -> dict[str, float | None]:
+        """The walk's camera direction (``render.animation_frames``'s keywords)."""
+        from evorobogami.render.animation import CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG
+
+        return self._turned(CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG)
+
+    def _turned(self, azimuth_deg: float, elevation_deg: float | None) -> dict[str, float | None]:
+        from evorobogami.render.stills import TOP_VIEW_ELEVATION_DEG
+
+        elevation = TOP_VIEW_ELEVATION_DEG if self.from_above else elevation_deg
+        return {"azimuth_deg": azimuth_deg + self.turns * TURN_STEP_DEG, "elevation_deg": elevation}
 
     def parts(self, morphology: Morphology) -> tuple[int, ...]:
         """The highlighted parts' indices; none when the path names a part this design no longer has."""
@@ -308,13 +321,15 @@ class PreviewRenderer:
             self._executor, self._draw_preview, design, env_name, (width, height), view or View()
         )
 
-    async def animation(self, result: Result, design: Design, env_name: str, *, width: int, height: int) -> Walk:
+    async def animation(
+        self, result: Result, design: Design, env_name: str, *, width: int, height: int, view: View | None = None
+    ) -> Walk:
         """The walk of ``result`` as frames ``width`` x ``height`` cells (no frames when drawing is off)."""
         if self._executor is None:
             return Walk(result, design, env_name, (), ())
         loop = asyncio.get_running_loop()
         return await loop.run_in_executor(
-            self._executor, self._draw_walk, result, design, env_name, (width, height)
+            self._executor, self._draw_walk, result, design, env_name, (width, height), view or View()
         )
 
     def close(self) -> None:
@@ -337,30 +352,27 @@ class PreviewRenderer:
         scene = preview_scene(morphology, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options)
         return Picture(cells, lines=terminal_lines(scene.render(), self.glyphs), part_ids=scene.render_part_ids())
 
-    def _draw_walk(self, result: Result, design: Design, env_name: str, cells: tuple[int, int]) -> Walk:
+    def _draw_walk(
+        self, result: Result, design: Design, env_name: str, cells: tuple[int, int], view: View
+    ) -> Walk:
         from evorobogami import render
 
-        frame_captions = render.frame_captions
-
-        captions = tuple(
-            caption.replace("\n", " · ") for caption in frame_captions(result, fps=ANIMATION_FPS)
-        )
+        captions = tuple(caption.replace("\n", " · ") for caption in render.frame_captions(result, fps=ANIMATION_FPS))
+        options = {"fps": ANIMATION_FPS, "caption": False, **view.walk_camera()}
         if self.graphics_protocol:
             width, height = _protocol_pixels(cells)
-            images = render.animation_frames(
-                result, design, env_name, width=width, height=height, fps=ANIMATION_FPS, caption=False
-            )
+            images = render.animation_frames(result, design, env_name, width=width, height=height, **options)
             frames = tuple(Picture(cells, image=_to_image(image)) for image in images)
         else:
             width, height = picture_pixels(cells, self.glyphs)
             images = render.animation_frames(
-                result, design, env_name, width=width, height=height, fps=ANIMATION_FPS, caption=False,
-                supersample=TERMINAL_SUPERSAMPLE,
+                result, design, env_name, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options
             )
             styles = _StyleCache()
             with long_lived_objects():
                 frames = tuple(Picture(cells, lines=terminal_lines(image, self.glyphs, styles)) for image in images)
-        return Walk(result, design, env_name, frames, captions, captions[-1].split(" · ", 1)[-1] if captions else "")
+        fell = not result.failed and render.fell_over(result)
+        return Walk(result, design, env_name, frames, captions, render.recorded_fitness_text(result), fell)
 
 
 @contextlib.contextmanager

@@ -246,7 +246,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
             self._status_timer.resume()  # the wait until the next simulation starts now
         self.refresh_status()
         self.refresh_history()
-        self.designer.show_walk(result, record.design)
+        self.designer.show_walk(result, record.design, label=f"v{record.version}")
 
     def simulation_failed(self, message: str) -> None:
         self.running = False

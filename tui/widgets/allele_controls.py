@@ -7,6 +7,10 @@ number of links and per link its shape and length scale. Choices are compact
 Every change is posted upward as ``AlleleControls.Changed(path, value)``
 with the allele path of ``sim.design.set_allele``; the panel never edits the
 design itself: the screen applies the change and calls ``show_design``.
+Each leg's row is named by where the leg sits ("Leg 1 · front left").
+Which part the participant is working on goes up as ``AlleleControls.Editing``
+(the focused control's part, else the last leg row opened), so the picture
+can highlight it; ``open_leg`` opens a leg's row (a click on the leg in the picture).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from textual.widgets import Checkbox, Collapsible, Label, Select, Static
 from textual_slider import Slider
 
 from evorobogami.sim.design import BODY_SHAPE_IDS, LINK_SHAPE_IDS, Design, get_allele
+from evorobogami.sim.morphology import build_morphology, part_path_of_allele
 from evorobogami.sim.parts import BODY_SHAPES_CM, LEG_COUNTS, LINK_COUNTS, LINK_SHAPES_CM, SCALE_RANGE
 
 # Scales are held by the slider as whole hundredths (textual-slider is integer-valued).
@@ -44,13 +49,24 @@ def slider_to_scale(value: int) -> float:
     return value / SCALE_STEPS_PER_UNIT
 
 
-def design_structure(design: Design) -> tuple[int, ...]:
-    """What decides which controls exist: the number of links of each leg."""
-    return tuple(leg.num_links for leg in design.legs)
+def design_structure(design: Design) -> tuple[object, ...]:
+    """What decides which controls exist and how the leg rows are named: the links of each leg, the layout flag."""
+    return (design.mirrored_layout, *(leg.num_links for leg in design.legs))
+
+
+def leg_title(design: Design, leg: int) -> str:
+    """A leg row's title: 'Leg 1 · front left' (numbered from 1, named by where the leg sits)."""
+    return f"Leg {leg + 1} · {build_morphology(design).leg_position(leg)}"
 
 
 def _size_text(size_cm: tuple[float, float, float]) -> str:
     return "×".join(f"{v:g}" for v in size_cm)
+
+
+def _leg_path(collapsible: Collapsible) -> str | None:
+    """'legs[2]' for the row with id 'leg-2'."""
+    match = re.fullmatch(r"leg-(\d+)", collapsible.id or "")
+    return f"legs[{match.group(1)}]" if match is not None else None
 
 
 class AlleleSelect(Select[int]):
@@ -106,10 +122,19 @@ class AlleleControls(VerticalScroll):
             self.path = path
             self.value = value
 
+    class Editing(Message):
+        """The part being worked on changed: ``part`` is a ``Morphology.parts_at`` path, or None."""
+
+        def __init__(self, part: str | None) -> None:
+            super().__init__()
+            self.part = part
+
     def __init__(self, design: Design, *, id: str | None = None, disabled: bool = False) -> None:
         super().__init__(id=id, disabled=disabled)
         self.design = design
         self._structure = design_structure(design)
+        self._open_legs: list[str] = []  # leg rows in the order they were opened, last last
+        self._editing: str | None = None
 
     # ------------------------------------------------------------ layout
 
@@ -132,7 +157,7 @@ class AlleleControls(VerticalScroll):
         )
         yield AlleleCheckbox("mirrored_layout", "mirrored (3/5 legs)", design.mirrored_layout)
         for i, leg in enumerate(design.legs):
-            with Collapsible(title=f"Leg {i + 1}: {leg.num_links} links", collapsed=True, id=f"leg-{i}"):
+            with Collapsible(title=leg_title(design, i), collapsed=True, id=f"leg-{i}"):
                 yield self._row(
                     "links",
                     AlleleSelect(f"legs[{i}].num_links", [(str(n), n) for n in LINK_COUNTS], leg.num_links),
@@ -184,6 +209,8 @@ class AlleleControls(VerticalScroll):
         focused_id = focused.id if focused is not None and focused in self.query("*") else None
         open_legs = {c.id for c in self.query(Collapsible) if not c.collapsed}
         await self.recompose()
+        # Rows of legs that are gone are no longer open.
+        self._open_legs = [p for p in self._open_legs if int(p[5:-1]) < self.design.num_legs]
         for collapsible in self.query(Collapsible):
             if collapsible.id in open_legs:
                 collapsible.collapsed = False
@@ -201,9 +228,54 @@ class AlleleControls(VerticalScroll):
     def on_descendant_focus(self, event: events.DescendantFocus) -> None:
         # The focused control's row lights up its label: a one-row slider has no border to show focus with.
         self._mark_focused_row(event.widget)
+        self._post_editing(event.widget)
 
     def on_descendant_blur(self, _event: events.DescendantBlur) -> None:
         self._mark_focused_row(None)
+        self._post_editing(None)
+
+    @on(Collapsible.Expanded)
+    def _leg_opened(self, event: Collapsible.Expanded) -> None:
+        leg = _leg_path(event.collapsible)
+        if leg is not None:
+            self._open_legs = [*(p for p in self._open_legs if p != leg), leg]
+            self._post_editing(self.screen.focused)
+
+    @on(Collapsible.Collapsed)
+    def _leg_closed(self, event: Collapsible.Collapsed) -> None:
+        leg = _leg_path(event.collapsible)
+        self._open_legs = [p for p in self._open_legs if p != leg]
+        self._post_editing(self.screen.focused)
+
+    def editing(self, focused: Widget | None) -> str | None:
+        """The part worked on with ``focused`` the focused widget: its control's part, else the last leg opened."""
+        node = focused
+        while isinstance(node, Widget) and node is not self:
+            path = getattr(node, "allele_path", None)
+            if path is not None:
+                part = part_path_of_allele(path)
+                if part is not None:
+                    return part
+                break
+            if isinstance(node, Collapsible):
+                return _leg_path(node)
+            node = node.parent
+        return self._open_legs[-1] if self._open_legs else None
+
+    def _post_editing(self, focused: Widget | None) -> None:
+        inside = focused is not None and focused in self.query("*")
+        part = self.editing(focused if inside else None)
+        if part != self._editing:
+            self._editing = part
+            self.post_message(self.Editing(part))
+
+    def open_leg(self, leg: int) -> None:
+        """Open leg ``leg``'s row (0-based), scroll to it and focus its title."""
+        for collapsible in self.query(f"#leg-{leg}").results(Collapsible):
+            collapsible.collapsed = False
+            title = collapsible.query_one("CollapsibleTitle")
+            title.focus()
+            self.call_after_refresh(self.scroll_to_widget, collapsible, top=True)
 
     def _mark_focused_row(self, widget: Widget | None) -> None:
         for row in self.query(".allele-row.-focused"):

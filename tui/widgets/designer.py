@@ -8,12 +8,18 @@ once they pause (``log_edits``; the tutorial logs nothing), so the app saves
 it for resume; ``take_pending_edit`` hands over an edit not yet posted
 (before a simulation, moving on or quitting). What the panel says (budget,
 countdown, last result) is the screen's business: it calls ``panel``.
+The part the controls are working on is highlighted in the picture; a click
+on a leg in the picture opens that leg's controls; ``TURN_BINDINGS`` turn the
+robot (while the focus is anywhere in the designer).
 """
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 from textual import on
 from textual.app import ComposeResult
+from textual.binding import BindingType
 from textual.containers import Horizontal
 from textual.message import Message
 from textual.timer import Timer
@@ -23,7 +29,7 @@ from evorobogami.sim.simulate import Result
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.widgets.allele_controls import AlleleControls
 from evorobogami.tui.widgets.environment_panel import EnvironmentPanel
-from evorobogami.tui.widgets.robot_view import RobotView
+from evorobogami.tui.widgets.robot_view import TURN_BINDINGS, RobotView
 
 # Edits are logged (for resume) once the participant pauses, not on every slider tick.
 DESIGN_LOG_DEBOUNCE_S = 0.5
@@ -31,6 +37,8 @@ DESIGN_LOG_DEBOUNCE_S = 0.5
 
 class Designer(Horizontal):
     """Edit ``design`` on ``env_name``; ``next_label`` names the panel's move-on button."""
+
+    BINDINGS: ClassVar[list[BindingType]] = TURN_BINDINGS
 
     class EditSettled(Message):
         """The participant changed the design and paused; the app logs it so a resume restores it."""
@@ -116,10 +124,33 @@ class Designer(Horizontal):
         self._cancel_log_timer()
         return self.design
 
+    # ------------------------------------------------------------ the picture
+
+    @on(AlleleControls.Editing)
+    def _editing(self, event: AlleleControls.Editing) -> None:
+        event.stop()
+        self.robot_view.set_highlight(event.part)
+
+    @on(RobotView.PartClicked)
+    def _part_clicked(self, event: RobotView.PartClicked) -> None:
+        event.stop()
+        controls = self.query_one(AlleleControls)
+        if event.part == "body":
+            controls.query_one("#allele-body_shape").focus()
+        else:
+            controls.open_leg(int(event.part.removeprefix("legs[").removesuffix("]")))
+
+    def action_turn(self, steps: int) -> None:
+        self.robot_view.turn(steps)
+
+    def action_from_above(self) -> None:
+        self.robot_view.toggle_from_above()
+
     # ------------------------------------------------------------ the walk
 
-    def show_walk(self, result: Result, design: Design) -> None:
-        """Draw the walk of ``design`` (just simulated) and play it, unless the design was edited meanwhile."""
+    def show_walk(self, result: Result, design: Design, *, label: str = "") -> None:
+        """Draw the walk of ``design`` (just simulated, ``label`` its version) and play it, unless the design was
+        edited meanwhile."""
         if self.renderer.enabled:
             self.robot_view.stop_animation()
-            self.robot_view.show_walk(result, design)
+            self.robot_view.show_walk(result, design, label=label)

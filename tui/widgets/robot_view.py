@@ -11,13 +11,25 @@ one-line summary of the design (sizes, mass) that needs no renderer.
 
 ``toggle_full_view`` shows the same preview or walk at the whole terminal's
 size (``tui.screens.robot_full_view``); ``watch_again`` replays the walk.
+``set_view`` turns the robot, shows it from above or highlights the part
+being edited (``tui.rendering.View``): the preview is redrawn, a walk drawn
+again from the new side. A click on a leg in the preview posts
+``RobotView.PartClicked``. Whenever the picture's cells change (the window
+was resized, the caption took another line) the preview or the walk is
+drawn again for the new size, so no picture is cut or left in a corner.
+After an edit the status says the design shown is not simulated yet and
+which version the last fitness belongs to.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
 from textual.containers import Vertical
-from textual.events import Resize
+from textual.events import Click, Resize
+from textual.message import Message
 from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
@@ -27,7 +39,7 @@ from evorobogami.render.errors import RenderError
 from evorobogami.sim.design import Design
 from evorobogami.sim.morphology import build_morphology
 from evorobogami.sim.simulate import Result
-from evorobogami.tui.rendering import ANIMATION_FPS, Picture, PreviewRenderer, Walk
+from evorobogami.tui.rendering import ANIMATION_FPS, Picture, PreviewRenderer, View, Walk
 
 PREVIEW_DEBOUNCE_S = 0.25
 # The walk is played this many times after a simulation, then rests on its last frame.
@@ -36,6 +48,14 @@ WALK_PLAYS = 2
 LOOP_PAUSE_S = 1.5
 MIN_CELLS = (8, 4)
 WATCH_AGAIN_HINT = "w: watch the walk again"
+NOT_SIMULATED = "not simulated yet"
+# Arrows belong to the sliders and lists: the view turns with , and . (the keys under < and >), t looks from above.
+TURN_BINDINGS: list[BindingType] = [
+    Binding("comma", "turn(-1)", "Turn", key_display=",/."),
+    Binding("full_stop", "turn(1)", "Turn", show=False),
+    Binding("t", "from_above", "Top view"),
+]
+FELL_OVER = "the robot fell over"
 STATUS_LINES = 2
 
 
@@ -45,6 +65,10 @@ def design_summary(design: Design) -> str:
     legs = ", ".join(str(leg.num_links) for leg in design.legs)
     mass = morphology.total_mass_kg
     return f"body {x:.1f}×{y:.1f}×{z:.1f} cm · {design.num_legs} legs (links {legs}) · {mass:.2f} kg"
+
+
+class PictureResized(Message):
+    """The picture's widget changed size (a Resize event does not bubble: its view is told with this)."""
 
 
 class CellPicture(Widget):
@@ -64,6 +88,9 @@ class CellPicture(Widget):
     def show(self, picture: Picture) -> None:
         self.picture = picture
         self.refresh()
+
+    def on_resize(self, _event: Resize) -> None:
+        self.post_message(PictureResized())
 
     def render_line(self, y: int) -> Strip:
         width = self.size.width
@@ -97,14 +124,27 @@ class _ProtocolPicture(Widget):
         self.picture = picture
         self._image.image = picture.image
 
+    def on_resize(self, _event: Resize) -> None:
+        self.post_message(PictureResized())
+
 
 class RobotView(Vertical):
     """Shows ``design`` on ``env_name``; ``play`` shows a walk until the next design."""
 
-    def __init__(self, renderer: PreviewRenderer, env_name: str, *, id: str | None = None) -> None:
+    class PartClicked(Message):
+        """The participant clicked ``part`` (a ``Morphology.parts_at`` path: 'legs[2]' or 'body') in the picture."""
+
+        def __init__(self, part: str) -> None:
+            super().__init__()
+            self.part = part
+
+    def __init__(
+        self, renderer: PreviewRenderer, env_name: str, *, view: View | None = None, id: str | None = None
+    ) -> None:
         super().__init__(id=id)
         self.renderer = renderer
         self.env_name = env_name
+        self.view = view or View()
         self._design: Design | None = None
         self._debounce: Timer | None = None
         self._walk: Walk | None = None
@@ -113,6 +153,9 @@ class RobotView(Vertical):
         self._held_ticks = 0
         self._player: Timer | None = None
         self._preview_cells: tuple[int, int] | None = None
+        self._walk_cells: tuple[int, int] | None = None
+        self._walk_label = ""
+        self._last_walk_text = ""  # what the last walk's fitness was, and of which version, once edited away
 
     def compose(self) -> ComposeResult:
         picture_class = _ProtocolPicture if self.renderer.graphics_protocol else CellPicture
@@ -139,11 +182,37 @@ class RobotView(Vertical):
 
     def show_design(self, design: Design) -> None:
         """Show ``design``: the summary now, the picture after a short quiet spell."""
+        if self._walk is not None and design != self._walk.design:
+            self._last_walk_text = self._walk_fitness_line(self._walk)
         self._design = design
         self.stop_animation()
         self._walk = None
         self.query_one("#robot-caption", Static).update(design_summary(design))
+        if self._last_walk_text and self.renderer.enabled:
+            # The fitness under the picture was the last walk's: say so, and that this design has none yet.
+            self._show_status(f"{NOT_SIMULATED}\n({self._last_walk_text})")
         self._request_preview_soon()
+
+    def set_view(self, view: View) -> None:
+        """Show the robot as ``view`` says (turned, from above, a part highlighted): redrawn soon."""
+        if view == self.view:
+            return
+        turned = (view.turns, view.from_above) != (self.view.turns, self.view.from_above)
+        self.view = view
+        if self._walk is not None:
+            if turned:  # a walk has no highlight (nothing is edited while it is shown); a turn draws it again
+                self._redraw_walk()
+            return
+        self._request_preview_soon()
+
+    def turn(self, steps: int) -> None:
+        self.set_view(dataclasses.replace(self.view, turns=self.view.turns + steps))
+
+    def toggle_from_above(self) -> None:
+        self.set_view(dataclasses.replace(self.view, from_above=not self.view.from_above))
+
+    def set_highlight(self, part: str | None) -> None:
+        self.set_view(dataclasses.replace(self.view, highlight=part))
 
     def _request_preview_soon(self) -> None:
         if not self.renderer.enabled:
@@ -164,38 +233,82 @@ class RobotView(Vertical):
 
     async def _draw_preview(self, design: Design) -> None:
         width, height = self.picture_cells()
+        view = self.view
         try:
-            picture = await self.renderer.preview(design, self.env_name, width=width, height=height)
+            picture = await self.renderer.preview(design, self.env_name, width=width, height=height, view=view)
         except RenderError as exc:
             self.show_render_problem(f"(no picture: {exc})")
             return
-        # A newer design or a walk may have arrived while this one was drawn.
-        if picture is not None and design is self._design and self._walk is None:
+        # A newer design, view or walk may have arrived while this one was drawn.
+        if picture is not None and design is self._design and view == self.view and self._walk is None:
             self._preview_cells = (width, height)
             self._picture.show(picture)
+            if self.picture_cells() != (width, height):  # the layout settled to another size meanwhile
+                self._request_preview_soon()
 
-    def on_resize(self, event: Resize) -> None:
-        # The picture is drawn for its cells: redraw the preview at the new size (a walk keeps its frames).
-        if self._design is not None and self._walk is None and self._preview_cells not in (None, self.picture_cells()):
+    def on_picture_resized(self, _event: PictureResized) -> None:
+        # The pictures were drawn for their cells: draw them again for the new ones.
+        self._refit()
+
+    def on_resize(self, _event: Resize) -> None:
+        self._refit()
+
+    def _refit(self) -> None:
+        cells = self.picture_cells()
+        if self._walk is not None:
+            if self._walk_cells not in (None, cells):
+                self._redraw_walk()
+        elif self._design is not None and self._preview_cells != cells:
             self._request_preview_soon()
+
+    def on_click(self, event: Click) -> None:
+        offset = event.get_content_offset(self._picture)
+        picture = self._picture.picture
+        if offset is None or picture is None or self._walk is not None or self._design is None:
+            return
+        part = picture.part_at(offset.x, offset.y)
+        if part is None:
+            return
+        leg = build_morphology(self._design).parts[part].leg
+        self.post_message(self.PartClicked("body" if leg < 0 else f"legs[{leg}]"))
 
     # ------------------------------------------------------------ walk
 
-    def show_walk(self, result: Result, design: Design) -> None:
-        """Draw ``result``'s walk at this view's size (off the UI thread), then play it."""
+    def show_walk(self, result: Result, design: Design, *, label: str = "") -> None:
+        """Draw ``result``'s walk at this view's size (off the UI thread), then play it.
+
+        ``label`` names the design simulated (its version, "v3"): the fitness shown is said to be that one's.
+        """
+        self._walk_label = label
         self.run_worker(self._draw_walk(result, design), group="walk", exclusive=True)
 
-    async def _draw_walk(self, result: Result, design: Design) -> None:
+    def _redraw_walk(self) -> None:
+        """Draw the walk shown again (another size, another side), then rest on its last frame."""
+        assert self._walk is not None
+        self.run_worker(self._draw_walk(self._walk.result, self._walk.design, play=False), group="walk", exclusive=True)
+
+    async def _draw_walk(self, result: Result, design: Design, *, play: bool = True) -> None:
         width, height = self.animation_size()
+        view = self.view
         self.show_render_problem("drawing the walk…")
         try:
-            walk = await self.renderer.animation(result, design, self.env_name, width=width, height=height)
+            walk = await self.renderer.animation(
+                result, design, self.env_name, width=width, height=height, view=view
+            )
         except RenderError as exc:
             self.show_render_problem(f"(no animation: {exc})")
             return
         self.show_render_problem("")
-        if design == self._design:  # not edited while the frames were drawn
+        if design != self._design:  # edited while the frames were drawn
+            return
+        self._walk_cells = (width, height)
+        if play:
             self.play(walk)
+        else:
+            self.stop_animation()
+            self._walk = walk
+            self._rest()
+            self._show_frame_picture(len(walk) - 1)
 
     def animation_size(self) -> tuple[int, int]:
         """The size to draw a walk at for this view, in cells (what ``PreviewRenderer.animation`` takes)."""
@@ -226,9 +339,14 @@ class RobotView(Vertical):
         self._show_frame(0)
         self._player = self.set_interval(1.0 / ANIMATION_FPS, self._next_frame)
 
+    def _show_frame_picture(self, index: int) -> None:
+        assert self._walk is not None
+        if self._walk:
+            self._picture.show(self._walk.frames[index])
+
     def _show_frame(self, index: int) -> None:
         assert self._walk is not None
-        self._picture.show(self._walk.frames[index])
+        self._show_frame_picture(index)
         self._show_status(self._walk.captions[index].replace(" · ", "\n") if self._walk.captions else "")
 
     def _next_frame(self) -> None:
@@ -248,10 +366,15 @@ class RobotView(Vertical):
             self._held_ticks = 0
             self._show_frame(0)
 
+    def _walk_fitness_line(self, walk: Walk) -> str:
+        """'v3: fitness +0.017 m': the recorded fitness, and of which version."""
+        return f"{self._walk_label}: {walk.fitness_text}" if self._walk_label else walk.fitness_text
+
     def _rest(self) -> None:
         self.stop_animation()
         if self._walk is not None:
-            self._show_status(f"{self._walk.fitness_text}\n{WATCH_AGAIN_HINT}")
+            second = FELL_OVER if self._walk.fell_over else WATCH_AGAIN_HINT
+            self._show_status(f"{self._walk_fitness_line(self._walk)}\n{second}")
 
     @property
     def playing(self) -> bool:
@@ -269,11 +392,16 @@ class RobotView(Vertical):
         from evorobogami.tui.screens.robot_full_view import RobotFullView
 
         if isinstance(self.screen, RobotFullView):
-            self.screen.dismiss()
+            self.screen.action_close()
             return
         if self._design is None:
             return
-        self.app.push_screen(RobotFullView(self.renderer, self.env_name, design=self._design, walk=self._walk))
+        full_view = RobotFullView(
+            self.renderer, self.env_name, design=self._design, walk=self._walk, view=self.view,
+            walk_label=self._walk_label,
+        )
+        # Back from the full view the robot is shown as it was turned there.
+        self.app.push_screen(full_view, lambda view: self.set_view(view) if view is not None else None)
 
     # ------------------------------------------------------------ text
 
