@@ -2,8 +2,8 @@
 
 The camera looks from the robot's front, turned 20 degrees to its left (where
 the red leg is), from above, at the elevation among ``PREVIEW_ELEVATIONS_DEG``
-from which the design's least visible leg shows most (raised further where
-the terrain would hide a part). A leg can hide behind the body: from the
+from which the design's least visible leg (or the highlighted part, if it
+shows less) shows most (raised further where the terrain would hide a part). A leg can hide behind the body: from the
 three-quarter view used before (45 degrees round, 35 up) one of the neutral
 robot's 4 legs and two of a 6-leg robot's 6 were hidden, while the tutorial's
 long thin legs need a low camera and the neutral robot's short wide ones a
@@ -92,14 +92,17 @@ def preview_scene(
 
     if elevation_deg is None:
         small = (CHOICE_WIDTH_PX, max(1, round(CHOICE_WIDTH_PX / aspect)))
-        legs = [morphology.joint_parts(leg) for leg in range(morphology.design.num_legs)]
+        # Every leg, and the highlighted part (a link can hide under the one above it when seen from high up).
+        groups = [morphology.joint_parts(leg) for leg in range(morphology.design.num_legs)]
+        if highlight:
+            groups.append(list(highlight))
 
-        def least_visible_leg(elevation_deg: float) -> int:
+        def least_visible(elevation_deg: float) -> int:
             aim(elevation_deg)
             ids = scene.render_part_ids(*small)
-            return min(int(np.isin(ids, parts).sum()) for parts in legs)
+            return min(int(np.isin(ids, parts).sum()) for parts in groups)
 
-        elevation_deg = max(PREVIEW_ELEVATIONS_DEG, key=least_visible_leg)
+        elevation_deg = max(PREVIEW_ELEVATIONS_DEG, key=least_visible)
     aim(elevation_deg)
     return scene
 

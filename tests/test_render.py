@@ -405,3 +405,11 @@ def test_cli_highlights_a_part_and_refuses_a_bad_path(tmp_path, capsys):
     assert main(["render", str(NEUTRAL_JSON), "--out", str(png), "--highlight", "legs[4]"]) == 2
     err = capsys.readouterr().err
     assert "'legs[4]': the design has 4 legs (legs[0] to legs[3])" in err and err.count("\n") == 1
+
+
+def test_every_link_of_the_neutral_robot_highlighted_alone_shows():
+    # From high up a link can hide under the one above it: the elevation is chosen with the highlight in view.
+    morphology = build_morphology(neutral_design())
+    paths = [f"legs[{leg}].links[{link}]" for leg in range(4) for link in range(3)]
+    counts = [int(yellow_mask(terminal_preview(morphology, highlight=morphology.parts_at(p))).sum()) for p in paths]
+    assert min(counts) >= 4, f"highlight pixels per link at 80x24: {counts}"

@@ -22,6 +22,7 @@ from textual.widgets import Static
 from evorobogami import data_file
 from evorobogami.render.stills import preview_scene
 from evorobogami.sim.design import Design, load_design, neutral_design, set_allele
+from evorobogami.sim.morphology import build_morphology
 from evorobogami.study.config import load_config
 from evorobogami.study.protocol import StudySession
 from evorobogami.tui.app import StudyApp
@@ -205,3 +206,123 @@ async def test_walk_plays_twice_then_rests_and_plays_again_on_request(config, ru
         await pilot.press("escape")
         await wait_for(pilot, lambda: not isinstance(app.screen, RobotFullView))
         assert app.screen.query_one(RobotView) is view
+
+
+# ---------------------------------------------------------------- the part being edited, clicks, turns, refits
+
+
+def yellow_cells(picture) -> int:
+    """Cells of a terminal picture drawn partly in the highlight's yellow (lit or in shade)."""
+    count = 0
+    for line in picture.lines:
+        for segment in line:
+            colours = [c for c in (segment.style.color, segment.style.bgcolor) if c is not None]
+            if any(r > 100 and g > 0.7 * r and b < 0.45 * g for r, g, b in (c.get_truecolor() for c in colours)):
+                count += len(segment.text)
+    return count
+
+
+async def picture_for(pilot, view: RobotView, condition) -> None:
+    """Wait until the view shows a preview drawn for its current view and cells that meets ``condition``."""
+    image = view.query_one("#robot-image")
+    await wait_for(pilot, lambda: image.picture is not None and view._preview_cells == view.picture_cells()
+                   and condition(image.picture))
+
+
+@run_async
+async def test_the_part_being_edited_is_highlighted_and_leg_rows_say_where_the_leg_is(config, runner, renderer):
+    from textual.widgets import Collapsible
+
+    from evorobogami.tui.widgets.allele_controls import AlleleControls
+
+    app = practice_app(config, runner, renderer, neutral_design())
+    async with app.run_test(size=(80, 24)) as pilot:
+        await preview_shown(pilot)
+        view = app.screen.query_one(RobotView)
+        titles = [c.title for c in app.screen.query(Collapsible)]
+        assert titles == ["Leg 1 · front left", "Leg 2 · rear left", "Leg 3 · rear right", "Leg 4 · front right"]
+        assert view.view.highlight is None and yellow_cells(view.query_one("#robot-image").picture) == 0
+        controls = app.screen.query_one(AlleleControls)
+        controls.open_leg(2)
+        await wait_for(pilot, lambda: view.view.highlight == "legs[2]")
+        await picture_for(pilot, view, lambda picture: yellow_cells(picture) > 10)
+        app.screen.query_one("#allele-legs-2-links-1-length_scale").focus()
+        await wait_for(pilot, lambda: view.view.highlight == "legs[2].links[1]")
+        app.screen.query_one("#allele-body_scale-x").focus()
+        await wait_for(pilot, lambda: view.view.highlight == "body")
+        await picture_for(pilot, view, lambda picture: yellow_cells(picture) > 100)
+        app.screen.query_one("#simulate").focus()  # off the controls: the open leg row is still the part in hand
+        await wait_for(pilot, lambda: view.view.highlight == "legs[2]")
+
+
+@run_async
+async def test_a_click_on_a_leg_in_the_picture_opens_that_legs_controls(config, runner, renderer):
+    from textual.widgets import Collapsible
+
+    app = practice_app(config, runner, renderer, neutral_design())
+    async with app.run_test(size=(80, 24)) as pilot:
+        await preview_shown(pilot)
+        view = app.screen.query_one(RobotView)
+        picture = view.query_one("#robot-image").picture
+        leg_parts = set(build_morphology(view.design).joint_parts(1))
+        columns, rows = picture.cells
+        cell = next((x, y) for y in range(rows) for x in range(columns) if picture.part_at(x, y) in leg_parts)
+        assert app.screen.query_one("#leg-1", Collapsible).collapsed
+        await pilot.click("#robot-image", offset=cell)
+        await wait_for(pilot, lambda: not app.screen.query_one("#leg-1", Collapsible).collapsed)
+        assert app.screen.focused in app.screen.query_one("#leg-1", Collapsible).query("*")
+        await wait_for(pilot, lambda: view.view.highlight == "legs[1]")
+
+
+@run_async
+async def test_the_view_turns_in_steps_and_looks_from_above_in_the_designer_and_the_full_view(
+    config, runner, renderer
+):
+    app = practice_app(config, runner, renderer, neutral_design())
+    async with app.run_test(size=(120, 40)) as pilot:
+        await preview_shown(pilot)
+        view = app.screen.query_one(RobotView)
+        first = view.query_one("#robot-image").picture
+        await pilot.press("full_stop")
+        assert view.view.turns == 1
+        await picture_for(pilot, view, lambda picture: picture is not first)
+        await pilot.press("t")
+        assert view.view.from_above
+        await pilot.press("f")
+        await wait_for(pilot, lambda: isinstance(app.screen, RobotFullView) and app.screen.query(RobotView))
+        full = app.screen.query_one(RobotView)
+        assert full.view == view.view  # the full view starts as the designer's was turned
+        await pilot.press("comma", "comma", "t")
+        assert (full.view.turns, full.view.from_above) == (-1, False)
+        await pilot.press("escape")
+        await wait_for(pilot, lambda: not isinstance(app.screen, RobotFullView))
+        assert (view.view.turns, view.view.from_above) == (-1, False)  # and the designer's follows it back
+
+
+@run_async
+async def test_pictures_are_drawn_again_for_a_resized_terminal_and_the_status_says_whose_fitness_it_is(
+    config, runner, renderer
+):
+    from evorobogami.tui.widgets.robot_view import NOT_SIMULATED
+
+    app = practice_app(config, runner, renderer, neutral_design())
+    async with app.run_test(size=(100, 30)) as pilot:
+        await preview_shown(pilot)
+        view = app.screen.query_one(RobotView)
+        small = view.picture_cells()
+        await pilot.resize_terminal(120, 40)
+        await picture_for(pilot, view, lambda picture: picture.cells == view.picture_cells() != small)
+        await pilot.press("s")
+        await wait_for(pilot, lambda: view.walk is not None and not view.playing)
+        status = lambda: str(view.query_one("#robot-placeholder", Static).render())  # noqa: E731
+        record = app.session.history("practice")[-1]
+        fitness = f"v{record.version}: fitness {record.result.fitness:+.3f} m"  # the recorded fitness, and whose
+        assert fitness in status()
+        await pilot.resize_terminal(100, 30)
+        image = view.query_one("#robot-image")
+        await wait_for(pilot, lambda: view.walk is not None and image.picture.cells == view.picture_cells() == small)
+        assert image.picture is view.walk.frames[-1] and fitness in status()  # resting on the redrawn last frame
+        app.screen.query_one("#allele-body_scale-x").focus()
+        await pilot.press("right")
+        await wait_for(pilot, lambda: NOT_SIMULATED in status())
+        assert f"({fitness})" in status()

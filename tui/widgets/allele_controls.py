@@ -228,11 +228,12 @@ class AlleleControls(VerticalScroll):
     def on_descendant_focus(self, event: events.DescendantFocus) -> None:
         # The focused control's row lights up its label: a one-row slider has no border to show focus with.
         self._mark_focused_row(event.widget)
-        self._post_editing(event.widget)
+        self._post_editing(self.screen.focused)
 
     def on_descendant_blur(self, _event: events.DescendantBlur) -> None:
         self._mark_focused_row(None)
-        self._post_editing(None)
+        # The blur of the control left may arrive after the focus of the next: ask what has focus now.
+        self._post_editing(self.screen.focused)
 
     @on(Collapsible.Expanded)
     def _leg_opened(self, event: Collapsible.Expanded) -> None:

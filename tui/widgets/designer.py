@@ -15,6 +15,7 @@ robot (while the focus is anywhere in the designer).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import ClassVar
 
 from textual import on
@@ -38,7 +39,8 @@ DESIGN_LOG_DEBOUNCE_S = 0.5
 class Designer(Horizontal):
     """Edit ``design`` on ``env_name``; ``next_label`` names the panel's move-on button."""
 
-    BINDINGS: ClassVar[list[BindingType]] = TURN_BINDINGS
+    # Out of the footer, which is full at 80 columns: the picture's frame names the keys (RobotView.TURN_HINT).
+    BINDINGS: ClassVar[list[BindingType]] = [dataclasses.replace(binding, show=False) for binding in TURN_BINDINGS]
 
     class EditSettled(Message):
         """The participant changed the design and paused; the app logs it so a resume restores it."""

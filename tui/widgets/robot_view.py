@@ -26,7 +26,7 @@ from __future__ import annotations
 import dataclasses
 
 from textual.app import ComposeResult
-from textual.binding import Binding, BindingType
+from textual.binding import Binding
 from textual.containers import Vertical
 from textual.events import Click, Resize
 from textual.message import Message
@@ -50,7 +50,8 @@ MIN_CELLS = (8, 4)
 WATCH_AGAIN_HINT = "w: watch the walk again"
 NOT_SIMULATED = "not simulated yet"
 # Arrows belong to the sliders and lists: the view turns with , and . (the keys under < and >), t looks from above.
-TURN_BINDINGS: list[BindingType] = [
+TURN_HINT = ",/. turn · t top"
+TURN_BINDINGS: list[Binding] = [
     Binding("comma", "turn(-1)", "Turn", key_display=",/."),
     Binding("full_stop", "turn(1)", "Turn", show=False),
     Binding("t", "from_above", "Top view"),
@@ -161,7 +162,7 @@ class RobotView(Vertical):
         picture_class = _ProtocolPicture if self.renderer.graphics_protocol else CellPicture
         self._picture = picture_class(id="robot-image")
         yield self._picture
-        status = Static("" if self.renderer.enabled else "(preview drawing is off)", id="robot-placeholder")
+        status = Static(self._preview_status(), id="robot-placeholder")
         if self.renderer.enabled:
             # Two lines always (walk captions, the fitness and the replay key): the picture's size never changes
             # under frames drawn for it. Inline, so it holds whatever the stylesheet says.
@@ -188,10 +189,17 @@ class RobotView(Vertical):
         self.stop_animation()
         self._walk = None
         self.query_one("#robot-caption", Static).update(design_summary(design))
-        if self._last_walk_text and self.renderer.enabled:
-            # The fitness under the picture was the last walk's: say so, and that this design has none yet.
-            self._show_status(f"{NOT_SIMULATED}\n({self._last_walk_text})")
+        self._show_status(self._preview_status())
         self._request_preview_soon()
+
+    def _preview_status(self) -> str:
+        """Under a preview: after a walk, that this design is not simulated yet and whose the last fitness was;
+        else the keys that turn the view (the footer has no room for them at 80 columns)."""
+        if not self.renderer.enabled:
+            return "(preview drawing is off)"
+        if self._last_walk_text:
+            return f"{NOT_SIMULATED}\n({self._last_walk_text})"
+        return TURN_HINT
 
     def set_view(self, view: View) -> None:
         """Show the robot as ``view`` says (turned, from above, a part highlighted): redrawn soon."""
@@ -298,8 +306,8 @@ class RobotView(Vertical):
         except RenderError as exc:
             self.show_render_problem(f"(no animation: {exc})")
             return
-        self.show_render_problem("")
         if design != self._design:  # edited while the frames were drawn
+            self._show_status(self._preview_status())
             return
         self._walk_cells = (width, height)
         if play:
