@@ -24,8 +24,9 @@ from __future__ import annotations
 import functools
 import io
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +36,9 @@ from evorobogami.render.stills import resolve_environment, resolve_morphology
 from evorobogami.sim.design import Design
 from evorobogami.sim.environments import Environment
 from evorobogami.sim.simulate import Result, fitness_of
+
+if TYPE_CHECKING:
+    from evorobogami.render.scene import RobotScene
 
 DEFAULT_SPEEDUP = 3.0
 DEFAULT_FPS = 10.0
@@ -163,12 +167,14 @@ def animation_frames(
     supersample: int | None = None,
     azimuth_deg: float = CAMERA_AZIMUTH_DEG,
     elevation_deg: float = CAMERA_ELEVATION_DEG,
+    draw: Callable[[RobotScene], np.ndarray] | None = None,
 ) -> list[np.ndarray]:
     """The walk as (height, width, 3) uint8 RGB frames; ``frame_count(last sample time, speedup, fps)`` of them.
 
     ``env`` defaults to the result's own environment; it must be the one that was simulated.
     ``caption``: draw time and fitness into each frame (else see ``frame_captions``).
     ``supersample``: as for ``render.preview``; ``azimuth_deg``, ``elevation_deg``: where the camera looks from.
+    ``draw``: what each frame is, from its posed scene (default ``RobotScene.render``; e.g. its part ids).
     """
     from evorobogami.render.context import offscreen_context
     from evorobogami.render.robot_mesh import box_corners
@@ -222,7 +228,7 @@ def animation_frames(
         for index, sample in enumerate(samples):
             scene.set_part_transforms(trajectory.transforms(int(sample)))
             scene.aim_camera(camera_path[sample] + offset, distance, azimuth_deg, elevation)
-            image = scene.render()
+            image = scene.render() if draw is None else draw(scene)
             frames.append(image if captions is None else _draw_caption(image, captions[index]))
     return frames
 

@@ -326,3 +326,32 @@ async def test_pictures_are_drawn_again_for_a_resized_terminal_and_the_status_sa
         await pilot.press("right")
         await wait_for(pilot, lambda: NOT_SIMULATED in status())
         assert f"({fitness})" in status()
+
+
+def ansi16_numbers(picture) -> set[int]:
+    """The 16-colour numbers Rich sends for a picture in a 16-colour terminal (foreground and background)."""
+    from rich.color import ColorSystem
+
+    return {
+        colour.downgrade(ColorSystem.STANDARD).number
+        for line in picture.lines
+        for segment in line
+        for colour in (segment.style.color, segment.style.bgcolor)
+        if colour is not None
+    }
+
+
+def test_a_16_colour_terminal_gets_a_palette_chosen_for_the_robot(renderer):
+    from evorobogami.tui.rendering import ANSI16_COLORS, View
+
+    async def draw(colors16: bool):
+        view = View(highlight="legs[2]")
+        return await renderer.preview(neutral_design(), "practice", width=29, height=18, view=view, colors16=colors16)
+
+    # Rich's own matching of the shaded picture: grey shades everywhere, no yellow (the body white on grey).
+    assert {7, 8} <= ansi16_numbers(asyncio.run(draw(False)))
+    numbers = ansi16_numbers(asyncio.run(draw(True)))
+    black, body, highlight = ANSI16_COLORS["none"], ANSI16_COLORS["body"], ANSI16_COLORS["highlight"]
+    legs, front_left = set(ANSI16_COLORS["leg"]), set(ANSI16_COLORS["front_left"])
+    assert numbers <= {black, body, highlight} | legs | front_left
+    assert {black, body, highlight} <= numbers and numbers & legs and numbers & front_left

@@ -28,6 +28,15 @@ height and averaged down in height, keeping the robot's proportions.
 
 Where the terminal has a graphics protocol (Sixel, Kitty), textual-image shows
 the pictures instead, drawn at ``CELL_PIXELS`` per cell.
+
+In a terminal of 16 colours (``TERM=screen``, ``xterm`` without 256color)
+Rich would match every shaded colour to the nearest of the 16: the body came
+out white on a light-grey floor. There the picture is drawn from which part
+each pixel shows (``RobotScene.render_part_ids``), one of the 16 colours a part
+(``ANSI16_COLORS``: floor and sky black, body bright white, legs bright blue
+and bright cyan by link, the front-left leg bright red and bright magenta, the
+highlight bright yellow), in the very colours Rich matches against, so they
+reach the terminal as those numbers.
 """
 
 from __future__ import annotations
@@ -69,6 +78,11 @@ GLYPH_PIXELS = {HALF: (1, 2), QUADRANT: (2, 2)}
 # Square pixels per cell drawn for each encoding: (columns, rows); the rows are then averaged down to GLYPH_PIXELS.
 SQUARE_PIXELS = {HALF: (1, 2), QUADRANT: (2, 4)}
 DEFAULT_GLYPHS = QUADRANT
+
+# The 16-colour picture: ANSI colour numbers per role (links alternate between the pair, hip first).
+ANSI16_COLORS: dict[str, int | tuple[int, int]] = {
+    "none": 0, "body": 15, "leg": (12, 14), "front_left": (9, 13), "highlight": 11,
+}
 
 # Quadrant blocks indexed by which of the cell's pixels take the foreground: bit 0 top-left, 1 top-right,
 # 2 bottom-left, 3 bottom-right.
@@ -169,6 +183,12 @@ class View:
             return ()
 
 
+def _glyph_grid_pixels(cells: tuple[int, int], glyphs: str) -> tuple[int, int]:
+    """(width, height) of a picture of ``cells`` at the glyphs' own pixel grid."""
+    per_x, per_y = GLYPH_PIXELS[glyphs]
+    return cells[0] * per_x, cells[1] * per_y
+
+
 def picture_pixels(cells: tuple[int, int], glyphs: str) -> tuple[int, int]:
     """(width, height) in square pixels to draw a picture of ``cells`` (columns, rows) with ``glyphs`` at."""
     per_x, per_y = SQUARE_PIXELS[glyphs]
@@ -251,11 +271,38 @@ def quadrant_cells(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return best, np.rint(foreground).astype(np.uint8), np.rint(background).astype(np.uint8)
 
 
-def quadrant_lines(image: np.ndarray, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
-    """(2R, 2C, 3) uint8 RGB as R lines of quadrant blocks."""
+def quadrant_lines(
+    image: np.ndarray, styles: _StyleCache | None = None, palette: np.ndarray | None = None
+) -> tuple[Strip, ...]:
+    """(2R, 2C, 3) uint8 RGB as R lines of quadrant blocks; with a ``palette`` (K, 3), every cell's two
+    colours are the nearest of its (a cell of three colours would otherwise show a mean of them)."""
     best, foreground, background = quadrant_cells(image)
+    if palette is not None:
+        foreground, background = (_nearest(colours, palette) for colours in (foreground, background))
     glyphs = np.asarray(list(QUADRANT_GLYPHS))[best]
     return _strips(glyphs, foreground, background, _StyleCache() if styles is None else styles)
+
+
+def _nearest(colours: np.ndarray, palette: np.ndarray) -> np.ndarray:
+    distances = ((colours[..., None, :].astype(int) - palette.astype(int)) ** 2).sum(axis=-1)
+    return palette[distances.argmin(axis=-1)]
+
+
+def ansi16_palette() -> np.ndarray:
+    """(16, 3) uint8: the RGB Rich matches each of the 16 ANSI colours by (so it maps these to exactly them)."""
+    from rich._palettes import STANDARD_PALETTE
+
+    return np.asarray([tuple(STANDARD_PALETTE[number]) for number in range(16)], dtype=np.uint8)
+
+
+def ansi16_picture(part_ids: np.ndarray, morphology: Morphology, highlight: tuple[int, ...]) -> np.ndarray:
+    """(H, W, 3) uint8: ``part_ids`` (H, W) painted in ``ANSI16_COLORS`` (RGB from ``ansi16_palette``)."""
+    numbers = []
+    for index, (part, role) in enumerate(zip(morphology.parts, morphology.part_colors(), strict=True)):
+        choice = ANSI16_COLORS["highlight" if index in highlight else role]
+        numbers.append(choice[part.link % 2] if isinstance(choice, tuple) else choice)
+    numbers.append(ANSI16_COLORS["none"])  # index -1: no part
+    return ansi16_palette()[np.asarray(numbers)][part_ids]
 
 
 def quadrant_reconstruction(image: np.ndarray) -> np.ndarray:
@@ -271,6 +318,13 @@ def terminal_lines(image: np.ndarray, glyphs: str, styles: _StyleCache | None = 
     """A picture drawn at ``picture_pixels`` for ``glyphs`` as lines of cells."""
     grid = to_glyph_grid(image, glyphs)
     return (half_block_lines if glyphs == HALF else quadrant_lines)(grid, styles)
+
+
+def ansi16_lines(grid: np.ndarray, glyphs: str, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
+    """A 16-colour picture already at the glyphs' pixel grid (``ansi16_picture``) as lines of cells."""
+    if glyphs == HALF:
+        return half_block_lines(grid, styles)
+    return quadrant_lines(grid, styles, palette=ansi16_palette())
 
 
 def terminal_has_graphics_protocol() -> bool:
@@ -311,25 +365,43 @@ class PreviewRenderer:
             self._executor.submit(_warm_up)
 
     async def preview(
-        self, design: Design, env_name: str, *, width: int, height: int, view: View | None = None
+        self,
+        design: Design,
+        env_name: str,
+        *,
+        width: int,
+        height: int,
+        view: View | None = None,
+        colors16: bool = False,
     ) -> Picture | None:
-        """The design on ``env_name`` as a picture ``width`` x ``height`` cells (None when drawing is off)."""
+        """The design on ``env_name`` as a picture ``width`` x ``height`` cells (None when drawing is off).
+
+        ``colors16``: for a terminal of 16 colours (``ANSI16_COLORS``).
+        """
         if self._executor is None:
             return None
         loop = asyncio.get_running_loop()
         return await loop.run_in_executor(
-            self._executor, self._draw_preview, design, env_name, (width, height), view or View()
+            self._executor, self._draw_preview, design, env_name, (width, height), view or View(), colors16
         )
 
     async def animation(
-        self, result: Result, design: Design, env_name: str, *, width: int, height: int, view: View | None = None
+        self,
+        result: Result,
+        design: Design,
+        env_name: str,
+        *,
+        width: int,
+        height: int,
+        view: View | None = None,
+        colors16: bool = False,
     ) -> Walk:
         """The walk of ``result`` as frames ``width`` x ``height`` cells (no frames when drawing is off)."""
         if self._executor is None:
             return Walk(result, design, env_name, (), ())
         loop = asyncio.get_running_loop()
         return await loop.run_in_executor(
-            self._executor, self._draw_walk, result, design, env_name, (width, height), view or View()
+            self._executor, self._draw_walk, result, design, env_name, (width, height), view or View(), colors16
         )
 
     def close(self) -> None:
@@ -338,22 +410,31 @@ class PreviewRenderer:
 
     # ------------------------------------------------------------ on the render thread
 
-    def _draw_preview(self, design: Design, env_name: str, cells: tuple[int, int], view: View) -> Picture:
+    def _draw_preview(
+        self, design: Design, env_name: str, cells: tuple[int, int], view: View, colors16: bool
+    ) -> Picture:
         from evorobogami.render.stills import preview_scene
         from evorobogami.sim.morphology import build_morphology
 
         morphology = build_morphology(design)
-        options = {"env": env_name, "highlight": view.parts(morphology), **view.camera()}
+        highlight = view.parts(morphology)
+        options = {"env": env_name, "highlight": highlight, **view.camera()}
         if self.graphics_protocol:
             width, height = _protocol_pixels(cells)
             scene = preview_scene(morphology, width=width, height=height, **options)
             return Picture(cells, image=_to_image(scene.render()), part_ids=scene.render_part_ids())
         width, height = picture_pixels(cells, self.glyphs)
         scene = preview_scene(morphology, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options)
-        return Picture(cells, lines=terminal_lines(scene.render(), self.glyphs), part_ids=scene.render_part_ids())
+        ids = scene.render_part_ids()
+        if colors16:
+            grid_ids = scene.render_part_ids(*_glyph_grid_pixels(cells, self.glyphs))
+            lines = ansi16_lines(ansi16_picture(grid_ids, morphology, highlight), self.glyphs)
+        else:
+            lines = terminal_lines(scene.render(), self.glyphs)
+        return Picture(cells, lines=lines, part_ids=ids)
 
     def _draw_walk(
-        self, result: Result, design: Design, env_name: str, cells: tuple[int, int], view: View
+        self, result: Result, design: Design, env_name: str, cells: tuple[int, int], view: View, colors16: bool
     ) -> Walk:
         from evorobogami import render
 
@@ -365,12 +446,29 @@ class PreviewRenderer:
             frames = tuple(Picture(cells, image=_to_image(image)) for image in images)
         else:
             width, height = picture_pixels(cells, self.glyphs)
-            images = render.animation_frames(
-                result, design, env_name, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options
-            )
             styles = _StyleCache()
-            with long_lived_objects():
-                frames = tuple(Picture(cells, lines=terminal_lines(image, self.glyphs, styles)) for image in images)
+            if colors16:
+                from evorobogami.sim.morphology import build_morphology
+
+                morphology = build_morphology(design)
+                grid = _glyph_grid_pixels(cells, self.glyphs)
+                ids = render.animation_frames(
+                    result, design, env_name, width=width, height=height, supersample=1,
+                    draw=lambda scene: scene.render_part_ids(*grid), **options,
+                )
+                with long_lived_objects():
+                    frames = tuple(
+                        Picture(cells, lines=ansi16_lines(ansi16_picture(frame, morphology, ()), self.glyphs, styles))
+                        for frame in ids
+                    )
+            else:
+                images = render.animation_frames(
+                    result, design, env_name, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options
+                )
+                with long_lived_objects():
+                    frames = tuple(
+                        Picture(cells, lines=terminal_lines(image, self.glyphs, styles)) for image in images
+                    )
         fell = not result.failed and render.fell_over(result)
         return Walk(result, design, env_name, frames, captions, render.recorded_fitness_text(result), fell)
 

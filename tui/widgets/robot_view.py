@@ -229,6 +229,11 @@ class RobotView(Vertical):
             self._debounce.stop()
         self._debounce = self.set_timer(PREVIEW_DEBOUNCE_S, self._request_preview)
 
+    @property
+    def colors16(self) -> bool:
+        """Whether the terminal shows 16 colours only (Rich's 'standard' system): pictures get a palette for it."""
+        return self.app.console.color_system == "standard"
+
     def picture_cells(self) -> tuple[int, int]:
         """(columns, rows) of the picture area: the size pictures are drawn at."""
         size = self._picture.content_size
@@ -243,7 +248,9 @@ class RobotView(Vertical):
         width, height = self.picture_cells()
         view = self.view
         try:
-            picture = await self.renderer.preview(design, self.env_name, width=width, height=height, view=view)
+            picture = await self.renderer.preview(
+                design, self.env_name, width=width, height=height, view=view, colors16=self.colors16
+            )
         except RenderError as exc:
             self.show_render_problem(f"(no picture: {exc})")
             return
@@ -301,7 +308,7 @@ class RobotView(Vertical):
         self.show_render_problem("drawing the walk…")
         try:
             walk = await self.renderer.animation(
-                result, design, self.env_name, width=width, height=height, view=view
+                result, design, self.env_name, width=width, height=height, view=view, colors16=self.colors16
             )
         except RenderError as exc:
             self.show_render_problem(f"(no animation: {exc})")
