@@ -411,11 +411,12 @@ class PreviewRenderer:
     # ------------------------------------------------------------ on the render thread
 
     def _draw_preview(
-        self, design: Design, env_name: str, cells: tuple[int, int], view: View, colors16: bool
+        self, design: Design, env_name: str, cells: tuple[int, int], view: View | None = None, colors16: bool = False
     ) -> Picture:
         from evorobogami.render.stills import preview_scene
         from evorobogami.sim.morphology import build_morphology
 
+        view = view or View()
         morphology = build_morphology(design)
         highlight = view.parts(morphology)
         options = {"env": env_name, "highlight": highlight, **view.camera()}
@@ -434,10 +435,17 @@ class PreviewRenderer:
         return Picture(cells, lines=lines, part_ids=ids)
 
     def _draw_walk(
-        self, result: Result, design: Design, env_name: str, cells: tuple[int, int], view: View, colors16: bool
+        self,
+        result: Result,
+        design: Design,
+        env_name: str,
+        cells: tuple[int, int],
+        view: View | None = None,
+        colors16: bool = False,
     ) -> Walk:
         from evorobogami import render
 
+        view = view or View()
         captions = tuple(caption.replace("\n", " · ") for caption in render.frame_captions(result, fps=ANIMATION_FPS))
         options = {"fps": ANIMATION_FPS, "caption": False, **view.walk_camera()}
         if self.graphics_protocol:
