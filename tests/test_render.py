@@ -413,3 +413,16 @@ def test_every_link_of_the_neutral_robot_highlighted_alone_shows():
     paths = [f"legs[{leg}].links[{link}]" for leg in range(4) for link in range(3)]
     counts = [int(yellow_mask(terminal_preview(morphology, highlight=morphology.parts_at(p))).sum()) for p in paths]
     assert min(counts) >= 4, f"highlight pixels per link at 80x24: {counts}"
+
+
+def test_the_resting_frame_holds_the_whole_robot_of_a_walk_that_ends_upside_down():
+    from evorobogami.render.animation import fell_over
+
+    design = design_from_genome(np.random.default_rng(3).random(GENOME_LENGTH))
+    result = simulate(design, "ground", duration_s=4.0)
+    assert fell_over(result), "this random design was seen to end on its back"
+    frames = animation_frames(result, design, width=58, height=72, supersample=1, caption=False,
+                              draw=lambda scene: scene.render_part_ids())
+    last = frames[-1]
+    edges = np.concatenate([last[0], last[-1], last[:, 0], last[:, -1]])
+    assert (last >= 0).sum() > 200 and not (edges >= 0).any(), "the robot is cut at the view's edge"
