@@ -405,6 +405,8 @@ def test_cli_highlights_a_part_and_refuses_a_bad_path(tmp_path, capsys):
     assert main(["render", str(NEUTRAL_JSON), "--out", str(png), "--highlight", "legs[4]"]) == 2
     err = capsys.readouterr().err
     assert "'legs[4]': the design has 4 legs (legs[0] to legs[3])" in err and err.count("\n") == 1
+    assert main(["render", str(NEUTRAL_JSON), "--out", str(tmp_path / "robot.glb"), "--highlight", "body"]) == 2
+    assert "--highlight applies only to a .png" in capsys.readouterr().err
 
 
 def test_every_link_of_the_neutral_robot_highlighted_alone_shows():

@@ -63,10 +63,10 @@ def _size_text(size_cm: tuple[float, float, float]) -> str:
     return "×".join(f"{v:g}" for v in size_cm)
 
 
-def _leg_path(collapsible: Collapsible) -> str | None:
-    """'legs[2]' for the row with id 'leg-2'."""
+def _leg_index(collapsible: Collapsible) -> int | None:
+    """2 for the leg row with id 'leg-2'."""
     match = re.fullmatch(r"leg-(\d+)", collapsible.id or "")
-    return f"legs[{match.group(1)}]" if match is not None else None
+    return int(match.group(1)) if match is not None else None
 
 
 class AlleleSelect(Select[int]):
@@ -133,7 +133,7 @@ class AlleleControls(VerticalScroll):
         super().__init__(id=id, disabled=disabled)
         self.design = design
         self._structure = design_structure(design)
-        self._open_legs: list[str] = []  # leg rows in the order they were opened, last last
+        self._open_legs: list[int] = []  # leg rows in the order they were opened, last last
         self._editing: str | None = None
 
     # ------------------------------------------------------------ layout
@@ -210,7 +210,7 @@ class AlleleControls(VerticalScroll):
         open_legs = {c.id for c in self.query(Collapsible) if not c.collapsed}
         await self.recompose()
         # Rows of legs that are gone are no longer open.
-        self._open_legs = [p for p in self._open_legs if int(p[5:-1]) < self.design.num_legs]
+        self._open_legs = [leg for leg in self._open_legs if leg < self.design.num_legs]
         for collapsible in self.query(Collapsible):
             if collapsible.id in open_legs:
                 collapsible.collapsed = False
@@ -237,15 +237,15 @@ class AlleleControls(VerticalScroll):
 
     @on(Collapsible.Expanded)
     def _leg_opened(self, event: Collapsible.Expanded) -> None:
-        leg = _leg_path(event.collapsible)
+        leg = _leg_index(event.collapsible)
         if leg is not None:
-            self._open_legs = [*(p for p in self._open_legs if p != leg), leg]
+            self._open_legs = [*(other for other in self._open_legs if other != leg), leg]
             self._post_editing(self.screen.focused)
 
     @on(Collapsible.Collapsed)
     def _leg_closed(self, event: Collapsible.Collapsed) -> None:
-        leg = _leg_path(event.collapsible)
-        self._open_legs = [p for p in self._open_legs if p != leg]
+        leg = _leg_index(event.collapsible)
+        self._open_legs = [other for other in self._open_legs if other != leg]
         self._post_editing(self.screen.focused)
 
     def editing(self, focused: Widget | None) -> str | None:
@@ -258,10 +258,10 @@ class AlleleControls(VerticalScroll):
                 if part is not None:
                     return part
                 break
-            if isinstance(node, Collapsible):
-                return _leg_path(node)
+            if isinstance(node, Collapsible) and _leg_index(node) is not None:
+                return f"legs[{_leg_index(node)}]"
             node = node.parent
-        return self._open_legs[-1] if self._open_legs else None
+        return f"legs[{self._open_legs[-1]}]" if self._open_legs else None
 
     def _post_editing(self, focused: Widget | None) -> None:
         inside = focused is not None and focused in self.query("*")
