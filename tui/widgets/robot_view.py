@@ -155,6 +155,7 @@ class RobotView(Vertical):
         self._player: Timer | None = None
         self._preview_cells: tuple[int, int] | None = None
         self._walk_cells: tuple[int, int] | None = None
+        self._walk_redraw: Timer | None = None
         self._walk_label = ""
         self._last_walk_text = ""  # what the last walk's fitness was, and of which version, once edited away
 
@@ -209,7 +210,7 @@ class RobotView(Vertical):
         self.view = view
         if self._walk is not None:
             if turned:  # a walk has no highlight (nothing is edited while it is shown); a turn draws it again
-                self._redraw_walk()
+                self._redraw_walk_soon()
             return
         self._request_preview_soon()
 
@@ -272,11 +273,12 @@ class RobotView(Vertical):
         cells = self.picture_cells()
         if self._walk is not None:
             if self._walk_cells not in (None, cells):
-                self._redraw_walk()
+                self._redraw_walk_soon()
         elif self._design is not None and self._preview_cells != cells:
             self._request_preview_soon()
 
     def on_click(self, event: Click) -> None:
+        # Only a preview knows which part each pixel shows (a walk's frames do not: nothing is edited then).
         offset = event.get_content_offset(self._picture)
         picture = self._picture.picture
         if offset is None or picture is None or self._walk is not None or self._design is None:
@@ -297,10 +299,18 @@ class RobotView(Vertical):
         self._walk_label = label
         self.run_worker(self._draw_walk(result, design), group="walk", exclusive=True)
 
+    def _redraw_walk_soon(self) -> None:
+        """Draw the walk shown again (another size, another side) after a short quiet spell, then rest on its
+        last frame: a resize sends several sizes, and each drawing of a walk takes a second or more."""
+        if self._walk_redraw is not None:
+            self._walk_redraw.stop()
+        self._walk_redraw = self.set_timer(PREVIEW_DEBOUNCE_S, self._redraw_walk)
+
     def _redraw_walk(self) -> None:
-        """Draw the walk shown again (another size, another side), then rest on its last frame."""
-        assert self._walk is not None
-        self.run_worker(self._draw_walk(self._walk.result, self._walk.design, play=False), group="walk", exclusive=True)
+        self._walk_redraw = None
+        if self._walk is not None:
+            walk = self._walk
+            self.run_worker(self._draw_walk(walk.result, walk.design, play=False), group="walk", exclusive=True)
 
     async def _draw_walk(self, result: Result, design: Design, *, play: bool = True) -> None:
         width, height = self.animation_size()
