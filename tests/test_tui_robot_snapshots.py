@@ -355,3 +355,16 @@ def test_a_16_colour_terminal_gets_a_palette_chosen_for_the_robot(renderer):
     legs, front_left = set(ANSI16_COLORS["leg"]), set(ANSI16_COLORS["front_left"])
     assert numbers <= {black, body, highlight} | legs | front_left
     assert {black, body, highlight} <= numbers and numbers & legs and numbers & front_left
+
+
+@pytest.mark.parametrize("size", [(100, 30), (120, 40)], ids=lambda s: f"{s[0]}x{s[1]}")
+@run_async
+async def test_the_first_preview_is_drawn_for_the_cells_it_ends_up_in(config, runner, renderer, size):
+    # The caption above the picture settles its height after the first layout; the preview follows it.
+    app = practice_app(config, runner, renderer, neutral_design())
+    async with app.run_test(size=size) as pilot:
+        await preview_shown(pilot)
+        view = app.screen.query_one(RobotView)
+        await picture_for(pilot, view, lambda picture: picture.cells == view.picture_cells())
+        await pilot.pause(1.0)
+        assert view.query_one("#robot-image").picture.cells == view.picture_cells()
