@@ -20,10 +20,11 @@ from evorobogami.render import animate, animation_frames, export_mesh, frame_cou
 from evorobogami.render.errors import RenderError
 from evorobogami.render.scene import RobotScene
 from evorobogami.render.stills import preview_scene
-from evorobogami.sim.design import load_design, neutral_design
+from evorobogami.sim.design import GENOME_LENGTH, design_from_genome, load_design, neutral_design, set_allele
 from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
 from evorobogami.sim.morphology import build_morphology
 from evorobogami.sim.simulate import rest_pose_transforms, simulate
+from evorobogami.tui.rendering import QUADRANT, TERMINAL_SUPERSAMPLE, picture_pixels, to_glyph_grid
 
 REPO = Path(__file__).resolve().parent.parent
 NEUTRAL_JSON = REPO / "data" / "designs" / "neutral.json"
@@ -59,17 +60,12 @@ def test_preview_is_an_rgb_picture_with_robot_and_floor(env):
 @pytest.mark.parametrize("name", sorted(DESIGNS))
 def test_red_pixels_are_on_the_front_left_leg_in_the_preview(name):
     morphology = build_morphology(DESIGNS[name])
-    scene = preview_scene(morphology)
+    scene = preview_scene(morphology, supersample=1)
     red = red_mask(scene.render())
     assert red.sum() > 100, "the front-left leg is not drawn red"
-    # Where each leg's links land in this camera; the red blob must sit on the front-left one.
-    transforms = rest_pose_transforms(morphology, load_environment("ground"))
-    leg_centres = [
-        transforms[morphology.joint_parts(leg), :3, 3].mean(axis=0) for leg in range(morphology.design.num_legs)
-    ]
-    projected = scene.project(np.asarray(leg_centres))
-    nearest = int(np.argmin(np.linalg.norm(projected - centroid(red), axis=1)))
-    assert nearest == morphology.front_left_leg
+    # Which part each red pixel shows: the front-left leg's links.
+    on_front_left = np.isin(scene.render_part_ids(), morphology.joint_parts(morphology.front_left_leg))
+    assert (red & on_front_left).sum() / red.sum() > 0.95
 
 
 @pytest.mark.parametrize("name", sorted(DESIGNS))
@@ -149,17 +145,29 @@ def test_gif_has_the_expected_frames_and_opens_with_imageio(short_walk):
     assert red_mask(frames[0][..., :3]).any()
 
 
-def test_last_caption_gives_the_results_fitness(short_walk):
-    from evorobogami.render.animation import _caption
+def test_last_caption_gives_the_recorded_fitness_at_the_end_of_the_run(short_walk):
+    from evorobogami.render.animation import frame_captions, frame_sample_indices
 
     _, result = short_walk
-    body = result.trajectory.positions[:, 0, :]
-    caption = _caption(result, float(result.trajectory.times[-1]), body[0], body[-1], 3.0)
-    assert caption.splitlines() == ["t   2.0 s  (3x)", f"fitness {result.fitness:+.3f} m"]
+    # 2 s is not a whole number of 0.3 s frame steps: the last frame still shows the end, not 1.8 s.
+    assert frame_sample_indices(result.trajectory.times, 3.0, 10.0)[-1] == len(result.trajectory.times) - 1
+    assert frame_captions(result)[-1].splitlines() == ["t   2.0 s  (3x)", f"fitness {result.fitness:+.3f} m"]
+
+
+def test_a_robot_that_ends_on_its_back_is_said_to_have_fallen_over(short_walk):
+    from evorobogami.render.animation import frame_captions
+
+    _, result = short_walk
+    quaternions = result.trajectory.quaternions.copy()
+    quaternions[-1, 0] = (0.0, 1.0, 0.0, 0.0)  # the body turned half round about x: upside down
+    flipped = dataclasses.replace(result, trajectory=dataclasses.replace(result.trajectory, quaternions=quaternions))
+    assert frame_captions(flipped)[-1].endswith("· the robot fell over")
+    assert "fell over" not in frame_captions(result)[-1]
 
 
 def test_default_gif_shows_thirty_seconds_three_times_faster():
     assert frame_count(30.0, 3.0, 10.0) == 101  # 10 s of GIF, both ends included
+    assert frame_count(5.0, 3.0, 10.0) == 18  # 0 to 4.8 s, then the end
 
 
 def test_animating_the_same_result_twice_gives_identical_bytes(short_walk):
@@ -173,7 +181,7 @@ def test_animating_the_same_result_twice_gives_identical_bytes(short_walk):
 def test_animation_frames_match_the_gif_frame_count_and_size(short_walk):
     design, result = short_walk
     frames = animation_frames(result, design, width=160, height=120)
-    assert len(frames) == frame_count(2.0, 3.0, 10.0) == 7
+    assert len(frames) == frame_count(2.0, 3.0, 10.0) == 8  # 0, 0.3, ... 1.8 s and the end, 2.0 s
     assert all(frame.shape == (120, 160, 3) and frame.dtype == np.uint8 for frame in frames)
 
 
@@ -314,3 +322,109 @@ def test_mesh_export_works_without_osmesa(tmp_path):
     completed = run_without_osmesa(tmp_path, "-c", script)
     assert completed.returncode == 0, completed.stderr
     assert len(trimesh.load(io.BytesIO((tmp_path / "r.stl").read_bytes()), file_type="stl").faces) > 0
+
+
+# ---------------------------------------------------------------- highlight, default view, which part a pixel shows
+
+# The preview's size in cells on the practice screen at 80x24 (RobotView.picture_cells there).
+PREVIEW_CELLS_AT_80X24 = (29, 18)
+SIX_LEGS = set_allele(neutral_design(), "num_legs", 6)
+
+
+def yellow_mask(image: np.ndarray) -> np.ndarray:
+    """The highlight's pixels, lit or in shade: red and green high together, little blue."""
+    r, g, b = (image[..., channel].astype(int) for channel in range(3))
+    return (r > 100) & (g > 0.7 * r) & (b < 0.45 * g)
+
+
+def terminal_preview(design, **options) -> np.ndarray:
+    """The preview at the 80x24 practice screen's glyph pixels, as the app draws it."""
+    width, height = picture_pixels(PREVIEW_CELLS_AT_80X24, QUADRANT)
+    image = preview(design, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options)
+    return to_glyph_grid(image, QUADRANT)
+
+
+@pytest.mark.parametrize(
+    ("design", "fewest"),
+    [(neutral_design(), 40), (SIX_LEGS, 40), (load_design(TUTORIAL_JSON), 20)]
+    + [(design_from_genome(np.random.default_rng(seed).random(GENOME_LENGTH)), 8) for seed in range(3)],
+    ids=["neutral", "six-legs", "tutorial", "random-0", "random-1", "random-2"],
+)
+def test_every_leg_highlighted_alone_shows_from_the_default_view(design, fewest):
+    morphology = build_morphology(design)
+    counts = [
+        int(yellow_mask(terminal_preview(design, highlight=morphology.parts_at(f"legs[{leg}]"))).sum())
+        for leg in range(design.num_legs)
+    ]
+    assert min(counts) >= fewest, f"highlight pixels per leg at 80x24: {counts}"
+
+
+def test_the_old_three_quarter_view_hid_a_leg():
+    # What the default view fixes, so the count above can fail: from 45 degrees round and 35 up, one leg is hidden.
+    morphology = build_morphology(neutral_design())
+    hidden = [
+        leg
+        for leg in range(4)
+        if not yellow_mask(
+            terminal_preview(
+                morphology, highlight=morphology.parts_at(f"legs[{leg}]"), azimuth_deg=45.0, elevation_deg=35.0
+            )
+        ).any()
+    ]
+    assert hidden == [2]
+
+
+@pytest.mark.parametrize("env", ENVIRONMENT_NAMES)
+@pytest.mark.parametrize(
+    "design", [neutral_design(), SIX_LEGS, load_design(TUTORIAL_JSON)], ids=["neutral", "six", "tutorial"]
+)
+def test_no_part_but_the_highlighted_one_is_yellow(env, design):
+    assert not yellow_mask(preview(design, env=env)).any(), "yellow without a highlight"
+    body = yellow_mask(preview(design, env=env, highlight=(0,)))
+    assert body.sum() > 2000
+
+
+def test_part_ids_say_which_part_each_pixel_shows():
+    morphology = build_morphology(SIX_LEGS)
+    scene = preview_scene(morphology, supersample=1)
+    ids = scene.render_part_ids()
+    assert set(np.unique(ids)) == {-1, *range(len(morphology.parts))}
+    for leg in range(SIX_LEGS.num_legs):
+        parts = morphology.parts_at(f"legs[{leg}]")
+        scene.set_highlight(parts)
+        scene.set_part_transforms(rest_pose_transforms(morphology, load_environment("ground")))
+        drawn, named = yellow_mask(scene.render()), np.isin(ids, parts)
+        assert (drawn & named).sum() / (drawn | named).sum() > 0.9, f"leg {leg}: the ids disagree with the picture"
+
+
+def test_cli_highlights_a_part_and_refuses_a_bad_path(tmp_path, capsys):
+    png = tmp_path / "robot.png"
+    assert main(["render", str(NEUTRAL_JSON), "--out", str(png), "--highlight", "legs[2].links[1]"]) == 0
+    assert 20 < yellow_mask(iio.imread(png)).sum() < 2000
+    capsys.readouterr()
+    assert main(["render", str(NEUTRAL_JSON), "--out", str(png), "--highlight", "legs[4]"]) == 2
+    err = capsys.readouterr().err
+    assert "'legs[4]': the design has 4 legs (legs[0] to legs[3])" in err and err.count("\n") == 1
+    assert main(["render", str(NEUTRAL_JSON), "--out", str(tmp_path / "robot.glb"), "--highlight", "body"]) == 2
+    assert "--highlight applies only to a .png" in capsys.readouterr().err
+
+
+def test_every_link_of_the_neutral_robot_highlighted_alone_shows():
+    # From high up a link can hide under the one above it: the elevation is chosen with the highlight in view.
+    morphology = build_morphology(neutral_design())
+    paths = [f"legs[{leg}].links[{link}]" for leg in range(4) for link in range(3)]
+    counts = [int(yellow_mask(terminal_preview(morphology, highlight=morphology.parts_at(p))).sum()) for p in paths]
+    assert min(counts) >= 4, f"highlight pixels per link at 80x24: {counts}"
+
+
+def test_the_resting_frame_holds_the_whole_robot_of_a_walk_that_ends_upside_down():
+    from evorobogami.render.animation import fell_over
+
+    design = design_from_genome(np.random.default_rng(3).random(GENOME_LENGTH))
+    result = simulate(design, "ground", duration_s=4.0)
+    assert fell_over(result), "this random design was seen to end on its back"
+    frames = animation_frames(result, design, width=58, height=72, supersample=1, caption=False,
+                              draw=lambda scene: scene.render_part_ids())
+    last = frames[-1]
+    edges = np.concatenate([last[0], last[-1], last[:, 0], last[:, -1]])
+    assert (last >= 0).sum() > 200 and not (edges >= 0).any(), "the robot is cut at the view's edge"

@@ -28,6 +28,15 @@ height and averaged down in height, keeping the robot's proportions.
 
 Where the terminal has a graphics protocol (Sixel, Kitty), textual-image shows
 the pictures instead, drawn at ``CELL_PIXELS`` per cell.
+
+In a terminal of 16 colours (``TERM=screen``, ``xterm`` without 256color)
+Rich would match every shaded colour to the nearest of the 16: the body came
+out white on a light-grey floor. There the picture is drawn from which part
+each pixel shows (``RobotScene.render_part_ids``), one of the 16 colours a part
+(``ANSI16_COLORS``: floor and sky black, body bright white, legs bright blue
+and bright cyan by link, the front-left leg bright red and bright magenta, the
+highlight bright yellow), in the very colours Rich matches against, so they
+reach the terminal as those numbers.
 """
 
 from __future__ import annotations
@@ -38,6 +47,7 @@ import gc
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from PIL import Image
@@ -47,8 +57,14 @@ from rich.style import Style
 from textual.strip import Strip
 
 from evorobogami.sim.design import Design
+from evorobogami.sim.errors import DesignError
 from evorobogami.sim.simulate import Result
 
+if TYPE_CHECKING:
+    from evorobogami.sim.morphology import Morphology
+
+# One press of a turn key turns the view this far about the vertical.
+TURN_STEP_DEG = 45.0
 # Animation playback: the 30 s walk is shown sped up, this many frames a second.
 ANIMATION_FPS = 10.0
 # Pictures are drawn at this many times the square-pixel grid and averaged: thin legs keep their colour.
@@ -63,6 +79,11 @@ GLYPH_PIXELS = {HALF: (1, 2), QUADRANT: (2, 2)}
 SQUARE_PIXELS = {HALF: (1, 2), QUADRANT: (2, 4)}
 DEFAULT_GLYPHS = QUADRANT
 
+# The 16-colour picture: ANSI colour numbers per role (links alternate between the pair, hip first).
+ANSI16_COLORS: dict[str, int | tuple[int, int]] = {
+    "none": 0, "body": 15, "leg": (12, 14), "front_left": (9, 13), "highlight": 11,
+}
+
 # Quadrant blocks indexed by which of the cell's pixels take the foreground: bit 0 top-left, 1 top-right,
 # 2 bottom-left, 3 bottom-right.
 QUADRANT_GLYPHS = " ▘▝▀▖▌▞▛▗▚▐▜▄▙▟█"
@@ -72,11 +93,37 @@ _QUADRANT_MASKS = np.array([[(mask >> bit) & 1 for bit in range(4)] for mask in 
 @dataclass(frozen=True)
 class Picture:
     """One picture ready for the screen: ``lines`` (one Strip per row of cells) or, for a graphics
-    protocol, ``image``; ``cells`` is its (columns, rows)."""
+    protocol, ``image``; ``cells`` is its (columns, rows). A preview also has ``part_ids``: (H, W) int,
+    the part each of its pixels shows (-1 none), at any size of the picture's aspect, for a click."""
 
     cells: tuple[int, int]
     lines: tuple[Strip, ...] = ()
     image: Image.Image | None = None
+    part_ids: np.ndarray | None = field(default=None, compare=False)
+
+    def part_at(self, column: int, row: int) -> int | None:
+        """The part shown in cell (``column``, ``row``): the one most of the cell's pixels show, legs first.
+
+        A leg is a few pixels wide at a terminal's size: where a cell holds a leg
+        and the body, the leg is the likelier aim.
+        """
+        if self.part_ids is None or not (0 <= column < self.cells[0] and 0 <= row < self.cells[1]):
+            return None
+        rows = _cell_span(row, self.cells[1], self.part_ids.shape[0])
+        columns = _cell_span(column, self.cells[0], self.part_ids.shape[1])
+        block = self.part_ids[rows, columns]
+        shown = block[block >= 0]
+        legs = shown[shown > 0]
+        for candidates in (legs, shown):
+            if candidates.size:
+                return int(np.bincount(candidates).argmax())
+        return None
+
+
+def _cell_span(cell: int, cells: int, pixels: int) -> slice:
+    """The pixels of cell number ``cell`` of ``cells`` across ``pixels`` (at least one)."""
+    start = cell * pixels // cells
+    return slice(start, max((cell + 1) * pixels // cells, start + 1))
 
 
 @dataclass(frozen=True)
@@ -88,13 +135,58 @@ class Walk:
     env_name: str
     frames: tuple[Picture, ...]
     captions: tuple[str, ...]
-    fitness_text: str = field(default="")
+    fitness_text: str = field(default="")  # the recorded fitness in words, as the last frame's caption gives it
+    fell_over: bool = False
 
     def __len__(self) -> int:
         return len(self.frames)
 
     def __bool__(self) -> bool:
         return bool(self.frames)
+
+
+@dataclass(frozen=True)
+class View:
+    """How the robot is shown: turned ``turns`` steps of ``TURN_STEP_DEG`` about the vertical (positive: the
+    camera goes round to the robot's left), from straight above when ``from_above``, with the part at
+    ``highlight`` (a ``Morphology.parts_at`` path) drawn in the highlight colour."""
+
+    turns: int = 0
+    from_above: bool = False
+    highlight: str | None = None
+
+    def camera(self) -> dict[str, float | None]:
+        """The preview's camera direction (``render.preview``'s keywords; no elevation: the preview's choice)."""
+        from evorobogami.render.stills import PREVIEW_AZIMUTH_DEG
+
+        return self._turned(PREVIEW_AZIMUTH_DEG, None)
+
+    def walk_camera(self) -> dict[str, float | None]:
+        """The walk's camera direction (``render.animation_frames``'s keywords)."""
+        from evorobogami.render.animation import CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG
+
+        return self._turned(CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG)
+
+    def _turned(self, azimuth_deg: float, elevation_deg: float | None) -> dict[str, float | None]:
+        from evorobogami.render.stills import TOP_VIEW_ELEVATION_DEG
+
+        elevation = TOP_VIEW_ELEVATION_DEG if self.from_above else elevation_deg
+        return {"azimuth_deg": azimuth_deg + self.turns * TURN_STEP_DEG, "elevation_deg": elevation}
+
+    def parts(self, morphology: Morphology) -> tuple[int, ...]:
+        """The highlighted parts' indices; none when the path names a part this design no longer has."""
+        if self.highlight is None:
+            return ()
+        try:
+            return morphology.parts_at(self.highlight)
+        except DesignError:
+            return ()
+
+
+def _glyph_grid_pixels(cells: tuple[int, int], glyphs: str) -> tuple[int, int]:
+    """(width, height) of a picture of ``cells`` at the glyphs' own pixel grid."""
+    per_x, per_y = GLYPH_PIXELS[glyphs]
+    return cells[0] * per_x, cells[1] * per_y
 
 
 def picture_pixels(cells: tuple[int, int], glyphs: str) -> tuple[int, int]:
@@ -179,11 +271,38 @@ def quadrant_cells(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return best, np.rint(foreground).astype(np.uint8), np.rint(background).astype(np.uint8)
 
 
-def quadrant_lines(image: np.ndarray, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
-    """(2R, 2C, 3) uint8 RGB as R lines of quadrant blocks."""
+def quadrant_lines(
+    image: np.ndarray, styles: _StyleCache | None = None, palette: np.ndarray | None = None
+) -> tuple[Strip, ...]:
+    """(2R, 2C, 3) uint8 RGB as R lines of quadrant blocks; with a ``palette`` (K, 3), every cell's two
+    colours are the nearest of its (a cell of three colours would otherwise show a mean of them)."""
     best, foreground, background = quadrant_cells(image)
+    if palette is not None:
+        foreground, background = (_nearest(colours, palette) for colours in (foreground, background))
     glyphs = np.asarray(list(QUADRANT_GLYPHS))[best]
     return _strips(glyphs, foreground, background, _StyleCache() if styles is None else styles)
+
+
+def _nearest(colours: np.ndarray, palette: np.ndarray) -> np.ndarray:
+    distances = ((colours[..., None, :].astype(int) - palette.astype(int)) ** 2).sum(axis=-1)
+    return palette[distances.argmin(axis=-1)]
+
+
+def ansi16_palette() -> np.ndarray:
+    """(16, 3) uint8: the RGB Rich matches each of the 16 ANSI colours by (so it maps these to exactly them)."""
+    from rich._palettes import STANDARD_PALETTE
+
+    return np.asarray([tuple(STANDARD_PALETTE[number]) for number in range(16)], dtype=np.uint8)
+
+
+def ansi16_picture(part_ids: np.ndarray, morphology: Morphology, highlight: tuple[int, ...]) -> np.ndarray:
+    """(H, W, 3) uint8: ``part_ids`` (H, W) painted in ``ANSI16_COLORS`` (RGB from ``ansi16_palette``)."""
+    numbers = []
+    for index, (part, role) in enumerate(zip(morphology.parts, morphology.part_colors(), strict=True)):
+        choice = ANSI16_COLORS["highlight" if index in highlight else role]
+        numbers.append(choice[part.link % 2] if isinstance(choice, tuple) else choice)
+    numbers.append(ANSI16_COLORS["none"])  # index -1: no part
+    return ansi16_palette()[np.asarray(numbers)][part_ids]
 
 
 def quadrant_reconstruction(image: np.ndarray) -> np.ndarray:
@@ -199,6 +318,13 @@ def terminal_lines(image: np.ndarray, glyphs: str, styles: _StyleCache | None = 
     """A picture drawn at ``picture_pixels`` for ``glyphs`` as lines of cells."""
     grid = to_glyph_grid(image, glyphs)
     return (half_block_lines if glyphs == HALF else quadrant_lines)(grid, styles)
+
+
+def ansi16_lines(grid: np.ndarray, glyphs: str, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
+    """A 16-colour picture already at the glyphs' pixel grid (``ansi16_picture``) as lines of cells."""
+    if glyphs == HALF:
+        return half_block_lines(grid, styles)
+    return quadrant_lines(grid, styles, palette=ansi16_palette())
 
 
 def terminal_has_graphics_protocol() -> bool:
@@ -238,20 +364,44 @@ class PreviewRenderer:
             # The context and its shaders take about 0.5 s: make them while the participant reads the welcome.
             self._executor.submit(_warm_up)
 
-    async def preview(self, design: Design, env_name: str, *, width: int, height: int) -> Picture | None:
-        """The design on ``env_name`` as a picture ``width`` x ``height`` cells (None when drawing is off)."""
+    async def preview(
+        self,
+        design: Design,
+        env_name: str,
+        *,
+        width: int,
+        height: int,
+        view: View | None = None,
+        colors16: bool = False,
+    ) -> Picture | None:
+        """The design on ``env_name`` as a picture ``width`` x ``height`` cells (None when drawing is off).
+
+        ``colors16``: for a terminal of 16 colours (``ANSI16_COLORS``).
+        """
         if self._executor is None:
             return None
         loop = asyncio.get_running_loop()
-        return await loop.run_in_executor(self._executor, self._draw_preview, design, env_name, (width, height))
+        return await loop.run_in_executor(
+            self._executor, self._draw_preview, design, env_name, (width, height), view or View(), colors16
+        )
 
-    async def animation(self, result: Result, design: Design, env_name: str, *, width: int, height: int) -> Walk:
+    async def animation(
+        self,
+        result: Result,
+        design: Design,
+        env_name: str,
+        *,
+        width: int,
+        height: int,
+        view: View | None = None,
+        colors16: bool = False,
+    ) -> Walk:
         """The walk of ``result`` as frames ``width`` x ``height`` cells (no frames when drawing is off)."""
         if self._executor is None:
             return Walk(result, design, env_name, (), ())
         loop = asyncio.get_running_loop()
         return await loop.run_in_executor(
-            self._executor, self._draw_walk, result, design, env_name, (width, height)
+            self._executor, self._draw_walk, result, design, env_name, (width, height), view or View(), colors16
         )
 
     def close(self) -> None:
@@ -260,40 +410,75 @@ class PreviewRenderer:
 
     # ------------------------------------------------------------ on the render thread
 
-    def _draw_preview(self, design: Design, env_name: str, cells: tuple[int, int]) -> Picture:
-        from evorobogami import render
+    def _draw_preview(
+        self, design: Design, env_name: str, cells: tuple[int, int], view: View | None = None, colors16: bool = False
+    ) -> Picture:
+        from evorobogami.render.stills import preview_scene
+        from evorobogami.sim.morphology import build_morphology
 
+        view = view or View()
+        morphology = build_morphology(design)
+        highlight = view.parts(morphology)
+        options = {"env": env_name, "highlight": highlight, **view.camera()}
         if self.graphics_protocol:
             width, height = _protocol_pixels(cells)
-            return Picture(cells, image=_to_image(render.preview(design, env=env_name, width=width, height=height)))
+            scene = preview_scene(morphology, width=width, height=height, **options)
+            return Picture(cells, image=_to_image(scene.render()), part_ids=scene.render_part_ids())
         width, height = picture_pixels(cells, self.glyphs)
-        image = render.preview(design, env=env_name, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE)
-        return Picture(cells, lines=terminal_lines(image, self.glyphs))
+        scene = preview_scene(morphology, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options)
+        ids = scene.render_part_ids()
+        if colors16:
+            grid_ids = scene.render_part_ids(*_glyph_grid_pixels(cells, self.glyphs))
+            lines = ansi16_lines(ansi16_picture(grid_ids, morphology, highlight), self.glyphs)
+        else:
+            lines = terminal_lines(scene.render(), self.glyphs)
+        return Picture(cells, lines=lines, part_ids=ids)
 
-    def _draw_walk(self, result: Result, design: Design, env_name: str, cells: tuple[int, int]) -> Walk:
+    def _draw_walk(
+        self,
+        result: Result,
+        design: Design,
+        env_name: str,
+        cells: tuple[int, int],
+        view: View | None = None,
+        colors16: bool = False,
+    ) -> Walk:
         from evorobogami import render
 
-        frame_captions = render.frame_captions
-
-        captions = tuple(
-            caption.replace("\n", " · ") for caption in frame_captions(result, fps=ANIMATION_FPS)
-        )
+        view = view or View()
+        captions = tuple(caption.replace("\n", " · ") for caption in render.frame_captions(result, fps=ANIMATION_FPS))
+        options = {"fps": ANIMATION_FPS, "caption": False, **view.walk_camera()}
         if self.graphics_protocol:
             width, height = _protocol_pixels(cells)
-            images = render.animation_frames(
-                result, design, env_name, width=width, height=height, fps=ANIMATION_FPS, caption=False
-            )
+            images = render.animation_frames(result, design, env_name, width=width, height=height, **options)
             frames = tuple(Picture(cells, image=_to_image(image)) for image in images)
         else:
             width, height = picture_pixels(cells, self.glyphs)
-            images = render.animation_frames(
-                result, design, env_name, width=width, height=height, fps=ANIMATION_FPS, caption=False,
-                supersample=TERMINAL_SUPERSAMPLE,
-            )
             styles = _StyleCache()
-            with long_lived_objects():
-                frames = tuple(Picture(cells, lines=terminal_lines(image, self.glyphs, styles)) for image in images)
-        return Walk(result, design, env_name, frames, captions, captions[-1].split(" · ", 1)[-1] if captions else "")
+            if colors16:
+                from evorobogami.sim.morphology import build_morphology
+
+                morphology = build_morphology(design)
+                grid = _glyph_grid_pixels(cells, self.glyphs)
+                ids = render.animation_frames(
+                    result, design, env_name, width=width, height=height, supersample=1,
+                    draw=lambda scene: scene.render_part_ids(*grid), **options,
+                )
+                with long_lived_objects():
+                    frames = tuple(
+                        Picture(cells, lines=ansi16_lines(ansi16_picture(frame, morphology, ()), self.glyphs, styles))
+                        for frame in ids
+                    )
+            else:
+                images = render.animation_frames(
+                    result, design, env_name, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options
+                )
+                with long_lived_objects():
+                    frames = tuple(
+                        Picture(cells, lines=terminal_lines(image, self.glyphs, styles)) for image in images
+                    )
+        fell = not result.failed and render.fell_over(result)
+        return Walk(result, design, env_name, frames, captions, render.recorded_fitness_text(result), fell)
 
 
 @contextlib.contextmanager
