@@ -33,6 +33,8 @@ MAX_SEED = 2**32 - 1
 @dataclass(frozen=True)
 class StudyConfig:
     consent_text: str
+    # Which consent form this is, as the ethics approval names it; logged with each participant's consent.
+    consent_version: str
     environments: tuple[str, ...]
     order_mode: str
     simulations_per_environment: int
@@ -134,6 +136,13 @@ def _consent(value: Any) -> str:
     return text
 
 
+def _consent_version(value: Any) -> str:
+    text = _text(value).strip()
+    if not text or len(text) > 64 or not text.isprintable():
+        raise _BadValueError(f"must be a short label on one line (1-64 characters), got {_show(value)}")
+    return text
+
+
 def _order_mode(value: Any) -> str:
     if value not in ORDER_MODES:
         raise _BadValueError(f"must be one of {', '.join(ORDER_MODES)}, got {_show(value)}")
@@ -164,6 +173,7 @@ def _data_dir(value: Any) -> Path:
 
 _PARSERS: dict[str, Callable[[Any], Any]] = {
     "consent_text": _consent,
+    "consent_version": _consent_version,
     "environments": _environments,
     "order_mode": _order_mode,
     "simulations_per_environment": _integer(1, MAX_SIMULATIONS_PER_ENVIRONMENT),

@@ -10,8 +10,14 @@ skip it.
 
 Format versions (``format_version`` in every ``session_start``):
 
-- 1: the events below. Logs written before the field existed have none and
-  are version 1 (their content is the same).
+- 1: ``session_start`` first (written when the ID was entered), then
+  ``consent``. Logs written before the field existed have none and are
+  version 1 (their content is the same).
+- 2: ``consent`` first, with ``consent_version``: nothing is written for a
+  participant before they agree, so the log (and their folder and number)
+  begins with their consent; the first ``session_start`` follows it in the
+  same write. Both versions are read (the state does not depend on the order
+  of those two events).
 
 A log that names a newer version is refused by ``check_format_version``
 (never half-read), so an older install cannot misread a newer study's data.
@@ -33,8 +39,8 @@ from typing import Any, ClassVar, Self
 from evorobogami.sim.design import GENOME_LENGTH, Design, design_from_dict, design_to_dict, design_to_genome
 from evorobogami.sim.summary import ResultSummary
 
-FORMAT_VERSION = 1
-READABLE_FORMAT_VERSIONS = (1,)
+FORMAT_VERSION = 2
+READABLE_FORMAT_VERSIONS = (1, 2)
 PRACTICE_ENVIRONMENT = "practice"
 STAGE_NAMES = ("welcome", "tutorial", "practice", "task", "finished")
 
@@ -191,12 +197,21 @@ class SessionStart(Event):
 
 @dataclass(frozen=True, kw_only=True)
 class Consent(Event):
+    """The participant agreed to ``consent_text`` (the config's ``consent_version``; None in version 1 logs)."""
+
     KIND: ClassVar[str] = "consent"
     consent_text: str
+    consent_version: str | None = None
+
+    def _fields_json(self) -> dict[str, Any]:
+        data: dict[str, Any] = {"consent_text": self.consent_text}
+        if self.consent_version is not None:
+            data["consent_version"] = self.consent_version
+        return data
 
     @classmethod
     def _from_fields(cls, f: _Fields) -> Self:
-        return cls(consent_text=f.text("consent_text"))
+        return cls(consent_text=f.text("consent_text"), consent_version=f.optional_text("consent_version"))
 
 
 @dataclass(frozen=True, kw_only=True)

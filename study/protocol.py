@@ -100,48 +100,63 @@ class StudySession:
     ends). Problems found in the log are in ``warnings``.
     """
 
-    def __init__(self, config: StudyConfig, participant_id: str, lock_fd: int) -> None:
+    def __init__(self, config: StudyConfig, participant_id: str, *, synthetic: bool = False) -> None:
         self.config = config
         self.participant_id = participant_id
         self.warnings: list[str] = []
-        self._lock_fd: int | None = lock_fd
+        self._synthetic = synthetic
+        self._lock_fd: int | None = None
         self._log: CaptureLog | None = None
         self._state = _State()
         self._tutorial_design = load_design(TUTORIAL_DESIGN_PATH)
         self._mutex = threading.RLock()
+        self._closed = False
 
     # ------------------------------------------------------------ opening
 
     @classmethod
     def open(cls, config: StudyConfig, participant_id: str, *, synthetic: bool = False) -> StudySession:
-        """Create or resume a participant's session; ``synthetic`` marks a scripted, non-human participant.
+        """Resume a participant's session, or begin a new one; ``synthetic`` marks a scripted, non-human participant.
 
+        A new participant's session writes nothing (no folder, number or log) until ``accept_consent``.
         Raises SessionLockedError if another process has this participant open and
         StudyCompleteError if they already finished.
         """
         participant_id = validate_participant_id(participant_id)
-        folder = participant_dir(config.data_dir, participant_id)
-        ensure_dir(folder)
-        lock_fd = _take_session_lock(folder / SESSION_LOCK, participant_id)
-        session = cls(config, participant_id, lock_fd)
-        try:
-            contents = read_log(session.log_path)
-            session.warnings = contents.warnings
-            if any(isinstance(event, SessionEnd) for _line, event in contents.events):
-                raise _complete_error(participant_id, folder)
-            for line, event in contents.events:
-                session._apply_logged(event, line)
-            session._log = CaptureLog.open(session.log_path)
-            session._log_session_start(synthetic)
-            if session._state.stage is Stage.TASK and not session._state.environment_open:
-                # The previous process ended an environment but stopped before starting the next.
-                session._record(session._after_environment_events())
-            if session._state.stage is Stage.FINISHED:
-                raise _complete_error(participant_id, folder)
-        except BaseException:
-            session._release()
-            raise
+        ensure_dir(config.data_dir)  # the study's folder, not the participant's: a bad one is reported at once
+        session = cls(config, participant_id, synthetic=synthetic)
+        if participant_dir(config.data_dir, participant_id).exists():
+            session._attach()
         return session
+
+    def _attach(self) -> None:
+        """Take this participant's lock and rebuild the state from their log; log the resume if it has begun.
+
+        The folder exists. A log without a ``session_start`` (none, or a crash before the first write) is
+        left as it is: the consent writes the first events.
+        """
+        folder = participant_dir(self.config.data_dir, self.participant_id)
+        self._lock_fd = _take_session_lock(folder / SESSION_LOCK, self.participant_id)
+        try:
+            contents = read_log(self.log_path)
+            self.warnings = contents.warnings
+            if any(isinstance(event, SessionEnd) for _line, event in contents.events):
+                raise _complete_error(self.participant_id, folder)
+            for line, event in contents.events:
+                self._apply_logged(event, line)
+            if self._state.environment_order is None:
+                return
+            self._log = CaptureLog.open(self.log_path)
+            common = {"participant": self.participant_id, "pid": os.getpid(), "host": socket.gethostname()}
+            self._record([SessionStart(resumed=True, stage=self._state.stage.value, **common)])
+            if self._state.stage is Stage.TASK and not self._state.environment_open:
+                # The previous process ended an environment but stopped before starting the next.
+                self._record(self._after_environment_events())
+            if self._state.stage is Stage.FINISHED:
+                raise _complete_error(self.participant_id, folder)
+        except BaseException:
+            self._release()
+            raise
 
     def _apply_logged(self, event: Event, line: int) -> None:
         """Apply one event read back from the log; one that does not fit the state so far is reported and skipped."""
@@ -159,22 +174,20 @@ class StudySession:
         ):
             raise ValueError(f"environment {event.environment!r} is not number {event.index} of the order")
 
-    def _log_session_start(self, synthetic: bool) -> None:
-        common = {"participant": self.participant_id, "pid": os.getpid(), "host": socket.gethostname()}
-        if self._state.environment_order is not None:
-            self._record([SessionStart(resumed=True, stage=self._state.stage.value, **common)])
-            return
+    def _first_session_start(self) -> SessionStart:
+        """The session's first start: the participant's number (registered now) and environment order."""
         number = register_participant(self.config.data_dir, self.participant_id)
         order = environment_order(
             self.config.order_mode, self.config.environments,
             seed=self.config.seed, participant_id=self.participant_id, participant_number=number,
         )
         config = self.config.to_json()
-        del config["consent_text"]  # logged in full with the consent event
-        self._record([SessionStart(
-            resumed=False, **common, participant_number=number, environment_order=tuple(order),
-            order_mode=self.config.order_mode, synthetic=synthetic, config=config,
-        )])
+        del config["consent_text"], config["consent_version"]  # logged with the consent event
+        return SessionStart(
+            resumed=False, participant=self.participant_id, pid=os.getpid(), host=socket.gethostname(),
+            participant_number=number, environment_order=tuple(order), order_mode=self.config.order_mode,
+            synthetic=self._synthetic, config=config,
+        )
 
     # ------------------------------------------------------------ state
 
@@ -262,8 +275,27 @@ class StudySession:
     # ------------------------------------------------------------ actions
 
     def accept_consent(self) -> None:
+        """Record the consent; for a new participant this is when their folder, number and log are created.
+
+        SessionLockedError if another connection with this ID consented first and still has it open.
+        """
         self._require(Stage.WELCOME, "accept consent")
-        self._record([Consent(consent_text=self.config.consent_text)])
+        with self._mutex:
+            if self._closed:
+                raise StudyError(f"session for {self.participant_id} is closed")
+            if self._lock_fd is None:
+                ensure_dir(participant_dir(self.config.data_dir, self.participant_id))
+                self._attach()
+                if self._state.stage is not Stage.WELCOME:
+                    return  # they consented in another connection meanwhile: this one resumes where that left off
+            if self._log is None:
+                self._log = CaptureLog.open(self.log_path)
+            events: list[Event] = [
+                Consent(consent_text=self.config.consent_text, consent_version=self.config.consent_version),
+            ]
+            if self._state.environment_order is None:
+                events.append(self._first_session_start())
+            self._record(events)
 
     def finish_tutorial(self) -> None:
         self._require(Stage.TUTORIAL, "finish the tutorial")
@@ -357,6 +389,7 @@ class StudySession:
                 with contextlib.suppress(StudyError):
                     self._record([SessionClose(stage=self._state.stage.value)])
             self._release()
+            self._closed = True
 
     def __enter__(self) -> StudySession:
         return self

@@ -132,7 +132,7 @@ def test_kill_9_mid_environment_loses_nothing_completed(tmp_path: Path, referenc
     first_env = seen[1][0]
 
     session = StudySession.open(config_of(data_dir), "P01")
-    first_line = read_events(session.log_path)[0][0]
+    first_line = read_events(session.log_path)[0][1]  # the first session_start, after the consent
     assert len(session.warnings) <= 1 and all("truncated last line" in w for w in session.warnings)
     assert session.stage is Stage.TASK
     assert session.environment_order == tuple(first_line["environment_order"])
@@ -219,7 +219,7 @@ def test_several_participants_at_once(tmp_path: Path, reference: dict) -> None:
         assert task_results(data_dir, name) == reference
         events, _ = read_events(events_path(data_dir, name))
         assert {e.get("participant") for e in events if e["event"] == "session_start"} == {name}
-        orders.add(tuple(events[0]["environment_order"]))
+        orders.add(tuple(events[1]["environment_order"]))
     assert len(orders) == 3  # latin-square rows 1, 2, 3
     registry, warnings = read_events(data_dir / REGISTRY_FILE)
     assert warnings == [] and sorted(e["number"] for e in registry) == [1, 2, 3]
@@ -248,7 +248,7 @@ def test_take_over_ends_the_other_connection_and_continues_here(tmp_path: Path, 
         holder.wait(timeout=30)
     kinds = [e["event"] for e in read_events(events_path(data_dir, "P04"))[0]]
     closes = ["session_close"] if graceful else []
-    assert kinds == ["session_start", "consent", *closes, "session_start", "session_close"]
+    assert kinds == ["consent", "session_start", *closes, "session_start", "session_close"]
 
 
 def test_take_over_refuses_a_holder_it_cannot_end(tmp_path: Path) -> None:

@@ -47,6 +47,13 @@ def make_config(data_dir: Path, **overrides: Any) -> StudyConfig:
     return load_config(overrides=values)
 
 
+def consented(config: StudyConfig, participant: str) -> StudySession:
+    """A session whose participant has agreed (registered, with a log)."""
+    session = StudySession.open(config, participant)
+    session.accept_consent()
+    return session
+
+
 def summary_of(design=None, env: str = "ground") -> ResultSummary:
     return simulate(design or neutral_design(), env, duration_s=DURATION_S).summary()
 
@@ -156,7 +163,7 @@ def test_a_fitness_that_is_not_a_number_is_a_damaged_line_for_session_and_export
     dataset, warnings = collect_dataset(tmp_path)
     assert warnings == [f"{log} line {line} (simulation event): result field 'fitness': 'high' is not a number "
                         "(or null for a failed run), skipped"]
-    first_env = json.loads(log.read_text().splitlines()[0])["environment_order"][0]
+    first_env = json.loads(log.read_text().splitlines()[1])["environment_order"][0]
     assert [r["version"] for r in dataset["environments"][first_env]] == [1]  # skipped, not exported as null
     assert all(r["fitness"] is not None for records in dataset["environments"].values() for r in records)
     with StudySession.open(make_config(tmp_path), "P01") as session:
@@ -167,7 +174,7 @@ def test_a_fitness_that_is_not_a_number_is_a_damaged_line_for_session_and_export
 def test_a_missing_genome_is_recomputed_by_session_and_export_alike(tmp_path: Path) -> None:
     log = finished_participant(tmp_path, "P01")
     edit_line(log, lambda e: e.pop("genome"))
-    first_env = json.loads(log.read_text().splitlines()[0])["environment_order"][0]
+    first_env = json.loads(log.read_text().splitlines()[1])["environment_order"][0]
     dataset, warnings = collect_dataset(tmp_path)
     assert warnings == []
     assert dataset["summary"][first_env]["simulations"] == 2
@@ -178,32 +185,52 @@ def test_a_missing_genome_is_recomputed_by_session_and_export_alike(tmp_path: Pa
         assert session.history(first_env)[0].genome == (0.5,) * 53
 
 
-def test_logs_without_format_version_read_as_version_1_and_a_newer_one_is_refused(tmp_path: Path) -> None:
+def test_logs_of_versions_1_and_2_are_read_and_a_newer_one_is_refused(tmp_path: Path) -> None:
     log = finished_participant(tmp_path, "P01")
-    first = json.loads(log.read_text().splitlines()[0])
-    assert first["format_version"] == 1
     lines = log.read_text().splitlines()
-    for number, line in enumerate(lines):  # as the code before format_version wrote it
-        event = json.loads(line)
+    consent, start = json.loads(lines[0]), json.loads(lines[1])
+    assert (consent["event"], consent["consent_version"], start["event"], start["format_version"]) == (
+        "consent", "1", "session_start", 2)
+    # As version 1 wrote it: session_start first (at the ID), then the consent with no version; and before
+    # format_version existed, no version at all.
+    del consent["consent_version"]
+    events = [start, consent, *(json.loads(line) for line in lines[2:])]
+    for event in events:
         event.pop("format_version", None)
-        lines[number] = json.dumps(event)
-    log.write_text("\n".join(lines) + "\n")
+    old = [json.dumps(event) for event in events]
+    log.write_text("\n".join(old) + "\n")
     assert read_log(log).warnings == []
     assert collect_dataset(tmp_path)[1] == []
     with StudySession.open(make_config(tmp_path), "P01") as session:
-        assert session.stage is Stage.TASK and session.warnings == []
+        assert session.stage is Stage.TASK and session.warnings == [] and session.participant_number == 1
 
-    newer = json.loads(lines[0]) | {"format_version": 2}
-    log.write_text("\n".join([json.dumps(newer), *lines[1:]]) + "\n")
+    newer = json.loads(old[0]) | {"format_version": 3}
+    log.write_text("\n".join([json.dumps(newer), *old[1:]]) + "\n")
     before = log.read_bytes()
-    message = (f"capture log {log} line 1: it is capture-log format version 2, and this evorobogami reads "
-               "version 1 only: use a newer evorobogami")
+    message = (f"capture log {log} line 1: it is capture-log format version 3, and this evorobogami reads "
+               "version 1, 2 only: use a newer evorobogami")
     with pytest.raises(LogFormatError) as caught:
         StudySession.open(make_config(tmp_path), "P01")
     assert str(caught.value) == message
-    with pytest.raises(LogFormatError, match="format version 2"):
+    with pytest.raises(LogFormatError, match="format version 3"):
         collect_dataset(tmp_path)
     assert log.read_bytes() == before  # refused, not appended to
+
+
+def test_a_version_1_log_stopped_at_consent_records_only_the_consent(tmp_path: Path) -> None:
+    """Version 1 wrote session_start at the ID: that participant keeps their number and gets no second start."""
+    config = make_config(tmp_path)
+    with StudySession.open(config, "P01") as session:
+        session.accept_consent()
+    log = events_path(tmp_path, "P01")
+    start = json.loads(log.read_text().splitlines()[1])
+    log.write_text(json.dumps(start | {"format_version": 1}) + "\n")  # the ID was entered, consent not given
+    with StudySession.open(config, "P01") as session:
+        assert session.stage is Stage.WELCOME
+        session.accept_consent()
+        assert session.stage is Stage.TUTORIAL and session.participant_number == 1
+    kinds = [e["event"] for e in read_events(log)[0]]
+    assert kinds == ["session_start", "session_start", "consent", "session_close"]
 
 
 # ---------------------------------------------------------------- the practice clock
@@ -238,7 +265,7 @@ def test_practice_clock_counts_connected_time_only(tmp_path: Path) -> None:
 def numbers(data_dir: Path) -> dict[str, int]:
     found: dict[str, int] = {}
     for name in sorted((data_dir / "participants").iterdir()):
-        first = read_events(events_path(data_dir, name.name))[0][0]
+        first = read_events(events_path(data_dir, name.name))[0][1]  # the first session_start, after the consent
         found[name.name] = first["participant_number"]
     return found
 
@@ -246,9 +273,9 @@ def numbers(data_dir: Path) -> dict[str, int]:
 def test_a_deleted_registry_is_rebuilt_from_the_logs(tmp_path: Path) -> None:
     config = make_config(tmp_path, order_mode="latin_square")
     for name in ("amy", "bob", "cat"):
-        StudySession.open(config, name).close()
+        consented(config, name).close()
     (tmp_path / REGISTRY_FILE).unlink()
-    with StudySession.open(config, "dan") as session:
+    with consented(config, "dan") as session:
         assert session.participant_number == 4
     assert numbers(tmp_path) == {"amy": 1, "bob": 2, "cat": 3, "dan": 4}
     registry = [e for _line, e in read_log(tmp_path / REGISTRY_FILE).events]
@@ -260,20 +287,22 @@ def test_a_deleted_registry_is_rebuilt_from_the_logs(tmp_path: Path) -> None:
 def test_a_damaged_registry_line_never_gives_its_number_again(tmp_path: Path) -> None:
     config = make_config(tmp_path)
     for name in ("amy", "bob"):
-        StudySession.open(config, name).close()
+        consented(config, name).close()
     register_participant(tmp_path, "cat")  # registered, then crashed before its log's first line
     registry = tmp_path / REGISTRY_FILE
     lines = registry.read_text().splitlines()
     lines[2] = lines[2][:25]  # cat's line damaged
     registry.write_text("\n".join(lines) + "\n")
-    with StudySession.open(config, "dan") as session:
+    with consented(config, "dan") as session:
         assert session.participant_number == 4  # not 3: the damaged line may have held it
-    with StudySession.open(config, "cat") as session:
+    with consented(config, "cat") as session:
         assert session.participant_number == 5
     assert sorted(numbers(tmp_path).values()) == [1, 2, 4, 5]
 
 
 def test_an_unreadable_registry_is_one_clear_error(tmp_path: Path) -> None:
     (tmp_path / REGISTRY_FILE).mkdir(parents=True)
+    session = StudySession.open(make_config(tmp_path), "P01")  # nothing is registered before the consent
     with pytest.raises(StudyError, match=r"registry\.jsonl"):
-        StudySession.open(make_config(tmp_path), "P01")
+        session.accept_consent()
+    session.close()

@@ -6,6 +6,7 @@ import itertools
 import json
 import os
 import time
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,7 @@ import pytest
 from evorobogami.sim.design import design_from_dict, load_design, neutral_design, set_allele
 from evorobogami.sim.simulate import simulate
 from evorobogami.study.config import StudyConfig, load_config
-from evorobogami.study.errors import ProtocolError, SessionLockedError, StudyCompleteError
+from evorobogami.study.errors import ProtocolError, SessionLockedError, StudyCompleteError, StudyError
 from evorobogami.study.log import read_events, utc_now_iso
 from evorobogami.study.order import balanced_latin_square, random_order
 from evorobogami.study.protocol import (
@@ -57,9 +58,9 @@ def test_whole_protocol_end_to_end(tmp_path: Path) -> None:
     session = StudySession.open(config, "P01")
     assert session.stage is Stage.WELCOME
     assert session.current_design == load_design(TUTORIAL_DESIGN_PATH)
-    assert sorted(session.environment_order) == ["ground", "sine", "valley"]
     session.accept_consent()
     assert session.stage is Stage.TUTORIAL
+    assert sorted(session.environment_order) == ["ground", "sine", "valley"]
     session.finish_tutorial()
     assert session.stage is Stage.PRACTICE and session.current_environment == "practice"
     assert session.current_design == neutral_design()
@@ -92,7 +93,7 @@ def test_whole_protocol_end_to_end(tmp_path: Path) -> None:
     events, warnings = read_events(session.log_path)
     assert warnings == []
     kinds = [e["event"] for e in events]
-    assert kinds[:4] == ["session_start", "consent", "tutorial_end", "practice_start"]
+    assert kinds[:4] == ["consent", "session_start", "tutorial_end", "practice_start"]
     assert kinds.count("simulation") == 4 + 9
     assert kinds.count("environment_start") == kinds.count("environment_end") == 3
     assert kinds[-2:] == ["session_end", "session_close"]
@@ -204,9 +205,10 @@ def test_random_order_is_seeded_per_participant_and_recorded(tmp_path: Path) -> 
     assert len(orders) == 6  # every order occurs among 40 participants
     config = make_config(tmp_path, seed=1)
     with StudySession.open(config, "P07") as session:
+        session.accept_consent()
         order = session.environment_order
         assert order == random_order(envs, seed=1, participant_id="P07")
-    first = read_events(session.log_path)[0][0]
+    first = read_events(session.log_path)[0][1]  # after the consent
     assert first["environment_order"] == list(order) and first["order_mode"] == "random"
     # The recorded order wins over a config changed later (the seed of a running study must not move people).
     changed = next(seed for seed in range(2, 50) if random_order(envs, seed=seed, participant_id="P07") != order)
@@ -229,6 +231,7 @@ def test_latin_square_is_balanced_by_registration_number(tmp_path: Path) -> None
     orders = []
     for name in ["zed", "amy", "P3", "bob", "x5", "y6"]:
         with StudySession.open(config, name) as session:
+            session.accept_consent()
             orders.append(session.environment_order)
             assert session.participant_number == len(orders)
     assert len(set(orders)) == 6
@@ -251,6 +254,46 @@ def test_same_participant_twice_is_refused(tmp_path: Path) -> None:
         assert session.stage is Stage.TUTORIAL
     assert session_lock_holder(config, "nobody-yet") is None
     assert not (tmp_path / "participants" / "nobody-yet").exists()  # checking creates nothing
+
+
+def test_nothing_is_written_for_a_participant_before_consent(tmp_path: Path) -> None:
+    config = make_config(tmp_path)
+    with StudySession.open(config, "P20") as session:  # the ID entered, the consent text shown, then quit
+        assert session.stage is Stage.WELCOME
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no participant folder, no registry line
+    with StudySession.open(config, "P20") as session:
+        assert not (tmp_path / "participants").exists() and not (tmp_path / "registry.jsonl").exists()
+        session.accept_consent()
+        assert session.stage is Stage.TUTORIAL and session.participant_number == 1
+        registry = read_events(tmp_path / "registry.jsonl")[0]
+        assert [(e["participant"], e["number"]) for e in registry] == [("P20", 1)]
+    events, warnings = read_events(session.log_path)
+    assert warnings == []
+    consent, start = events[0], events[1]
+    assert consent["event"] == "consent" and consent["consent_version"] == config.consent_version == "1"
+    assert consent["consent_text"] == config.consent_text
+    assert abs(datetime.fromisoformat(consent["time"]).timestamp() - time.time()) < 60
+    assert start["event"] == "session_start" and start["resumed"] is False and start["participant_number"] == 1
+    assert start["format_version"] == 2
+
+
+def test_two_connections_with_a_new_id_the_first_consent_takes_it(tmp_path: Path) -> None:
+    config = make_config(tmp_path)
+    first, second = StudySession.open(config, "P21"), StudySession.open(config, "P21")  # neither holds anything yet
+    first.accept_consent()
+    with pytest.raises(SessionLockedError, match="P21 is open in another connection"):
+        second.accept_consent()
+    first.close()
+    second.accept_consent()  # the other connection has let go: this one continues where it left off
+    assert second.stage is Stage.TUTORIAL and second.participant_number == 1
+    second.close()
+    kinds = [e["event"] for e in read_events(second.log_path)[0]]
+    assert kinds == ["consent", "session_start", "session_close", "session_start", "session_close"]
+    closed = StudySession.open(config, "P22")
+    closed.close()
+    with pytest.raises(StudyError, match="session for P22 is closed"):
+        closed.accept_consent()
+    assert not (tmp_path / "participants" / "P22").exists()
 
 
 def test_corrupted_and_truncated_lines_are_reported_and_skipped(tmp_path: Path) -> None:
