@@ -102,7 +102,7 @@ def test_headless_demo_writes_what_the_steps_say(tmp_path: Path) -> None:
     assert report.simulations == 1 + 3 * 3 and not report.resumed and report.mismatches == []
     events, warnings = read_events(events_path(tmp_path, "demo"))
     assert warnings == []
-    assert events[0]["synthetic"] is True
+    assert events[1]["synthetic"] is True  # the first session_start, after the consent
     designs = {}
     for event in events:
         if event["event"] == "simulation":

@@ -34,6 +34,7 @@ from evorobogami.tui.screens.tutorial import TutorialScreen
 from evorobogami.tui.screens.welcome import WelcomeScreen
 from evorobogami.tui.simulation import SimulationRunner
 from evorobogami.tui.widgets.allele_controls import AlleleSlider
+from evorobogami.tui.widgets.tutorial_guide import TutorialGuide
 from evorobogami.tui.widgets.robot_view import RobotView
 
 DEMO_SCRIPT = Path(__file__).resolve().parent.parent / "data" / "replays" / "demo.json"
@@ -99,6 +100,11 @@ async def simulate(pilot) -> None:
     await wait_for(pilot, lambda: app.simulations_recorded > before and not app.screen.running)
 
 
+def footer_keys(screen) -> set[tuple[str, str]]:
+    """(key, description) of what the screen's footer shows now."""
+    return {(key, b.binding.description) for key, b in screen.active_bindings.items() if b.binding.show and b.enabled}
+
+
 def error_text(screen) -> str:
     return str(screen.query_one("#participant-error", Static).render())
 
@@ -161,7 +167,7 @@ async def test_whole_protocol_writes_every_step(tmp_path, runner):
     events, warnings = read_events(tmp_path / "participants" / "P01" / "events.jsonl")
     assert warnings == []
     kinds = [e["event"] for e in events]
-    assert kinds[:4] == ["session_start", "consent", "tutorial_end", "practice_start"]
+    assert kinds[:4] == ["consent", "session_start", "tutorial_end", "practice_start"]
     assert kinds.count("simulation") == 2 + 3 * 2 and kinds.count("environment_start") == 3
     assert kinds[-2:] == ["session_end", "session_close"]
     sims = [e for e in events if e["event"] == "simulation"]
@@ -177,10 +183,12 @@ async def test_whole_protocol_writes_every_step(tmp_path, runner):
 async def test_bad_ids_get_their_message_on_screen(tmp_path, runner):
     config = small_config(tmp_path)
     holder = StudySession.open(config, "busy")  # another process's session, as far as the app can tell
+    holder.accept_consent()
     app = make_app(config, runner)
     try:
         async with app.run_test(size=(80, 24)) as pilot:
-            for bad, message in [("", "empty"), ("../etc", "'.'"), ("a b", "' '"), ("é1", "ASCII letters")]:
+            for bad, message in [("", "empty"), ("../etc", "'.'"), ("a b", "' '"), ("é1", "ASCII letters"),
+                                 ("P" * 300, "300 characters long (at most 64)")]:
                 await type_id(pilot, bad)
                 await pilot.click("#continue")
                 await pilot.pause()
@@ -204,6 +212,68 @@ async def test_bad_ids_get_their_message_on_screen(tmp_path, runner):
     finally:
         holder.close()
     assert not (tmp_path / "participants" / "..").resolve().joinpath("etc").exists()
+
+
+@run_async
+async def test_a_pasted_id_of_3000_characters_is_refused_not_cut(tmp_path, runner):
+    app = make_app(small_config(tmp_path), runner)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.click("#participant-id")
+        app.screen.query_one("#participant-id", Input).insert_text_at_cursor("x" * 3000)  # as a paste inserts it
+        await pilot.press("enter")
+        await pilot.pause()
+        assert isinstance(app.screen, WelcomeScreen) and app.session is None
+        assert "3000 characters long (at most 64)" in error_text(app.screen)
+    assert list(tmp_path.iterdir()) == []
+
+
+@run_async
+async def test_nothing_is_stored_before_consent_and_enter_agrees(tmp_path, runner):
+    config = small_config(tmp_path)
+    app = make_app(config, runner)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await type_id(pilot, "P30")
+        await pilot.press("enter")
+        await wait_for_screen(pilot, ConsentScreen)
+        assert app.screen.focused is app.screen.query_one("#consent")  # the text has the focus (arrows scroll)
+        assert footer_keys(app.screen) >= {("enter", "I agree: start"), ("ctrl+q", "Save & quit")}
+        assert not (tmp_path / "participants").exists() and not (tmp_path / "registry.jsonl").exists()
+        await pilot.press("enter")  # Enter agrees from the text
+        await wait_for_screen(pilot, TutorialScreen)
+        await pilot.press("enter")  # a second Enter turns the guide's page (it does not skip the tutorial)
+        await pilot.pause()
+        assert isinstance(app.screen, TutorialScreen) and app.screen.query_one(TutorialGuide).page_index == 1
+        assert app.session.participant_number == 1
+        registry, _ = read_events(tmp_path / "registry.jsonl")
+        assert [(e["participant"], e["number"]) for e in registry] == [("P30", 1)]
+    events, warnings = read_events(tmp_path / "participants" / "P30" / "events.jsonl")
+    assert warnings == [] and events[0]["event"] == "consent" and events[0]["consent_version"] == "1"
+    assert [e["event"] for e in events].count("consent") == 1
+
+
+@run_async
+async def test_the_same_new_id_consented_elsewhere_first_is_asked_about_at_consent(tmp_path, runner):
+    config = small_config(tmp_path)
+    app = make_app(config, runner)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await type_id(pilot, "P31")
+        await pilot.press("enter")
+        await wait_for_screen(pilot, ConsentScreen)
+        other = StudySession.open(config, "P31")  # a second connection with the same ID agrees first
+        other.accept_consent()
+        try:
+            await pilot.press("enter")
+            await wait_for_screen(pilot, ConfirmScreen)
+            question = str(app.screen.query_one("#confirm-question", Static).render())
+            assert question.startswith("P31 is open in another connection since ") and "Take over?" in question
+            await pilot.press("n")
+            await wait_for_screen(pilot, ConsentScreen)  # still here, holding nothing
+        finally:
+            other.close()
+        await pilot.press("enter")  # the other connection has gone: this one goes on where it left off
+        await wait_for_screen(pilot, TutorialScreen)
+    kinds = [e["event"] for e in read_events(tmp_path / "participants" / "P31" / "events.jsonl")[0]]
+    assert kinds == ["consent", "session_start", "session_close", "session_start", "session_close"]
 
 
 @run_async
@@ -388,7 +458,7 @@ async def test_replay_of_demo_writes_what_the_headless_driver_writes(tmp_path, r
 
     assert simulations(tmp_path / "app") == simulations(tmp_path / "headless")
     events, _ = read_events(tmp_path / "app" / "participants" / "demo" / "events.jsonl")
-    start = events[0]
+    start = events[1]  # after the consent
     assert start["event"] == "session_start" and start["synthetic"] is True
     assert [e["event"] for e in events][-2:] == ["session_end", "session_close"]
 

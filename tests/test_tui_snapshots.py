@@ -108,6 +108,7 @@ def test_take_over_prompt(snap_compare, config, runner, size, monkeypatch):
     monkeypatch.setenv("TZ", "UTC")
     time.tzset()
     holder = StudySession.open(config, PARTICIPANT)  # another connection, as far as the app can tell
+    holder.accept_consent()
     # A fixed holder and start time (16:40 UTC), so the question is the same on every run.
     lock = {"pid": 999999, "host": "elsewhere", "since": "2026-12-14T16:40:00+00:00"}
     (holder.log_path.parent / SESSION_LOCK).write_text(json.dumps(lock) + "\n")

@@ -2,7 +2,8 @@
 
 The app owns the ``study.protocol.StudySession`` (opened as soon as the
 participant ID is entered, or before the app starts when the ID comes from
-the command line) and the simulation and render services. Each stage has
+the command line; for a new participant nothing is written until they
+consent) and the simulation and render services. Each stage has
 its own screen (``stage_screen``); screens read the session to show it and
 post typed messages (``tui.messages``) for everything that changes it. A
 simulation's record is saved (fsynced by ``record_simulation``) before the
@@ -199,19 +200,25 @@ class StudyApp(App[None]):
         try:
             self.session = StudySession.open(self.config, event.participant_id, synthetic=self.synthetic)
         except SessionLockedError as exc:
-            self.push_screen(
-                ConfirmScreen(take_over_question(exc, event.participant_id), yes="Take over", no="No"),
-                lambda yes: self._take_over_answered(event.participant_id, bool(yes)),
-            )
+            self._ask_to_take_over(exc, event.participant_id)
             return
         except StudyError as exc:
             self._welcome_error(str(exc))
             return
         self._session_opened()
 
+    def _ask_to_take_over(self, error: SessionLockedError, participant_id: str) -> None:
+        self.push_screen(
+            ConfirmScreen(take_over_question(error, participant_id), yes="Take over", no="No"),
+            lambda yes: self._take_over_answered(participant_id, bool(yes)),
+        )
+
     def _welcome_error(self, message: str) -> None:
+        """Say what stopped the ID (or the consent) from going on: under the ID field, or as a notice on consent."""
         if isinstance(self.screen, WelcomeScreen):
             self.screen.show_error(message)
+        else:
+            self.notify(message, severity="warning", timeout=10)
 
     def _take_over_answered(self, participant_id: str, yes: bool) -> None:
         if not yes:
@@ -229,18 +236,32 @@ class StudyApp(App[None]):
         except StudyError as exc:
             self._welcome_error(str(exc))
             return
+        if self.session is not None:
+            self.session.close()  # the one asked at consent, which held nothing
         self.session = session
         self._session_opened()
 
     @on(ConsentGiven)
     def _consent_given(self, _event: ConsentGiven) -> None:
-        if self.session is not None:
-            self._act(self.session.accept_consent)
+        session = self.session
+        if session is None or session.stage is not Stage.WELCOME:  # e.g. Enter pressed twice
+            return
+        try:
+            self._act(session.accept_consent)
+        except SessionLockedError as exc:
+            # The same new ID consented first in another connection: as at the ID, offer to take it over.
+            # This session holds nothing yet, so after a No the participant can agree again later.
+            self._ask_to_take_over(exc, session.participant_id)
 
     def _act(self, action: Callable[[], None]) -> None:
-        """Do one protocol step and show the stage it leads to; a refused step is shown, not fatal."""
+        """Do one protocol step and show the stage it leads to; a refused step is shown, not fatal.
+
+        SessionLockedError is the caller's to answer (a take-over question).
+        """
         try:
             action()
+        except SessionLockedError:
+            raise
         except StudyError as exc:
             self.notify(str(exc), severity="error", timeout=10)
             return

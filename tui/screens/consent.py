@@ -1,13 +1,20 @@
 """Consent: the consent text and "I agree"; shown once, until the participant agrees.
 
+Enter agrees wherever the focus is (it starts in the text, so that the arrow
+keys scroll it), and the footer says so. For a new participant the agreement
+is the moment their folder, number and log are created.
+
 The text scrolls in its box; a line under it says whether there is more
 below, so its end is never hidden behind a small scrollbar only.
 """
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 from textual import on
 from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
 from textual.containers import Vertical, VerticalScroll
 from textual.screen import Screen
 from textual.widgets import Button, Footer, Header, Static
@@ -25,6 +32,8 @@ def reflow(text: str) -> str:
 
 
 class ConsentScreen(Screen[None]):
+    BINDINGS: ClassVar[list[BindingType]] = [Binding("enter", "accept", "I agree: start")]
+
     def __init__(self, *, consent_text: str, participant_id: str) -> None:
         super().__init__()
         self.consent_text = consent_text
@@ -57,4 +66,7 @@ class ConsentScreen(Screen[None]):
     @on(Button.Pressed, "#accept")
     def _accept_pressed(self, event: Button.Pressed) -> None:
         event.stop()
+        self.action_accept()
+
+    def action_accept(self) -> None:
         self.post_message(ConsentGiven())

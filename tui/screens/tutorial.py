@@ -66,6 +66,9 @@ class TutorialScreen(ViewKeys, Screen[None]):
         panel.query_one("#simulate", Button).disabled = True
         panel.query_one("#load").disabled = True
         panel.add_class("-tutorial")
+        # Simulate and Load are off here, so the first control that takes the focus would be "Start practice":
+        # an Enter carried over from the consent would skip the tutorial. Enter pages through the guide instead.
+        self.query_one("#guide-next", Button).focus()
 
     @on(TutorialGuide.PageShown)
     def _highlight(self, event: TutorialGuide.PageShown) -> None:

@@ -3,7 +3,8 @@
 The ID is checked with ``study.participant.validate_participant_id`` as it is
 entered; Enter (or Continue) on a valid ID posts ``ParticipantEntered`` and
 the app opens the session at once, so a lock held by another connection or
-a finished study is reported here, before the consent text. The app shows
+a finished study is reported here, before the consent text (a new
+participant's session writes nothing until they consent). The app shows
 any problem with ``show_error``.
 """
 
@@ -30,7 +31,8 @@ class WelcomeScreen(Screen[None]):
             yield Static("Please type the participant ID you were given, then press Enter.", id="welcome-help")
             with Horizontal(id="participant-row"):
                 yield Label("Participant ID", id="participant-label")
-                yield Input(placeholder=ID_HINT, id="participant-id", compact=True, max_length=64)
+                # No max_length: an ID that is too long is refused with the limit named, never cut silently.
+                yield Input(placeholder=ID_HINT, id="participant-id", compact=True)
             yield Static("", id="participant-error")
             yield Button("Continue", id="continue", variant="primary", compact=True)
         yield Footer(compact=True)
