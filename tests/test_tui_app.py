@@ -380,14 +380,22 @@ async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner)
     session.accept_consent()
     session.finish_tutorial()
     app = make_app(config, runner, session=session)
-    async with app.run_test(size=(80, 24)) as pilot:
+    async with app.run_test(size=(80, 24), notifications=True) as pilot:
         screen = app.screen
         await simulate(pilot)
         await pilot.pause(0.6)  # the countdown ticks every 0.5 s
         assert "next in" in str(screen.query_one("#countdown", Static).render())
         assert screen.query_one("#simulate", Button).disabled
-        await pilot.press("s")  # refused while counting down
+        await pilot.press("s")  # refused while counting down, each time with one notice (updated), not a stack
+        await pilot.pause(1.1)
+        await pilot.press("s", "s")
         await pilot.pause()
+        waits = [n for n in app._notifications if n.message.startswith("Please wait")]
+        assert len(waits) == 1 and waits[0].message.endswith("s before the next simulation.")
+        await wait_for(pilot, lambda: len(screen.query("Toast")) > 0)
+        await pilot.pause(0.2)
+        shown = [toast._notification.message for toast in screen.query("Toast")]
+        assert len([m for m in shown if m.startswith("Please wait")]) == 1, shown
         assert len(session.history("practice")) == 1
         await wait_for(pilot, lambda: not screen.query_one("#simulate", Button).disabled, timeout_s=20)
         assert str(screen.query_one("#countdown", Static).render()).strip() == ""

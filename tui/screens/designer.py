@@ -25,6 +25,7 @@ from evorobogami.sim.design import Design
 from evorobogami.sim.simulate import Result
 from evorobogami.tui.messages import LoadRequested, SimulateRequested, StageFinished
 from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.screens.notices import ReplacingNotice
 from evorobogami.tui.widgets.designer import Designer
 from evorobogami.tui.widgets.environment_panel import fitness_text
 from evorobogami.tui.widgets.robot_view import RobotView
@@ -107,6 +108,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
         self._status_timer: Timer | None = None
         self._moved_on = False
         self._shown_status: tuple[object, ...] | None = None  # what refresh_status last put on the panel
+        self.key_notice = ReplacingNotice()  # why a key did nothing: one toast, however often it is pressed
 
     # ------------------------------------------------------------ layout
 
@@ -210,7 +212,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
     def action_load(self) -> None:
         panel = self.designer.panel
         if panel.query_one("#load", Select).disabled:
-            self.notify("No earlier designs in this environment yet.")
+            self.key_notice.show(self.app, "No earlier designs in this environment yet.")
             return
         panel.open_load_list()
 
@@ -223,14 +225,15 @@ class DesignerScreen(ViewKeys, Screen[None]):
 
     def action_simulate(self) -> None:
         if self.running:
-            self.notify("A simulation is already running.")
+            self.key_notice.show(self.app, "A simulation is already running.")
             return
         if not self.session.can_simulate:
-            self.notify("No simulations left in this environment: move on with n.", severity="warning")
+            self.key_notice.show(self.app, "No simulations left in this environment: move on with n.",
+                                 severity="warning")
             return
         wait = self.session.seconds_until_next_simulation()
         if wait > 0:
-            self.notify(f"Please wait {math.ceil(wait)} s before the next simulation.")
+            self.key_notice.show(self.app, f"Please wait {math.ceil(wait)} s before the next simulation.")
             return
         self.post_pending_edit()
         self.running = True

@@ -4,14 +4,35 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from textual.app import ComposeResult
+from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Vertical
 from textual.screen import ModalScreen
+from textual.notifications import Notification, Notify, SeverityLevel
 from textual.widgets import Button, Static
 
 MIN_COLUMNS, MIN_ROWS = 80, 24
 SOMETHING_WENT_WRONG = "Something went wrong; your designs are saved; please tell the experimenter."
+
+
+class ReplacingNotice:
+    """A notice that replaces its own previous showing instead of stacking another toast.
+
+    For answers to a key pressed again and again (s during the wait between simulations): one toast, with
+    the latest text, instead of a column of "Please wait N s" that covers the walk and the last leg.
+    """
+
+    def __init__(self) -> None:
+        self._shown: Notification | None = None
+
+    def show(self, app: App[object], message: str, *, severity: SeverityLevel = "information",
+             timeout_s: float = 4.0) -> None:
+        if self._shown is not None and self._shown in app._notifications:
+            # Textual has no public call to withdraw one notification (only all of them, which would also
+            # take away a "welcome back" or a warning still being read).
+            app._unnotify(self._shown, refresh=False)
+        self._shown = Notification(message, severity=severity, timeout=timeout_s)
+        app.post_message(Notify(self._shown))
 
 
 def enlarge_text(columns: int, rows: int) -> str:

@@ -40,6 +40,6 @@ class PracticeScreen(DesignerScreen):
 
     def action_move_on(self) -> None:
         if self.running:
-            self.notify("Wait for the simulation to finish.")
+            self.key_notice.show(self.app, "Wait for the simulation to finish.")
             return
         self.app.push_screen(ConfirmScreen("End the practice and start the task?"), self.move_on)

@@ -48,7 +48,7 @@ class TaskScreen(DesignerScreen):
 
     def action_move_on(self) -> None:
         if self.running:
-            self.notify("Wait for the simulation to finish.")
+            self.key_notice.show(self.app, "Wait for the simulation to finish.")
             return
         remaining = self.session.remaining_simulations
         if remaining == 0:
