@@ -129,3 +129,38 @@ def events(log: Path) -> list[dict]:
 
 def kinds(log: Path) -> list[str]:
     return [event["event"] for event in events(log)]
+
+
+class Tmux:
+    """One tmux server of its own (-L), one window of ``columns`` x ``rows`` running ``command``."""
+
+    def __init__(self, command: list[str], socket_name: str, *, columns: int = 100, rows: int = 30) -> None:
+        self.base = ["tmux", "-L", socket_name, "-f", "/dev/null"]
+        subprocess.run([*self.base, "new-session", "-d", "-s", "study", "-x", str(columns), "-y", str(rows),
+                        "--", *command], check=True)
+        subprocess.run([*self.base, "set-option", "-t", "study", "remain-on-exit", "on"], check=True)
+
+    def screen(self) -> str:
+        return subprocess.run([*self.base, "capture-pane", "-p", "-t", "study"], capture_output=True,
+                              text=True).stdout
+
+    def keys(self, *keys: str, literal: bool = False) -> None:
+        subprocess.run([*self.base, "send-keys", "-t", "study", *(["-l"] if literal else []), *keys], check=True)
+
+    def show(self, format_: str) -> str:
+        """A tmux format for the pane, e.g. ``#{pane_title}``."""
+        return subprocess.run([*self.base, "display-message", "-p", "-t", "study", format_],
+                              capture_output=True, text=True).stdout.strip()
+
+    def exited(self) -> bool:
+        return self.show("#{pane_dead}") == "1"
+
+    def close(self) -> None:
+        """End the server, and wait for what ran in the pane (it saves and quits on the SIGHUP) to end."""
+        try:
+            pane = psutil.Process(int(self.show("#{pane_pid}")))
+            processes = [pane, *pane.children(recursive=True)]
+        except (ValueError, psutil.Error):
+            processes = []
+        subprocess.run([*self.base, "kill-server"], capture_output=True)
+        kill_all(end_within(processes, 30))

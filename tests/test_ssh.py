@@ -27,7 +27,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-from processes import ROOT, describe, events, kinds, living, wait_until
+from processes import ROOT, Tmux, describe, events, kinds, living, wait_until
 
 SETUP = ROOT / "scripts" / "setup-ssh-study.sh"
 SSHD = Path("/usr/sbin/sshd")
@@ -133,31 +133,6 @@ def sshd(study: Study) -> Iterator[Path]:
         server.wait(timeout=10)
 
 
-class Tmux:
-    """One tmux server of its own (-L), one window of COLUMNS x ROWS running ``command``."""
-
-    def __init__(self, command: list[str], socket_name: str) -> None:
-        self.base = ["tmux", "-L", socket_name, "-f", "/dev/null"]
-        subprocess.run([*self.base, "new-session", "-d", "-s", "study", "-x", str(COLUMNS), "-y", str(ROWS),
-                        "--", *command], check=True)
-        subprocess.run([*self.base, "set-option", "-t", "study", "remain-on-exit", "on"], check=True)
-
-    def screen(self) -> str:
-        return subprocess.run([*self.base, "capture-pane", "-p", "-t", "study"], capture_output=True,
-                              text=True).stdout
-
-    def keys(self, *keys: str, literal: bool = False) -> None:
-        subprocess.run([*self.base, "send-keys", "-t", "study", *(["-l"] if literal else []), *keys], check=True)
-
-    def exited(self) -> bool:
-        shown = subprocess.run([*self.base, "display-message", "-p", "-t", "study", "#{pane_dead}"],
-                               capture_output=True, text=True).stdout.strip()
-        return shown == "1"
-
-    def close(self) -> None:
-        subprocess.run([*self.base, "kill-server"], capture_output=True)
-
-
 def account_processes(account: str) -> list[psutil.Process]:
     """The account's living processes (a zombie has ended; it waits only for its parent to collect it)."""
     return living([p for p in psutil.process_iter(["username"]) if p.info["username"] == account])
@@ -177,7 +152,7 @@ def test_participant_logs_in_over_ssh_and_simulates(study: Study, sshd: Path):
     ssh = ["ssh", "-tt", "-i", str(study.key), "-p", str(study.port), "-o", "BatchMode=yes",
            "-o", "IdentitiesOnly=yes", "-o", "StrictHostKeyChecking=no", "-o", f"UserKnownHostsFile={os.devnull}",
            f"{study.account}@127.0.0.1"]
-    tmux = Tmux(ssh, socket_name=f"evorobogami-test-{os.getpid()}")
+    tmux = Tmux(ssh, socket_name=f"evorobogami-test-{os.getpid()}", columns=COLUMNS, rows=ROWS)
     log = study.data / "participants" / "P01" / "events.jsonl"
     try:
         wait_until(lambda: "Participant ID" in tmux.screen(), 60,

@@ -21,12 +21,13 @@ import threading
 import time
 from pathlib import Path
 
+from processes import Tmux
 from textual.widgets import Input, Static
 
 from evorobogami.study.config import load_config
 from evorobogami.study.log import read_events
 from evorobogami.study.protocol import StudySession
-from evorobogami.tui.app import ERRORS_LOG, StudyApp
+from evorobogami.tui.app import ERRORS_LOG, QUIT_HINT, STUDY_TITLE, StudyApp
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.screens.confirm import ConfirmScreen
 from evorobogami.tui.screens.consent import ConsentScreen
@@ -34,6 +35,7 @@ from evorobogami.tui.screens.notices import SOMETHING_WENT_WRONG, EnlargeScreen,
 from evorobogami.tui.screens.tutorial import TutorialScreen
 from evorobogami.tui.screens.welcome import WelcomeScreen
 from evorobogami.tui.simulation import SimulationRunner
+from evorobogami.tui.terminal import PASTE_IDLE_LIMIT_S
 
 
 def run_async(test):
@@ -180,6 +182,43 @@ def wait_until(condition, timeout_s: float, what: str) -> None:
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out waiting for {what}")
         time.sleep(0.05)
+
+
+def test_a_paste_start_without_its_end_does_not_take_the_keyboard(tmp_path):
+    """A lone ESC [200~ made Textual hold every key back, ctrl+q included, until an end that never came."""
+    terminal = PtyProcess(study_command(tmp_path), columns=80, rows=24)
+    try:
+        wait_until(lambda: "Participant ID" in terminal.output, 60, "the welcome screen")
+        os.write(terminal.master, b"\x1b[200~")
+        time.sleep(PASTE_IDLE_LIMIT_S + 0.5)
+        os.write(terminal.master, b"\x11")  # ctrl+q
+        assert terminal.wait(30) == 0
+    finally:
+        terminal.close()
+
+
+def test_the_terminal_title_is_the_studys_not_the_image_probe(tmp_path):
+    """tmux takes textual-image's kitty graphics query (an APC string) as the pane's title."""
+    tmux = Tmux(study_command(tmp_path), socket_name=f"evorobogami-title-{os.getpid()}", columns=80, rows=24)
+    try:
+        wait_until(lambda: "Participant ID" in tmux.screen(), 60, "the welcome screen in tmux")
+        assert tmux.show("#{pane_title}") == STUDY_TITLE
+    finally:
+        tmux.close()
+
+
+@run_async
+async def test_ctrl_c_z_and_backslash_say_how_to_quit(tmp_path):
+    app = StudyApp(small_config(tmp_path), runner=None, renderer=PreviewRenderer(enabled=False))  # type: ignore[arg-type]
+    async with app.run_test(size=(80, 24), notifications=True) as pilot:
+        await pilot.click("#participant-id")  # in the ID field ctrl+c would otherwise be "copy"
+        for key in ("ctrl+c", "ctrl+z", "ctrl+backslash"):
+            await pilot.press(key)
+            await pilot.pause()
+            assert app.is_running
+        hints = [n.message for n in app._notifications]
+        assert hints == [QUIT_HINT]  # one notice, however many keys
+    assert "ctrl+q" in QUIT_HINT
 
 
 def test_a_terminal_with_no_window_size_gets_one_line_and_no_traceback(tmp_path):

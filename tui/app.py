@@ -50,7 +50,7 @@ from evorobogami.tui.screens.confirm import ConfirmScreen
 from evorobogami.tui.screens.consent import ConsentScreen
 from evorobogami.tui.screens.designer import DesignerScreen
 from evorobogami.tui.screens.finish import FinishScreen, saved_summary
-from evorobogami.tui.screens.notices import MIN_COLUMNS, MIN_ROWS, EnlargeScreen, ErrorScreen
+from evorobogami.tui.screens.notices import MIN_COLUMNS, MIN_ROWS, EnlargeScreen, ErrorScreen, ReplacingNotice
 from evorobogami.tui.screens.practice import PracticeScreen
 from evorobogami.tui.screens.task import TaskScreen
 from evorobogami.tui.screens.tutorial import TutorialScreen
@@ -62,6 +62,7 @@ from evorobogami.tui.widgets.tutorial_guide import guide_pages
 # How long a take-over waits for the other connection's process to save and end.
 TAKE_OVER_TIMEOUT_S = 15.0
 STUDY_TITLE = "EvoRobogami robot design study"
+QUIT_HINT = "To quit, press ctrl+q: your designs are saved, and the same ID continues where you left off."
 
 
 def take_over_question(error: SessionLockedError, participant_id: str) -> str:
@@ -84,6 +85,9 @@ class StudyApp(App[None]):
     VERTICAL_BREAKPOINTS: ClassVar[list[tuple[int, str]]] = [(0, "-short"), (30, "-tall")]
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("ctrl+q", "save_and_quit", "Save & quit", priority=True),
+        # The keys that quit or stop other programs (the terminal is in raw mode: no signal is sent) say how
+        # to quit here instead of doing nothing.
+        Binding("ctrl+c,ctrl+z,ctrl+backslash", "help_quit", show=False, priority=True),
     ]
 
     def __init__(
@@ -111,6 +115,7 @@ class StudyApp(App[None]):
         self.last_failure = ""
         self.failed = False  # an unexpected error was logged to errors.log
         self._size_checked = False
+        self._quit_notice = ReplacingNotice()
 
     # ------------------------------------------------------------ stages
 
@@ -351,6 +356,9 @@ class StudyApp(App[None]):
             self.pop_screen()
 
     # ------------------------------------------------------------ quitting and failing
+
+    def action_help_quit(self) -> None:
+        self._quit_notice.show(self, QUIT_HINT, timeout_s=6)
 
     def action_save_and_quit(self) -> None:
         self._save_pending_edit()

@@ -80,6 +80,12 @@ def run_study(args: argparse.Namespace) -> int:
         # `ssh -tt` from a non-terminal: a pty with no size (textual-image's probe divides by it).
         raise StudyError("this connection has no window size; connect with ssh -t from a terminal window")
     _import_image_support()
+    from evorobogami.tui.app import STUDY_TITLE
+    from evorobogami.tui.terminal import install_paste_guard, set_title
+
+    if not web:
+        set_title(sys.stdout, STUDY_TITLE)  # after the image probe, which tmux takes as the title
+    install_paste_guard()
     session = None
     if args.participant is not None:
         try:

@@ -7,8 +7,8 @@ from typing import ClassVar
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Vertical
-from textual.screen import ModalScreen
 from textual.notifications import Notification, Notify, SeverityLevel
+from textual.screen import ModalScreen
 from textual.widgets import Button, Static
 
 MIN_COLUMNS, MIN_ROWS = 80, 24
