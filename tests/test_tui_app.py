@@ -33,9 +33,10 @@ from evorobogami.tui.screens.task import TaskScreen
 from evorobogami.tui.screens.tutorial import TutorialScreen
 from evorobogami.tui.screens.welcome import WelcomeScreen
 from evorobogami.tui.simulation import SimulationRunner
-from evorobogami.tui.widgets.allele_controls import AlleleSlider
+from evorobogami.tui.widgets.allele_controls import AlleleControls, AlleleSlider
 from evorobogami.tui.widgets.robot_view import RobotView
-from evorobogami.tui.widgets.tutorial_guide import TutorialGuide
+from evorobogami.tui.widgets.environment_panel import LOAD_PROMPT
+from evorobogami.tui.widgets.tutorial_guide import GUIDE_TEXT_MAX_LINES, TutorialGuide
 
 DEMO_SCRIPT = Path(__file__).resolve().parent.parent / "data" / "replays" / "demo.json"
 SIM_SECONDS = 0.5
@@ -276,6 +277,32 @@ async def test_the_same_new_id_consented_elsewhere_first_is_asked_about_at_conse
     assert kinds == ["consent", "session_start", "session_close", "session_start", "session_close"]
 
 
+@pytest.mark.parametrize("size", [(80, 24), (100, 30)])
+@run_async
+async def test_every_tutorial_page_leaves_every_control_in_view(tmp_path, runner, size):
+    """A guide page of 6 lines squeezed the designer at 80x24 until Leg 6 was behind a scrollbar."""
+    session = StudySession.open(small_config(tmp_path), "P32")
+    session.accept_consent()
+    app = make_app(small_config(tmp_path), runner, session=session)
+    async with app.run_test(size=size) as pilot:
+        await wait_for_screen(pilot, TutorialScreen)
+        guide = app.screen.query_one(TutorialGuide)
+        controls = app.screen.query_one(AlleleControls)
+        assert len(app.screen.query("Collapsible")) == 6  # the sample design has six legs
+        texts = []
+        for index in range(len(guide.pages)):
+            guide.page_index = index
+            await pilot.pause()
+            text = app.screen.query_one("#guide-text", Static)
+            texts.append(str(text.render()))
+            assert controls.max_scroll_y == 0, f"page {index + 1} hides controls"
+            assert text.content_size.height <= GUIDE_TEXT_MAX_LINES, f"page {index + 1}"
+            assert text.region.bottom <= app.screen.query_one("#guide-buttons").region.y  # not clipped
+    said = " ".join(texts)
+    assert "'Leg 1 · front left', 'Leg 2 · front right'" in said and "yellow" in said
+    assert f"'{LOAD_PROMPT}' (key l)" in said and "Load earlier design" not in said  # the control's own label
+
+
 @run_async
 async def test_resume_same_environment_budget_and_design(tmp_path, runner):
     config = small_config(tmp_path, simulations_per_environment=4)
@@ -313,7 +340,8 @@ async def test_resume_same_environment_budget_and_design(tmp_path, runner):
         assert "2 of 4 left" in str(screen.query_one("#budget", Static).render())
         assert screen.design == edited and get_allele(screen.design, "num_legs") == 6
         last = str(screen.query_one("#last-result", Static).render())
-        assert last.startswith("Last: v1") and "f = " in last  # the last result is still shown after a reconnect
+        assert last.startswith("Simulation 2") and "f = " in last  # the last result is still shown after a reconnect
+        assert ("w", "Walk again") not in footer_keys(screen)  # the walk's frames are not kept over a reconnect
         assert app.resumed
         await pilot.press("ctrl+q")
 
@@ -363,11 +391,13 @@ async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner):
             view = app.screen.query_one(RobotView)
             image = view.query_one("#robot-image")  # a CellPicture
             await wait_for(pilot, lambda: image.picture is not None)  # the preview arrived
+            assert ("w", "Walk again") not in footer_keys(app.screen)  # no walk yet: no key for it
             await simulate(pilot)
             assert len(session.history("practice")) == 1  # saved before the walk is drawn
             await wait_for(pilot, lambda: view.playing)
             first = image.picture
             await wait_for(pilot, lambda: image.picture is not first, timeout_s=5)  # frames are swapped
+            await wait_for(pilot, lambda: ("w", "Walk again") in footer_keys(app.screen))
             assert "f = " in str(app.screen.query_one("#last-result", Static).render())
     finally:
         renderer.close()

@@ -20,6 +20,7 @@ from textual.binding import Binding, BindingType
 from textual.screen import Screen
 from textual.timer import Timer
 from textual.widgets import Button, Footer, Header, Select
+from textual.worker import Worker
 
 from evorobogami.sim.design import Design
 from evorobogami.sim.simulate import Result
@@ -36,13 +37,18 @@ if TYPE_CHECKING:
 STATUS_TICK_S = 0.5
 
 
+def simulation_name(version: int) -> str:
+    """What the participant calls a simulation: counted from 1 in its environment (the log's version is from 0)."""
+    return f"Simulation {version + 1}"
+
+
 def record_label(record: SimulationRecord) -> str:
-    return f"v{record.version}: {fitness_text(record.result)}"
+    return f"Sim {record.version + 1}: {fitness_text(record.result)}"
 
 
 def last_result_text(record: SimulationRecord) -> str:
     """The panel's last-result lines, each short enough for the 80-column panel."""
-    lines = [f"Last: v{record.version}", fitness_text(record.result)]
+    lines = [simulation_name(record.version), fitness_text(record.result)]
     if record.result.dx is not None and record.result.dy is not None:
         lines.append(f"dx {record.result.dx:+.2f} dy {record.result.dy:+.2f}")
     return "\n".join(lines)
@@ -62,14 +68,24 @@ def clock_text(seconds: float) -> str:
 
 
 class ViewKeys:
-    """The robot view's keys, for every screen with a designer: f full view, w watch the walk again."""
+    """The robot view's keys, for every screen with a designer: f full view, w watch the walk again.
+
+    w is in the footer only while there is a walk to watch (none before the first simulation, after an
+    edit, or after a reconnect, which keeps the results but not the walks' frames).
+    """
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
-        # Shown once the robot view has them (the robot-view work adds them).
-        methods = {"full_view": "toggle_full_view", "watch_again": "watch_again"}
-        if action in methods:
-            return hasattr(self.query_one(RobotView), methods[action])  # type: ignore[attr-defined]
+        view = self.query_one(RobotView)  # type: ignore[attr-defined]
+        if action == "full_view":
+            return hasattr(view, "toggle_full_view")  # added to RobotView by the robot-view work
+        if action == "watch_again":
+            return view.walk is not None
         return True
+
+    def on_worker_state_changed(self, _event: Worker.StateChanged) -> None:
+        # The view's pictures are drawn in workers: a walk's frames once they are ready, and after an edit
+        # the preview that replaces the walk. The footer's w follows both.
+        self.refresh_bindings()  # type: ignore[attr-defined]
 
     def action_full_view(self) -> None:
         view = self.query_one(RobotView)  # type: ignore[attr-defined]
@@ -207,7 +223,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
         await self.designer.show_loaded_design(design)
         records = {r.version: r for r in self.session.history(self.env_name)}
         result = f" ({fitness_text(records[version].result)})" if version in records else ""
-        self.notify(f"Loaded design v{version}{result}")
+        self.notify(f"Loaded the design of {simulation_name(version).lower()}{result}")
 
     def action_load(self) -> None:
         panel = self.designer.panel

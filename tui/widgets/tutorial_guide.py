@@ -1,7 +1,8 @@
 """The tutorial's guide: pages that explain each control and the fitness, with Back and Next.
 
 Each page names the parts of the designer it is about; the tutorial screen
-highlights them.
+highlights them. A page's text is at most 5 lines at 80 columns: at 80x24 a
+longer one squeezes the designer above it until its last leg is hidden.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from textual.containers import Horizontal, Vertical
 from textual.message import Message
 from textual.reactive import reactive
 from textual.widgets import Button, Static
+
+GUIDE_TEXT_MAX_LINES = 5  # the most a page's text may wrap to at 80 columns (see the module docstring)
 
 
 @dataclass(frozen=True)
@@ -27,7 +30,7 @@ def guide_pages(
 ) -> tuple[GuidePage, ...]:
     """The tutorial's pages, with this study's budget and timings."""
     gap = f" Two simulations are at least {min_gap_s:g} s apart." if min_gap_s > 0 else ""
-    practice = f" (for up to {practice_limit_s / 60:g} minutes)" if practice_limit_s > 0 else ""
+    practice = f" (up to {practice_limit_s / 60:g} minutes)" if practice_limit_s > 0 else ""
     return (
         GuidePage(
             "The robot designer",
@@ -56,10 +59,17 @@ def guide_pages(
             ("Collapsible",),
         ),
         GuidePage(
+            "Which leg is which",
+            "Legs are named by their place in their rows, front to rear: 'Leg 1 · front left', 'Leg 2 · front "
+            "right', then the middle and rear ones. The part you are editing is drawn in yellow in the picture, "
+            "and a click on a leg in the picture opens its controls.",
+            ("#robot-view", "Collapsible"),
+        ),
+        GuidePage(
             "Simulate",
             "On the left: the environment, the simulations you have left, and Simulate (key s). A simulation "
-            f"walks the robot for {duration_s:g} s; then you see its fitness and its walk.{gap} 'Load earlier "
-            "design' (key l) brings back any design you simulated in this environment.",
+            f"walks the robot for {duration_s:g} s; then you see its fitness and its walk (w plays it again).{gap} "
+            "'Earlier designs…' (key l) brings back the design of any simulation you ran in this environment.",
             ("#environment-panel",),
         ),
         GuidePage(
@@ -71,11 +81,10 @@ def guide_pages(
         ),
         GuidePage(
             "The task",
-            f"Next comes a practice{practice} on its own terrain with unlimited simulations. Then {environments} "
-            "environments, in an order chosen for you, each starting from the same neutral robot, with "
-            f"{simulations} simulations each (a first design and {simulations - 1} improvements). Everything "
-            "you simulate is saved. Keys: Tab moves between "
-            "controls, n moves on, ctrl+q saves and quits (you can come back with the same ID).",
+            f"Next: a practice{practice} on its own terrain, with unlimited simulations. Then {environments} "
+            "environments in an order chosen for you, each from the same neutral robot, with "
+            f"{simulations} simulations each. Everything you simulate is saved. Tab moves between controls, "
+            "n moves on, ctrl+q saves and quits (the same ID continues later).",
             ("#next",),
         ),
     )
