@@ -634,3 +634,29 @@ async def test_last_environment_budget_spent_no_countdown_and_the_footer_says_fi
         assert not screen.query_one("#countdown", Static).display  # no countdown to a simulation that cannot come
         await pilot.press("n")  # budget spent: no dialog
         await wait_for_screen(pilot, FinishScreen)
+
+
+@run_async
+async def test_leaving_an_environment_early_asks_with_no_focused_and_says_the_keys(tmp_path, runner):
+    config = small_config(tmp_path)
+    session = StudySession.open(config, "P33")
+    session.accept_consent()
+    session.finish_tutorial()
+    session.finish_practice()
+    first_env = session.current_environment
+    app = make_app(config, runner, session=session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await wait_for_screen(pilot, TaskScreen)
+        await pilot.press("n")  # budget left: asked, and the question cannot be undone
+        await wait_for_screen(pilot, ConfirmScreen)
+        dialog = app.screen
+        assert "cannot come back" in str(dialog.query_one("#confirm-question", Static).render())
+        assert dialog.focused is dialog.query_one("#confirm-no", Button)
+        assert "y Yes · n or Esc No" in str(dialog.query_one("#confirm-keys", Static).render())
+        await pilot.press("enter")  # Enter out of habit: No, still here
+        await wait_for_screen(pilot, TaskScreen)
+        assert session.current_environment == first_env
+        await pilot.press("n")
+        await wait_for_screen(pilot, ConfirmScreen)
+        await pilot.press("y")
+        await wait_for(pilot, lambda: session.current_environment != first_env)

@@ -65,6 +65,7 @@ class ErrorScreen(ModalScreen[None]):
         with Vertical(id="error-dialog"):
             yield Static(SOMETHING_WENT_WRONG, id="error-text")
             yield Button("Quit", id="error-quit", variant="error", compact=True)
+            yield Static("Enter, q or Esc quits", id="error-keys")
 
     def on_mount(self) -> None:
         self.query_one("#error-quit", Button).focus()

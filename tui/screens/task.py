@@ -58,7 +58,8 @@ class TaskScreen(DesignerScreen):
         self.app.push_screen(
             ConfirmScreen(
                 f"You still have {remaining} simulation{'s' if remaining != 1 else ''} left here.\n"
-                f"{where.capitalize()}? You cannot come back to this environment."
+                f"{where.capitalize()}? You cannot come back to this environment.",
+                default_yes=False,
             ),
             self.move_on,
         )
