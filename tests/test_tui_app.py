@@ -34,8 +34,8 @@ from evorobogami.tui.screens.tutorial import TutorialScreen
 from evorobogami.tui.screens.welcome import WelcomeScreen
 from evorobogami.tui.simulation import SimulationRunner
 from evorobogami.tui.widgets.allele_controls import AlleleControls, AlleleSlider
-from evorobogami.tui.widgets.robot_view import RobotView
 from evorobogami.tui.widgets.environment_panel import LOAD_PROMPT
+from evorobogami.tui.widgets.robot_view import RobotView
 from evorobogami.tui.widgets.tutorial_guide import GUIDE_TEXT_MAX_LINES, TutorialGuide
 
 DEMO_SCRIPT = Path(__file__).resolve().parent.parent / "data" / "replays" / "demo.json"
