@@ -30,7 +30,7 @@ from processes import EVOROBOGAMI, ROOT, describe, end_within, events, kill_all,
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-VIEWPORT = {"width": 1200, "height": 800}
+VIEWPORT = {"width": 1280, "height": 800}
 # The buttons between the ID and the tutorial: the latest drawn is clicked (the ID can have its own screen).
 PROCEED_LABELS = ("I agree", "Continue")
 STUDY_CONFIG = """\
@@ -165,9 +165,11 @@ def test_participant_in_a_browser_reaches_a_practice_fitness(server: tuple[int, 
 
             wait(lambda: "Participant ID" in stream.text(), 90, lambda: f"the welcome screen; {shot()}")
             mark("welcome screen")
-            # The app gives the ID field the focus; the page gives it to the terminal's input (no click: a click
-            # would reach the app and move its focus).
-            page.locator(".xterm-helper-textarea").focus()
+            # The page gives the keyboard to the terminal by itself (it stayed on the page's body before), and
+            # the app gives the ID field the focus: the participant types at once, with no click.
+            wait(lambda: page.evaluate("document.activeElement.className").startswith("xterm-helper-textarea"),
+                 10, lambda: f"the terminal's input to have the focus, not "
+                             f"{page.evaluate('document.activeElement.tagName')}; {shot()}")
             page.keyboard.type("P01")
             wait(lambda: "P01" in stream.text(), 20, lambda: f"the typed ID on the page; {shot()}")
 

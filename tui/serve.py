@@ -1,8 +1,10 @@
 """The study app in browsers: textual-serve with the study's title on the browser tab.
 
 Each browser tab runs its own ``evorobogami study`` process (textual-serve's
-model). textual-serve's page has no ``<title>``, so a tab showed no name:
-its template is used with one line added, written to a private temporary
+model). textual-serve's page has no ``<title>``, so a tab showed no name, and
+nothing gives its terminal the keyboard, so what a participant typed went to
+the page's body until they clicked into it. Its template is used with a title
+and a script that focuses the terminal added, written to a private temporary
 folder, not copied into this project.
 """
 
@@ -18,6 +20,16 @@ from textual_serve.server import Server
 
 TEMPLATE = "app_index.html"
 TITLE_TAG = "<title>{{ application.name }}</title>"
+# xterm.js takes keys through a hidden textarea that it makes once the page has connected: focus it as soon
+# as it is there (and again when the window gets the focus back), so typing reaches the app at once.
+FOCUS_SCRIPT = """<script>
+      (function focusTerminal() {
+        const input = document.querySelector(".xterm-helper-textarea");
+        if (input === null) { setTimeout(focusTerminal, 100); return; }
+        input.focus();
+        window.addEventListener("focus", () => input.focus());
+      })();
+    </script>"""
 
 
 def templates_with_title() -> Path:
@@ -25,6 +37,7 @@ def templates_with_title() -> Path:
     original = (Path(textual_serve.__file__).parent / "templates" / TEMPLATE).read_text(encoding="utf-8")
     if "<title>" not in original:
         original = original.replace("<head>", f"<head>\n    {TITLE_TAG}", 1)
+    original = original.replace("</body>", f"    {FOCUS_SCRIPT}\n  </body>", 1)
     folder = Path(tempfile.mkdtemp(prefix="evorobogami-serve-"))  # private (0700) to this user
     atexit.register(shutil.rmtree, folder, ignore_errors=True)
     (folder / TEMPLATE).write_text(original, encoding="utf-8")
