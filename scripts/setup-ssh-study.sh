@@ -4,8 +4,10 @@
 # the account, its SSH keys; then prints the sshd_config block to add.
 # Idempotent: run it again after adding keys or reinstalling. Run as root.
 # Progress goes to stderr, the sshd block alone to stdout, so that
-#   sudo scripts/setup-ssh-study.sh ... > /etc/ssh/sshd_config.d/evorobogami.conf
-# works (Debian's sshd_config includes that folder before anything else).
+#   sudo scripts/setup-ssh-study.sh ... | sudo tee /etc/ssh/sshd_config.d/evorobogami.conf >/dev/null
+#   sudo sshd -t && sudo systemctl reload ssh
+# works (Debian's sshd_config includes that folder before anything else). Not "sudo ... > FILE": the
+# redirection would run in the caller's own shell, which may not write /etc/ssh.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -24,7 +26,13 @@ usage() {
 Usage: sudo $0 [options]
 
   --account NAME          the study account (default: $ACCOUNT); created if missing
-  --install DIR           the virtual environment EvoRobogami is installed in (default: $INSTALL)
+  --install DIR           the virtual environment EvoRobogami is installed in (default: $INSTALL).
+                          Make one with
+                            python3 -m venv DIR
+                            DIR/bin/pip install -c $ROOT/requirements/constraints.txt $ROOT
+                          (scripts/bootstrap.sh makes $ROOT/.venv, an editable install: that one
+                          reads this checkout, so the checkout must stay, and be readable, while the
+                          study runs; a plain install as above copies the project into DIR)
   --data DIR              the study data folder, owned by the account, mode 0700 (default: $DATA)
   --config FILE           the study config the sshd block names; created if missing, root-owned,
                           readable by the account (default: $CONFIG)
@@ -35,6 +43,7 @@ Usage: sudo $0 [options]
                           holds either shared keys or participant keys, not both.
   --remove                undo it: remove the account (and its home) and the read access granted to
                           it; the data folder and the config are kept (they are the study's record)
+                          and handed to the user who ran sudo (SUDO_USER; root without sudo)
   -h, --help              this text
 EOF
 }
@@ -71,7 +80,7 @@ APP="$INSTALL/bin/evorobogami"
 for path in "$INSTALL" "$DATA" "$CONFIG"; do  # they go into sshd_config and authorized_keys unquoted
   [[ ! "$path" =~ [[:space:]\"\'\\,] ]] || die "'$path': choose a path without spaces, quotes, commas or backslashes"
 done
-[ -x "$APP" ] || die "--install $INSTALL: no $APP (install the project there first: scripts/bootstrap.sh makes .venv)"
+[ -x "$APP" ] || die "--install $INSTALL: no $APP (make it first: python3 -m venv $INSTALL && $INSTALL/bin/pip install -c $ROOT/requirements/constraints.txt $ROOT)"
 
 if [ "$REMOVE" -eq 1 ]; then
   getent passwd "$ACCOUNT" >/dev/null || die "--remove: there is no account '$ACCOUNT'"
@@ -84,7 +93,22 @@ if [ "$REMOVE" -eq 1 ]; then
   fi
   pkill -KILL -u "$ACCOUNT" 2>/dev/null || true  # its sessions' processes, if any are left
   userdel --remove "$ACCOUNT" 2>/dev/null || userdel "$ACCOUNT"
-  say "removed account $ACCOUNT and its read access; kept $DATA and $CONFIG"
+  # The kept files would belong to a uid nobody has (and the next account made would inherit them):
+  # hand them to whoever ran sudo, the data folder private to them as it was to the account.
+  KEEPER="${SUDO_USER:-root}"
+  getent passwd "$KEEPER" >/dev/null || KEEPER=root
+  KEEPER_GROUP="$(id -gn "$KEEPER")"
+  kept=()
+  for path in "$DATA" "$CONFIG"; do
+    [ -e "$path" ] || continue
+    chown -R "$KEEPER:$KEEPER_GROUP" "$path"
+    kept+=("$path")
+  done
+  if [ ${#kept[@]} -gt 0 ]; then
+    say "removed account $ACCOUNT and its read access; kept ${kept[*]}, now owned by $KEEPER"
+  else
+    say "removed account $ACCOUNT and its read access; there was no $DATA or $CONFIG to keep"
+  fi
   exit 0
 fi
 
@@ -238,7 +262,10 @@ if grep -q '^command=' "$KEYS_FILE"; then MODE=participant; else MODE=shared; fi
     PermitUserRC no
     ClientAliveInterval 5
     ClientAliveCountMax 2
+# Participants need a terminal of at least 80x24 that shows 256 colours or true colour:
+# TERM=xterm-256color (or COLORTERM=truecolor); e.g. ssh -t $ACCOUNT@this-server from such a window.
 EOF
 }
 say "done: account $ACCOUNT ($MODE keys in $KEYS_FILE), data $DATA, config $CONFIG."
-say "add the block above to /etc/ssh/sshd_config (or a file in /etc/ssh/sshd_config.d/), then: systemctl reload ssh"
+say "add the block above to a file in /etc/ssh/sshd_config.d/ (rerun with: | sudo tee /etc/ssh/sshd_config.d/evorobogami.conf >/dev/null), check it, then reload: sudo sshd -t && sudo systemctl reload ssh"
+say "participants: a terminal of at least 80x24 with TERM=xterm-256color (256 colours) or a true-colour one"

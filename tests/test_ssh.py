@@ -73,8 +73,9 @@ def unused_account() -> str:
     raise AssertionError("no free test account name")
 
 
-def setup_script(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(["bash", str(SETUP), *args], capture_output=True, text=True, timeout=120)
+def setup_script(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(["bash", str(SETUP), *args], capture_output=True, text=True, timeout=120,
+                          env=None if env is None else {**os.environ, **env})
 
 
 @pytest.fixture
@@ -131,6 +132,30 @@ def sshd(study: Study) -> Iterator[Path]:
     finally:
         server.terminate()
         server.wait(timeout=10)
+
+
+def test_remove_hands_the_kept_data_and_config_to_the_user_who_ran_sudo(study: Study) -> None:
+    keeper = "daemon"  # any account other than root and the study's: as if `sudo` had been run by it
+    log = study.data / "participants" / "P01" / "events.jsonl"
+    subprocess.run(["runuser", "-u", study.account, "--", "mkdir", "-p", str(log.parent)], check=True)
+    subprocess.run(["runuser", "-u", study.account, "--", "touch", str(log)], check=True)
+    removed = setup_script("--account", study.account, "--install", str(ROOT / ".venv"), "--data", str(study.data),
+                           "--config", str(study.config), "--remove", env={"SUDO_USER": keeper})
+    assert removed.returncode == 0, removed.stderr
+    assert f"kept {study.data} {study.config}, now owned by {keeper}" in removed.stderr
+    uid = pwd.getpwnam(keeper).pw_uid
+    for path in (study.data, log.parent, log, study.config):
+        assert path.stat().st_uid == uid, path
+    assert study.data.stat().st_mode & 0o777 == 0o700  # still private
+
+
+def test_the_printed_set_up_says_tee_sshd_t_and_the_terminal(study: Study) -> None:
+    assert "TERM=xterm-256color" in study.sshd_block and "80x24" in study.sshd_block
+    assert all(line.startswith(("Match ", "    ", "#")) for line in study.sshd_block.splitlines())
+    usage = setup_script("--help").stdout
+    assert "python3 -m venv DIR" in usage and "editable install" in usage
+    header = SETUP.read_text()
+    assert "| sudo tee /etc/ssh/sshd_config.d/evorobogami.conf" in header and "sudo sshd -t &&" in header
 
 
 def account_processes(account: str) -> list[psutil.Process]:
