@@ -17,6 +17,7 @@ import pytest
 from textual.widgets import Button, Input, Select, Static
 
 from evorobogami.sim.design import get_allele, neutral_design
+from evorobogami.sim.environments import load_environment
 from evorobogami.study.config import load_config
 from evorobogami.study.errors import StudyError
 from evorobogami.study.log import iso_to_epoch, read_events
@@ -660,3 +661,33 @@ async def test_leaving_an_environment_early_asks_with_no_focused_and_says_the_ke
         await wait_for_screen(pilot, ConfirmScreen)
         await pilot.press("y")
         await wait_for(pilot, lambda: session.current_environment != first_env)
+
+
+@run_async
+async def test_at_80x24_the_panel_shows_the_description_and_keeps_its_buttons_in_every_environment(tmp_path, runner):
+    """The description was hidden below 100x30; shown, it must not push "Next environment" off the panel."""
+    config = small_config(tmp_path, simulations_per_environment=1)
+    session = StudySession.open(config, "P34")
+    session.accept_consent()
+    session.finish_tutorial()
+    app = make_app(config, runner, session=session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        for _ in range(1 + len(config.environments)):  # the practice, then each environment with its budget spent
+            await wait_for(pilot, lambda: isinstance(app.screen, PracticeScreen | TaskScreen) and app.screen.is_mounted)
+            await pilot.pause()
+            screen = app.screen
+            await simulate(pilot)
+            await pilot.pause(0.6)
+            panel = screen.query_one("#environment-panel")
+            description = screen.query_one("#env-description", Static)
+            assert description.display and description.region.height >= 1
+            assert str(description.render()) == load_environment(screen.env_name).description
+            for part in ("#simulate", "#load", "#next"):
+                region = screen.query_one(part).region
+                assert region.height == 1 and region.bottom <= panel.region.bottom, f"{part} in {screen.env_name}"
+            await pilot.press("n")
+            if isinstance(screen, PracticeScreen):
+                await wait_for_screen(pilot, ConfirmScreen)
+                await pilot.press("y")
+            await wait_for(pilot, lambda s=screen: app.screen is not s)
+        assert isinstance(app.screen, FinishScreen)

@@ -126,7 +126,7 @@ def test_take_over_prompt(snap_compare, config, runner, size, monkeypatch):
 
 
 @pytest.mark.parametrize("size", SIZES)
-@pytest.mark.parametrize("page", [1, 2, 3, 7])
+@pytest.mark.parametrize("page", [1, 2, 3, 5, 8])  # 5: which leg is which; 8, the last, the longest
 def test_tutorial_page(snap_compare, config, runner, size, page):
     keys = ["right_square_bracket"] * (page - 1)
     assert snap_compare(app_at(config, runner, stage="tutorial"), run_before=press(*keys), terminal_size=size)
