@@ -103,8 +103,10 @@ async def simulate(pilot) -> None:
 
 
 def footer_keys(screen) -> set[tuple[str, str]]:
-    """(key, description) of what the screen's footer shows now."""
-    return {(key, b.binding.description) for key, b in screen.active_bindings.items() if b.binding.show and b.enabled}
+    """(key, description) of what the screen's footer draws now (its FooterKey widgets, not the bindings)."""
+    from textual.widgets._footer import FooterKey
+
+    return {(key.key, str(key.description)) for key in screen.query(FooterKey) if not key.disabled}
 
 
 def error_text(screen) -> str:

@@ -11,6 +11,7 @@ the app calls back ``simulation_finished`` / ``simulation_failed`` /
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import TYPE_CHECKING, ClassVar
 
@@ -20,7 +21,7 @@ from textual.binding import Binding, BindingType
 from textual.screen import Screen
 from textual.timer import Timer
 from textual.widgets import Button, Footer, Header, Select
-from textual.worker import Worker
+from textual.worker import Worker, WorkerCancelled, WorkerFailed
 
 from evorobogami.sim.design import Design
 from evorobogami.sim.simulate import Result
@@ -82,10 +83,20 @@ class ViewKeys:
             return view.walk is not None
         return True
 
-    def on_worker_state_changed(self, _event: Worker.StateChanged) -> None:
-        # The view's pictures are drawn in workers: a walk's frames once they are ready, and after an edit
-        # the preview that replaces the walk. The footer's w follows both.
+    def follow_walk_key(self) -> None:
+        """Put w in the footer once the walk being drawn now is ready (its frames are drawn in a worker)."""
+        view = self.query_one(RobotView)  # type: ignore[attr-defined]
+        drawing = [w for w in self.app.workers if w.node is view and w.group == "walk"]  # type: ignore[attr-defined]
+        if drawing:
+            self.run_worker(self._refresh_keys_after(drawing[-1]), group="walk-key", exclusive=True)  # type: ignore[attr-defined]
+
+    async def _refresh_keys_after(self, worker: Worker[object]) -> None:
+        with contextlib.suppress(WorkerCancelled, WorkerFailed):
+            await worker.wait()
         self.refresh_bindings()  # type: ignore[attr-defined]
+
+    def on_designer_edit_settled(self, _event: Designer.EditSettled) -> None:
+        self.refresh_bindings()  # type: ignore[attr-defined]  # an edit puts the preview back: no walk to watch
 
     def action_full_view(self) -> None:
         view = self.query_one(RobotView)  # type: ignore[attr-defined]
@@ -221,6 +232,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
     async def show_loaded_design(self, design: Design, version: int) -> None:
         """Called by the app after the session made an earlier design current (and logged it)."""
         await self.designer.show_loaded_design(design)
+        self.refresh_bindings()  # the loaded design's preview replaces the walk: no w
         records = {r.version: r for r in self.session.history(self.env_name)}
         result = f" ({fitness_text(records[version].result)})" if version in records else ""
         self.notify(f"Loaded the design of {simulation_name(version).lower()}{result}")
@@ -266,6 +278,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
         self.refresh_status()
         self.refresh_history()
         self.designer.show_walk(result, record.design)
+        self.follow_walk_key()
 
     def simulation_failed(self, message: str) -> None:
         self.running = False
