@@ -668,7 +668,9 @@ async def test_leaving_an_environment_early_asks_with_no_focused_and_says_the_ke
 @run_async
 async def test_at_80x24_the_panel_shows_the_description_and_keeps_its_buttons_in_every_environment(tmp_path, runner):
     """The description was hidden below 100x30; shown, it must not push "Next environment" off the panel."""
-    config = small_config(tmp_path, simulations_per_environment=1)
+    # The fullest panels: the practice with its clock (3 lines) and a countdown, each task with its budget spent.
+    config = small_config(tmp_path, simulations_per_environment=1, practice_time_limit_s=600,
+                          min_seconds_between_simulations=3)
     session = StudySession.open(config, "P34")
     session.accept_consent()
     session.finish_tutorial()
@@ -681,6 +683,9 @@ async def test_at_80x24_the_panel_shows_the_description_and_keeps_its_buttons_in
             await simulate(pilot)
             await pilot.pause(0.6)
             panel = screen.query_one("#environment-panel")
+            if isinstance(screen, PracticeScreen):
+                assert "time left" in str(screen.query_one("#budget", Static).render())
+                assert "next in" in str(screen.query_one("#countdown", Static).render())
             description = screen.query_one("#env-description", Static)
             assert description.display and description.region.height >= 1
             assert str(description.render()) == load_environment(screen.env_name).description
