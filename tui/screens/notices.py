@@ -9,7 +9,7 @@ from textual.binding import Binding, BindingType
 from textual.containers import Vertical
 from textual.notifications import Notification, Notify, SeverityLevel
 from textual.screen import ModalScreen
-from textual.widgets import Button, Static
+from textual.widgets import Button, Footer, Static
 
 MIN_COLUMNS, MIN_ROWS = 80, 24
 SOMETHING_WENT_WRONG = "Something went wrong; your designs are saved; please tell the experimenter."
@@ -66,6 +66,7 @@ class ErrorScreen(ModalScreen[None]):
             yield Static(SOMETHING_WENT_WRONG, id="error-text")
             yield Button("Quit", id="error-quit", variant="error", compact=True)
             yield Static("Enter, q or Esc quits", id="error-keys")
+        yield Footer(compact=True)  # its own key, in place of the keys of the screen behind, which do not work now
 
     def on_mount(self) -> None:
         self.query_one("#error-quit", Button).focus()
