@@ -27,7 +27,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-from processes import ROOT, describe, events, kinds, living, wait_until
+from processes import ROOT, Tmux, describe, events, kinds, living, wait_until
 
 SETUP = ROOT / "scripts" / "setup-ssh-study.sh"
 SSHD = Path("/usr/sbin/sshd")
@@ -73,8 +73,9 @@ def unused_account() -> str:
     raise AssertionError("no free test account name")
 
 
-def setup_script(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(["bash", str(SETUP), *args], capture_output=True, text=True, timeout=120)
+def setup_script(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(["bash", str(SETUP), *args], capture_output=True, text=True, timeout=120,
+                          env=None if env is None else {**os.environ, **env})
 
 
 @pytest.fixture
@@ -133,29 +134,28 @@ def sshd(study: Study) -> Iterator[Path]:
         server.wait(timeout=10)
 
 
-class Tmux:
-    """One tmux server of its own (-L), one window of COLUMNS x ROWS running ``command``."""
+def test_remove_hands_the_kept_data_and_config_to_the_user_who_ran_sudo(study: Study) -> None:
+    keeper = "daemon"  # any account other than root and the study's: as if `sudo` had been run by it
+    log = study.data / "participants" / "P01" / "events.jsonl"
+    subprocess.run(["runuser", "-u", study.account, "--", "mkdir", "-p", str(log.parent)], check=True)
+    subprocess.run(["runuser", "-u", study.account, "--", "touch", str(log)], check=True)
+    removed = setup_script("--account", study.account, "--install", str(ROOT / ".venv"), "--data", str(study.data),
+                           "--config", str(study.config), "--remove", env={"SUDO_USER": keeper})
+    assert removed.returncode == 0, removed.stderr
+    assert f"kept {study.data} {study.config}, now owned by {keeper}" in removed.stderr
+    uid = pwd.getpwnam(keeper).pw_uid
+    for path in (study.data, log.parent, log, study.config):
+        assert path.stat().st_uid == uid, path
+    assert study.data.stat().st_mode & 0o777 == 0o700  # still private
 
-    def __init__(self, command: list[str], socket_name: str) -> None:
-        self.base = ["tmux", "-L", socket_name, "-f", "/dev/null"]
-        subprocess.run([*self.base, "new-session", "-d", "-s", "study", "-x", str(COLUMNS), "-y", str(ROWS),
-                        "--", *command], check=True)
-        subprocess.run([*self.base, "set-option", "-t", "study", "remain-on-exit", "on"], check=True)
 
-    def screen(self) -> str:
-        return subprocess.run([*self.base, "capture-pane", "-p", "-t", "study"], capture_output=True,
-                              text=True).stdout
-
-    def keys(self, *keys: str, literal: bool = False) -> None:
-        subprocess.run([*self.base, "send-keys", "-t", "study", *(["-l"] if literal else []), *keys], check=True)
-
-    def exited(self) -> bool:
-        shown = subprocess.run([*self.base, "display-message", "-p", "-t", "study", "#{pane_dead}"],
-                               capture_output=True, text=True).stdout.strip()
-        return shown == "1"
-
-    def close(self) -> None:
-        subprocess.run([*self.base, "kill-server"], capture_output=True)
+def test_the_printed_set_up_says_tee_sshd_t_and_the_terminal(study: Study) -> None:
+    assert "TERM=xterm-256color" in study.sshd_block and "80x24" in study.sshd_block
+    assert all(line.startswith(("Match ", "    ", "#")) for line in study.sshd_block.splitlines())
+    usage = setup_script("--help").stdout
+    assert "python3 -m venv DIR" in usage and "editable install" in usage
+    header = SETUP.read_text()
+    assert "| sudo tee /etc/ssh/sshd_config.d/evorobogami.conf" in header and "sudo sshd -t &&" in header
 
 
 def account_processes(account: str) -> list[psutil.Process]:
@@ -177,7 +177,7 @@ def test_participant_logs_in_over_ssh_and_simulates(study: Study, sshd: Path):
     ssh = ["ssh", "-tt", "-i", str(study.key), "-p", str(study.port), "-o", "BatchMode=yes",
            "-o", "IdentitiesOnly=yes", "-o", "StrictHostKeyChecking=no", "-o", f"UserKnownHostsFile={os.devnull}",
            f"{study.account}@127.0.0.1"]
-    tmux = Tmux(ssh, socket_name=f"evorobogami-test-{os.getpid()}")
+    tmux = Tmux(ssh, socket_name=f"evorobogami-test-{os.getpid()}", columns=COLUMNS, rows=ROWS)
     log = study.data / "participants" / "P01" / "events.jsonl"
     try:
         wait_until(lambda: "Participant ID" in tmux.screen(), 60,

@@ -108,6 +108,7 @@ def test_take_over_prompt(snap_compare, config, runner, size, monkeypatch):
     monkeypatch.setenv("TZ", "UTC")
     time.tzset()
     holder = StudySession.open(config, PARTICIPANT)  # another connection, as far as the app can tell
+    holder.accept_consent()
     # A fixed holder and start time (16:40 UTC), so the question is the same on every run.
     lock = {"pid": 999999, "host": "elsewhere", "since": "2026-12-14T16:40:00+00:00"}
     (holder.log_path.parent / SESSION_LOCK).write_text(json.dumps(lock) + "\n")
@@ -125,7 +126,7 @@ def test_take_over_prompt(snap_compare, config, runner, size, monkeypatch):
 
 
 @pytest.mark.parametrize("size", SIZES)
-@pytest.mark.parametrize("page", [1, 2, 3, 7])
+@pytest.mark.parametrize("page", [1, 2, 3, 5, 8])  # 5: which leg is which; 8, the last, the longest
 def test_tutorial_page(snap_compare, config, runner, size, page):
     keys = ["right_square_bracket"] * (page - 1)
     assert snap_compare(app_at(config, runner, stage="tutorial"), run_before=press(*keys), terminal_size=size)

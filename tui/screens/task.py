@@ -48,7 +48,7 @@ class TaskScreen(DesignerScreen):
 
     def action_move_on(self) -> None:
         if self.running:
-            self.notify("Wait for the simulation to finish.")
+            self.key_notice.show(self.app, "Wait for the simulation to finish.")
             return
         remaining = self.session.remaining_simulations
         if remaining == 0:
@@ -58,7 +58,8 @@ class TaskScreen(DesignerScreen):
         self.app.push_screen(
             ConfirmScreen(
                 f"You still have {remaining} simulation{'s' if remaining != 1 else ''} left here.\n"
-                f"{where.capitalize()}? You cannot come back to this environment."
+                f"{where.capitalize()}? You cannot come back to this environment.",
+                default_yes=False,
             ),
             self.move_on,
         )

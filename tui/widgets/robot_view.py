@@ -294,7 +294,7 @@ class RobotView(Vertical):
     def show_walk(self, result: Result, design: Design, *, label: str = "") -> None:
         """Draw ``result``'s walk at this view's size (off the UI thread), then play it.
 
-        ``label`` names the design simulated (its version, "v3"): the fitness shown is said to be that one's.
+        ``label`` names the design simulated ("Sim 4", counted from 1): the fitness shown is said to be that one's.
         """
         self._walk_label = label
         self.run_worker(self._draw_walk(result, design), group="walk", exclusive=True)
@@ -392,7 +392,7 @@ class RobotView(Vertical):
             self._show_frame(0)
 
     def _walk_fitness_line(self, walk: Walk) -> str:
-        """'v3: fitness +0.017 m': the recorded fitness, and of which version."""
+        """'Sim 4: fitness +0.017 m': the recorded fitness, and of which version."""
         return f"{self._walk_label}: {walk.fitness_text}" if self._walk_label else walk.fitness_text
 
     def _rest(self) -> None:
