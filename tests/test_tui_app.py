@@ -18,6 +18,7 @@ from textual.widgets import Button, Input, Select, Static
 
 from evorobogami.sim.design import get_allele, neutral_design
 from evorobogami.sim.environments import load_environment
+from evorobogami.sim.morphology import build_morphology
 from evorobogami.study.config import load_config
 from evorobogami.study.errors import StudyError
 from evorobogami.study.log import iso_to_epoch, read_events
@@ -302,7 +303,10 @@ async def test_every_tutorial_page_leaves_every_control_in_view(tmp_path, runner
             assert text.content_size.height <= GUIDE_TEXT_MAX_LINES, f"page {index + 1}"
             assert text.region.bottom <= app.screen.query_one("#guide-buttons").region.y  # not clipped
     said = " ".join(texts)
-    assert "'Leg 1 · front left', 'Leg 2 · front right'" in said and "yellow" in said
+    # The tutorial names the legs as the rows do: the neutral robot's four, in their order, from the morphology.
+    neutral = build_morphology(neutral_design())
+    assert "'Leg 1 · front left'" in said and "yellow" in said
+    assert "4 legs: " + ", ".join(neutral.leg_position(leg) for leg in range(4)) in said
     assert f"'{LOAD_PROMPT}' (key l)" in said and "Load earlier design" not in said  # the control's own label
 
 

@@ -34,9 +34,9 @@ def guide_pages(
     return (
         GuidePage(
             "The robot designer",
-            "You will design walking robots. This is a sample design. The middle shows the robot from its "
-            "front left, redrawn after each change: the body cream, the legs blue with their links in "
-            "alternating shades, the front-left leg red, so you can tell forward (+x).",
+            "You will design walking robots. This is a sample design. The middle shows the robot from the "
+            "front, redrawn after each change: the body grey, the legs blue with their links in alternating "
+            "shades, the front-left leg red, so you can tell forward (+x). ',' and '.' turn it, 't' from above.",
             ("#robot-view",),
         ),
         GuidePage(
@@ -60,9 +60,9 @@ def guide_pages(
         ),
         GuidePage(
             "Which leg is which",
-            "Legs are named by their place in their rows, front to rear: 'Leg 1 · front left', 'Leg 2 · front "
-            "right', then the middle and rear ones. The part you are editing is drawn in yellow in the picture, "
-            "and a click on a leg in the picture opens its controls.",
+            "Each leg's row says where the leg sits: 'Leg 1 · front left', then down the left side and back up "
+            "the right (4 legs: front left, rear left, rear right, front right). The part you are editing is "
+            "drawn in yellow in the picture; a click on a leg in the picture opens its controls.",
             ("#robot-view", "Collapsible"),
         ),
         GuidePage(
