@@ -199,6 +199,7 @@ def _allowed(parser: Callable[..., Any]) -> str:
     named = {
         "_boolean": "`true` or `false`",
         "_consent": "non-empty text",
+        "_consent_version": "a label on one line, 1-64 characters",
         "_order_mode": "one of " + ", ".join(f'`"{mode}"`' for mode in config.ORDER_MODES),
         "_environments": "a non-empty list of distinct names from " + ", ".join(f"`{e}`" for e in TASK_ENVIRONMENTS),
         "_data_dir": "a non-empty path",
