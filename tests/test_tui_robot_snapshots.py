@@ -316,7 +316,7 @@ async def test_pictures_are_drawn_again_for_a_resized_terminal_and_the_status_sa
         await wait_for(pilot, lambda: view.walk is not None and not view.playing)
         status = lambda: str(view.query_one("#robot-placeholder", Static).render())  # noqa: E731
         record = app.session.history("practice")[-1]
-        fitness = f"v{record.version}: fitness {record.result.fitness:+.3f} m"  # the recorded fitness, and whose
+        fitness = f"Sim {record.version + 1}: fitness {record.result.fitness:+.3f} m"  # the recorded fitness, and whose
         assert fitness in status()
         await pilot.resize_terminal(100, 30)
         image = view.query_one("#robot-image")
