@@ -35,7 +35,7 @@ from evorobogami.tui.rendering import (
 )
 from evorobogami.tui.screens.robot_full_view import RobotFullView
 from evorobogami.tui.simulation import SimulationRunner
-from evorobogami.tui.widgets.robot_view import WALK_PLAYS, WATCH_AGAIN_HINT, RobotView
+from evorobogami.tui.widgets.robot_view import NOT_SIMULATED, WALK_PLAYS, WATCH_AGAIN_HINT, RobotView
 
 PARTICIPANT = "robot-01"
 # Picture cells of the robot view in the designer: at 80x24 and 100x30 (today's layout), and a wider centre
@@ -256,6 +256,31 @@ async def test_the_part_being_edited_is_highlighted_and_leg_rows_say_where_the_l
 
 
 @run_async
+async def test_going_to_a_legs_controls_after_a_walk_shows_that_leg_lit_and_w_still_plays_the_walk(
+    config, runner, renderer
+):
+    """The walk's resting frame has no highlight: a participant who moves to a leg's controls after a
+    simulation saw the walk, not the leg they were about to edit."""
+    from evorobogami.tui.widgets.allele_controls import AlleleControls
+
+    app = practice_app(config, runner, renderer, neutral_design())
+    async with app.run_test(size=(80, 24)) as pilot:
+        await preview_shown(pilot)
+        view = app.screen.query_one(RobotView)
+        await pilot.press("s")
+        await wait_for(pilot, lambda: view.walk is not None and not view.playing)
+        walk = view.walk
+        app.screen.query_one(AlleleControls).open_leg(2)
+        await wait_for(pilot, lambda: view.view.highlight == "legs[2]")
+        await picture_for(pilot, view, lambda picture: yellow_cells(picture) > 10)
+        assert view.walk is None and view.can_watch_again  # the same design: its walk is kept for w
+        status = str(view.query_one("#robot-placeholder", Static).render())
+        assert walk.fitness_text in status and NOT_SIMULATED not in status
+        await pilot.press("w")
+        await wait_for(pilot, lambda: view.walk is walk and view.playing)
+
+
+@run_async
 async def test_a_click_on_a_leg_in_the_picture_opens_that_legs_controls(config, runner, renderer):
     from textual.widgets import Collapsible
 
@@ -303,7 +328,6 @@ async def test_the_view_turns_in_steps_and_looks_from_above_in_the_designer_and_
 async def test_pictures_are_drawn_again_for_a_resized_terminal_and_the_status_says_whose_fitness_it_is(
     config, runner, renderer
 ):
-    from evorobogami.tui.widgets.robot_view import NOT_SIMULATED
 
     app = practice_app(config, runner, renderer, neutral_design())
     async with app.run_test(size=(100, 30)) as pilot:

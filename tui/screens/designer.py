@@ -85,7 +85,7 @@ class ViewKeys:
         if action == "full_view":
             return hasattr(view, "toggle_full_view")  # added to RobotView by the robot-view work
         if action == "watch_again":
-            return view.walk is not None
+            return view.can_watch_again
         return True
 
     def follow_walk_key(self) -> None:

@@ -157,6 +157,7 @@ class RobotView(Vertical):
         self._walk_cells: tuple[int, int] | None = None
         self._walk_redraw: Timer | None = None
         self._walk_label = ""
+        self._set_aside: Walk | None = None  # the design's walk, put aside for its preview while a part is lit
         self._last_walk_text = ""  # what the last walk's fitness was, and of which version, once edited away
 
     def compose(self) -> ComposeResult:
@@ -180,12 +181,19 @@ class RobotView(Vertical):
         """The walk shown (playing or resting on its last frame), or None while the preview is shown."""
         return self._walk
 
+    @property
+    def can_watch_again(self) -> bool:
+        """Whether ``watch_again`` has a walk of the design shown to play (shown now, or put aside)."""
+        return (self._walk or self._set_aside) is not None
+
     # ------------------------------------------------------------ preview
 
     def show_design(self, design: Design) -> None:
         """Show ``design``: the summary now, the picture after a short quiet spell."""
-        if self._walk is not None and design != self._walk.design:
-            self._last_walk_text = self._walk_fitness_line(self._walk)
+        last = self._walk or self._set_aside
+        if last is not None and design != last.design:
+            self._last_walk_text = self._walk_fitness_line(last)
+            self._set_aside = None
         self._design = design
         self.stop_animation()
         self._walk = None
@@ -207,12 +215,24 @@ class RobotView(Vertical):
         if view == self.view:
             return
         turned = (view.turns, view.from_above) != (self.view.turns, self.view.from_above)
+        lit = view.highlight is not None and view.highlight != self.view.highlight
         self.view = view
         if self._walk is not None:
-            if turned:  # a walk has no highlight (nothing is edited while it is shown); a turn draws it again
-                self._redraw_walk_soon()
-            return
+            if lit and not self.playing:
+                # The participant went to a part's controls: show the design with that part lit (w plays the
+                # walk again). A walk's frames have no highlight: nothing is edited while one plays.
+                self._set_walk_aside()
+            else:
+                if turned:
+                    self._redraw_walk_soon()
+                return
         self._request_preview_soon()
+
+    def _set_walk_aside(self) -> None:
+        walk = self._walk
+        assert walk is not None
+        self._set_aside, self._walk = walk, None
+        self._show_status(self._resting_status(walk))
 
     def turn(self, steps: int) -> None:
         self.set_view(dataclasses.replace(self.view, turns=self.view.turns + steps))
@@ -350,9 +370,11 @@ class RobotView(Vertical):
 
     def watch_again(self) -> bool:
         """Replay the walk from its start (its frames are ready); False when there is no walk to replay."""
-        if self._walk is None:
+        walk = self._walk or self._set_aside
+        if walk is None:
             return False
         self.stop_animation()
+        self._walk, self._set_aside = walk, None
         self._plays_left = 1
         self._start_play()
         return True
@@ -395,11 +417,14 @@ class RobotView(Vertical):
         """'Sim 4: fitness +0.017 m': the recorded fitness, and of which version."""
         return f"{self._walk_label}: {walk.fitness_text}" if self._walk_label else walk.fitness_text
 
+    def _resting_status(self, walk: Walk) -> str:
+        """Under a walk that ended: its recorded fitness, then that the robot fell over or how to replay it."""
+        return f"{self._walk_fitness_line(walk)}\n{FELL_OVER if walk.fell_over else WATCH_AGAIN_HINT}"
+
     def _rest(self) -> None:
         self.stop_animation()
         if self._walk is not None:
-            second = FELL_OVER if self._walk.fell_over else WATCH_AGAIN_HINT
-            self._show_status(f"{self._walk_fitness_line(self._walk)}\n{second}")
+            self._show_status(self._resting_status(self._walk))
 
     @property
     def playing(self) -> bool:
