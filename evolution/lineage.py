@@ -49,7 +49,6 @@ from evorobogami.evolution.errors import RunDirectoryError
 from evorobogami.evolution.evaluation import Evaluation
 from evorobogami.evolution.operators import VariationTrace
 from evorobogami.evolution.run_folder import LINEAGE_FILE, RunFolder, read_csv_rows, whole_number
-from evorobogami.files import decode_user_text
 from evorobogami.sim.design import allele_paths, design_from_genome
 
 LINEAGE_COLUMNS = ("id", "iteration", "parents", "operator", "origin", "fitness", "cell", "entered", "human_share",
@@ -264,14 +263,9 @@ def read_lineage_rows(run_dir: Path, *, up_to: int | None = None) -> list[dict[s
     """
     folder = RunFolder(run_dir)
     path = folder.file(LINEAGE_FILE)
-    data = folder.read_bytes(LINEAGE_FILE, what="lineage file")
-    if up_to is not None:
-        if len(data) < up_to:
-            raise RunDirectoryError(f"{path} is shorter than its checkpoint says; the run folder was changed")
-        data = data[:up_to]
-    if not data:
+    text = folder.read_appended_text(LINEAGE_FILE, what="lineage file", up_to=up_to)
+    if not text:
         return []
-    text = decode_user_text(data, where=f"lineage file {path}", error=RunDirectoryError)
     typed = []
     for line, row in read_csv_rows(text, path=path, columns=LINEAGE_COLUMNS):
         cells = dict(zip(LINEAGE_COLUMNS, row, strict=True))

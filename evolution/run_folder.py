@@ -274,6 +274,17 @@ class RunFolder:
         return read_user_bytes(self.file(name), what=what, max_bytes=max_bytes, error=RunDirectoryError,
                                root=self.path)
 
+    def read_appended_text(self, name: str, *, what: str, up_to: int | None = None) -> str:
+        """An appended file (metrics, lineage) as text, cut at the ``up_to`` bytes a checkpoint covers; a file
+        shorter than that was changed behind the run's back."""
+        data = self.read_bytes(name, what=what)
+        if up_to is not None:
+            if len(data) < up_to:
+                raise RunDirectoryError(f"{self.file(name)} is shorter than its checkpoint says; the run folder was "
+                                        "changed")
+            data = data[:up_to]
+        return decode_user_text(data, where=f"{what} {self.file(name)}", error=RunDirectoryError)
+
     def write_run(self, config: dict[str, Any]) -> None:
         self._write_json(RUN_FILE, {"format": RUN_FORMAT, "format_version": FORMAT_VERSION, "config": config})
 
@@ -370,12 +381,7 @@ class RunFolder:
     def read_metrics(self, *, up_to: int | None = None) -> dict[str, np.ndarray]:
         """``metrics.csv`` (its first ``up_to`` bytes) as one float array per column; a bad row names its line."""
         path = self.file(METRICS_FILE)
-        data = self.read_bytes(METRICS_FILE, what="metrics file")
-        if up_to is not None:
-            if len(data) < up_to:
-                raise RunDirectoryError(f"{path} is shorter than its checkpoint says; the run folder was changed")
-            data = data[:up_to]
-        text = decode_user_text(data, where=f"metrics file {path}", error=RunDirectoryError)
+        text = self.read_appended_text(METRICS_FILE, what="metrics file", up_to=up_to)
         rows = read_csv_rows(text, path=path, columns=METRIC_COLUMNS)
         values: dict[str, list[float]] = {column: [] for column in METRIC_COLUMNS}
         for line, row in rows:

@@ -202,14 +202,16 @@ def refuse_links(path: str | Path, *, root: str | Path, what: str, error: ErrorF
             raise error(_link_message(what, probe))
 
 
-def open_in_folder(path: str | Path, flags: int, *, root: str | Path, what: str, error: ErrorFactory,
+def open_in_folder(path: str | Path, flags: int, *, root: str | Path | None, what: str, error: ErrorFactory,
                    mode: int = 0o644) -> int:
-    """``os.open`` of a file of a data or run folder: no link below ``root`` followed (``error`` names it).
+    """``os.open`` of a file of a data or run folder: no link below ``root`` followed (``error`` names it);
+    with no ``root``, the file itself still may not be a link.
 
     Other failures are the ``OSError`` of ``os.open``, for the caller to word.
     """
     path = Path(path)
-    refuse_links(path, root=root, what=what, error=error)
+    if root is not None:
+        refuse_links(path, root=root, what=what, error=error)
     try:
         return os.open(path, flags | os.O_NOFOLLOW | os.O_CLOEXEC, mode)
     except OSError as exc:

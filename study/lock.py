@@ -64,10 +64,7 @@ def open_lock_file(path: Path, flags: int, *, root: Path | None) -> int:
     Shared by the session lock and the registry lock (``study.registry``).
     """
     try:
-        if root is None:
-            fd = os.open(path, flags | os.O_CLOEXEC, 0o644)
-        else:
-            fd = open_in_folder(path, flags, root=root, what="a lock file", error=StudyError)
+        fd = open_in_folder(path, flags, root=root, what="a lock file", error=StudyError)
     except IsADirectoryError as exc:
         raise StudyError(f"lock file {path} is a folder, not a file (remove it)") from exc
     except OSError as exc:

@@ -52,10 +52,7 @@ class CaptureLog:
         created = not os.path.lexists(path)
         flags = os.O_RDWR | os.O_APPEND | os.O_CREAT
         try:
-            if root is None:
-                fd = os.open(path, flags | os.O_CLOEXEC, 0o644)
-            else:
-                fd = open_in_folder(path, flags, root=root, what="the capture log", error=StudyError)
+            fd = open_in_folder(path, flags, root=root, what="the capture log", error=StudyError)
         except OSError as exc:
             raise StudyError(f"cannot open capture log {path}: {exc.strerror or exc}") from exc
         log = cls(path, fd)
