@@ -180,7 +180,7 @@ mkdir -p "$(dirname "$CONFIG")"
 if [ ! -e "$CONFIG" ]; then
   cat > "$CONFIG" <<EOF
 # EvoRobogami study config for participants over SSH (made by scripts/setup-ssh-study.sh).
-# Only the keys set here change the embedded defaults (README, "Study config"), for example:
+# Only the keys set here change the embedded defaults (docs/study/config.md), for example:
 # simulations_per_environment = 11
 # practice_time_limit_s = 600
 # seed = 2022

@@ -1,11 +1,11 @@
 """DART worlds: a function builds the robot skeleton, another the terrain, a third the world.
 
-Choices (measured, see README "Simulation choices"):
+Choices (measured, see docs/simulation.md):
 - Collision detector: ODE. DART's own detector ignores meshes, and Bullet rests
   about 5 mm high at this scale (its collision margin); ODE and FCL collide with
   the terrain mesh at the right height. Neither is faster everywhere (FCL on
   Sine, ODE on Valley and Practice); over the three task environments ODE is
-  4% faster in total (`evorobogami bench --physics`, figures in the README).
+  4% faster in total (`evorobogami bench --physics`, figures in docs/benchmarks.md).
 - Constraint solver: DART's default boxed LCP solver (Dantzig, PGS fallback).
   Promoting PGS to primary (tried: dartpy exposes no solver constructors, only
   the fallback object) stepped 4-6x slower and changed the gait's outcome.

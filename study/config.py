@@ -21,7 +21,7 @@ from evorobogami.study.errors import ConfigError
 DEFAULT_CONFIG_PATH = data_file("study.toml")
 ORDER_MODES = ("random", "latin_square")
 MAX_CONFIG_FILE_BYTES = MIB  # a config is a few KB (the consent text included); refuse more before reading it
-# The ranges a study can sensibly use (the README's config table states them): wide enough for any
+# The ranges a study can sensibly use (docs/study/config.md states them): wide enough for any
 # real study, narrow enough that a typo (an extra zero, 1e308) is refused instead of logged as the plan.
 MAX_SIMULATIONS_PER_ENVIRONMENT = 1000
 MAX_PRACTICE_TIME_LIMIT_S = 4 * 3600.0
