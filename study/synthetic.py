@@ -17,6 +17,10 @@ Run once to (re)make the shipped scripts (costs about ``11 * proposals``
 simulations per environment and participant)::
 
     .venv/bin/python -m evorobogami.study.synthetic --out data/replays --count 3 --seed 1
+
+Each participant's climb is seeded by (seed, participant ID, environment) alone,
+so ``--first 11 --count 3`` makes synthetic-11 to -13 exactly as a run of 13
+would, leaving 01-10 untouched.
 """
 
 from __future__ import annotations
@@ -193,12 +197,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m evorobogami.study.synthetic", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("data/replays"), help="folder for synthetic-NN.json")
     parser.add_argument("--count", type=int, default=3, help="how many participants (default: 3)")
+    parser.add_argument("--first", type=int, default=1, help="number of the first participant (default: 1)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--proposals", type=int, default=5, help="simulated proposals per version (default: 5)")
     parser.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default: 30)")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    for number in range(1, args.count + 1):
+    if args.first < 1 or args.count < 1:
+        parser.error("--first and --count must be at least 1")
+    for number in range(args.first, args.first + args.count):
         participant = f"synthetic-{number:02d}"
         started = time.perf_counter()
         script = generate_synthetic_script(participant, seed=args.seed, proposals=args.proposals,

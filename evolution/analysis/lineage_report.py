@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from evorobogami.evolution.analysis.tables import write_csv
+from evorobogami.evolution.analysis.tables import markdown_table, write_csv
 from evorobogami.evolution.lineage import LINEAGE_FILE
 
 
@@ -219,8 +219,7 @@ def lineage_section(groups: dict[str, list[Any]], env: str, runs_dir: Path, out:
     lines += [f"![{env} lineage](figures/{path.name})", "",
               f"*{env.title()}: the archive's mean human-ancestry share over iterations, and each condition's best "
               "elite with its ancestors (iteration, fitness; colour: share).*", "",
-              "| " + " | ".join(header) + " |", "|" + "---|" * len(header),
-              *["| " + " | ".join(row) + " |" for row in table], "",
+              markdown_table(header, table), "",
               "Human-ancestry share: the fraction of an elite's genes inherited from human seeds through the "
               "recorded crossovers (SBX weighted per gene by closeness to each parent) and mutations; mean ± std over "
               "repeats of the final archive's mean. The ancestors of each best elite are listed in "

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from evorobogami import data_file
+from evorobogami.evolution.analysis.tables import markdown_table
 from evorobogami.evolution.errors import AnalysisError
 
 PAPER_FILE = ("paper", "gecco2022.toml")
@@ -247,8 +248,7 @@ def paper_section(
         rows.append(cells)
     if rows:
         header = ["condition", "initial mean (m)", "initial best (m)", "final mean (m)", "final best (m)"]
-        lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-        lines += ["| " + " | ".join(row) + " |" for row in rows]
+        lines += [markdown_table(header, rows)]
         lines += ["", "Table 3 of the paper: the archive's mean fitness after the initial population and at the "
                       "end, and the best single fitness (mean over runs of each run's best).", ""]
     curves = {}

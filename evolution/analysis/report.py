@@ -41,7 +41,7 @@ from evorobogami.evolution.analysis.measures import (
 )
 from evorobogami.evolution.analysis.runs import RunRecord, RunSet, load_runs
 from evorobogami.evolution.analysis.stats import compare, difference_cell, matrix_markdown, symbol_cell
-from evorobogami.evolution.analysis.tables import write_csv
+from evorobogami.evolution.analysis.tables import markdown_table, write_csv
 from evorobogami.evolution.archive import QD_SCORE_OFFSET_M
 from evorobogami.evolution.errors import AnalysisError
 
@@ -67,12 +67,6 @@ def _mean_std(values: list[float], digits: int = 3) -> str:
         return "n/a"
     text = f"{np.mean(finite):.{digits}f} ± {np.std(finite):.{digits}f}"
     return text if len(finite) == len(values) else f"{text} ({len(finite)}/{len(values)})"
-
-
-def _markdown_table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(row) + " |" for row in rows]
-    return "\n".join(lines)
 
 
 def _relative(path: Path, root: Path) -> str:
@@ -150,7 +144,7 @@ class _EnvironmentSection:
                          + [_mean_std(values[m][condition]) for m in FINAL_MEASURES])
         write_csv(self.out / "tables" / f"{self.env}-summary.csv", rows, self.report.files)
         self.lines += [
-            _markdown_table(["condition", "runs", *[m.replace("_", " ") for m in FINAL_MEASURES]], table), "",
+            markdown_table(["condition", "runs", *[m.replace("_", " ") for m in FINAL_MEASURES]], table), "",
             f"Mean ± standard deviation over repeats. Fitness in metres; QD-score with offset {QD_SCORE_OFFSET_M:g} m "
             "per elite; reliability and precision against the best fitness found in each cell by any run of this "
             "environment.", "",
@@ -174,7 +168,7 @@ class _EnvironmentSection:
                 text = paper.beside(measured, paper.load_paper().milestone(kind, self.env, condition, level))
                 cells.append(text if len(reached) == total else f"{text} ({len(reached)}/{total})")
             table.append([f"{round(level * 100)}%", *cells])
-        self.lines += [_markdown_table(header, table), "", note, ""]
+        self.lines += [markdown_table(header, table), "", note, ""]
 
     def _milestones(self) -> None:
         self.coverage_reached = {c: [coverage_milestones(r) for r in rs] for c, rs in self.groups.items()}
@@ -262,7 +256,7 @@ class _EnvironmentSection:
                 row.append(self._gif(condition, record, elite))
             rows.append(row)
         header = ["condition", "fitness (m)", "run seed", "cell", "design"] + (["walk"] if gifs else [])
-        self.lines += ["### Best elites", "", _markdown_table(header, rows), "",
+        self.lines += ["### Best elites", "", markdown_table(header, rows), "",
                        "Each condition's best elite over its runs; the walk is that design simulated again for the "
                        "run's duration (simulate the design file with `evorobogami simulate`).", ""]
 
@@ -332,5 +326,5 @@ def _overview(runset: RunSet) -> str:
             iterations = ", ".join(str(i) for i in sorted({r.config.iterations for r in records}))
             rows.append([env, condition, str(len(records)), str(config.humans), cap, iterations,
                          str(config.batch_size), f"{config.duration_s:g}"])
-    return _markdown_table(["environment", "condition", "runs", "humans", "max per participant", "iterations",
+    return markdown_table(["environment", "condition", "runs", "humans", "max per participant", "iterations",
                             "batch", "simulated s"], rows)

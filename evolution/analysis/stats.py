@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 from scipy.stats import mannwhitneyu
 
+from evorobogami.evolution.analysis.tables import markdown_table
+
 ALPHA = 0.05
 SAME_TOLERANCE = 0.005
 
@@ -90,8 +92,6 @@ def matrix_markdown(
     """The paper's upper-triangular layout: rows are all conditions but the last, columns all but the first."""
     lookup = {(c.row, c.column): c for c in comparisons}
     rows, columns = list(conditions[:-1]), list(conditions[1:])
-    lines = ["| " + " | ".join([corner, *columns]) + " |", "|" + "---|" * (len(columns) + 1)]
-    for row in rows:
-        cells = [cell(lookup[(row, column)]) if (row, column) in lookup else "" for column in columns]
-        lines.append("| " + " | ".join([row, *cells]) + " |")
-    return "\n".join(lines)
+    body = [[row, *[cell(lookup[(row, column)]) if (row, column) in lookup else "" for column in columns]]
+            for row in rows]
+    return markdown_table([corner, *columns], body)

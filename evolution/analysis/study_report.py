@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from evorobogami.evolution.analysis.tables import write_csv
+from evorobogami.evolution.analysis.tables import markdown_table, write_csv
 from evorobogami.evolution.errors import AnalysisError
 from evorobogami.sim.design import Design, allele_paths, design_from_dict, get_allele
 
@@ -200,7 +200,7 @@ def design_changes(study: StudyData) -> list[dict[str, Any]]:
     return rows
 
 
-def environment_table(study: StudyData, changes: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def environmentmarkdown_table(study: StudyData, changes: list[dict[str, Any]]) -> list[dict[str, Any]]:
     rows = []
     for env in study.environments:
         sims = study.of(env)
@@ -401,11 +401,6 @@ def _num(value: float, digits: int = 3) -> str:
     return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
 
 
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
-
-
 def build_study_report(
     data_dir: str | Path, out_dir: str | Path, *, runs_dir: str | Path | None = None, exclude_synthetic: bool = False
 ) -> StudyReport:
@@ -425,9 +420,9 @@ def build_study_report(
 
     changes = design_changes(study)
     environments = study.environments
-    table = environment_table(study, changes)
+    table = environmentmarkdown_table(study, changes)
     write_csv(out / "tables" / "environments.csv", table, report.files)
-    lines += ["## Designs per environment", "", _table(
+    lines += ["## Designs per environment", "", markdown_table(
         ["env", "participants", "simulations", "unique designs", "failed", "mean fitness (m)", "best fitness (m)",
          "time in env (s)", "design time per update (s)"],
         [[r["env"], f"{r['participants']}" + (f" ({r['synthetic_participants']}*)" if r["synthetic_participants"]
@@ -461,7 +456,7 @@ def build_study_report(
     report.files.append(path)
     updates = sorted({r["update"] for r in summary})
     lines += ["## How much each update changed the design", "", f"![design change](figures/{path.name})", "",
-              _table(["update", *[f"{env} alleles / L1" for env in environments]],
+              markdown_table(["update", *[f"{env} alleles / L1" for env in environments]],
                      [[str(u), *[next((f"{r['mean_alleles_changed']:.1f} / {r['mean_genome_l1']:.2f}"
                                        for r in summary if r["env"] == env and r["update"] == u), "n/a")
                                  for env in environments]] for u in updates]), "",
@@ -489,7 +484,7 @@ def build_study_report(
                              *[_num(row.get(f"{c}_{k}", math.nan)) for c in conditions for k in ("initial", "final")],
                              "n/a" if not math.isfinite(row["human_over_final_h0"])
                              else f"{100 * row['human_over_final_h0']:.2f}%"])
-            lines += ["## Human designs against evolution", "", _table(header, body), "",
+            lines += ["## Human designs against evolution", "", markdown_table(header, body), "",
                       f"Runs: `{runs_dir}`. Mean fitness (m) of the unique human designs, and of each condition's "
                       "archive after the initial population (I, iteration 0) and at the end (F), mean over repeats; "
                       "(B) rows: the best human design, and the mean over repeats of the archive's best. Human / "

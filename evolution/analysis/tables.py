@@ -1,8 +1,9 @@
-"""The reports' CSV tables: one writer for the run report, the study report and the lineage section."""
+"""The reports' tables: one CSV writer and one Markdown writer for every report and section."""
 
 from __future__ import annotations
 
 import csv
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -15,3 +16,9 @@ def write_csv(path: Path, rows: list[dict[str, Any]], files: list[Path]) -> None
         writer.writeheader()
         writer.writerows(rows)
     files.append(path)
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A GitHub-flavoured Markdown table (cells already formatted as text)."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
