@@ -76,13 +76,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     analyze.add_argument("--skip-iterations", type=int, dest="skip_iterations",
                          help="iterations ignored by the fitness milestones (the initial dip; default: 25 per 2000)")
     analyze.add_argument("--no-gifs", action="store_true", help="do not re-simulate and animate the best elites")
+    analyze.add_argument("--data", metavar="STUDY", help="a study's data folder: adds design-space.md, where the "
+                         "participants' designs and the final archives go on the feature map")
     analyze.set_defaults(handler=run_analyze)
 
     study = subparsers.add_parser("analyze-study", help="report on a study's data folder: the paper's human-data "
                                   "figures and tables (fitness per update, design change, maps, Table 3 with --runs)")
     study.add_argument("--data", required=True, help="the study's data folder")
     study.add_argument("--out", required=True, help="report folder (report.md, figures/, tables/)")
-    study.add_argument("--runs", help="folder of runs: adds the human / initial / final fitness table")
+    study.add_argument("--runs", help="folder of runs: adds the human / initial / final fitness table and where "
+                       "humans and evolution go on the feature map")
     study.add_argument("--exclude-synthetic", action="store_true", help="leave out synthetic participants")
     study.set_defaults(handler=run_analyze_study)
 
@@ -173,7 +176,8 @@ def run_experiment(args: argparse.Namespace) -> int:
 def run_analyze(args: argparse.Namespace) -> int:
     from evorobogami.evolution.analysis.report import build_report
 
-    report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs)
+    report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs,
+                          study_dir=args.data)
     print(f"analyze: {report.runs} runs, {len(report.files)} files; report in {report.report_path}")
     for note in report.notes:
         print(f"note: {note}")

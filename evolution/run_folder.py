@@ -254,6 +254,14 @@ class RunFolder:
             raise RunDirectoryError(f"{path}: not a final archive")
         return document
 
+    def read_seeds(self) -> dict[str, Any]:
+        """``seeds.json``: the initial population, human designs first, each with its origin."""
+        path = self.file(SEEDS_FILE)
+        document = read_user_json(path, what="seeds file", max_bytes=MAX_LARGE_FILE_BYTES, error=RunDirectoryError)
+        if not isinstance(document, dict) or not isinstance(document.get("population"), list):
+            raise RunDirectoryError(f"{path}: not a seeds file (no 'population' list)")
+        return document
+
     def read_metrics(self) -> dict[str, np.ndarray]:
         """``metrics.csv`` as one float array per column."""
         path = self.file(METRICS_FILE)

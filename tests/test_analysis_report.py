@@ -173,3 +173,101 @@ def test_analyze_cli_and_its_errors(report, tmp_path: Path, capsys):
     assert "holds no finished runs" in capsys.readouterr().err
     with pytest.raises(AnalysisError, match="does not exist"):
         build_report(tmp_path / "missing", tmp_path / "r")
+
+
+def _coverage_run(condition: str, reach: dict[float, int], seed: int, iterations: int = 10) -> RunRecord:
+    """A run whose coverage first reaches each level at the given iteration (test input, not results)."""
+    coverage = np.zeros(iterations + 1)
+    for level, iteration in sorted(reach.items()):
+        coverage[iteration:] = np.maximum(coverage[iteration:], level)
+    humans = int(condition[1:])
+    config = RunConfig(env="sine", seed=seed, iterations=iterations, humans=humans,
+                       designs="d.json" if humans else None, condition=condition)
+    metrics = {"iteration": np.arange(iterations + 1, dtype=float), "coverage": coverage,
+               "mean_fitness": np.linspace(0, 1, iterations + 1), "best_fitness": np.linspace(1, 2, iterations + 1)}
+    return RunRecord(path=Path("."), config=config, metrics=metrics, archive={"elites": []}, grid=_grid({}))
+
+
+def test_seeded_conditions_against_h0_in_words_beside_the_paper():
+    from scipy.stats import mannwhitneyu
+
+    from evorobogami.evolution.analysis.paper import load_paper
+    from evorobogami.evolution.analysis.seeding_effect import early_fitness, milestone_effects, smallest_p_value
+
+    groups = {
+        "H0": [_coverage_run("H0", {0.3: 1, 0.5: 3}, 1), _coverage_run("H0", {0.3: 2, 0.5: 4}, 2)],
+        "H30": [_coverage_run("H30", {0.3: 1, 0.5: 6}, 3), _coverage_run("H30", {0.3: 1, 0.5: 8}, 4)],
+        "H15": [_coverage_run("H15", {0.3: 3, 0.5: 2}, 5), _coverage_run("H15", {0.3: 2}, 6)],
+    }
+    effects = {(e.condition, e.level): e for e in milestone_effects("sine", groups, load_paper(), levels=(0.3, 0.5))}
+    later = effects[("H30", 0.5)]
+    assert (later.baseline_mean, later.condition_mean, later.difference, later.symbol) == (3.5, 7.0, 3.5, "+")
+    assert later.p_value == pytest.approx(mannwhitneyu([6, 8], [3, 4], alternative="two-sided").pvalue)
+    assert not later.significant and later.p_value == pytest.approx(smallest_p_value(2, 2)) == pytest.approx(1 / 3)
+    assert (later.paper_baseline, later.paper_condition, later.agrees_with_paper) == (15.5, 34.1, True)
+    assert later.sentence().startswith("H30 reaches 50% later than H0 in the Sine (+3.5 iterations, p = 0.33)")
+    assert later.sentence().endswith("as in the paper (H0 15.5, H30 34.1)")
+    earlier = effects[("H30", 0.3)]
+    assert earlier.symbol == "-" and earlier.agrees_with_paper is False  # paper: H0 6.9, H30 11.1
+    assert "H30 reaches 30% earlier than H0 in the Sine" in earlier.sentence()
+    assert "unlike the paper" in earlier.sentence()
+    partial = effects[("H15", 0.5)]  # one H15 run never reached 50%: its mean is over the other, and it says so
+    assert (partial.condition_reached, partial.condition_runs, partial.condition_mean) == (1, 2, 2.0)
+    assert "1 of 2 H15 runs did not reach it" in partial.sentence()
+    assert smallest_p_value(10, 10) < 0.05 < smallest_p_value(3, 3)
+
+    rows = {(r.condition, r.iteration): r for r in early_fitness("sine", groups)}
+    assert set(rows) == {(c, i) for c in groups for i in (0, 2)}  # the initial population and a quarter of 10
+    assert rows[("H30", 2)].mean_fitness == pytest.approx(0.2) and rows[("H30", 0)].best_fitness == 1.0
+    assert math.isnan(rows[("H0", 0)].p_mean_vs_baseline) and rows[("H30", 0)].p_mean_vs_baseline == 1.0
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path, encoding="utf-8", newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_report_compares_each_seeded_condition_with_h0_from_the_run_folders(report):
+    import json
+
+    from scipy.stats import mannwhitneyu
+
+    _, out = report
+    runs = out.parent / "runs"
+    effects = _rows(out / "tables" / "ground-seeding-effect.csv")
+    assert [(r["condition"], r["level"]) for r in effects] == [
+        (c, f"{level}%") for c in ("H2", "H4") for level in (30, 40, 50, 60, 70, 80, 90)]
+
+    def reached(condition: str, level: float) -> list[float]:
+        found = []
+        for rep in ("rep-01", "rep-02"):
+            rows = _rows(runs / "ground" / condition / rep / "metrics.csv")
+            hits = [float(r["iteration"]) for r in rows if float(r["coverage"]) >= level - 1e-12]
+            found += hits[:1]
+        return found
+
+    for row in effects:
+        level = int(row["level"][:-1]) / 100
+        h0, mine = reached("H0", level), reached(row["condition"], level)
+        assert (int(row["baseline_reached"]), int(row["condition_reached"])) == (len(h0), len(mine))
+        if h0 and mine:
+            assert float(row["difference"]) == pytest.approx(np.mean(mine) - np.mean(h0))
+            assert float(row["p_value"]) == pytest.approx(mannwhitneyu(mine, h0, alternative="two-sided").pvalue)
+        assert row["paper_baseline"] == ""  # the paper ran no H2 or H4
+    seeds = {r["condition"]: r for r in _rows(out / "tables" / "ground-seeds.csv")}
+    for condition, humans in (("H2", 2), ("H4", 4)):
+        population = json.loads((runs / "ground" / condition / "rep-01" / "seeds.json").read_text())["population"]
+        lineage = _rows(runs / "ground" / condition / "rep-01" / "lineage.csv")[:humans]
+        assert [p["origin"] for p in population[:humans]] == ["human"] * humans
+        row = seeds[condition]
+        assert int(row["seeds"]) == int(row["distinct_genomes"]) == humans
+        assert int(row["participants"]) == len({p["participant"] for p in population[:humans]})
+        assert int(row["cells"]) == len({r["cell"] for r in lineage})
+        assert float(row["seed_mean_fitness"]) == pytest.approx(np.mean([float(r["fitness"]) for r in lineage]))
+        randoms = [float(r["fitness"]) for rep in ("rep-01", "rep-02")
+                   for r in _rows(runs / "ground" / "H0" / rep / "lineage.csv")
+                   if r["iteration"] == "0"]
+        assert int(row["random_designs"]) == 12 and float(row["random_best_fitness"]) == max(randoms)
+    text = (out / "report.md").read_text()
+    assert "## Human seeds against H0, all environments" in text and "### Human seeds against H0" in text
+    assert "H2 reaches 50%" in text or "cannot be compared at 50%" in text

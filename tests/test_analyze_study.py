@@ -14,7 +14,7 @@ from evorobogami.cli import main
 from evorobogami.evolution.analysis.study_report import alleles_changed, build_study_report
 from evorobogami.evolution.run import RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import RunFolder
-from evorobogami.sim.design import neutral_design, set_allele
+from evorobogami.sim.design import design_from_dict, neutral_design, set_allele
 from evorobogami.study.config import load_config
 from evorobogami.study.export import export_dataset, write_dataset
 from evorobogami.study.log import read_events
@@ -150,3 +150,76 @@ def test_exclude_synthetic_and_the_table_against_runs(study: Path, tmp_path: Pat
     assert "Excluded as synthetic" in text and "G(B)" in text and "H3 I" in text
     assert "the study 0.3 s" in text  # the simulated time of both, side by side
     assert main(["analyze-study", "--data", str(tmp_path / "nowhere"), "--out", str(out)]) == 2
+
+
+def _hand_cell(design: dict) -> tuple[int, int]:
+    """The archive cell of a design, by hand: 20 equal bins of each normalised feature (pyribs adds 1e-6)."""
+    from evorobogami.sim.morphology import features
+
+    return tuple(min(int(20 * value + 1e-6), 19) for value in features(design_from_dict(design)))  # type: ignore[return-value]
+
+
+@pytest.fixture(scope="module")
+def tiny_campaign(study: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Ground only: H0 and H3 (seeded from the study's export), 2 iterations of 4 children, 0.3 s walks."""
+    folder = tmp_path_factory.mktemp("space")
+    designs = folder / "designs.json"
+    write_dataset(export_dataset(study), designs)
+    for humans, label in ((0, "H0"), (3, "H3")):
+        for seed in (1, 2):
+            config = RunConfig(env="ground", seed=seed, iterations=2, batch_size=4, initial_population=6,
+                               humans=humans, designs=str(designs) if humans else None, duration_s=0.3,
+                               condition=label)
+            run_map_elites(config, folder / "runs" / label / f"rep-{seed}")
+    return folder / "runs"
+
+
+def test_where_humans_and_evolution_go_matches_a_hand_count(study: Path, tiny_campaign: Path, tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    assert main(["analyze-study", "--data", str(study), "--out", str(out), "--runs", str(tiny_campaign)]) == 0
+    # By hand: the cells of every logged ground design with a fitness, and of every final elite.
+    human: dict[tuple[int, int], float] = {}
+    for (_participant, env), events in _logged(study).items():
+        for event in events:
+            fitness = event["result"]["fitness"]
+            if env == "ground" and fitness is not None:
+                cell = _hand_cell(event["design"])
+                human[cell] = max(human.get(cell, -math.inf), fitness)
+    assert human
+    rows = {r["condition"]: r for r in _csv(out / "tables" / "design-space.csv")}
+    assert set(rows) == {"H0", "H3"}
+    for label, row in rows.items():
+        evolved: dict[tuple[int, int], float] = {}
+        for run in sorted((tiny_campaign / label).iterdir()):
+            for elite in json.loads((run / "archive.json").read_text())["elites"]:
+                cell = tuple(elite["cell"])
+                evolved[cell] = max(evolved.get(cell, -math.inf), elite["fitness"])
+        shared = set(human) & set(evolved)
+        assert row["env"] == "ground" and int(row["runs"]) == 2
+        assert int(row["human_cells"]) == len(human) and int(row["evolution_cells"]) == len(evolved)
+        assert int(row["only_humans"]) == len(set(human) - set(evolved))
+        assert int(row["only_evolution"]) == len(set(evolved) - set(human))
+        assert int(row["both"]) == len(shared)
+        assert int(row["humans_better"]) == sum(human[c] > evolved[c] for c in shared)
+        if shared:
+            assert float(row["human_mean_best_shared"]) == pytest.approx(np.mean([human[c] for c in shared]))
+            assert float(row["evolution_mean_best_shared"]) == pytest.approx(np.mean([evolved[c] for c in shared]))
+    # H3's initial population holds 3 of the humans' designs, so it shares at least one cell with them.
+    assert int(rows["H3"]["both"]) >= 1
+    cells = _csv(out / "tables" / "design-space-cells.csv")
+    assert {(r["condition"], r["kind"]) for r in cells} <= {(c, k) for c in ("H0", "H3")
+                                                             for k in ("only humans", "only evolution", "both")}
+    assert sum(r["condition"] == "H3" and r["kind"] == "both" for r in cells) == int(rows["H3"]["both"])
+    text = (out / "report.md").read_text(encoding="utf-8")
+    assert "## Where humans and evolution go" in text and "figures/design-space.png" in text
+    assert "sine: no finished runs" in text  # only Ground was run
+    assert (out / "figures" / "design-space.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    # analyze links to the same section when given the study folder.
+    runs_report = tmp_path / "runs-report"
+    assert main(["analyze", str(tiny_campaign), "--out", str(runs_report), "--no-gifs", "--data", str(study)]) == 0
+    linked = (runs_report / "report.md").read_text(encoding="utf-8")
+    assert "[design-space.md](design-space.md)" in linked
+    assert "## Where humans and evolution go" in (runs_report / "design-space.md").read_text(encoding="utf-8")
+    assert _csv(runs_report / "tables" / "design-space.csv") == _csv(out / "tables" / "design-space.csv")
+    assert main(["analyze", str(tiny_campaign), "--out", str(tmp_path / "r"), "--data", str(tmp_path / "no")]) == 2

@@ -133,3 +133,25 @@ def test_bad_configs_name_the_key(tmp_path: Path, capsys, change, message):
     assert cli_main(["experiment", str(path), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("evorobogami experiment: error:") and "\n" not in err
+
+
+def test_the_seeding_conditions_campaign_reuses_the_replications_h0_runs_and_can_seed_every_condition():
+    from evorobogami.evolution.seeding import load_designs, select_humans
+
+    conditions = load_campaign(REPO / "data/experiments/conditions.toml")
+    replication = load_campaign(REPO / "data/experiments/replication.toml")
+    assert [(c.name, c.humans, c.max_per_participant) for c in conditions.conditions] == [
+        ("H0", 0, None), ("H15", 15, 2), ("H30", 30, 3)]
+    assert (conditions.repeats, conditions.iterations, conditions.batch_size, conditions.initial_population,
+            conditions.duration_s, conditions.seed) == (2, 40, 30, 30, 30.0, 2022)
+    assert conditions.environments == ("ground", "sine", "valley")
+    for env in conditions.environments:
+        for repeat in (1, 2):  # the same H0 runs as the replication's repeats 1-2
+            assert conditions.run_seed(env, "H0", repeat) == replication.run_seed(env, "H0", repeat)
+    designs = load_designs(conditions.designs)
+    for env in conditions.environments:
+        for condition in conditions.conditions[1:]:
+            chosen = select_humans(designs, env, condition.humans, condition.max_per_participant)
+            assert len(chosen) == condition.humans
+            assert max(sum(d.participant == p for d in chosen) for p in {d.participant for d in chosen}) <= (
+                condition.max_per_participant)

@@ -180,3 +180,31 @@ def test_unreadable_files(tmp_path: Path):
     empty.mkdir()
     with pytest.raises(SeedDatasetError, match=r"holds no \.json design files"):
         load_designs(empty)
+
+
+def test_the_shipped_synthetic_cohort_is_the_papers_13_and_holds_the_shipped_scripts_designs():
+    """The dataset's synthetic-01..03 designs are those the shipped replay scripts build, step by step."""
+    from evorobogami import data_file
+    from evorobogami.study.replay import apply_step_to_design, load_replay_script
+
+    dataset = json.loads(data_file("experiments", "synthetic-designs.json").read_text(encoding="utf-8"))
+    for env, records in dataset["environments"].items():
+        participants = sorted({r["participant"] for r in records})
+        assert participants == [f"synthetic-{n:02d}" for n in range(1, 14)], env
+        assert all(r["synthetic"] for r in records)
+        assert dataset["summary"][env] == {"participants": 13, "simulations": 143, "unique_designs": len(records)}
+        # The paper's H30 takes 30 designs at most 3 a person: 13 people make it possible everywhere.
+        assert len(select_humans(load_designs(data_file("experiments", "synthetic-designs.json")), env, 30, 3)) == 30
+    for number in (1, 2, 3):
+        script = load_replay_script(data_file("replays", f"synthetic-{number:02d}.json"))
+        for env, steps in script.environments.items():
+            design, saved = neutral_design(), []
+            for step in steps:
+                design = apply_step_to_design(step, design, saved)
+                if step.kind == "simulate":
+                    saved.append(design)
+            exported = [json.dumps(r["design"], sort_keys=True) for r in dataset["environments"][env]
+                        if r["participant"] == script.participant]
+            assert len(exported) == len(set(exported))  # the export keeps each design once
+            assert set(exported) == {json.dumps(design_to_dict(d), sort_keys=True) for d in saved}, (
+                script.participant, env)

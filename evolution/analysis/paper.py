@@ -164,12 +164,15 @@ def setting_differences(
 
 
 def plot_coverage_against_paper(
-    curves: Mapping[str, np.ndarray], paper: PaperFigures, env: str, path: Path
+    curves: Mapping[str, np.ndarray], paper: PaperFigures, env: str, path: Path, *,
+    spreads: Mapping[str, np.ndarray] | None = None, runs: Mapping[str, int] | None = None,
 ) -> bool:
     """Mean measured coverage per iteration for each condition, with the paper's milestones as points.
 
-    ``curves[condition]`` is the mean coverage (0-1) at iterations 0, 1, ...
-    Returns False (and draws nothing) when the paper has no coverage
+    ``curves[condition]`` is the mean coverage (0-1) at iterations 0, 1, ...;
+    ``spreads[condition]`` (optional) its standard deviation over the runs,
+    drawn as a band; ``runs[condition]`` (optional) the number of runs, named
+    in the legend. Returns False (and draws nothing) when the paper has no coverage
     milestones for any of these conditions in ``env``.
     """
     paper_conditions = [c for c in curves if paper.milestones["coverage"].get(env, {}).get(c)]
@@ -185,7 +188,12 @@ def plot_coverage_against_paper(
     longest = max(len(curve) for curve in curves.values())
     for index, (condition, curve) in enumerate(curves.items()):
         colour = colours[index % len(colours)]
-        axes.plot(np.arange(len(curve)), np.asarray(curve) * 100, color=colour, label=f"{condition} (measured)")
+        count = f", n={runs[condition]}" if runs and condition in runs else ""
+        iterations_axis = np.arange(len(curve))
+        axes.plot(iterations_axis, np.asarray(curve) * 100, color=colour, label=f"{condition} (measured{count})")
+        if spreads is not None and condition in spreads:
+            low, high = (np.asarray(curve) + sign * np.asarray(spreads[condition]) for sign in (-1, 1))
+            axes.fill_between(iterations_axis, low * 100, high * 100, color=colour, alpha=0.15, linewidth=0)
         reached = paper.milestones["coverage"].get(env, {}).get(condition, {})
         if reached:
             iterations = [it for it in reached.values()]
@@ -251,12 +259,14 @@ def paper_section(
         lines += [markdown_table(header, rows)]
         lines += ["", "Table 3 of the paper: the archive's mean fitness after the initial population and at the "
                       "end, and the best single fitness (mean over runs of each run's best).", ""]
-    curves = {}
+    curves, spreads = {}, {}
     for condition in groups:
         shortest = min(len(r.metrics["coverage"]) for r in groups[condition])
-        curves[condition] = np.mean([np.asarray(r.metrics["coverage"][:shortest]) for r in groups[condition]], axis=0)
-    if plot_coverage_against_paper(curves, paper, env, figure_path):
-        caption = (f"{env.title()}: mean coverage per iteration of each condition (lines) and the iterations at "
-                   "which the paper's runs reached 30-90% coverage (circles).")
+        stacked = np.array([np.asarray(r.metrics["coverage"][:shortest]) for r in groups[condition]])
+        curves[condition], spreads[condition] = stacked.mean(axis=0), stacked.std(axis=0)
+    if plot_coverage_against_paper(curves, paper, env, figure_path, spreads=spreads,
+                                   runs={c: len(groups[c]) for c in groups}):
+        caption = (f"{env.title()}: mean coverage per iteration of each condition (lines; band: ±1 std over its n "
+                   "runs) and the iterations at which the paper's runs reached 30-90% coverage (circles).")
         lines += [f"![{caption}]({figure_link})", "", f"*{caption}*", ""]
     return lines

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -92,5 +92,49 @@ def plot_heatmaps(grids: dict[str, np.ndarray], titles: dict[str, str], env: str
     if image is not None:
         figure.colorbar(image, ax=axes[0].tolist(), label="fitness (m)")
     figure.suptitle(f"{env.title()}: archive maps")
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+
+
+REGION_COLOURS = {"only humans": "tab:orange", "only evolution": "tab:blue", "both": "tab:purple"}
+
+
+def plot_regions(kinds: Mapping[str, Mapping[str, Mapping[tuple[int, int], str]]], path: Path) -> None:
+    """Who reached each cell: ``kinds[env][condition][cell]`` is "only humans", "only evolution" or "both".
+
+    One row per environment, one column per condition; x body length, y leg-length spread (cm).
+    """
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    from evorobogami.evolution.archive import ARCHIVE_DIMS
+
+    envs = list(kinds)
+    conditions = list(dict.fromkeys(c for env in envs for c in kinds[env]))
+    (x_lo, x_hi), (y_lo, y_hi) = FEATURE_RANGES_CM
+    order = list(REGION_COLOURS)
+    colours = ListedColormap([REGION_COLOURS[k] for k in order])
+    figure, axes = plt.subplots(len(envs), len(conditions), figsize=(3.4 * len(conditions) + 0.4, 3.1 * len(envs)),
+                                constrained_layout=True, squeeze=False)
+    for row, env in enumerate(envs):
+        for column, condition in enumerate(conditions):
+            axis = axes[row][column]
+            grid = np.full(ARCHIVE_DIMS, np.nan)
+            cells = kinds[env].get(condition, {})
+            for (i, j), kind in cells.items():
+                grid[i, j] = order.index(kind)
+            axis.imshow(np.ma.masked_invalid(grid.T), origin="lower", extent=(x_lo, x_hi, y_lo, y_hi), aspect="auto",
+                        cmap=colours, vmin=-0.5, vmax=len(order) - 0.5, interpolation="nearest")
+            counts = {k: sum(v == k for v in cells.values()) for k in order}
+            axis.set_title(f"{env.title()}, {condition}: " + " / ".join(str(counts[k]) for k in order),
+                           fontsize="small")
+            axis.set_xlabel("body length (cm)", fontsize="small")
+            axis.set_ylabel("leg length std (cm)", fontsize="small")
+            axis.grid(alpha=0.2)
+    figure.legend(handles=[Patch(color=REGION_COLOURS[k], label=k) for k in order], loc="outside lower center",
+                  ncol=3, fontsize="small")
+    figure.suptitle("Cells reached by the participants' designs and by the final archives "
+                    "(title: only humans / only evolution / both)", fontsize="medium")
+    path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=DPI)
     plt.close(figure)

@@ -15,7 +15,14 @@ design, to simulate or render again) and, unless ``gifs=False``,
 for conditions the paper ran, its published value and the ratio beside each
 measured milestone, a "Beside the paper" table (Table 3) and
 ``figures/ENV-coverage-vs-paper.png`` (analysis/paper.py); and ``report.md``
-tying them together.
+tying them together. Where an environment has H0 and seeded conditions, "Human
+seeds against H0" (analysis/seeding_effect.py: each condition's coverage
+milestones against H0's with a Mann-Whitney test and the direction of the
+effect beside the paper's, the early fitness, what the seeds are;
+``tables/ENV-seeding-effect.csv``, ``ENV-early-fitness.csv``,
+``ENV-seeds.csv``). With ``study_dir`` (``analyze --data STUDY``),
+``design-space.md``: where the participants' designs and the final archives
+go on the feature map (analysis/design_space.py), linked from the report.
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ from evorobogami.evolution.analysis.measures import (
     fitness_milestones,
 )
 from evorobogami.evolution.analysis.runs import RunRecord, RunSet, load_runs
+from evorobogami.evolution.analysis.seeding_effect import MilestoneEffect, effect_table, seeding_section
 from evorobogami.evolution.analysis.stats import compare, difference_cell, matrix_markdown, symbol_cell
 from evorobogami.evolution.analysis.tables import markdown_table, write_csv
 from evorobogami.evolution.archive import QD_SCORE_OFFSET_M
@@ -84,6 +92,7 @@ class _EnvironmentSection:
         self.records = [r for records in self.groups.values() for r in records]
         self.best = best_per_cell(r.grid for r in self.records)
         self.skip = skip
+        self.effects: list[MilestoneEffect] = []
         self.lines: list[str] = [f"## {env.title()}", ""]
 
     def measures(self) -> dict[str, dict[str, list[float]]]:
@@ -108,6 +117,7 @@ class _EnvironmentSection:
         self._summary(values)
         self._milestones()
         self._paper(figures)
+        self._seeding()
         self._tests(values)
         self._maps(values, figures)
         self._best_elites(gifs)
@@ -199,6 +209,11 @@ class _EnvironmentSection:
             self.report.files.append(path)
         self.lines += lines
 
+    def _seeding(self) -> None:
+        lines, effects = seeding_section(self.env, self.groups, self.out / "tables", self.report.files)
+        self.effects += effects
+        self.lines += lines
+
     def _tests(self, values: dict[str, dict[str, list[float]]]) -> None:
         if len(self.conditions) < 2:
             self.lines += ["Only one condition: no pairwise tests.", ""]
@@ -282,7 +297,8 @@ class _EnvironmentSection:
 
 
 def build_report(
-    runs_dir: str | Path, out_dir: str | Path, *, skip_iterations: int | None = None, gifs: bool = True
+    runs_dir: str | Path, out_dir: str | Path, *, skip_iterations: int | None = None, gifs: bool = True,
+    study_dir: str | Path | None = None,
 ) -> Report:
     """Analyse every finished run under ``runs_dir`` into ``out_dir`` (see the module docstring)."""
     if skip_iterations is not None and skip_iterations < 0:
@@ -299,11 +315,17 @@ def build_report(
     if runset.incomplete:
         report.notes.append(f"{len(runset.incomplete)} unfinished runs left out (e.g. {runset.incomplete[0]})")
     lines = ["# EvoRobogami MAP-Elites report", "", f"Runs folder: `{runs_dir}`.", "", _overview(runset), ""]
+    sections: list[str] = []
+    effects: list[MilestoneEffect] = []
     for env in runset.environments:
         section = _EnvironmentSection(runset, env, out, skip_iterations, report)
-        lines += section.write(gifs)
+        sections += section.write(gifs)
+        effects += section.effects
         # evolution/analysis/lineage_report.py: human-ancestry share, human ancestors, the best elite's family tree
-        lines += lineage_section(section.groups, env, runs_dir, out, report.files, report.notes)
+        sections += lineage_section(section.groups, env, runs_dir, out, report.files, report.notes)
+    lines += _effects_overview(effects) + sections
+    if study_dir is not None:
+        lines += _design_space(runset, Path(study_dir), out, report)
     lengths = {(r.env, r.condition): set() for r in runset.records}
     for r in runset.records:
         lengths[(r.env, r.condition)].add(len(r.metrics["iteration"]))
@@ -315,6 +337,43 @@ def build_report(
     report.report_path.write_text("\n".join(lines), encoding="utf-8")
     report.files.append(report.report_path)
     return report
+
+
+OVERVIEW_LEVELS = (0.3, 0.5, 0.7)
+
+
+def _effects_overview(effects: list[MilestoneEffect]) -> list[str]:
+    """Every environment's seeded conditions against H0 at three milestones, in one table (details per section)."""
+    shown = [e for e in effects if any(math.isclose(e.level, level) for level in OVERVIEW_LEVELS)]
+    if not shown:
+        return []
+    return ["## Human seeds against H0, all environments", "",
+            effect_table(shown, with_env=True), "",
+            "Mean iteration at which the runs first reached the coverage ((k/n): only k of n runs reached it), "
+            "condition minus H0, the two-sided Mann-Whitney U p over the runs that reached it, the paper's mean "
+            "iterations and whether the direction matches the paper's. Each environment's section has every "
+            "milestone, the early fitness and what the seeds are.", ""]
+
+
+DESIGN_SPACE_FILE = "design-space.md"
+
+
+def _design_space(runset: RunSet, study_dir: Path, out: Path, report: Report) -> list[str]:
+    """Write the study's "Where humans and evolution go" section beside the report; the lines linking to it."""
+    from evorobogami.evolution.analysis.design_space import design_space_section
+    from evorobogami.evolution.analysis.study_report import load_study
+
+    study = load_study(study_dir)
+    section = design_space_section(study, runset, out, report.files, report.notes, heading="#")
+    if not section:
+        return []
+    path = out / DESIGN_SPACE_FILE
+    path.write_text("\n".join([*section, f"Study data folder: `{study_dir}`.", ""]), encoding="utf-8")
+    report.files.append(path)
+    return ["## Where humans and evolution go", "",
+            f"The designs of the study in `{study_dir}` against these runs' final archives, cell by cell (only "
+            f"humans, only evolution, both; the fitness in the shared cells): [{DESIGN_SPACE_FILE}]"
+            f"({DESIGN_SPACE_FILE}), its table `tables/design-space.csv` and figure `figures/design-space.png`.", ""]
 
 
 def _overview(runset: RunSet) -> str:

@@ -25,7 +25,11 @@ From a study's data folder (the participants' capture logs, read through
   and H25" for every condition of the runs: the archive's mean fitness after
   the initial population (iteration 0) and at the end, mean over repeats, the
   best-fitness (B) rows (human best; mean over repeats of the archive's best),
-  and "Human / Final H0".
+  and "Human / Final H0"; and "Where humans and evolution go"
+  (``analysis/design_space.py``): per environment and condition the cells
+  only the participants' designs reached, only the final archives, and both,
+  the fitness in the shared cells (``tables/design-space.csv``, one row per
+  cell in ``tables/design-space-cells.csv``) and ``figures/design-space.png``.
 
 Synthetic participants are marked everywhere and left out with
 ``exclude_synthetic``. ``report.md`` ties it together.
@@ -37,13 +41,16 @@ import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from evorobogami.evolution.analysis.tables import markdown_table, write_csv
 from evorobogami.evolution.errors import AnalysisError
 from evorobogami.sim.design import Design, allele_paths, design_from_dict, get_allele
+
+if TYPE_CHECKING:
+    from evorobogami.evolution.analysis.runs import RunSet
 
 REPORT_FILE = "report.md"
 VERSIONS = 11  # the first design and 10 updates, the paper's budget
@@ -253,11 +260,9 @@ def human_cells(study: StudyData, env: str, *, unique_only: bool) -> list[tuple[
     return [(cell_of(int(index)), fitness) for index, (_d, fitness) in zip(indices, designs, strict=True)]
 
 
-def human_vs_evolution(study: StudyData, runs_dir: str | Path) -> tuple[list[dict[str, Any]], list[str], list[str]]:
+def human_vs_evolution(study: StudyData, runset: RunSet) -> tuple[list[dict[str, Any]], list[str], list[str]]:
     """The paper's Table 3 rows (one mean row and one best row per environment), the conditions, and notes."""
-    from evorobogami.evolution.analysis.runs import load_runs
-
-    runset = load_runs(runs_dir)
+    runs_dir = runset.runs_dir
     rows, notes = [], []
     conditions: list[str] = []
     for env in study.environments:
@@ -472,7 +477,11 @@ def build_study_report(
               "(every simulation), one colour per environment.*", ""]
 
     if runs_dir is not None:
-        rows, conditions, notes = human_vs_evolution(study, runs_dir)
+        from evorobogami.evolution.analysis.design_space import design_space_section
+        from evorobogami.evolution.analysis.runs import load_runs
+
+        runset = load_runs(runs_dir)
+        rows, conditions, notes = human_vs_evolution(study, runset)
         report.notes += notes
         if rows:
             write_csv(out / "tables" / "human-vs-evolution.csv", rows, report.files)
@@ -492,6 +501,7 @@ def build_study_report(
                       f"simulated {rows[0]['run_duration_s']} s per evaluation, the study "
                       f"{', '.join(f'{d:g}' for d in sorted(study.durations_s)) or 'an unrecorded'} s: fitness "
                       "grows with the simulated time, so compare like with like.", ""]
+        lines += design_space_section(study, runset, out, report.files, report.notes)
     if report.notes:
         lines += ["## Notes", "", *[f"- {note}" for note in report.notes], ""]
     report.report_path.write_text("\n".join(lines), encoding="utf-8")

@@ -1,0 +1,200 @@
+"""Where humans and evolution go: the feature-map cells of the participants' designs against the final archives'.
+
+The paper's open question: "are there regions that humans can reach that
+evolution struggles with, or vice versa?" Per environment, on the runs' own
+20 x 20 grid and features (``sim.morphology.features`` placed by the archive
+of ``evolution.archive``, as ``study_report.human_cells`` does):
+
+- human cells: the cells of the participants' simulated designs that have a
+  fitness (a failed simulation is not a robot an archive could hold: evolution
+  discards failed evaluations too), with the best fitness per cell;
+- evolution cells, per condition: the cells its final archives fill, the union
+  over its repeats, with the best fitness per cell over them;
+- each cell is "only humans", "only evolution" or "both"; in the shared cells
+  the humans' best fitness against evolution's.
+
+Cells come from the designs' shapes alone (the features do not depend on the
+simulation), so they compare across any simulated duration; the fitness in a
+shared cell compares only when the study and the runs simulated the same time
+(the section says both).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evorobogami.evolution.analysis import plots
+from evorobogami.evolution.analysis.runs import RunRecord, RunSet
+from evorobogami.evolution.analysis.study_report import StudyData, human_cells
+from evorobogami.evolution.analysis.tables import markdown_table, write_csv
+
+Cell = tuple[int, int]
+FIGURE_FILE = "design-space.png"
+KINDS = ("only humans", "only evolution", "both")
+
+
+@dataclass(frozen=True)
+class RegionCounts:
+    """One environment and condition: how many cells each side reached, and the fitness in the shared ones."""
+
+    env: str
+    condition: str
+    runs: int
+    human_cells: int
+    evolution_cells: int
+    only_humans: int
+    only_evolution: int
+    both: int
+    humans_better: int  # shared cells where the humans' best beats evolution's best
+    human_mean_best_shared: float  # mean over the shared cells of the humans' best fitness (m); NaN: none shared
+    evolution_mean_best_shared: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class CellRow:
+    """One cell that humans or evolution reached, and what each side's best there was (NaN: not reached)."""
+
+    env: str
+    condition: str
+    i: int
+    j: int
+    kind: str
+    human_best: float
+    evolution_best: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class EnvironmentSpace:
+    """One environment's human cells (best fitness each) and each condition's final-archive cells."""
+
+    env: str
+    human: Mapping[Cell, float]
+    evolution: Mapping[str, Mapping[Cell, float]]  # condition -> cell -> best fitness over its repeats
+    runs: Mapping[str, int]
+
+    def kind(self, condition: str, cell: Cell) -> str | None:
+        ours, theirs = cell in self.human, cell in self.evolution[condition]
+        return "both" if ours and theirs else "only humans" if ours else "only evolution" if theirs else None
+
+    def counts(self, condition: str) -> RegionCounts:
+        evolved = self.evolution[condition]
+        shared = sorted(set(self.human) & set(evolved))
+        return RegionCounts(
+            env=self.env, condition=condition, runs=self.runs[condition], human_cells=len(self.human),
+            evolution_cells=len(evolved), only_humans=len(set(self.human) - set(evolved)),
+            only_evolution=len(set(evolved) - set(self.human)), both=len(shared),
+            humans_better=sum(self.human[c] > evolved[c] for c in shared),
+            human_mean_best_shared=float(np.mean([self.human[c] for c in shared])) if shared else math.nan,
+            evolution_mean_best_shared=float(np.mean([evolved[c] for c in shared])) if shared else math.nan,
+        )
+
+    def cells(self, condition: str) -> list[CellRow]:
+        evolved = self.evolution[condition]
+        rows = []
+        for cell in sorted(set(self.human) | set(evolved)):
+            kind = self.kind(condition, cell)
+            assert kind is not None
+            rows.append(CellRow(env=self.env, condition=condition, i=cell[0], j=cell[1], kind=kind,
+                                human_best=self.human.get(cell, math.nan),
+                                evolution_best=evolved.get(cell, math.nan)))
+        return rows
+
+
+def _best(pairs: Sequence[tuple[Cell, float]]) -> dict[Cell, float]:
+    best: dict[Cell, float] = {}
+    for cell, fitness in pairs:
+        if cell not in best or fitness > best[cell]:
+            best[cell] = fitness
+    return best
+
+
+def archive_cells(records: Sequence[RunRecord]) -> dict[Cell, float]:
+    """The cells the final archives fill (union over runs), with the best fitness per cell over them."""
+    return _best([((int(e["cell"][0]), int(e["cell"][1])), float(e["fitness"]))
+                  for record in records for e in record.archive["elites"]])
+
+
+def environment_space(study: StudyData, groups: Mapping[str, Sequence[RunRecord]], env: str) -> EnvironmentSpace:
+    human = _best([(cell, fitness) for cell, fitness in human_cells(study, env, unique_only=False)
+                   if fitness is not None])
+    return EnvironmentSpace(env=env, human=human,
+                            evolution={c: archive_cells(records) for c, records in groups.items()},
+                            runs={c: len(records) for c, records in groups.items()})
+
+
+def design_spaces(study: StudyData, runset: RunSet) -> tuple[list[EnvironmentSpace], list[str]]:
+    """One space per environment that both the study and the runs have; notes for the others."""
+    spaces, notes = [], []
+    for env in study.environments:
+        groups = runset.by_condition(env)
+        if not groups:
+            notes.append(f"{env}: no finished runs in {runset.runs_dir}; left out of 'Where humans and evolution go'")
+            continue
+        spaces.append(environment_space(study, groups, env))
+    return spaces, notes
+
+
+def _number(value: float, digits: int = 3) -> str:
+    return "n/a" if not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def design_space_section(
+    study: StudyData, runset: RunSet, out: Path, files: list[Path], notes: list[str], *, heading: str = "##"
+) -> list[str]:
+    """The "Where humans and evolution go" lines; writes its CSVs under ``out/tables`` and its figure."""
+    spaces, missing = design_spaces(study, runset)
+    notes += missing
+    if not spaces:
+        return []
+    counts = [space.counts(c) for space in spaces for c in space.evolution]
+    write_csv(out / "tables" / "design-space.csv", [c.to_dict() for c in counts], files)
+    write_csv(out / "tables" / "design-space-cells.csv",
+              [row.to_dict() for space in spaces for c in space.evolution for row in space.cells(c)], files)
+    path = out / "figures" / FIGURE_FILE
+    plots.plot_regions({space.env: {c: {cell: space.kind(c, cell) for cell in set(space.human)
+                                        | set(space.evolution[c])} for c in space.evolution}
+                        for space in spaces}, path)
+    files.append(path)
+    durations = sorted({r.config.duration_s for r in runset.records})
+    study_durations = sorted(study.durations_s)
+    same_time = study_durations == durations
+    synthetic = sum(study.synthetic.values())
+    who = (f"{len(study.synthetic)} participants" + (f" ({synthetic} of them SYNTHETIC, scripted, not people)"
+                                                      if synthetic else ""))
+    table = markdown_table(
+        ["env", "condition", "runs", "human cells", "evolution cells", "only humans", "only evolution", "both",
+         "shared: humans better", "shared: human best (m)", "shared: evolution best (m)"],
+        [[c.env, c.condition, str(c.runs), str(c.human_cells), str(c.evolution_cells), str(c.only_humans),
+          str(c.only_evolution), str(c.both), f"{c.humans_better}/{c.both}", _number(c.human_mean_best_shared),
+          _number(c.evolution_mean_best_shared)] for c in counts])
+    return [
+        f"{heading} Where humans and evolution go", "",
+        "The paper's open question: are there regions that humans can reach that evolution struggles with, or "
+        f"vice versa? The designs of {who} with a fitness (every simulation; a failed one is left out, as evolution "
+        f"discards failed evaluations), placed on the runs' 20x20 feature map (body length x leg-length std, the "
+        f"archive's own features and grid), against the cells the final archives of each condition fill (the "
+        f"union over its runs, from `{runset.runs_dir}`).", "",
+        table, "",
+        "Shared cells: those both reached; humans better: cells whose best human design is fitter than the best "
+        "elite any of the condition's runs left there; the two means are over the shared cells. "
+        + (f"The study and the runs both simulated {', '.join(f'{d:g}' for d in durations)} s."
+           if same_time else
+           f"The runs simulated {', '.join(f'{d:g}' for d in durations)} s and the study "
+           f"{', '.join(f'{d:g}' for d in study_durations) or 'an unrecorded time'} s: the cells compare, the "
+           "fitness does not (it grows with the simulated time)."), "",
+        f"![where humans and evolution go](figures/{FIGURE_FILE})", "",
+        "*Each environment (row) and condition (column): cells only the participants' designs reached, cells only "
+        "the final archives reached, and cells both reached.*", "",
+    ]
