@@ -167,7 +167,7 @@ class _EnvironmentSection:
                 rows.append({"condition": condition, "seed": record.config.seed,
                              **{f"{round(level * 100)}%": value for level, value in reached.items()}})
         write_csv(self.out / "tables" / f"{self.env}-{kind}-milestones.csv", rows, self.report.files)
-        header = [kind, *self.conditions]
+        header = [kind, *[f"{c} (n={len(self.groups[c])})" for c in self.conditions]]
         table = []
         for level in MILESTONE_LEVELS:
             cells = []
@@ -349,7 +349,8 @@ def _effects_overview(effects: list[MilestoneEffect]) -> list[str]:
         return []
     return ["## Human seeds against H0, all environments", "",
             effect_table(shown, with_env=True), "",
-            "Mean iteration at which the runs first reached the coverage ((k/n): only k of n runs reached it), "
+            "Mean iteration at which the runs first reached the coverage (n: runs; k/n reached: only k of n runs "
+            "reached it), "
             "condition minus H0, the two-sided Mann-Whitney U p over the runs that reached it, the paper's mean "
             "iterations and whether the direction matches the paper's. Each environment's section has every "
             "milestone, the early fitness and what the seeds are.", ""]

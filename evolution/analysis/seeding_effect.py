@@ -270,8 +270,9 @@ def _number(value: float | None, digits: int = 3) -> str:
 
 
 def _with_runs(value: float, reached: int, runs: int) -> str:
+    """A mean over runs, always with how many runs it is of (a partial campaign must say so)."""
     text = _number(value, 1)
-    return text if reached == runs else f"{text} ({reached}/{runs})"
+    return f"{text} (n={runs})" if reached == runs else f"{text} ({reached}/{runs} reached)"
 
 
 def effect_table(effects: Sequence[MilestoneEffect], *, with_env: bool = False) -> str:
@@ -336,7 +337,8 @@ def seeding_section(
         f"### Human seeds against {BASELINE}", "",
         f"The paper's first research question: what do human designs in the initial population do to the search? "
         f"Each seeded condition against {BASELINE}: the mean iteration at which its runs first reached each "
-        "coverage, over the runs that reached it ((k/n): only k of n did within the run's length), the difference "
+        "coverage, over the runs that reached it (n: runs; k/n reached: only k of n did within the run's length), "
+        "the difference "
         f"(condition minus {BASELINE}; later = a delay), a two-sided Mann-Whitney U test over the runs that reached "
         "it (**bold**: p < 0.05), and the paper's means (10 runs of 2000 iterations) with the direction of its "
         f"effect. With so few runs the smallest p a test can give is {floors}: a direction here is a tendency, "
