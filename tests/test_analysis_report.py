@@ -253,7 +253,8 @@ def test_report_compares_each_seeded_condition_with_h0_from_the_run_folders(repo
         if h0 and mine:
             assert float(row["difference"]) == pytest.approx(np.mean(mine) - np.mean(h0))
             assert float(row["p_value"]) == pytest.approx(mannwhitneyu(mine, h0, alternative="two-sided").pvalue)
-        assert row["paper_baseline"] == ""  # the paper ran no H2 or H4
+        assert row["paper_condition"] == row["agrees_with_paper"] == ""  # the paper ran no H2 or H4
+        assert float(row["paper_baseline"]) == {"30%": 7.0, "50%": 15.4}.get(row["level"], float(row["paper_baseline"]))
     seeds = {r["condition"]: r for r in _rows(out / "tables" / "ground-seeds.csv")}
     for condition, humans in (("H2", 2), ("H4", 4)):
         population = json.loads((runs / "ground" / condition / "rep-01" / "seeds.json").read_text())["population"]

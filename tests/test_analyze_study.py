@@ -212,7 +212,7 @@ def test_where_humans_and_evolution_go_matches_a_hand_count(study: Path, tiny_ca
     assert sum(r["condition"] == "H3" and r["kind"] == "both" for r in cells) == int(rows["H3"]["both"])
     text = (out / "report.md").read_text(encoding="utf-8")
     assert "## Where humans and evolution go" in text and "figures/design-space.png" in text
-    assert "sine: no finished runs" in text  # only Ground was run
+    assert "without finished runs, left out: sine, valley." in text  # only Ground was run
     assert (out / "figures" / "design-space.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     # analyze links to the same section when given the study folder.
@@ -220,6 +220,6 @@ def test_where_humans_and_evolution_go_matches_a_hand_count(study: Path, tiny_ca
     assert main(["analyze", str(tiny_campaign), "--out", str(runs_report), "--no-gifs", "--data", str(study)]) == 0
     linked = (runs_report / "report.md").read_text(encoding="utf-8")
     assert "[design-space.md](design-space.md)" in linked
-    assert "## Where humans and evolution go" in (runs_report / "design-space.md").read_text(encoding="utf-8")
+    assert (runs_report / "design-space.md").read_text(encoding="utf-8").startswith("# Where humans and evolution go")
     assert _csv(runs_report / "tables" / "design-space.csv") == _csv(out / "tables" / "design-space.csv")
     assert main(["analyze", str(tiny_campaign), "--out", str(tmp_path / "r"), "--data", str(tmp_path / "no")]) == 2

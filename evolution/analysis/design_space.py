@@ -135,15 +135,15 @@ def environment_space(study: StudyData, groups: Mapping[str, Sequence[RunRecord]
 
 
 def design_spaces(study: StudyData, runset: RunSet) -> tuple[list[EnvironmentSpace], list[str]]:
-    """One space per environment that both the study and the runs have; notes for the others."""
-    spaces, notes = [], []
+    """One space per environment that both the study and the runs have, and the study's environments without runs."""
+    spaces, missing = [], []
     for env in study.environments:
         groups = runset.by_condition(env)
-        if not groups:
-            notes.append(f"{env}: no finished runs in {runset.runs_dir}; left out of 'Where humans and evolution go'")
-            continue
-        spaces.append(environment_space(study, groups, env))
-    return spaces, notes
+        if groups:
+            spaces.append(environment_space(study, groups, env))
+        else:
+            missing.append(env)
+    return spaces, missing
 
 
 def _number(value: float, digits: int = 3) -> str:
@@ -155,8 +155,9 @@ def design_space_section(
 ) -> list[str]:
     """The "Where humans and evolution go" lines; writes its CSVs under ``out/tables`` and its figure."""
     spaces, missing = design_spaces(study, runset)
-    notes += missing
     if not spaces:
+        notes.append(f"no environment of the study has finished runs in {runset.runs_dir}: no 'Where humans and "
+                     "evolution go'")
         return []
     counts = [space.counts(c) for space in spaces for c in space.evolution]
     write_csv(out / "tables" / "design-space.csv", [c.to_dict() for c in counts], files)
@@ -187,6 +188,7 @@ def design_space_section(
         f"archive's own features and grid), against the cells the final archives of each condition fill (the "
         f"union over its runs, from `{runset.runs_dir}`).", "",
         table, "",
+        *([f"The study's environments without finished runs, left out: {', '.join(missing)}.", ""] if missing else []),
         "Shared cells: those both reached; humans better: cells whose best human design is fitter than the best "
         "elite any of the condition's runs left there; the two means are over the shared cells. "
         + (f"The study and the runs both simulated {', '.join(f'{d:g}' for d in durations)} s."

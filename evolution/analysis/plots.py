@@ -133,8 +133,8 @@ def plot_regions(kinds: Mapping[str, Mapping[str, Mapping[tuple[int, int], str]]
             axis.grid(alpha=0.2)
     figure.legend(handles=[Patch(color=REGION_COLOURS[k], label=k) for k in order], loc="outside lower center",
                   ncol=3, fontsize="small")
-    figure.suptitle("Cells reached by the participants' designs and by the final archives "
-                    "(title: only humans / only evolution / both)", fontsize="medium")
+    figure.suptitle("Cells reached by the participants' designs and by the final archives\n"
+                    "(counts in each title: only humans / only evolution / both)", fontsize="medium")
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=DPI)
     plt.close(figure)
