@@ -76,8 +76,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     analyze.add_argument("--skip-iterations", type=int, dest="skip_iterations",
                          help="iterations ignored by the fitness milestones (the initial dip; default: 25 per 2000)")
     analyze.add_argument("--no-gifs", action="store_true", help="do not re-simulate and animate the best elites")
-    analyze.add_argument("--data", metavar="STUDY", help="a study's data folder: adds design-space.md, where the "
-                         "participants' designs and the final archives go on the feature map")
+    analyze.add_argument("--data", metavar="STUDY", help="a study's data folder (or a design dataset, such as the "
+                         "campaign's): adds design-space.md, where the participants' designs and the final archives "
+                         "go on the feature map")
     analyze.set_defaults(handler=run_analyze)
 
     study = subparsers.add_parser("analyze-study", help="report on a study's data folder: the paper's human-data "

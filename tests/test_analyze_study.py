@@ -222,4 +222,10 @@ def test_where_humans_and_evolution_go_matches_a_hand_count(study: Path, tiny_ca
     assert "[design-space.md](design-space.md)" in linked
     assert (runs_report / "design-space.md").read_text(encoding="utf-8").startswith("# Where humans and evolution go")
     assert _csv(runs_report / "tables" / "design-space.csv") == _csv(out / "tables" / "design-space.csv")
+    # ... or a design dataset, such as the export the campaign was seeded from: each design once, same cells.
+    from_dataset = tmp_path / "dataset-report"
+    assert main(["analyze", str(tiny_campaign), "--out", str(from_dataset), "--no-gifs",
+                 "--data", str(tiny_campaign.parent / "designs.json")]) == 0
+    assert _csv(from_dataset / "tables" / "design-space.csv") == _csv(out / "tables" / "design-space.csv")
+    assert "an unrecorded time" in (from_dataset / "design-space.md").read_text(encoding="utf-8")
     assert main(["analyze", str(tiny_campaign), "--out", str(tmp_path / "r"), "--data", str(tmp_path / "no")]) == 2

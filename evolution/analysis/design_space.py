@@ -3,11 +3,16 @@
 The paper's open question: "are there regions that humans can reach that
 evolution struggles with, or vice versa?" Per environment, on the runs' own
 20 x 20 grid and features (``sim.morphology.features`` placed by the archive
-of ``evolution.archive``, as ``study_report.human_cells`` does):
+of ``evolution.archive``: ``study_report.design_cells``):
 
-- human cells: the cells of the participants' simulated designs that have a
-  fitness (a failed simulation is not a robot an archive could hold: evolution
-  discards failed evaluations too), with the best fitness per cell;
+- human cells: the cells of the participants' designs that have a fitness (a
+  failed simulation is not a robot an archive could hold: evolution discards
+  failed evaluations too), with the best fitness per cell. The designs come
+  from a study's data folder (every task simulation in the capture logs) or
+  from a design dataset such as the one a campaign was seeded from
+  (``evolution.seeding.load_designs``: an export, or the original study's
+  files); a dataset holds each participant's design once, which changes no
+  cell and no best fitness;
 - evolution cells, per condition: the cells its final archives fill, the union
   over its repeats, with the best fitness per cell over them;
 - each cell is "only humans", "only evolution" or "both"; in the shared cells
@@ -31,12 +36,81 @@ import numpy as np
 
 from evorobogami.evolution.analysis import plots
 from evorobogami.evolution.analysis.runs import RunRecord, RunSet
-from evorobogami.evolution.analysis.study_report import StudyData, human_cells
+from evorobogami.evolution.analysis.study_report import StudyData, design_cells, load_study
 from evorobogami.evolution.analysis.tables import markdown_table, write_csv
+from evorobogami.evolution.errors import AnalysisError, EvolutionError
+from evorobogami.sim.design import Design, design_from_genome
 
 Cell = tuple[int, int]
 FIGURE_FILE = "design-space.png"
 KINDS = ("only humans", "only evolution", "both")
+
+
+@dataclass(frozen=True)
+class HumanDesign:
+    """One participant design with a fitness (m)."""
+
+    env: str
+    participant: str
+    synthetic: bool
+    design: Design
+    fitness: float
+
+
+@dataclass(frozen=True)
+class HumanDesigns:
+    """The participants' designs with a fitness, where they came from, and the time they were simulated for."""
+
+    source: str
+    designs: tuple[HumanDesign, ...]
+    durations_s: tuple[float, ...]  # empty where the source does not record it (a dataset)
+
+    @property
+    def environments(self) -> list[str]:
+        return list(dict.fromkeys(d.env for d in self.designs))
+
+    @property
+    def participants(self) -> dict[str, bool]:
+        """participant -> synthetic."""
+        return {d.participant: d.synthetic for d in self.designs}
+
+    def of(self, env: str) -> list[HumanDesign]:
+        return [d for d in self.designs if d.env == env]
+
+
+def from_study(study: StudyData) -> HumanDesigns:
+    """Every task simulation with a fitness in a study's capture logs."""
+    designs = tuple(HumanDesign(env=s.env, participant=s.participant, synthetic=s.synthetic, design=s.design,
+                                fitness=s.fitness)
+                    for s in study.simulations if s.fitness is not None)
+    return HumanDesigns(source=f"study data folder `{study.data_dir}`", designs=designs,
+                        durations_s=tuple(sorted(study.durations_s)))
+
+
+def from_dataset(path: Path) -> HumanDesigns:
+    """Every design with a finite fitness in a design dataset (the seeding's reader, so any format it reads)."""
+    from evorobogami.evolution.seeding import load_designs
+
+    try:
+        loaded = load_designs(path)
+    except EvolutionError as exc:
+        raise AnalysisError(str(exc)) from exc
+    designs = tuple(HumanDesign(env=d.env, participant=d.participant, synthetic=d.synthetic,
+                                design=design_from_genome(d.genome), fitness=d.fitness)
+                    for d in loaded if math.isfinite(d.fitness))
+    return HumanDesigns(source=f"design dataset `{path}`", designs=designs, durations_s=())
+
+
+def load_human_designs(path: str | Path) -> HumanDesigns:
+    """A study's data folder (it has ``participants/``) or a design dataset (a file, or a folder of them)."""
+    from evorobogami.study.registry import participants_dir
+
+    path = Path(path)
+    if not path.exists():
+        raise AnalysisError(f"{path} does not exist (expected a study data folder or a design dataset)")
+    if participants_dir(path).is_dir():
+        return from_study(load_study(path))
+    return from_dataset(path)
 
 
 @dataclass(frozen=True)
@@ -126,21 +200,22 @@ def archive_cells(records: Sequence[RunRecord]) -> dict[Cell, float]:
                   for record in records for e in record.archive["elites"]])
 
 
-def environment_space(study: StudyData, groups: Mapping[str, Sequence[RunRecord]], env: str) -> EnvironmentSpace:
-    human = _best([(cell, fitness) for cell, fitness in human_cells(study, env, unique_only=False)
-                   if fitness is not None])
+def environment_space(humans: HumanDesigns, groups: Mapping[str, Sequence[RunRecord]], env: str) -> EnvironmentSpace:
+    designs = humans.of(env)
+    human = _best(list(zip(design_cells([d.design for d in designs]), [d.fitness for d in designs], strict=True)))
     return EnvironmentSpace(env=env, human=human,
                             evolution={c: archive_cells(records) for c, records in groups.items()},
                             runs={c: len(records) for c, records in groups.items()})
 
 
-def design_spaces(study: StudyData, runset: RunSet) -> tuple[list[EnvironmentSpace], list[str]]:
-    """One space per environment that both the study and the runs have, and the study's environments without runs."""
+def design_spaces(humans: HumanDesigns, runset: RunSet) -> tuple[list[EnvironmentSpace], list[str]]:
+    """One space per environment that both the humans and the runs have, and the humans' environments without runs."""
     spaces, missing = [], []
-    for env in study.environments:
+    order = [env for env in runset.environments if env in humans.environments]
+    for env in order + [env for env in humans.environments if env not in order]:
         groups = runset.by_condition(env)
         if groups:
-            spaces.append(environment_space(study, groups, env))
+            spaces.append(environment_space(humans, groups, env))
         else:
             missing.append(env)
     return spaces, missing
@@ -151,13 +226,13 @@ def _number(value: float, digits: int = 3) -> str:
 
 
 def design_space_section(
-    study: StudyData, runset: RunSet, out: Path, files: list[Path], notes: list[str], *, heading: str = "##"
+    humans: HumanDesigns, runset: RunSet, out: Path, files: list[Path], notes: list[str], *, heading: str = "##"
 ) -> list[str]:
     """The "Where humans and evolution go" lines; writes its CSVs under ``out/tables`` and its figure."""
-    spaces, missing = design_spaces(study, runset)
+    spaces, missing = design_spaces(humans, runset)
     if not spaces:
-        notes.append(f"no environment of the study has finished runs in {runset.runs_dir}: no 'Where humans and "
-                     "evolution go'")
+        notes.append(f"no environment of the {humans.source} has finished runs in {runset.runs_dir}: no 'Where "
+                     "humans and evolution go'")
         return []
     counts = [space.counts(c) for space in spaces for c in space.evolution]
     write_csv(out / "tables" / "design-space.csv", [c.to_dict() for c in counts], files)
@@ -169,11 +244,13 @@ def design_space_section(
                         for space in spaces}, path)
     files.append(path)
     durations = sorted({r.config.duration_s for r in runset.records})
-    study_durations = sorted(study.durations_s)
+    study_durations = list(humans.durations_s)
     same_time = study_durations == durations
-    synthetic = sum(study.synthetic.values())
-    who = (f"{len(study.synthetic)} participants" + (f" ({synthetic} of them SYNTHETIC, scripted, not people)"
-                                                      if synthetic else ""))
+    participants = humans.participants
+    synthetic = sum(participants.values())
+    who = (f"{len(participants)} participants" + (
+        " (all SYNTHETIC, scripted, not people)" if synthetic == len(participants)
+        else f" ({synthetic} of them SYNTHETIC, scripted, not people)" if synthetic else ""))
     table = markdown_table(
         ["env", "condition", "runs", "human cells", "evolution cells", "only humans", "only evolution", "both",
          "shared: humans better", "shared: human best (m)", "shared: evolution best (m)"],
@@ -183,19 +260,21 @@ def design_space_section(
     return [
         f"{heading} Where humans and evolution go", "",
         "The paper's open question: are there regions that humans can reach that evolution struggles with, or "
-        f"vice versa? The designs of {who} with a fitness (every simulation; a failed one is left out, as evolution "
-        f"discards failed evaluations), placed on the runs' 20x20 feature map (body length x leg-length std, the "
-        f"archive's own features and grid), against the cells the final archives of each condition fill (the "
-        f"union over its runs, from `{runset.runs_dir}`).", "",
+        f"vice versa? The designs of {who} with a fitness (from the {humans.source}; a failed simulation is left "
+        "out, as evolution discards failed evaluations), placed on the runs' 20x20 feature map (body length x "
+        "leg-length std, the archive's own features and grid), against the cells the final archives of each "
+        f"condition fill (the union over its runs, from `{runset.runs_dir}`).", "",
         table, "",
         *([f"The study's environments without finished runs, left out: {', '.join(missing)}.", ""] if missing else []),
         "Shared cells: those both reached; humans better: cells whose best human design is fitter than the best "
         "elite any of the condition's runs left there; the two means are over the shared cells. "
         + (f"The study and the runs both simulated {', '.join(f'{d:g}' for d in durations)} s."
            if same_time else
-           f"The runs simulated {', '.join(f'{d:g}' for d in durations)} s and the study "
-           f"{', '.join(f'{d:g}' for d in study_durations) or 'an unrecorded time'} s: the cells compare, the "
-           "fitness does not (it grows with the simulated time)."), "",
+           f"The runs simulated {', '.join(f'{d:g}' for d in durations)} s and the humans' designs "
+           + (f"{', '.join(f'{d:g}' for d in study_durations)} s" if study_durations else
+              "an unrecorded time (a dataset does not record it)")
+           + ": the cells compare whatever the time, the fitness only at the same time (it grows with the "
+           "simulated time)."), "",
         f"![where humans and evolution go](figures/{FIGURE_FILE})", "",
         "*Each environment (row) and condition (column): cells only the participants' designs reached, cells only "
         "the final archives reached, and cells both reached.*", "",

@@ -20,7 +20,8 @@ seeds against H0" (analysis/seeding_effect.py: each condition's coverage
 milestones against H0's with a Mann-Whitney test and the direction of the
 effect beside the paper's, the early fitness, what the seeds are;
 ``tables/ENV-seeding-effect.csv``, ``ENV-early-fitness.csv``,
-``ENV-seeds.csv``). With ``study_dir`` (``analyze --data STUDY``),
+``ENV-seeds.csv``). With ``study_dir`` (``analyze --data STUDY``: a study's
+data folder, or a design dataset such as the campaign's),
 ``design-space.md``: where the participants' designs and the final archives
 go on the feature map (analysis/design_space.py), linked from the report.
 """
@@ -359,20 +360,19 @@ def _effects_overview(effects: list[MilestoneEffect]) -> list[str]:
 DESIGN_SPACE_FILE = "design-space.md"
 
 
-def _design_space(runset: RunSet, study_dir: Path, out: Path, report: Report) -> list[str]:
-    """Write the study's "Where humans and evolution go" section beside the report; the lines linking to it."""
-    from evorobogami.evolution.analysis.design_space import design_space_section
-    from evorobogami.evolution.analysis.study_report import load_study
+def _design_space(runset: RunSet, humans_path: Path, out: Path, report: Report) -> list[str]:
+    """Write "Where humans and evolution go" beside the report; the lines linking to it."""
+    from evorobogami.evolution.analysis.design_space import design_space_section, load_human_designs
 
-    study = load_study(study_dir)
-    section = design_space_section(study, runset, out, report.files, report.notes, heading="#")
+    humans = load_human_designs(humans_path)
+    section = design_space_section(humans, runset, out, report.files, report.notes, heading="#")
     if not section:
         return []
     path = out / DESIGN_SPACE_FILE
-    path.write_text("\n".join([*section, f"Study data folder: `{study_dir}`.", ""]), encoding="utf-8")
+    path.write_text("\n".join(section), encoding="utf-8")
     report.files.append(path)
     return ["## Where humans and evolution go", "",
-            f"The designs of the study in `{study_dir}` against these runs' final archives, cell by cell (only "
+            f"The participants' designs ({humans.source}) against these runs' final archives, cell by cell (only "
             f"humans, only evolution, both; the fitness in the shared cells): [{DESIGN_SPACE_FILE}]"
             f"({DESIGN_SPACE_FILE}), its table `tables/design-space.csv` and figure `figures/design-space.png`.", ""]
 

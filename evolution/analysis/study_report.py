@@ -244,20 +244,25 @@ def change_summary(changes: list[dict[str, Any]], environments: list[str]) -> li
     return rows
 
 
-def human_cells(study: StudyData, env: str, *, unique_only: bool) -> list[tuple[tuple[int, int], float | None]]:
-    """(archive cell, fitness) of each design, on the evolution archive's features and 20x20 grid."""
+def design_cells(designs: list[Design]) -> list[tuple[int, int]]:
+    """The archive cell of each design: the evolution archive's own features and 20x20 grid."""
     from evorobogami.evolution.archive import cell_of, make_archive
     from evorobogami.sim.morphology import features
 
-    archive = make_archive()
+    if not designs:
+        return []
+    indices = make_archive().index_of(np.array([features(design) for design in designs]))
+    return [cell_of(int(index)) for index in indices]
+
+
+def human_cells(study: StudyData, env: str, *, unique_only: bool) -> list[tuple[tuple[int, int], float | None]]:
+    """(archive cell, fitness) of each design, on the evolution archive's features and 20x20 grid."""
     if unique_only:
         designs = [(design_from_dict(r["design"]), r["fitness"]) for r in study.unique.get(env, [])]
     else:
         designs = [(s.design, s.fitness) for s in study.of(env)]
-    if not designs:
-        return []
-    indices = archive.index_of(np.array([features(design) for design, _f in designs]))
-    return [(cell_of(int(index)), fitness) for index, (_d, fitness) in zip(indices, designs, strict=True)]
+    cells = design_cells([design for design, _fitness in designs])
+    return [(cell, fitness) for cell, (_design, fitness) in zip(cells, designs, strict=True)]
 
 
 def human_vs_evolution(study: StudyData, runset: RunSet) -> tuple[list[dict[str, Any]], list[str], list[str]]:
@@ -477,7 +482,7 @@ def build_study_report(
               "(every simulation), one colour per environment.*", ""]
 
     if runs_dir is not None:
-        from evorobogami.evolution.analysis.design_space import design_space_section
+        from evorobogami.evolution.analysis.design_space import design_space_section, from_study
         from evorobogami.evolution.analysis.runs import load_runs
 
         runset = load_runs(runs_dir)
@@ -501,7 +506,7 @@ def build_study_report(
                       f"simulated {rows[0]['run_duration_s']} s per evaluation, the study "
                       f"{', '.join(f'{d:g}' for d in sorted(study.durations_s)) or 'an unrecorded'} s: fitness "
                       "grows with the simulated time, so compare like with like.", ""]
-        lines += design_space_section(study, runset, out, report.files, report.notes)
+        lines += design_space_section(from_study(study), runset, out, report.files, report.notes)
     if report.notes:
         lines += ["## Notes", "", *[f"- {note}" for note in report.notes], ""]
     report.report_path.write_text("\n".join(lines), encoding="utf-8")
