@@ -32,7 +32,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -53,6 +53,9 @@ from evorobogami.evolution.analysis.stats import compare, difference_cell, matri
 from evorobogami.evolution.analysis.tables import markdown_table, write_csv
 from evorobogami.evolution.archive import QD_SCORE_OFFSET_M
 from evorobogami.evolution.errors import AnalysisError
+
+if TYPE_CHECKING:
+    from evorobogami.evolution.analysis.design_space import HumanDesigns
 
 REPORT_FILE = "report.md"
 
@@ -308,6 +311,11 @@ def build_report(
     if out.exists() and not out.is_dir():
         raise AnalysisError(f"report folder {out} is a file, not a folder")
     runset = load_runs(runs_dir)
+    humans = None
+    if study_dir is not None:  # read before the minutes of analysis, so a bad path fails at once
+        from evorobogami.evolution.analysis.design_space import load_human_designs
+
+        humans = load_human_designs(study_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -325,8 +333,8 @@ def build_report(
         # evolution/analysis/lineage_report.py: human-ancestry share, human ancestors, the best elite's family tree
         sections += lineage_section(section.groups, env, runs_dir, out, report.files, report.notes)
     lines += _effects_overview(effects) + sections
-    if study_dir is not None:
-        lines += _design_space(runset, Path(study_dir), out, report)
+    if humans is not None:
+        lines += _design_space(runset, humans, out, report)
     lengths = {(r.env, r.condition): set() for r in runset.records}
     for r in runset.records:
         lengths[(r.env, r.condition)].add(len(r.metrics["iteration"]))
@@ -360,11 +368,10 @@ def _effects_overview(effects: list[MilestoneEffect]) -> list[str]:
 DESIGN_SPACE_FILE = "design-space.md"
 
 
-def _design_space(runset: RunSet, humans_path: Path, out: Path, report: Report) -> list[str]:
+def _design_space(runset: RunSet, humans: HumanDesigns, out: Path, report: Report) -> list[str]:
     """Write "Where humans and evolution go" beside the report; the lines linking to it."""
-    from evorobogami.evolution.analysis.design_space import design_space_section, load_human_designs
+    from evorobogami.evolution.analysis.design_space import design_space_section
 
-    humans = load_human_designs(humans_path)
     section = design_space_section(humans, runset, out, report.files, report.notes, heading="#")
     if not section:
         return []
