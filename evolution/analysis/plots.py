@@ -114,7 +114,9 @@ def plot_regions(kinds: Mapping[str, Mapping[str, Mapping[tuple[int, int], str]]
     (x_lo, x_hi), (y_lo, y_hi) = FEATURE_RANGES_CM
     order = list(REGION_COLOURS)
     colours = ListedColormap([REGION_COLOURS[k] for k in order])
-    figure, axes = plt.subplots(len(envs), len(conditions), figsize=(3.4 * len(conditions) + 0.4, 3.1 * len(envs)),
+    # At least 7 inches wide, so the two-line title fits above a single condition's column.
+    figure, axes = plt.subplots(len(envs), len(conditions), figsize=(max(3.4 * len(conditions) + 0.4, 7.0),
+                                                                     3.1 * len(envs)),
                                 constrained_layout=True, squeeze=False)
     for row, env in enumerate(envs):
         for column, condition in enumerate(conditions):
