@@ -214,6 +214,7 @@ def test_seeded_conditions_against_h0_in_words_beside_the_paper():
     partial = effects[("H15", 0.5)]  # one H15 run never reached 50%: its mean is over the other, and it says so
     assert (partial.condition_reached, partial.condition_runs, partial.condition_mean) == (1, 2, 2.0)
     assert "1 of 2 H15 runs did not reach it" in partial.sentence()
+    assert math.isnan(partial.p_value) and "too few runs for a test" in partial.sentence()
     assert smallest_p_value(10, 10) < 0.05 < smallest_p_value(3, 3)
 
     rows = {(r.condition, r.iteration): r for r in early_fitness("sine", groups)}
@@ -252,7 +253,10 @@ def test_report_compares_each_seeded_condition_with_h0_from_the_run_folders(repo
         assert (int(row["baseline_reached"]), int(row["condition_reached"])) == (len(h0), len(mine))
         if h0 and mine:
             assert float(row["difference"]) == pytest.approx(np.mean(mine) - np.mean(h0))
+        if min(len(h0), len(mine)) >= 2:
             assert float(row["p_value"]) == pytest.approx(mannwhitneyu(mine, h0, alternative="two-sided").pvalue)
+        else:  # one run against one, or none: no test
+            assert math.isnan(float(row["p_value"])) and row["significant"] == "False"
         assert row["paper_condition"] == row["agrees_with_paper"] == ""  # the paper ran no H2 or H4
         assert float(row["paper_baseline"]) == {"30%": 7.0, "50%": 15.4}.get(row["level"], float(row["paper_baseline"]))
     seeds = {r["condition"]: r for r in _rows(out / "tables" / "ground-seeds.csv")}

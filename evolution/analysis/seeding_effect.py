@@ -22,6 +22,7 @@ were 13 people's designs.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -34,11 +35,12 @@ from evorobogami.evolution.analysis.lineage_report import read_lineage
 from evorobogami.evolution.analysis.measures import MILESTONE_LEVELS, coverage_milestones
 from evorobogami.evolution.analysis.paper import PaperFigures
 from evorobogami.evolution.analysis.runs import RunRecord
-from evorobogami.evolution.analysis.stats import compare, direction
+from evorobogami.evolution.analysis.stats import Comparison, compare, direction
 from evorobogami.evolution.analysis.tables import markdown_table, write_csv
 from evorobogami.evolution.run_folder import RunFolder
 
 BASELINE = "H0"
+MIN_RUNS_FOR_A_TEST = 2
 _WORDS = {"+": "later than", "-": "earlier than", "~": "at about the same iteration as"}
 
 
@@ -57,7 +59,7 @@ class MilestoneEffect:
     condition_runs: int
     difference: float  # condition mean minus baseline mean, over the runs that reached the milestone
     symbol: str  # "+" later, "-" earlier, "~" about the same, "n/a"
-    p_value: float  # two-sided Mann-Whitney U over the runs that reached it; NaN when one side has none
+    p_value: float  # two-sided Mann-Whitney U over the runs that reached it; NaN when a side has fewer than 2
     significant: bool
     paper_baseline: float | None
     paper_condition: float | None
@@ -76,7 +78,8 @@ class MilestoneEffect:
                     f"({self.baseline_reached}/{self.baseline_runs}) cannot be compared at {self.level_text} {where}")
         else:
             text = f"{self.condition} reaches {self.level_text} {_WORDS[self.symbol]} {BASELINE} {where}"
-            text += f" ({self.difference:+.1f} iterations, p = {self.p_value:.2f})"
+            tested = f"p = {self.p_value:.2f}" if math.isfinite(self.p_value) else "too few runs for a test"
+            text += f" ({self.difference:+.1f} iterations, {tested})"
         unreached = []
         for name, reached, runs in ((self.condition, self.condition_reached, self.condition_runs),
                                     (BASELINE, self.baseline_reached, self.baseline_runs)):
@@ -137,6 +140,13 @@ class SeedProfile:
         return asdict(self)
 
 
+def _tested(comparison: Comparison) -> Comparison:
+    """No p-value from one run against one (a rank test of two numbers always gives p = 1: it says nothing)."""
+    if min(comparison.row_n, comparison.column_n) >= MIN_RUNS_FOR_A_TEST:
+        return comparison
+    return dataclasses.replace(comparison, p_value=math.nan, significant=False)
+
+
 def milestone_effects(
     env: str, groups: Mapping[str, Sequence[RunRecord]], paper: PaperFigures,
     levels: Sequence[float] = MILESTONE_LEVELS,
@@ -151,7 +161,7 @@ def milestone_effects(
             continue
         for level in levels:
             iterations = {name: [m[level] for m in reached[name]] for name in (BASELINE, condition)}
-            comparison = compare(iterations, [BASELINE, condition])[0]
+            comparison = _tested(compare(iterations, [BASELINE, condition])[0])
             paper_baseline = paper.milestone("coverage", env, BASELINE, level)
             paper_condition = paper.milestone("coverage", env, condition, level)
             paper_symbol = agrees = None
@@ -190,7 +200,7 @@ def early_fitness(env: str, groups: Mapping[str, Sequence[RunRecord]]) -> list[E
                 if condition == BASELINE or BASELINE not in groups:
                     p_values.append(math.nan)
                 else:
-                    p_values.append(compare(values[column], [BASELINE, condition])[0].p_value)
+                    p_values.append(_tested(compare(values[column], [BASELINE, condition])[0]).p_value)
             mean, best = values["mean_fitness"][condition], values["best_fitness"][condition]
             rows.append(EarlyFitness(
                 env=env, condition=condition, iteration=iteration, runs=len(records),
@@ -332,7 +342,8 @@ def seeding_section(
     if profiles:
         write_csv(tables / f"{env}-seeds.csv", [p.to_dict() for p in profiles], files)
     sizes = sorted({(len(groups[BASELINE]), len(records)) for c, records in groups.items() if c != BASELINE})
-    floors = ", ".join(f"{smallest_p_value(a, b):.2f} ({a} against {b} runs)" for a, b in sizes)
+    floors = ", ".join(f"{smallest_p_value(a, b):.2f} ({a} against {b} runs)" if min(a, b) >= MIN_RUNS_FOR_A_TEST
+                       else f"none ({a} against {b} runs: no test)" for a, b in sizes)
     lines = [
         f"### Human seeds against {BASELINE}", "",
         f"The paper's first research question: what do human designs in the initial population do to the search? "
