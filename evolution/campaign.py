@@ -41,18 +41,16 @@ from typing import Any
 
 import numpy as np
 
-from evorobogami.evolution.errors import CampaignConfigError, EvolutionError, RunConfigError
-from evorobogami.evolution.evaluation import Evaluator, make_evaluator
+from evorobogami.evolution.errors import CampaignConfigError, EvolutionError, RunConfigError, RunDirectoryError
+from evorobogami.evolution.evaluation import MAX_WORKERS, Evaluator, make_evaluator
 from evorobogami.evolution.operators import VariationParams
 from evorobogami.evolution.run import MAX_DURATION_S, RunConfig, run_map_elites
-from evorobogami.evolution.run_folder import RunFolder
-from evorobogami.files import MIB, atomic_write_text, read_user_toml
+from evorobogami.evolution.run_folder import CAMPAIGN_FILE, RunFolder
+from evorobogami.files import MIB, atomic_write_text, read_user_toml, refuse_links
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
-CAMPAIGN_FILE = "campaign.json"  # in the runs folder: the campaign's settings, for the analysis
 MAX_CAMPAIGN_FILE_BYTES = MIB
 MAX_REPEATS = 1000  # the paper's is 10; also the most runs in flight at once
-MAX_WORKERS = 4096
 _CONDITION_NAME = re.compile(r"H(\d+)")
 _KEYS = {
     "name", "designs", "environments", "conditions", "repeats", "seed", "iterations", "batch_size",
@@ -280,17 +278,22 @@ def run_campaign(
     evaluator: Evaluator | None = None,
     progress: bool = True,
     notify: Callable[[str], None] | None = None,
+    trust_pickle: bool = False,
 ) -> CampaignSummary:
     """Run every (environment, condition, repeat) not yet finished; see the module docstring.
 
-    ``notify`` receives each run's notes (``run_map_elites``; they name the run's files).
+    ``notify`` receives each run's notes (``run_map_elites``; they name the run's files); ``trust_pickle``
+    lets an interrupted run resume from a checkpoint of version 1 or 2 (a pickle).
     """
     from tqdm import tqdm
 
     out_dir = Path(out_dir)
     _make_runs_folder(out_dir)
-    atomic_write_text(out_dir / CAMPAIGN_FILE, json.dumps(config.to_dict(), indent=1) + "\n")
+    atomic_write_text(out_dir / CAMPAIGN_FILE, json.dumps(config.to_dict(), indent=1) + "\n", root=out_dir,
+                      what="the campaign file", error=EvolutionError)
     planned = config.runs(out_dir)
+    for _run, path in planned:  # a link on the way to a run (ENV/CONDITION/rep-RR) would put it elsewhere
+        refuse_links(path, root=out_dir, what="a run folder", error=RunDirectoryError)
     pending = [(run, path) for run, path in planned if not RunFolder(path).is_complete(run.iterations)]
     resumed = sum(1 for _, path in pending if RunFolder(path).has_run())
     own_evaluator = evaluator is None
@@ -302,7 +305,7 @@ def run_campaign(
                 run, path = item
                 run_map_elites(run, path, evaluator=evaluator, resume=True,
                                progress=progress and config.parallel_runs == 1,
-                               notify=notify)
+                               notify=notify, trust_pickle=trust_pickle)
                 bar.update(1)
 
             if config.parallel_runs == 1:

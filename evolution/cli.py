@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -58,6 +59,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     again.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     again.add_argument("--restart", action="store_true",
                        help="delete the run in --out (its metrics, checkpoints and archive) and start it again")
+    evolve.add_argument("--trust-pickle", action="store_true", dest="trust_pickle",
+                        help="with --resume: read a checkpoint of version 1 or 2 (a pickle, which can run any code "
+                        "when read; only for a run folder you trust)")
     evolve.add_argument("--no-progress", action="store_true", help="no progress bar")
     evolve.set_defaults(handler=run_evolve)
 
@@ -67,6 +71,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     engine = experiment.add_mutually_exclusive_group()
     engine.add_argument("--workers", type=int, help="local worker processes (overrides the config)")
     engine.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address (overrides the config)")
+    experiment.add_argument("--trust-pickle", action="store_true", dest="trust_pickle",
+                            help="resume interrupted runs from checkpoints of version 1 or 2 (pickles, which can "
+                            "run any code when read; only for run folders you trust)")
     experiment.add_argument("--no-progress", action="store_true", help="no progress bars")
     experiment.set_defaults(handler=run_experiment)
 
@@ -79,6 +86,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     analyze.add_argument("--data", metavar="STUDY", help="a study's data folder (or a design dataset, such as the "
                          "campaign's): adds design-space.md, where the participants' designs and the final archives "
                          "go on the feature map")
+    analyze.add_argument("--force", action="store_true",
+                         help="write the report even inside a data, run or campaign folder")
     analyze.set_defaults(handler=run_analyze)
 
     study = subparsers.add_parser("analyze-study", help="report on a study's data folder: the paper's human-data "
@@ -88,6 +97,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     study.add_argument("--runs", help="folder of runs: adds the human / initial / final fitness table and where "
                        "humans and evolution go on the feature map")
     study.add_argument("--exclude-synthetic", action="store_true", help="leave out synthetic participants")
+    study.add_argument("--force", action="store_true",
+                       help="write the report even inside a data, run or campaign folder")
     study.set_defaults(handler=run_analyze_study)
 
 
@@ -127,9 +138,18 @@ def _note(command: str) -> Callable[[str], None]:
     return note
 
 
+def _check_workers(args: argparse.Namespace) -> None:
+    from evorobogami.evolution.errors import EvolutionError
+    from evorobogami.evolution.evaluation import MAX_WORKERS
+
+    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
+        raise EvolutionError(f"--workers must be in [1, {MAX_WORKERS}], got {args.workers}")
+
+
 def run_evolve(args: argparse.Namespace) -> int:
     from evorobogami.evolution.run_folder import RunFolder
 
+    _check_workers(args)
     RunFolder(args.out).check_can_hold_a_run()  # before the seconds it takes to import pyribs and the simulator
     from evorobogami.evolution.evaluation import make_evaluator
     from evorobogami.evolution.run import check_run_folder, run_map_elites
@@ -141,7 +161,8 @@ def run_evolve(args: argparse.Namespace) -> int:
         print(f"evolve: {config.env} {config.label} seed {config.seed}, {config.iterations} iterations of "
               f"{config.batch_size}, evaluations on {evaluator.description}, into {args.out}")
         result = run_map_elites(config, args.out, evaluator=evaluator, resume=args.resume, restart=args.restart,
-                                progress=not args.no_progress, notify=_note("evolve"))
+                                progress=not args.no_progress, notify=_note("evolve"),
+                                trust_pickle=args.trust_pickle)
     metrics = result.metrics
     print(
         f"{config.env} {config.label}: {result.iteration} iterations, {result.evaluations} evaluations "
@@ -156,6 +177,7 @@ def run_experiment(args: argparse.Namespace) -> int:
     from evorobogami.evolution.campaign import load_campaign, run_campaign
     from evorobogami.evolution.evaluation import make_evaluator
 
+    _check_workers(args)
     config = load_campaign(args.config)
     out = Path(args.out or config.out or Path("runs") / config.name)
     if args.workers is not None or args.dask:
@@ -168,17 +190,43 @@ def run_experiment(args: argparse.Namespace) -> int:
               f"{len(config.conditions)} conditions x {config.repeats} repeats) into {out}, "
               f"evaluations on {evaluator.description}")
         summary = run_campaign(config, out, evaluator=evaluator, progress=not args.no_progress,
-                               notify=_note("experiment"))
+                               notify=_note("experiment"), trust_pickle=args.trust_pickle)
     print(f"experiment {config.name}: {summary.started} runs started, {summary.resumed} resumed, "
           f"{summary.skipped} already finished; analyse with: evorobogami analyze {out} --out REPORT_DIR")
     return 0
 
 
+def _report_folder(args: argparse.Namespace) -> None:
+    """Refuse a report folder aimed at saved data, before anything is read or drawn."""
+    from evorobogami.evolution.errors import AnalysisError
+    from evorobogami.records import refuse_output_over_records
+
+    refuse_output_over_records(args.out, force=args.force, error=AnalysisError)
+
+
+@contextmanager
+def _writing_report(out: str) -> Iterator[None]:
+    """A failed write while the report is made (a full disk, a read-only folder): one line naming the file."""
+    from evorobogami.evolution.errors import AnalysisError
+
+    try:
+        yield
+    except OSError as exc:
+        raise AnalysisError(f"cannot write the report in {out}: {exc.filename or ''}{': ' if exc.filename else ''}"
+                            f"{exc.strerror or exc}") from exc
+
+
 def run_analyze(args: argparse.Namespace) -> int:
     from evorobogami.evolution.analysis.report import build_report
+    from evorobogami.evolution.errors import AnalysisError
+    from evorobogami.evolution.run import MAX_ITERATIONS
 
-    report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs,
-                          study_dir=args.data)
+    if args.skip_iterations is not None and not 0 <= args.skip_iterations <= MAX_ITERATIONS:
+        raise AnalysisError(f"--skip-iterations must be in [0, {MAX_ITERATIONS}], got {args.skip_iterations}")
+    _report_folder(args)
+    with _writing_report(args.out):
+        report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs,
+                              study_dir=args.data)
     print(f"analyze: {report.runs} runs, {len(report.files)} files; report in {report.report_path}")
     for note in report.notes:
         print(f"note: {note}")
@@ -188,7 +236,10 @@ def run_analyze(args: argparse.Namespace) -> int:
 def run_analyze_study(args: argparse.Namespace) -> int:
     from evorobogami.evolution.analysis.study_report import build_study_report
 
-    report = build_study_report(args.data, args.out, runs_dir=args.runs, exclude_synthetic=args.exclude_synthetic)
+    _report_folder(args)
+    with _writing_report(args.out):
+        report = build_study_report(args.data, args.out, runs_dir=args.runs,
+                                    exclude_synthetic=args.exclude_synthetic)
     print(f"analyze-study: {report.participants} participants, {len(report.files)} files; report in "
           f"{report.report_path}")
     for note in report.notes:

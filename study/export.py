@@ -52,7 +52,7 @@ def collect_dataset(data_dir: str | Path) -> tuple[dict[str, Any], list[str]]:
     raw_counts: dict[str, int] = dict.fromkeys(TASK_ENVIRONMENTS, 0)
     people: dict[str, set[str]] = {env: set() for env in TASK_ENVIRONMENTS}
     for participant in participants:
-        contents = read_log(events_path(data_dir, participant))
+        contents = read_log(events_path(data_dir, participant), root=data_dir)
         warnings += contents.warnings
         events = [event for _line, event in contents.events]
         synthetic = _is_synthetic(events)
@@ -91,7 +91,7 @@ def write_dataset(dataset: dict[str, Any], path: str | Path) -> None:
     if not path.parent.is_dir():
         raise StudyError(f"cannot write {path}: folder {path.parent} does not exist")
     try:
-        atomic_write_text(path, json.dumps(dataset, indent=1) + "\n")
+        atomic_write_text(path, json.dumps(dataset, indent=1) + "\n", what="the dataset", error=StudyError)
     except OSError as exc:
         raise StudyError(f"cannot write {path}: {exc.strerror or exc}") from exc
 

@@ -17,6 +17,8 @@ import pytest
 from textual.widgets import Button, Input, Select, Static
 
 from evorobogami.sim.design import get_allele, neutral_design
+from evorobogami.sim.environments import load_environment
+from evorobogami.sim.morphology import build_morphology
 from evorobogami.study.config import load_config
 from evorobogami.study.errors import StudyError
 from evorobogami.study.log import iso_to_epoch, read_events
@@ -33,8 +35,10 @@ from evorobogami.tui.screens.task import TaskScreen
 from evorobogami.tui.screens.tutorial import TutorialScreen
 from evorobogami.tui.screens.welcome import WelcomeScreen
 from evorobogami.tui.simulation import SimulationRunner
-from evorobogami.tui.widgets.allele_controls import AlleleSlider
+from evorobogami.tui.widgets.allele_controls import AlleleControls, AlleleSlider
+from evorobogami.tui.widgets.environment_panel import LOAD_PROMPT
 from evorobogami.tui.widgets.robot_view import RobotView
+from evorobogami.tui.widgets.tutorial_guide import GUIDE_TEXT_MAX_LINES, TutorialGuide
 
 DEMO_SCRIPT = Path(__file__).resolve().parent.parent / "data" / "replays" / "demo.json"
 SIM_SECONDS = 0.5
@@ -99,6 +103,13 @@ async def simulate(pilot) -> None:
     await wait_for(pilot, lambda: app.simulations_recorded > before and not app.screen.running)
 
 
+def footer_keys(screen) -> set[tuple[str, str]]:
+    """(key, description) of what the screen's footer draws now (its FooterKey widgets, not the bindings)."""
+    from textual.widgets._footer import FooterKey
+
+    return {(key.key, str(key.description)) for key in screen.query(FooterKey) if not key.disabled}
+
+
 def error_text(screen) -> str:
     return str(screen.query_one("#participant-error", Static).render())
 
@@ -161,7 +172,7 @@ async def test_whole_protocol_writes_every_step(tmp_path, runner):
     events, warnings = read_events(tmp_path / "participants" / "P01" / "events.jsonl")
     assert warnings == []
     kinds = [e["event"] for e in events]
-    assert kinds[:4] == ["session_start", "consent", "tutorial_end", "practice_start"]
+    assert kinds[:4] == ["consent", "session_start", "tutorial_end", "practice_start"]
     assert kinds.count("simulation") == 2 + 3 * 2 and kinds.count("environment_start") == 3
     assert kinds[-2:] == ["session_end", "session_close"]
     sims = [e for e in events if e["event"] == "simulation"]
@@ -177,10 +188,12 @@ async def test_whole_protocol_writes_every_step(tmp_path, runner):
 async def test_bad_ids_get_their_message_on_screen(tmp_path, runner):
     config = small_config(tmp_path)
     holder = StudySession.open(config, "busy")  # another process's session, as far as the app can tell
+    holder.accept_consent()
     app = make_app(config, runner)
     try:
         async with app.run_test(size=(80, 24)) as pilot:
-            for bad, message in [("", "empty"), ("../etc", "'.'"), ("a b", "' '"), ("é1", "ASCII letters")]:
+            for bad, message in [("", "empty"), ("../etc", "'.'"), ("a b", "' '"), ("é1", "ASCII letters"),
+                                 ("P" * 300, "300 characters long (at most 64)")]:
                 await type_id(pilot, bad)
                 await pilot.click("#continue")
                 await pilot.pause()
@@ -204,6 +217,97 @@ async def test_bad_ids_get_their_message_on_screen(tmp_path, runner):
     finally:
         holder.close()
     assert not (tmp_path / "participants" / "..").resolve().joinpath("etc").exists()
+
+
+@run_async
+async def test_a_pasted_id_of_3000_characters_is_refused_not_cut(tmp_path, runner):
+    app = make_app(small_config(tmp_path), runner)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.click("#participant-id")
+        app.screen.query_one("#participant-id", Input).insert_text_at_cursor("x" * 3000)  # as a paste inserts it
+        await pilot.press("enter")
+        await pilot.pause()
+        assert isinstance(app.screen, WelcomeScreen) and app.session is None
+        assert "3000 characters long (at most 64)" in error_text(app.screen)
+    assert list(tmp_path.iterdir()) == []
+
+
+@run_async
+async def test_nothing_is_stored_before_consent_and_enter_agrees(tmp_path, runner):
+    config = small_config(tmp_path)
+    app = make_app(config, runner)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await type_id(pilot, "P30")
+        await pilot.press("enter")
+        await wait_for_screen(pilot, ConsentScreen)
+        assert app.screen.focused is app.screen.query_one("#consent")  # the text has the focus (arrows scroll)
+        assert footer_keys(app.screen) >= {("enter", "I agree: start"), ("ctrl+q", "Save & quit")}
+        assert not (tmp_path / "participants").exists() and not (tmp_path / "registry.jsonl").exists()
+        await pilot.press("enter")  # Enter agrees from the text
+        await wait_for_screen(pilot, TutorialScreen)
+        await pilot.press("enter")  # a second Enter turns the guide's page (it does not skip the tutorial)
+        await pilot.pause()
+        assert isinstance(app.screen, TutorialScreen) and app.screen.query_one(TutorialGuide).page_index == 1
+        assert app.session.participant_number == 1
+        registry, _ = read_events(tmp_path / "registry.jsonl")
+        assert [(e["participant"], e["number"]) for e in registry] == [("P30", 1)]
+    events, warnings = read_events(tmp_path / "participants" / "P30" / "events.jsonl")
+    assert warnings == [] and events[0]["event"] == "consent" and events[0]["consent_version"] == "1"
+    assert [e["event"] for e in events].count("consent") == 1
+
+
+@run_async
+async def test_the_same_new_id_consented_elsewhere_first_is_asked_about_at_consent(tmp_path, runner):
+    config = small_config(tmp_path)
+    app = make_app(config, runner)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await type_id(pilot, "P31")
+        await pilot.press("enter")
+        await wait_for_screen(pilot, ConsentScreen)
+        other = StudySession.open(config, "P31")  # a second connection with the same ID agrees first
+        other.accept_consent()
+        try:
+            await pilot.press("enter")
+            await wait_for_screen(pilot, ConfirmScreen)
+            question = str(app.screen.query_one("#confirm-question", Static).render())
+            assert question.startswith("P31 is open in another connection since ") and "Take over?" in question
+            await pilot.press("n")
+            await wait_for_screen(pilot, ConsentScreen)  # still here, holding nothing
+        finally:
+            other.close()
+        await pilot.press("enter")  # the other connection has gone: this one goes on where it left off
+        await wait_for_screen(pilot, TutorialScreen)
+    kinds = [e["event"] for e in read_events(tmp_path / "participants" / "P31" / "events.jsonl")[0]]
+    assert kinds == ["consent", "session_start", "session_close", "session_start", "session_close"]
+
+
+@pytest.mark.parametrize("size", [(80, 24), (100, 30)])
+@run_async
+async def test_every_tutorial_page_leaves_every_control_in_view(tmp_path, runner, size):
+    """A guide page of 6 lines squeezed the designer at 80x24 until Leg 6 was behind a scrollbar."""
+    session = StudySession.open(small_config(tmp_path), "P32")
+    session.accept_consent()
+    app = make_app(small_config(tmp_path), runner, session=session)
+    async with app.run_test(size=size) as pilot:
+        await wait_for_screen(pilot, TutorialScreen)
+        guide = app.screen.query_one(TutorialGuide)
+        controls = app.screen.query_one(AlleleControls)
+        assert len(app.screen.query("Collapsible")) == 6  # the sample design has six legs
+        texts = []
+        for index in range(len(guide.pages)):
+            guide.page_index = index
+            await pilot.pause()
+            text = app.screen.query_one("#guide-text", Static)
+            texts.append(str(text.render()))
+            assert controls.max_scroll_y == 0, f"page {index + 1} hides controls"
+            assert text.content_size.height <= GUIDE_TEXT_MAX_LINES, f"page {index + 1}"
+            assert text.region.bottom <= app.screen.query_one("#guide-buttons").region.y  # not clipped
+    said = " ".join(texts)
+    # The tutorial names the legs as the rows do: the neutral robot's four, in their order, from the morphology.
+    neutral = build_morphology(neutral_design())
+    assert "'Leg 1 · front left'" in said and "yellow" in said
+    assert "4 legs: " + ", ".join(neutral.leg_position(leg) for leg in range(4)) in said
+    assert f"'{LOAD_PROMPT}' (key l)" in said and "Load earlier design" not in said  # the control's own label
 
 
 @run_async
@@ -243,7 +347,8 @@ async def test_resume_same_environment_budget_and_design(tmp_path, runner):
         assert "2 of 4 left" in str(screen.query_one("#budget", Static).render())
         assert screen.design == edited and get_allele(screen.design, "num_legs") == 6
         last = str(screen.query_one("#last-result", Static).render())
-        assert last.startswith("Last: v1") and "f = " in last  # the last result is still shown after a reconnect
+        assert last.startswith("Simulation 2") and "f = " in last  # the last result is still shown after a reconnect
+        assert ("w", "Walk again") not in footer_keys(screen)  # the walk's frames are not kept over a reconnect
         assert app.resumed
         await pilot.press("ctrl+q")
 
@@ -293,11 +398,13 @@ async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner):
             view = app.screen.query_one(RobotView)
             image = view.query_one("#robot-image")  # a CellPicture
             await wait_for(pilot, lambda: image.picture is not None)  # the preview arrived
+            assert ("w", "Walk again") not in footer_keys(app.screen)  # no walk yet: no key for it
             await simulate(pilot)
             assert len(session.history("practice")) == 1  # saved before the walk is drawn
             await wait_for(pilot, lambda: view.playing)
             first = image.picture
             await wait_for(pilot, lambda: image.picture is not first, timeout_s=5)  # frames are swapped
+            await wait_for(pilot, lambda: ("w", "Walk again") in footer_keys(app.screen))
             assert "f = " in str(app.screen.query_one("#last-result", Static).render())
     finally:
         renderer.close()
@@ -310,14 +417,22 @@ async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner)
     session.accept_consent()
     session.finish_tutorial()
     app = make_app(config, runner, session=session)
-    async with app.run_test(size=(80, 24)) as pilot:
+    async with app.run_test(size=(80, 24), notifications=True) as pilot:
         screen = app.screen
         await simulate(pilot)
         await pilot.pause(0.6)  # the countdown ticks every 0.5 s
         assert "next in" in str(screen.query_one("#countdown", Static).render())
         assert screen.query_one("#simulate", Button).disabled
-        await pilot.press("s")  # refused while counting down
+        await pilot.press("s")  # refused while counting down, each time with one notice (updated), not a stack
+        await pilot.pause(1.1)
+        await pilot.press("s", "s")
         await pilot.pause()
+        waits = [n for n in app._notifications if n.message.startswith("Please wait")]
+        assert len(waits) == 1 and waits[0].message.endswith("s before the next simulation.")
+        await wait_for(pilot, lambda: len(screen.query("Toast")) > 0)
+        await pilot.pause(0.2)
+        shown = [toast._notification.message for toast in screen.query("Toast")]
+        assert len([m for m in shown if m.startswith("Please wait")]) == 1, shown
         assert len(session.history("practice")) == 1
         await wait_for(pilot, lambda: not screen.query_one("#simulate", Button).disabled, timeout_s=20)
         assert str(screen.query_one("#countdown", Static).render()).strip() == ""
@@ -388,7 +503,7 @@ async def test_replay_of_demo_writes_what_the_headless_driver_writes(tmp_path, r
 
     assert simulations(tmp_path / "app") == simulations(tmp_path / "headless")
     events, _ = read_events(tmp_path / "app" / "participants" / "demo" / "events.jsonl")
-    start = events[0]
+    start = events[1]  # after the consent
     assert start["event"] == "session_start" and start["synthetic"] is True
     assert [e["event"] for e in events][-2:] == ["session_end", "session_close"]
 
@@ -526,3 +641,64 @@ async def test_last_environment_budget_spent_no_countdown_and_the_footer_says_fi
         assert not screen.query_one("#countdown", Static).display  # no countdown to a simulation that cannot come
         await pilot.press("n")  # budget spent: no dialog
         await wait_for_screen(pilot, FinishScreen)
+
+
+@run_async
+async def test_leaving_an_environment_early_asks_with_no_focused_and_says_the_keys(tmp_path, runner):
+    config = small_config(tmp_path)
+    session = StudySession.open(config, "P33")
+    session.accept_consent()
+    session.finish_tutorial()
+    session.finish_practice()
+    first_env = session.current_environment
+    app = make_app(config, runner, session=session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await wait_for_screen(pilot, TaskScreen)
+        await pilot.press("n")  # budget left: asked, and the question cannot be undone
+        await wait_for_screen(pilot, ConfirmScreen)
+        dialog = app.screen
+        assert "cannot come back" in str(dialog.query_one("#confirm-question", Static).render())
+        assert dialog.focused is dialog.query_one("#confirm-no", Button)
+        assert "y Yes · n or Esc No" in str(dialog.query_one("#confirm-keys", Static).render())
+        await pilot.press("enter")  # Enter out of habit: No, still here
+        await wait_for_screen(pilot, TaskScreen)
+        assert session.current_environment == first_env
+        await pilot.press("n")
+        await wait_for_screen(pilot, ConfirmScreen)
+        await pilot.press("y")
+        await wait_for(pilot, lambda: session.current_environment != first_env)
+
+
+@run_async
+async def test_at_80x24_the_panel_shows_the_description_and_keeps_its_buttons_in_every_environment(tmp_path, runner):
+    """The description was hidden below 100x30; shown, it must not push "Next environment" off the panel."""
+    # The fullest panels: the practice with its clock (3 lines) and a countdown, each task with its budget spent.
+    config = small_config(tmp_path, simulations_per_environment=1, practice_time_limit_s=600,
+                          min_seconds_between_simulations=3)
+    session = StudySession.open(config, "P34")
+    session.accept_consent()
+    session.finish_tutorial()
+    app = make_app(config, runner, session=session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        for _ in range(1 + len(config.environments)):  # the practice, then each environment with its budget spent
+            await wait_for(pilot, lambda: isinstance(app.screen, PracticeScreen | TaskScreen) and app.screen.is_mounted)
+            await pilot.pause()
+            screen = app.screen
+            await simulate(pilot)
+            await pilot.pause(0.6)
+            panel = screen.query_one("#environment-panel")
+            if isinstance(screen, PracticeScreen):
+                assert "time left" in str(screen.query_one("#budget", Static).render())
+                assert "next in" in str(screen.query_one("#countdown", Static).render())
+            description = screen.query_one("#env-description", Static)
+            assert description.display and description.region.height >= 1
+            assert str(description.render()) == load_environment(screen.env_name).description
+            for part in ("#simulate", "#load", "#next"):
+                region = screen.query_one(part).region
+                assert region.height == 1 and region.bottom <= panel.region.bottom, f"{part} in {screen.env_name}"
+            await pilot.press("n")
+            if isinstance(screen, PracticeScreen):
+                await wait_for_screen(pilot, ConfirmScreen)
+                await pilot.press("y")
+            await wait_for(pilot, lambda s=screen: app.screen is not s)
+        assert isinstance(app.screen, FinishScreen)

@@ -11,6 +11,7 @@ the app calls back ``simulation_finished`` / ``simulation_failed`` /
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import TYPE_CHECKING, ClassVar
 
@@ -20,11 +21,13 @@ from textual.binding import Binding, BindingType
 from textual.screen import Screen
 from textual.timer import Timer
 from textual.widgets import Button, Footer, Header, Select
+from textual.worker import Worker, WorkerCancelled, WorkerFailed
 
 from evorobogami.sim.design import Design
 from evorobogami.sim.simulate import Result
 from evorobogami.tui.messages import LoadRequested, SimulateRequested, StageFinished
 from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.screens.notices import ReplacingNotice
 from evorobogami.tui.widgets.designer import Designer
 from evorobogami.tui.widgets.environment_panel import fitness_text
 from evorobogami.tui.widgets.robot_view import RobotView
@@ -35,13 +38,23 @@ if TYPE_CHECKING:
 STATUS_TICK_S = 0.5
 
 
+def simulation_name(version: int) -> str:
+    """What the participant calls a simulation: counted from 1 in its environment (the log's version is from 0)."""
+    return f"Simulation {version + 1}"
+
+
+def short_simulation_name(version: int) -> str:
+    """The same, where a line is narrow (the list of earlier designs, the status under the picture)."""
+    return f"Sim {version + 1}"
+
+
 def record_label(record: SimulationRecord) -> str:
-    return f"v{record.version}: {fitness_text(record.result)}"
+    return f"{short_simulation_name(record.version)}: {fitness_text(record.result)}"
 
 
 def last_result_text(record: SimulationRecord) -> str:
     """The panel's last-result lines, each short enough for the 80-column panel."""
-    lines = [f"Last: v{record.version}", fitness_text(record.result)]
+    lines = [simulation_name(record.version), fitness_text(record.result)]
     if record.result.dx is not None and record.result.dy is not None:
         lines.append(f"dx {record.result.dx:+.2f} dy {record.result.dy:+.2f}")
     return "\n".join(lines)
@@ -61,14 +74,34 @@ def clock_text(seconds: float) -> str:
 
 
 class ViewKeys:
-    """The robot view's keys, for every screen with a designer: f full view, w watch the walk again."""
+    """The robot view's keys, for every screen with a designer: f full view, w watch the walk again.
+
+    w is in the footer only while there is a walk to watch (none before the first simulation, after an
+    edit, or after a reconnect, which keeps the results but not the walks' frames).
+    """
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
-        # Shown once the robot view has them (the robot-view work adds them).
-        methods = {"full_view": "toggle_full_view", "watch_again": "watch_again"}
-        if action in methods:
-            return hasattr(self.query_one(RobotView), methods[action])  # type: ignore[attr-defined]
+        view = self.query_one(RobotView)  # type: ignore[attr-defined]
+        if action == "full_view":
+            return hasattr(view, "toggle_full_view")  # added to RobotView by the robot-view work
+        if action == "watch_again":
+            return view.walk is not None
         return True
+
+    def follow_walk_key(self) -> None:
+        """Put w in the footer once the walk being drawn now is ready (its frames are drawn in a worker)."""
+        view = self.query_one(RobotView)  # type: ignore[attr-defined]
+        drawing = [w for w in self.app.workers if w.node is view and w.group == "walk"]  # type: ignore[attr-defined]
+        if drawing:
+            self.run_worker(self._refresh_keys_after(drawing[-1]), group="walk-key", exclusive=True)  # type: ignore[attr-defined]
+
+    async def _refresh_keys_after(self, worker: Worker[object]) -> None:
+        with contextlib.suppress(WorkerCancelled, WorkerFailed):
+            await worker.wait()
+        self.refresh_bindings()  # type: ignore[attr-defined]
+
+    def on_designer_edit_settled(self, _event: Designer.EditSettled) -> None:
+        self.refresh_bindings()  # type: ignore[attr-defined]  # an edit puts the preview back: no walk to watch
 
     def action_full_view(self) -> None:
         view = self.query_one(RobotView)  # type: ignore[attr-defined]
@@ -107,6 +140,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
         self._status_timer: Timer | None = None
         self._moved_on = False
         self._shown_status: tuple[object, ...] | None = None  # what refresh_status last put on the panel
+        self.key_notice = ReplacingNotice()  # why a key did nothing: one toast, however often it is pressed
 
     # ------------------------------------------------------------ layout
 
@@ -203,14 +237,15 @@ class DesignerScreen(ViewKeys, Screen[None]):
     async def show_loaded_design(self, design: Design, version: int) -> None:
         """Called by the app after the session made an earlier design current (and logged it)."""
         await self.designer.show_loaded_design(design)
+        self.refresh_bindings()  # the loaded design's preview replaces the walk: no w
         records = {r.version: r for r in self.session.history(self.env_name)}
         result = f" ({fitness_text(records[version].result)})" if version in records else ""
-        self.notify(f"Loaded design v{version}{result}")
+        self.notify(f"Loaded the design of {simulation_name(version).lower()}{result}")
 
     def action_load(self) -> None:
         panel = self.designer.panel
         if panel.query_one("#load", Select).disabled:
-            self.notify("No earlier designs in this environment yet.")
+            self.key_notice.show(self.app, "No earlier designs in this environment yet.")
             return
         panel.open_load_list()
 
@@ -223,14 +258,15 @@ class DesignerScreen(ViewKeys, Screen[None]):
 
     def action_simulate(self) -> None:
         if self.running:
-            self.notify("A simulation is already running.")
+            self.key_notice.show(self.app, "A simulation is already running.")
             return
         if not self.session.can_simulate:
-            self.notify("No simulations left in this environment: move on with n.", severity="warning")
+            self.key_notice.show(self.app, "No simulations left in this environment: move on with n.",
+                                 severity="warning")
             return
         wait = self.session.seconds_until_next_simulation()
         if wait > 0:
-            self.notify(f"Please wait {math.ceil(wait)} s before the next simulation.")
+            self.key_notice.show(self.app, f"Please wait {math.ceil(wait)} s before the next simulation.")
             return
         self.post_pending_edit()
         self.running = True
@@ -246,7 +282,8 @@ class DesignerScreen(ViewKeys, Screen[None]):
             self._status_timer.resume()  # the wait until the next simulation starts now
         self.refresh_status()
         self.refresh_history()
-        self.designer.show_walk(result, record.design)
+        self.designer.show_walk(result, record.design, label=short_simulation_name(record.version))
+        self.follow_walk_key()
 
     def simulation_failed(self, message: str) -> None:
         self.running = False
