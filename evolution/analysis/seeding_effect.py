@@ -342,8 +342,9 @@ def seeding_section(
     if profiles:
         write_csv(tables / f"{env}-seeds.csv", [p.to_dict() for p in profiles], files)
     sizes = sorted({(len(groups[BASELINE]), len(records)) for c, records in groups.items() if c != BASELINE})
-    floors = ", ".join(f"{smallest_p_value(a, b):.2f} ({a} against {b} runs)" if min(a, b) >= MIN_RUNS_FOR_A_TEST
-                       else f"none ({a} against {b} runs: no test)" for a, b in sizes)
+    floors = "; ".join(f"with {a} against {b} runs the smallest p a test can give is {smallest_p_value(a, b):.2f}"
+                       if min(a, b) >= MIN_RUNS_FOR_A_TEST else f"{a} against {b} runs allow no test"
+                       for a, b in sizes)
     lines = [
         f"### Human seeds against {BASELINE}", "",
         f"The paper's first research question: what do human designs in the initial population do to the search? "
@@ -352,8 +353,7 @@ def seeding_section(
         "the difference "
         f"(condition minus {BASELINE}; later = a delay), a two-sided Mann-Whitney U test over the runs that reached "
         "it (**bold**: p < 0.05), and the paper's means (10 runs of 2000 iterations) with the direction of its "
-        f"effect. With so few runs the smallest p a test can give is {floors}: a direction here is a tendency, "
-        "not a finding, unless the test says otherwise.", "",
+        f"effect. Here {floors}: a direction is a tendency, not a finding, unless the test says otherwise.", "",
         effect_table(effects), "",
         *[f"- {e.sentence()}." for e in effects if e.level in (0.3, 0.5, 0.7)], "",
         "Early fitness: the archive's coverage and its mean and best fitness (m) after the initial population "
