@@ -122,8 +122,13 @@ def plot_regions(kinds: Mapping[str, Mapping[str, Mapping[tuple[int, int], str]]
     for row, env in enumerate(envs):
         for column, condition in enumerate(conditions):
             axis = axes[row][column]
+            if condition not in kinds[env]:  # a condition with no finished run here: say so, draw no empty map
+                axis.axis("off")
+                axis.text(0.5, 0.5, f"{env.title()}, {condition}:\nno finished runs", ha="center", va="center",
+                          transform=axis.transAxes, fontsize="small")
+                continue
             grid = np.full(ARCHIVE_DIMS, np.nan)
-            cells = kinds[env].get(condition, {})
+            cells = kinds[env][condition]
             for (i, j), kind in cells.items():
                 grid[i, j] = order.index(kind)
             axis.imshow(np.ma.masked_invalid(grid.T), origin="lower", extent=(x_lo, x_hi, y_lo, y_hi), aspect="auto",
