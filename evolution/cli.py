@@ -83,6 +83,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     analyze.add_argument("--skip-iterations", type=int, dest="skip_iterations",
                          help="iterations ignored by the fitness milestones (the initial dip; default: 25 per 2000)")
     analyze.add_argument("--no-gifs", action="store_true", help="do not re-simulate and animate the best elites")
+    analyze.add_argument("--data", metavar="STUDY", help="a study's data folder (or a design dataset, such as the "
+                         "campaign's): adds design-space.md, where the participants' designs and the final archives "
+                         "go on the feature map")
     analyze.add_argument("--force", action="store_true",
                          help="write the report even inside a data, run or campaign folder")
     analyze.set_defaults(handler=run_analyze)
@@ -91,7 +94,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                   "figures and tables (fitness per update, design change, maps, Table 3 with --runs)")
     study.add_argument("--data", required=True, help="the study's data folder")
     study.add_argument("--out", required=True, help="report folder (report.md, figures/, tables/)")
-    study.add_argument("--runs", help="folder of runs: adds the human / initial / final fitness table")
+    study.add_argument("--runs", help="folder of runs: adds the human / initial / final fitness table and where "
+                       "humans and evolution go on the feature map")
     study.add_argument("--exclude-synthetic", action="store_true", help="leave out synthetic participants")
     study.add_argument("--force", action="store_true",
                        help="write the report even inside a data, run or campaign folder")
@@ -221,7 +225,8 @@ def run_analyze(args: argparse.Namespace) -> int:
         raise AnalysisError(f"--skip-iterations must be in [0, {MAX_ITERATIONS}], got {args.skip_iterations}")
     _report_folder(args)
     with _writing_report(args.out):
-        report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs)
+        report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs,
+                              study_dir=args.data)
     print(f"analyze: {report.runs} runs, {len(report.files)} files; report in {report.report_path}")
     for note in report.notes:
         print(f"note: {note}")

@@ -378,6 +378,15 @@ class RunFolder:
             raise RunDirectoryError(f"{path}: not a final archive ({problem})")
         return document
 
+    def read_seeds(self) -> dict[str, Any]:
+        """``seeds.json``: the initial population, human designs first, each with its origin."""
+        path = self.file(SEEDS_FILE)
+        document = read_user_json(path, what="seeds file", max_bytes=MAX_LARGE_FILE_BYTES,
+                                  error=RunDirectoryError, root=self.path)
+        if not isinstance(document, dict) or not isinstance(document.get("population"), list):
+            raise RunDirectoryError(f"{path}: not a seeds file (no 'population' list)")
+        return document
+
     def read_metrics(self, *, up_to: int | None = None) -> dict[str, np.ndarray]:
         """``metrics.csv`` (its first ``up_to`` bytes) as one float array per column; a bad row names its line."""
         path = self.file(METRICS_FILE)

@@ -15,7 +15,15 @@ design, to simulate or render again) and, unless ``gifs=False``,
 for conditions the paper ran, its published value and the ratio beside each
 measured milestone, a "Beside the paper" table (Table 3) and
 ``figures/ENV-coverage-vs-paper.png`` (analysis/paper.py); and ``report.md``
-tying them together.
+tying them together. Where an environment has H0 and seeded conditions, "Human
+seeds against H0" (analysis/seeding_effect.py: each condition's coverage
+milestones against H0's with a Mann-Whitney test and the direction of the
+effect beside the paper's, the early fitness, what the seeds are;
+``tables/ENV-seeding-effect.csv``, ``ENV-early-fitness.csv``,
+``ENV-seeds.csv``). With ``study_dir`` (``analyze --data STUDY``: a study's
+data folder, or a design dataset such as the campaign's),
+``design-space.md``: where the participants' designs and the final archives
+go on the feature map (analysis/design_space.py), linked from the report.
 """
 
 from __future__ import annotations
@@ -24,7 +32,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,10 +48,14 @@ from evorobogami.evolution.analysis.measures import (
     fitness_milestones,
 )
 from evorobogami.evolution.analysis.runs import RunRecord, RunSet, load_runs
+from evorobogami.evolution.analysis.seeding_effect import MilestoneEffect, effect_table, seeding_section
 from evorobogami.evolution.analysis.stats import compare, difference_cell, matrix_markdown, symbol_cell
-from evorobogami.evolution.analysis.tables import write_csv, write_text
+from evorobogami.evolution.analysis.tables import markdown_table, write_csv, write_text
 from evorobogami.evolution.archive import QD_SCORE_OFFSET_M
 from evorobogami.evolution.errors import AnalysisError
+
+if TYPE_CHECKING:
+    from evorobogami.evolution.analysis.design_space import HumanDesigns
 
 REPORT_FILE = "report.md"
 
@@ -69,12 +81,6 @@ def _mean_std(values: list[float], digits: int = 3) -> str:
     return text if len(finite) == len(values) else f"{text} ({len(finite)}/{len(values)})"
 
 
-def _markdown_table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(row) + " |" for row in rows]
-    return "\n".join(lines)
-
-
 def _relative(path: Path, root: Path) -> str:
     return path.relative_to(root).as_posix()
 
@@ -90,6 +96,7 @@ class _EnvironmentSection:
         self.records = [r for records in self.groups.values() for r in records]
         self.best = best_per_cell(r.grid for r in self.records)
         self.skip = skip
+        self.effects: list[MilestoneEffect] = []
         self.lines: list[str] = [f"## {env.title()}", ""]
 
     def measures(self) -> dict[str, dict[str, list[float]]]:
@@ -114,6 +121,7 @@ class _EnvironmentSection:
         self._summary(values)
         self._milestones()
         self._paper(figures)
+        self._seeding()
         self._tests(values)
         self._maps(values, figures)
         self._best_elites(gifs)
@@ -150,7 +158,7 @@ class _EnvironmentSection:
                          + [_mean_std(values[m][condition]) for m in FINAL_MEASURES])
         write_csv(self.out / "tables" / f"{self.env}-summary.csv", rows, self.report.files)
         self.lines += [
-            _markdown_table(["condition", "runs", *[m.replace("_", " ") for m in FINAL_MEASURES]], table), "",
+            markdown_table(["condition", "runs", *[m.replace("_", " ") for m in FINAL_MEASURES]], table), "",
             f"Mean ± standard deviation over repeats. Fitness in metres; QD-score with offset {QD_SCORE_OFFSET_M:g} m "
             "per elite; reliability and precision against the best fitness found in each cell by any run of this "
             "environment.", "",
@@ -163,7 +171,7 @@ class _EnvironmentSection:
                 rows.append({"condition": condition, "seed": record.config.seed,
                              **{f"{round(level * 100)}%": value for level, value in reached.items()}})
         write_csv(self.out / "tables" / f"{self.env}-{kind}-milestones.csv", rows, self.report.files)
-        header = [kind, *self.conditions]
+        header = [kind, *[f"{c} (n={len(self.groups[c])})" for c in self.conditions]]
         table = []
         for level in MILESTONE_LEVELS:
             cells = []
@@ -174,7 +182,7 @@ class _EnvironmentSection:
                 text = paper.beside(measured, paper.load_paper().milestone(kind, self.env, condition, level))
                 cells.append(text if len(reached) == total else f"{text} ({len(reached)}/{total})")
             table.append([f"{round(level * 100)}%", *cells])
-        self.lines += [_markdown_table(header, table), "", note, ""]
+        self.lines += [markdown_table(header, table), "", note, ""]
 
     def _milestones(self) -> None:
         self.coverage_reached = {c: [coverage_milestones(r) for r in rs] for c, rs in self.groups.items()}
@@ -203,6 +211,11 @@ class _EnvironmentSection:
         lines = paper.paper_section(self.env, self.groups, path, _relative(path, self.out))
         if path.exists():
             self.report.files.append(path)
+        self.lines += lines
+
+    def _seeding(self) -> None:
+        lines, effects = seeding_section(self.env, self.groups, self.out / "tables", self.report.files)
+        self.effects += effects
         self.lines += lines
 
     def _tests(self, values: dict[str, dict[str, list[float]]]) -> None:
@@ -262,7 +275,7 @@ class _EnvironmentSection:
                 row.append(self._gif(condition, record, elite))
             rows.append(row)
         header = ["condition", "fitness (m)", "run seed", "cell", "design"] + (["walk"] if gifs else [])
-        self.lines += ["### Best elites", "", _markdown_table(header, rows), "",
+        self.lines += ["### Best elites", "", markdown_table(header, rows), "",
                        "Each condition's best elite over its runs; the walk is that design simulated again for the "
                        "run's duration (simulate the design file with `evorobogami simulate`).", ""]
 
@@ -288,7 +301,8 @@ class _EnvironmentSection:
 
 
 def build_report(
-    runs_dir: str | Path, out_dir: str | Path, *, skip_iterations: int | None = None, gifs: bool = True
+    runs_dir: str | Path, out_dir: str | Path, *, skip_iterations: int | None = None, gifs: bool = True,
+    study_dir: str | Path | None = None,
 ) -> Report:
     """Analyse every finished run under ``runs_dir`` into ``out_dir`` (see the module docstring)."""
     if skip_iterations is not None and skip_iterations < 0:
@@ -297,6 +311,11 @@ def build_report(
     if out.exists() and not out.is_dir():
         raise AnalysisError(f"report folder {out} is a file, not a folder")
     runset = load_runs(runs_dir)
+    humans = None
+    if study_dir is not None:  # read before the minutes of analysis, so a bad path fails at once
+        from evorobogami.evolution.analysis.design_space import load_human_designs
+
+        humans = load_human_designs(study_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -305,11 +324,17 @@ def build_report(
     if runset.incomplete:
         report.notes.append(f"{len(runset.incomplete)} unfinished runs left out (e.g. {runset.incomplete[0]})")
     lines = ["# EvoRobogami MAP-Elites report", "", f"Runs folder: `{runs_dir}`.", "", _overview(runset), ""]
+    sections: list[str] = []
+    effects: list[MilestoneEffect] = []
     for env in runset.environments:
         section = _EnvironmentSection(runset, env, out, skip_iterations, report)
-        lines += section.write(gifs)
+        sections += section.write(gifs)
+        effects += section.effects
         # evolution/analysis/lineage_report.py: human-ancestry share, human ancestors, the best elite's family tree
-        lines += lineage_section(section.groups, env, runs_dir, out, report.files, report.notes)
+        sections += lineage_section(section.groups, env, runs_dir, out, report.files, report.notes)
+    lines += _effects_overview(effects) + sections
+    if humans is not None:
+        lines += _design_space(runset, humans, out, report)
     lengths = {(r.env, r.condition): set() for r in runset.records}
     for r in runset.records:
         lengths[(r.env, r.condition)].add(len(r.metrics["iteration"]))
@@ -323,6 +348,42 @@ def build_report(
     return report
 
 
+OVERVIEW_LEVELS = (0.3, 0.5, 0.7)
+
+
+def _effects_overview(effects: list[MilestoneEffect]) -> list[str]:
+    """Every environment's seeded conditions against H0 at three milestones, in one table (details per section)."""
+    shown = [e for e in effects if any(math.isclose(e.level, level) for level in OVERVIEW_LEVELS)]
+    if not shown:
+        return []
+    return ["## Human seeds against H0, all environments", "",
+            effect_table(shown, with_env=True), "",
+            "Mean iteration at which the runs first reached the coverage (n: runs; k/n reached: only k of n runs "
+            "reached it), "
+            "condition minus H0, the two-sided Mann-Whitney U p over the runs that reached it, the paper's mean "
+            "iterations and whether the direction matches the paper's. Each environment's section has every "
+            "milestone, the early fitness and what the seeds are.", ""]
+
+
+DESIGN_SPACE_FILE = "design-space.md"
+
+
+def _design_space(runset: RunSet, humans: HumanDesigns, out: Path, report: Report) -> list[str]:
+    """Write "Where humans and evolution go" beside the report; the lines linking to it."""
+    from evorobogami.evolution.analysis.design_space import design_space_section
+
+    section = design_space_section(humans, runset, out, report.files, report.notes, heading="#")
+    if not section:
+        return []
+    path = out / DESIGN_SPACE_FILE
+    write_text(path, "\n".join(section))
+    report.files.append(path)
+    return ["## Where humans and evolution go", "",
+            f"The participants' designs ({humans.source}) against these runs' final archives, cell by cell (only "
+            f"humans, only evolution, both; the fitness in the shared cells): [{DESIGN_SPACE_FILE}]"
+            f"({DESIGN_SPACE_FILE}), its table `tables/design-space.csv` and figure `figures/design-space.png`.", ""]
+
+
 def _overview(runset: RunSet) -> str:
     rows = []
     for env in runset.environments:
@@ -332,5 +393,5 @@ def _overview(runset: RunSet) -> str:
             iterations = ", ".join(str(i) for i in sorted({r.config.iterations for r in records}))
             rows.append([env, condition, str(len(records)), str(config.humans), cap, iterations,
                          str(config.batch_size), f"{config.duration_s:g}"])
-    return _markdown_table(["environment", "condition", "runs", "humans", "max per participant", "iterations",
+    return markdown_table(["environment", "condition", "runs", "humans", "max per participant", "iterations",
                             "batch", "simulated s"], rows)

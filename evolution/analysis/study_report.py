@@ -25,7 +25,11 @@ From a study's data folder (the participants' capture logs, read through
   and H25" for every condition of the runs: the archive's mean fitness after
   the initial population (iteration 0) and at the end, mean over repeats, the
   best-fitness (B) rows (human best; mean over repeats of the archive's best),
-  and "Human / Final H0".
+  and "Human / Final H0"; and "Where humans and evolution go"
+  (``analysis/design_space.py``): per environment and condition the cells
+  only the participants' designs reached, only the final archives, and both,
+  the fitness in the shared cells (``tables/design-space.csv``, one row per
+  cell in ``tables/design-space-cells.csv``) and ``figures/design-space.png``.
 
 Synthetic participants are marked everywhere and left out with
 ``exclude_synthetic``. ``report.md`` ties it together.
@@ -37,13 +41,16 @@ import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from evorobogami.evolution.analysis.tables import save_figure, write_csv, write_text
+from evorobogami.evolution.analysis.tables import markdown_table, save_figure, write_csv, write_text
 from evorobogami.evolution.errors import AnalysisError
 from evorobogami.sim.design import Design, allele_paths, design_from_dict, get_allele
+
+if TYPE_CHECKING:
+    from evorobogami.evolution.analysis.runs import RunSet
 
 REPORT_FILE = "report.md"
 VERSIONS = 11  # the first design and 10 updates, the paper's budget
@@ -200,7 +207,7 @@ def design_changes(study: StudyData) -> list[dict[str, Any]]:
     return rows
 
 
-def environment_table(study: StudyData, changes: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def environmentmarkdown_table(study: StudyData, changes: list[dict[str, Any]]) -> list[dict[str, Any]]:
     rows = []
     for env in study.environments:
         sims = study.of(env)
@@ -237,27 +244,30 @@ def change_summary(changes: list[dict[str, Any]], environments: list[str]) -> li
     return rows
 
 
-def human_cells(study: StudyData, env: str, *, unique_only: bool) -> list[tuple[tuple[int, int], float | None]]:
-    """(archive cell, fitness) of each design, on the evolution archive's features and 20x20 grid."""
+def design_cells(designs: list[Design]) -> list[tuple[int, int]]:
+    """The archive cell of each design: the evolution archive's own features and 20x20 grid."""
     from evorobogami.evolution.archive import cell_of, make_archive
     from evorobogami.sim.morphology import features
 
-    archive = make_archive()
+    if not designs:
+        return []
+    indices = make_archive().index_of(np.array([features(design) for design in designs]))
+    return [cell_of(int(index)) for index in indices]
+
+
+def human_cells(study: StudyData, env: str, *, unique_only: bool) -> list[tuple[tuple[int, int], float | None]]:
+    """(archive cell, fitness) of each design, on the evolution archive's features and 20x20 grid."""
     if unique_only:
         designs = [(design_from_dict(r["design"]), r["fitness"]) for r in study.unique.get(env, [])]
     else:
         designs = [(s.design, s.fitness) for s in study.of(env)]
-    if not designs:
-        return []
-    indices = archive.index_of(np.array([features(design) for design, _f in designs]))
-    return [(cell_of(int(index)), fitness) for index, (_d, fitness) in zip(indices, designs, strict=True)]
+    cells = design_cells([design for design, _fitness in designs])
+    return [(cell, fitness) for cell, (_design, fitness) in zip(cells, designs, strict=True)]
 
 
-def human_vs_evolution(study: StudyData, runs_dir: str | Path) -> tuple[list[dict[str, Any]], list[str], list[str]]:
+def human_vs_evolution(study: StudyData, runset: RunSet) -> tuple[list[dict[str, Any]], list[str], list[str]]:
     """The paper's Table 3 rows (one mean row and one best row per environment), the conditions, and notes."""
-    from evorobogami.evolution.analysis.runs import load_runs
-
-    runset = load_runs(runs_dir)
+    runs_dir = runset.runs_dir
     rows, notes = [], []
     conditions: list[str] = []
     for env in study.environments:
@@ -401,11 +411,6 @@ def _num(value: float, digits: int = 3) -> str:
     return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
 
 
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
-
-
 def build_study_report(
     data_dir: str | Path, out_dir: str | Path, *, runs_dir: str | Path | None = None, exclude_synthetic: bool = False
 ) -> StudyReport:
@@ -425,9 +430,9 @@ def build_study_report(
 
     changes = design_changes(study)
     environments = study.environments
-    table = environment_table(study, changes)
+    table = environmentmarkdown_table(study, changes)
     write_csv(out / "tables" / "environments.csv", table, report.files)
-    lines += ["## Designs per environment", "", _table(
+    lines += ["## Designs per environment", "", markdown_table(
         ["env", "participants", "simulations", "unique designs", "failed", "mean fitness (m)", "best fitness (m)",
          "time in env (s)", "design time per update (s)"],
         [[r["env"], f"{r['participants']}" + (f" ({r['synthetic_participants']}*)" if r["synthetic_participants"]
@@ -461,7 +466,7 @@ def build_study_report(
     report.files.append(path)
     updates = sorted({r["update"] for r in summary})
     lines += ["## How much each update changed the design", "", f"![design change](figures/{path.name})", "",
-              _table(["update", *[f"{env} alleles / L1" for env in environments]],
+              markdown_table(["update", *[f"{env} alleles / L1" for env in environments]],
                      [[str(u), *[next((f"{r['mean_alleles_changed']:.1f} / {r['mean_genome_l1']:.2f}"
                                        for r in summary if r["env"] == env and r["update"] == u), "n/a")
                                  for env in environments]] for u in updates]), "",
@@ -477,7 +482,11 @@ def build_study_report(
               "(every simulation), one colour per environment.*", ""]
 
     if runs_dir is not None:
-        rows, conditions, notes = human_vs_evolution(study, runs_dir)
+        from evorobogami.evolution.analysis.design_space import design_space_section, from_study
+        from evorobogami.evolution.analysis.runs import load_runs
+
+        runset = load_runs(runs_dir)
+        rows, conditions, notes = human_vs_evolution(study, runset)
         report.notes += notes
         if rows:
             write_csv(out / "tables" / "human-vs-evolution.csv", rows, report.files)
@@ -489,7 +498,7 @@ def build_study_report(
                              *[_num(row.get(f"{c}_{k}", math.nan)) for c in conditions for k in ("initial", "final")],
                              "n/a" if not math.isfinite(row["human_over_final_h0"])
                              else f"{100 * row['human_over_final_h0']:.2f}%"])
-            lines += ["## Human designs against evolution", "", _table(header, body), "",
+            lines += ["## Human designs against evolution", "", markdown_table(header, body), "",
                       f"Runs: `{runs_dir}`. Mean fitness (m) of the unique human designs, and of each condition's "
                       "archive after the initial population (I, iteration 0) and at the end (F), mean over repeats; "
                       "(B) rows: the best human design, and the mean over repeats of the archive's best. Human / "
@@ -497,6 +506,7 @@ def build_study_report(
                       f"simulated {rows[0]['run_duration_s']} s per evaluation, the study "
                       f"{', '.join(f'{d:g}' for d in sorted(study.durations_s)) or 'an unrecorded'} s: fitness "
                       "grows with the simulated time, so compare like with like.", ""]
+        lines += design_space_section(from_study(study), runset, out, report.files, report.notes)
     if report.notes:
         lines += ["## Notes", "", *[f"- {note}" for note in report.notes], ""]
     write_text(report.report_path, "\n".join(lines))

@@ -1,4 +1,4 @@
-"""The reports' files: one writer each for CSV tables, figures and text, for the run, study and lineage reports.
+"""The reports' files: one writer each for CSV and Markdown tables, figures and text, for every report.
 
 Every file is written atomically (``evorobogami.files.atomic_write_bytes``): a
 full disk leaves the previous file or none, never a partial or empty one.
@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -25,6 +26,12 @@ def write_csv(path: Path, rows: list[dict[str, Any]], files: list[Path]) -> None
     writer.writerows(rows)
     write_text(path, buffer.getvalue())
     files.append(path)
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A GitHub-flavoured Markdown table (cells already formatted as text)."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
 
 
 def write_text(path: Path, text: str) -> None:
