@@ -342,7 +342,8 @@ def seeding_section(
     if profiles:
         write_csv(tables / f"{env}-seeds.csv", [p.to_dict() for p in profiles], files)
     sizes = sorted({(len(groups[BASELINE]), len(records)) for c, records in groups.items() if c != BASELINE})
-    floors = "; ".join(f"with {a} against {b} runs the smallest p a test can give is {smallest_p_value(a, b):.2f}"
+    floors = "; ".join(f"with {a} against {b} runs the smallest exact p is {smallest_p_value(a, b):.2f} (where "
+                       "values tie, scipy's normal approximation can print less, with no more evidence)"
                        if min(a, b) >= MIN_RUNS_FOR_A_TEST else f"{a} against {b} runs allow no test"
                        for a, b in sizes)
     lines = [
