@@ -81,11 +81,8 @@ class ViewKeys:
     """
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
-        view = self.query_one(RobotView)  # type: ignore[attr-defined]
-        if action == "full_view":
-            return hasattr(view, "toggle_full_view")  # added to RobotView by the robot-view work
         if action == "watch_again":
-            return view.can_watch_again
+            return self.query_one(RobotView).can_watch_again  # type: ignore[attr-defined]
         return True
 
     def follow_walk_key(self) -> None:
@@ -104,14 +101,10 @@ class ViewKeys:
         self.refresh_bindings()  # type: ignore[attr-defined]  # an edit puts the preview back: no walk to watch
 
     def action_full_view(self) -> None:
-        view = self.query_one(RobotView)  # type: ignore[attr-defined]
-        if hasattr(view, "toggle_full_view"):  # added to RobotView by the robot-view work
-            view.toggle_full_view()
+        self.query_one(RobotView).toggle_full_view()  # type: ignore[attr-defined]
 
     def action_watch_again(self) -> None:
-        view = self.query_one(RobotView)  # type: ignore[attr-defined]
-        if hasattr(view, "watch_again"):
-            view.watch_again()
+        self.query_one(RobotView).watch_again()  # type: ignore[attr-defined]
 
 
 VIEW_BINDINGS: list[BindingType] = [
