@@ -1,7 +1,9 @@
 """Errors a user can cause in evolution/, with a message meant for a person."""
 
+from evorobogami.errors import EvorobogamiError
 
-class EvolutionError(Exception):
+
+class EvolutionError(EvorobogamiError):
     """A bad evolution run argument, seed dataset, campaign config or runs folder."""
 
 

@@ -3,8 +3,9 @@
 Each package's ``cli`` module has ``register(subparsers)``, which adds its
 subcommands with ``set_defaults(handler=...)``; a handler takes the parsed
 arguments and returns the exit status. Handlers import their heavy
-dependencies themselves, so ``--help`` stays fast. A user error (any of the
-packages' error families) is printed as one line and exits 2; so is an
+dependencies themselves, so ``--help`` stays fast. A user error (an
+``EvorobogamiError``: every package's error family derives from it) is
+printed as one line and exits 2; so is an
 operating system error nobody anticipated (a full disk, a read-only folder),
 with the file it concerns: it too is for the user to fix.
 """
@@ -18,6 +19,7 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from evorobogami import __version__
+from evorobogami.errors import EvorobogamiError
 
 # The order here is the order in `evorobogami --help`.
 COMMAND_MODULES = (
@@ -27,23 +29,6 @@ COMMAND_MODULES = (
     "evorobogami.render.cli",
     "evorobogami.evolution.cli",
 )
-ERROR_CLASSES = (
-    ("evorobogami.sim.errors", "SimError"),
-    ("evorobogami.render.errors", "RenderError"),
-    ("evorobogami.study.errors", "StudyError"),
-    ("evorobogami.evolution.errors", "EvolutionError"),
-    ("evorobogami.files", "FileRefusedError"),
-)
-
-
-def _user_errors() -> tuple[type[BaseException], ...]:
-    classes = []
-    for module_name, class_name in ERROR_CLASSES:
-        module = importlib.import_module(module_name)
-        classes.append(getattr(module, class_name))
-    return tuple(classes)
-
-
 class OneLineParser(argparse.ArgumentParser):
     """An argument error is one line naming the problem (argparse's usage block is left to --help)."""
 
@@ -70,10 +55,9 @@ def _describe_os_error(exc: OSError) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    user_errors = _user_errors()
     try:
         return int(args.handler(args) or 0)
-    except user_errors as exc:
+    except EvorobogamiError as exc:
         print(f"evorobogami {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # the machine's state (disk full, a folder made read-only mid-run): the user can fix it

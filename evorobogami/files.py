@@ -31,10 +31,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from evorobogami.errors import EvorobogamiError
+
 ErrorFactory = Callable[[str], Exception]
 
 
-class FileRefusedError(Exception):
+class FileRefusedError(EvorobogamiError):
     """A path refused before anything was read or written (a link in a data folder); the CLI prints it, exit 2."""
 
 

@@ -1,7 +1,9 @@
 """Errors a user can cause in render/, with a message meant for a person."""
 
+from evorobogami.errors import EvorobogamiError
 
-class RenderError(Exception):
+
+class RenderError(EvorobogamiError):
     """A rendering request that cannot be met (missing OSMesa, bad output path...)."""
 
 

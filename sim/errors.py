@@ -1,7 +1,9 @@
 """Errors a user can cause in sim/, each with a message meant for a person."""
 
+from evorobogami.errors import EvorobogamiError
 
-class SimError(Exception):
+
+class SimError(EvorobogamiError):
     """Base of every sim/ error that a CLI prints as one line and exits 2."""
 
 

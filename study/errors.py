@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from datetime import datetime
 
+from evorobogami.errors import EvorobogamiError
 
-class StudyError(Exception):
+
+class StudyError(EvorobogamiError):
     """A bad study config, participant ID, data folder, log or replay script."""
 
 

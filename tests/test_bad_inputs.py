@@ -213,9 +213,12 @@ def test_parsing_any_command_loads_neither_dart_nor_trimesh_nor_textual() -> Non
     """A bad argument is refused in a fraction of a second: the parser and the error classes import nothing heavy."""
     code = (
         "import sys\n"
-        "from evorobogami.cli import _user_errors, build_parser\n"
+        "from evorobogami.cli import build_parser\n"
+        "from evorobogami.sim import errors\n"
+        "from evorobogami.render import errors\n"
+        "from evorobogami.study import errors\n"
+        "from evorobogami.evolution import errors\n"
         "build_parser()\n"
-        "_user_errors()\n"
         "print(sorted(m for m in ('dartpy', 'trimesh', 'textual', 'pyrender', 'ribs', 'scipy') if m in sys.modules))\n"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
