@@ -30,6 +30,7 @@ skipped, as is a result whose fitness is not a number or null).
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
@@ -42,7 +43,16 @@ from evorobogami.sim.summary import ResultSummary
 FORMAT_VERSION = 2
 READABLE_FORMAT_VERSIONS = (1, 2)
 PRACTICE_ENVIRONMENT = "practice"
-STAGE_NAMES = ("welcome", "tutorial", "practice", "task", "finished")
+
+
+class Stage(enum.StrEnum):
+    """Where a participant is in the study. A log line holds the value (``"task"``), as it always has."""
+
+    WELCOME = "welcome"
+    TUTORIAL = "tutorial"
+    PRACTICE = "practice"
+    TASK = "task"
+    FINISHED = "finished"
 
 
 class EventError(ValueError):
@@ -76,6 +86,9 @@ class _Fields:
 
     def optional_text(self, name: str) -> str | None:
         return None if self._data.get(name) is None else self.text(name)
+
+    def stage(self, name: str, *, choices: tuple[Stage, ...] = tuple(Stage)) -> Stage:
+        return Stage(self.text(name, choices=tuple(stage.value for stage in choices)))
 
     def whole(self, name: str, *, minimum: int = 0) -> int:
         value = self.raw(name)
@@ -161,7 +174,7 @@ class SessionStart(Event):
     host: str
     resumed: bool
     format_version: int = FORMAT_VERSION
-    stage: str | None = None  # resumed only: the stage it resumed at
+    stage: Stage | None = None  # resumed only: the stage it resumed at
     participant_number: int | None = None  # the first one only, from here to `config`
     environment_order: tuple[str, ...] | None = None
     order_mode: str | None = None
@@ -172,7 +185,7 @@ class SessionStart(Event):
         common = {"resumed": self.resumed, "participant": self.participant, "pid": self.pid, "host": self.host,
                   "format_version": self.format_version}
         if self.resumed:
-            return {**common, "stage": self.stage}
+            return {**common, "stage": None if self.stage is None else self.stage.value}
         assert self.environment_order is not None
         return {**common, "participant_number": self.participant_number,
                 "environment_order": list(self.environment_order), "order_mode": self.order_mode,
@@ -185,7 +198,7 @@ class SessionStart(Event):
         common: dict[str, Any] = {"participant": f.text("participant"), "pid": f.whole("pid"),
                                   "host": f.text("host"), "resumed": resumed, "format_version": version}
         if resumed:
-            return cls(**common, stage=f.optional_text("stage"))
+            return cls(**common, stage=f.stage("stage") if f.optional_text("stage") is not None else None)
         order = f.raw("environment_order")
         if not isinstance(order, list) or not order or not all(isinstance(name, str) for name in order):
             raise EventError(f"field 'environment_order': {order!r} is not a list of environment names")
@@ -270,16 +283,16 @@ class DesignEdit(Event):
     """The current design changed (flushed, not fsynced: cheap to redo)."""
 
     KIND: ClassVar[str] = "design_edit"
-    stage: str
+    stage: Stage
     environment: str | None
     design: Design
 
     def _fields_json(self) -> dict[str, Any]:
-        return {"stage": self.stage, "environment": self.environment, "design": design_to_dict(self.design)}
+        return {"stage": self.stage.value, "environment": self.environment, "design": design_to_dict(self.design)}
 
     @classmethod
     def _from_fields(cls, f: _Fields) -> Self:
-        return cls(stage=f.text("stage", choices=STAGE_NAMES), environment=f.optional_text("environment"),
+        return cls(stage=f.stage("stage"), environment=f.optional_text("environment"),
                    design=f.design("design"))
 
 
@@ -288,7 +301,7 @@ class SimulationRecord(Event):
     """One saved simulation: ``version`` counts from 0 within its environment (practice included)."""
 
     KIND: ClassVar[str] = "simulation"
-    stage: str
+    stage: Stage  # PRACTICE or TASK
     environment: str
     version: int
     design: Design
@@ -315,7 +328,7 @@ class SimulationRecord(Event):
         return datetime.fromisoformat(self.finished_at).timestamp()
 
     def _fields_json(self) -> dict[str, Any]:
-        return {"stage": self.stage, "environment": self.environment, "version": self.version,
+        return {"stage": self.stage.value, "environment": self.environment, "version": self.version,
                 "design": design_to_dict(self.design), "genome": list(self.genome),
                 "result": self.result.to_json(), "started_at": self.started_at, "finished_at": self.finished_at}
 
@@ -333,8 +346,8 @@ class SimulationRecord(Event):
             genome = tuple(float(g) for g in raw)
         result = ResultSummary.from_json(f.raw("result"))
         started_at, finished_at = f.time("started_at"), f.time("finished_at")
-        default_stage = "practice" if environment == PRACTICE_ENVIRONMENT else "task"
-        stage = f.text("stage", choices=("practice", "task")) if f.has("stage") else default_stage
+        default_stage = Stage.PRACTICE if environment == PRACTICE_ENVIRONMENT else Stage.TASK
+        stage = f.stage("stage", choices=(Stage.PRACTICE, Stage.TASK)) if f.has("stage") else default_stage
         return cls(stage=stage, environment=environment, version=version, design=design, genome=genome,
                    result=result, started_at=started_at, finished_at=finished_at)
 
@@ -351,11 +364,14 @@ class SessionClose(Event):
     """The process closed the session (quit, disconnect); a kill -9 leaves none."""
 
     KIND: ClassVar[str] = "session_close"
-    stage: str
+    stage: Stage
+
+    def _fields_json(self) -> dict[str, Any]:
+        return {"stage": self.stage.value}
 
     @classmethod
     def _from_fields(cls, f: _Fields) -> Self:
-        return cls(stage=f.text("stage", choices=STAGE_NAMES))
+        return cls(stage=f.stage("stage"))
 
 
 @dataclass(frozen=True, kw_only=True)

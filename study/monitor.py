@@ -34,7 +34,7 @@ import socket
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from evorobogami.files import read_user_bytes
 from evorobogami.study.errors import StudyError
@@ -49,6 +49,7 @@ from evorobogami.study.events import (
     SessionEnd,
     SessionStart,
     SimulationRecord,
+    Stage,
 )
 from evorobogami.study.lock import recorded_holder
 from evorobogami.study.log import MAX_LOG_BYTES, iso_to_epoch, read_log
@@ -63,8 +64,22 @@ from evorobogami.study.registry import (
 
 PROC_LOCKS = Path("/proc/locks")
 
-# Stages as the monitor names them; a task environment is named by itself ("ground", ...).
-NOT_STARTED, CONSENT, TUTORIAL, FINISHED = "not started", "consent", "tutorial", "finished"
+# Stages as the monitor names them: the protocol's, with the two before its first, and a task environment named by
+# itself ("ground", ...) rather than "task".
+NOT_STARTED, CONSENT, TUTORIAL, FINISHED = "not started", "consent", Stage.TUTORIAL.value, Stage.FINISHED.value
+
+ConnectionCheck = Literal["lock file pid + /proc/locks", "lock file pid", "/proc/locks", "session_start pid"]
+"""How ``connected`` was decided, best first (see the module docstring)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Connection:
+    """Whether a session process holds the participant now: its ``pid`` and ``since`` (ISO 8601) where known."""
+
+    connected: bool
+    pid: int | None
+    since: str | None
+    check: ConnectionCheck
 
 
 @dataclass(frozen=True)
@@ -94,7 +109,7 @@ class ParticipantStatus:
     connected: bool
     pid: int | None
     connected_since: str | None  # when the session process took the lock (from the lock file), if known
-    connection_check: str
+    connection_check: ConnectionCheck
     failed_evaluations: int
     warnings: tuple[str, ...] = field(default_factory=tuple)
 
@@ -212,24 +227,26 @@ def _flock_holder(lock_path: Path, held: dict[tuple[int, int, int], int]) -> int
 
 def _connection(
     lock_path: Path, progress: _Progress, held: dict[tuple[int, int, int], int] | None, root: Path,
-) -> tuple[bool, int | None, str | None, str]:
-    """(connected, pid, since, how it was checked); see the module docstring."""
+) -> Connection:
+    """Whether the participant is connected, and how that was checked; see the module docstring."""
     record = recorded_holder(lock_path, root=root)
     if record is not None and record.pid is not None:
         alive = record.alive()
         since = record.since.isoformat() if record.since else None
+        check: ConnectionCheck = "lock file pid"
         if held is not None:
             # The record outlives a kill -9 and a pid can be reused: the kernel's table confirms the flock.
             alive = alive and _flock_holder(lock_path, held) is not None
-            return alive, record.pid if alive else None, since if alive else None, "lock file pid + /proc/locks"
-        return alive, record.pid if alive else None, since if alive else None, "lock file pid"
+            check = "lock file pid + /proc/locks"
+        return Connection(connected=alive, pid=record.pid if alive else None, since=since if alive else None,
+                          check=check)
     if held is not None:
         pid = _flock_holder(lock_path, held)
-        return pid is not None, pid, None, "/proc/locks"
+        return Connection(connected=pid is not None, pid=pid, since=None, check="/proc/locks")
     pid = progress.session_pid
     same_host = progress.session_host in (None, socket.gethostname())
     alive = pid is not None and same_host and not progress.closed_after_start and _pid_alive(pid)
-    return alive, pid if alive else None, None, "session_start pid"
+    return Connection(connected=alive, pid=pid if alive else None, since=None, check="session_start pid")
 
 
 # ---------------------------------------------------------------- the monitor
@@ -331,10 +348,10 @@ class StudyMonitor:
         statuses = []
         for participant in list_participants(self.data_dir):
             progress, damaged = self._progress(participant)
-            connected, pid, since, check = _connection(
+            connection = _connection(
                 participant_dir(self.data_dir, participant) / SESSION_LOCK, progress, held, self.data_dir
             )
-            statuses.append(_status(participant, progress, damaged, numbers, (connected, pid, since, check), now,
+            statuses.append(_status(participant, progress, damaged, numbers, connection, now,
                                     _errors_warnings(errors, participant)))
         statuses.sort(key=lambda s: (s.number is None, s.number or 0, s.participant))
         return statuses
@@ -362,9 +379,8 @@ def disk_warning(free_bytes: int | None, data_dir: Path) -> str | None:
 
 def _status(
     participant: str, progress: _Progress, damaged: list[str], numbers: dict[str, int],
-    connection: tuple[bool, int | None, str | None, str], now: float, errors: list[str],
+    connection: Connection, now: float, errors: list[str],
 ) -> ParticipantStatus:
-    connected, pid, since, check = connection
     env = progress.environment
     values = progress.fitness.get(env, []) if env else []
     finite = [v for v in values if v is not None]
@@ -388,10 +404,10 @@ def _status(
         stage_started_at=started,
         stage_seconds=max(now - iso_to_epoch(started), 0.0) if started else None,
         last_event_at=progress.last_event_at,
-        connected=connected,
-        pid=pid,
-        connected_since=since,
-        connection_check=check,
+        connected=connection.connected,
+        pid=connection.pid,
+        connected_since=connection.since,
+        connection_check=connection.check,
         failed_evaluations=len(progress.failed),
         warnings=tuple(warnings),
     )

@@ -17,7 +17,6 @@ is fsynced before the call returns.
 from __future__ import annotations
 
 import contextlib
-import enum
 import os
 import signal
 import socket
@@ -46,6 +45,7 @@ from evorobogami.study.events import (
     SessionEnd,
     SessionStart,
     SimulationRecord,
+    Stage,
     TutorialEnd,
 )
 from evorobogami.study.lock import LockHolder
@@ -64,14 +64,6 @@ from evorobogami.study.registry import (
 __all__ = ["PRACTICE_ENVIRONMENT", "LockHolder", "SimulationRecord", "Stage", "StudySession",
            "session_lock_holder", "take_over_session"]
 TUTORIAL_DESIGN_PATH = data_file("designs", "tutorial.json")
-
-
-class Stage(enum.Enum):
-    WELCOME = "welcome"
-    TUTORIAL = "tutorial"
-    PRACTICE = "practice"
-    TASK = "task"
-    FINISHED = "finished"
 
 
 @dataclass
@@ -156,7 +148,7 @@ class StudySession:
                 return
             self._log = CaptureLog.open(self.log_path, root=self.config.data_dir)
             common = {"participant": self.participant_id, "pid": os.getpid(), "host": socket.gethostname()}
-            self._record([SessionStart(resumed=True, stage=self._state.stage.value, **common)])
+            self._record([SessionStart(resumed=True, stage=self._state.stage, **common)])
             if self._state.stage is Stage.TASK and not self._state.environment_open:
                 # The previous process ended an environment but stopped before starting the next.
                 self._record(self._after_environment_events())
@@ -342,7 +334,7 @@ class StudySession:
         if design == self.current_design:
             return
         self._record(
-            [DesignEdit(stage=self._state.stage.value, environment=self._state.current_environment, design=design)],
+            [DesignEdit(stage=self._state.stage, environment=self._state.current_environment, design=design)],
             durable=False,
         )
 
@@ -383,7 +375,7 @@ class StudySession:
             env = self._state.current_environment
             assert env is not None
             self._record([SimulationRecord(
-                stage=stage.value, environment=env, version=len(self._state.history.get(env, [])), design=design,
+                stage=stage, environment=env, version=len(self._state.history.get(env, [])), design=design,
                 genome=tuple(float(g) for g in design_to_genome(design)), result=result,
                 started_at=started_at, finished_at=finished_at,
             )])
@@ -395,7 +387,7 @@ class StudySession:
             if self._log is not None and self._lock_fd is not None:
                 # Nothing of the participant's work is in this event: the lock is released even if it fails.
                 with contextlib.suppress(StudyError):
-                    self._record([SessionClose(stage=self._state.stage.value)])
+                    self._record([SessionClose(stage=self._state.stage)])
             self._release()
             self._closed = True
 

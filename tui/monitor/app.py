@@ -18,7 +18,15 @@ from textual.binding import Binding, BindingType
 from textual.widgets import DataTable, Footer, Static
 
 from evorobogami.study.errors import StudyError
-from evorobogami.study.monitor import ParticipantStatus, StudyMonitor, disk_warning
+from evorobogami.study.monitor import (
+    CONSENT,
+    FINISHED,
+    NOT_STARTED,
+    TUTORIAL,
+    ParticipantStatus,
+    StudyMonitor,
+    disk_warning,
+)
 
 COLUMNS = (("id", "ID"), ("number", "#"), ("order", "order"), ("stage", "stage"), ("sims", "sims"),
            ("last", "last"), ("best", "best"), ("time", "time"), ("conn", "conn"), ("warn", "warn"))
@@ -46,7 +54,7 @@ def order_initials(order: tuple[str, ...]) -> str:
 def row_cells(status: ParticipantStatus) -> dict[str, Text | str]:
     """The table's cells for one participant, keyed by column."""
     sims = str(status.simulations) if status.budget is None else f"{status.simulations}/{status.budget}"
-    if status.stage in ("not started", "consent", "tutorial"):
+    if status.stage in (NOT_STARTED, CONSENT, TUTORIAL):
         sims = "-"
     name = status.participant + ("*" if status.synthetic else "")
     conn = Text("yes", style="bold green") if status.connected else Text("no", style="dim")
@@ -138,7 +146,7 @@ class MonitorApp(App[None]):
                 table.add_row(*cells.values(), key=status.participant)
         self.statuses = {status.participant: status for status in statuses}
         connected = sum(status.connected for status in statuses)
-        finished = sum(status.stage == "finished" for status in statuses)
+        finished = sum(status.stage == FINISHED for status in statuses)
         warned = sum(bool(status.warnings) for status in statuses)
         clock = datetime.now().strftime("%H:%M:%S")
         unattributed = self.monitor.unattributed_errors
