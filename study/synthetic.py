@@ -46,7 +46,15 @@ from evorobogami.sim.design import (
 )
 from evorobogami.sim.parts import LEG_COUNTS, LINK_COUNTS, SCALE_RANGE
 from evorobogami.sim.summary import ResultSummary
-from evorobogami.study.replay import ReplayScript, ReplayStep, SimulateFn, save_replay_script, simulate_summary
+from evorobogami.study.replay import (
+    ReplayScript,
+    ReplayStep,
+    SetStep,
+    SimulateFn,
+    SimulateStep,
+    save_replay_script,
+    simulate_summary,
+)
 
 SCALE_STEP = 0.05
 
@@ -149,12 +157,12 @@ def climb_environment(
         if _score(best_summary) > score or not fitness:
             assignments = design_assignments(design, best_design)
             if assignments:
-                steps.append(ReplayStep("set", assignments=assignments))
+                steps.append(SetStep(assignments=assignments))
             design, score = best_design, _score(best_summary)
             fitness.append(best_summary.fitness)
         else:
             fitness.append(fitness[-1])  # the current design again: the simulator is deterministic
-        steps.append(ReplayStep("simulate"))
+        steps.append(SimulateStep())
     return steps, fitness
 
 
@@ -171,9 +179,9 @@ def generate_synthetic_script(
     """A synthetic participant's whole replay script (practice: two quick tries; then each environment)."""
     simulate_fn = simulate_fn or simulate_summary
     practice = (
-        ReplayStep("simulate"),
-        ReplayStep("set", assignments=(("num_legs", 6),)),
-        ReplayStep("simulate"),
+        SimulateStep(),
+        SetStep(assignments=(("num_legs", 6),)),
+        SimulateStep(),
     )
     per_env: dict[str, tuple[ReplayStep, ...]] = {}
     expected: dict[str, tuple[float | None, ...]] = {}
