@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from ribs.archives import GridArchive
+from ribs.archives import AddStatus, GridArchive
 
 from evorobogami.evolution.evaluation import Evaluation
 from evorobogami.evolution.run_folder import ARCHIVE_FORMAT, ARCHIVE_FORMAT_VERSION
@@ -99,8 +99,8 @@ def insert(archive: GridArchive, genomes: np.ndarray, evaluations: list[Evaluati
     return Insertion(
         evaluated=len(evaluations),
         failed=failed,
-        improved=len(np.unique(cells[status == 1])),
-        new_cells=len(np.unique(cells[status == 2])),
+        improved=len(np.unique(cells[status == AddStatus.IMPROVE_EXISTING])),
+        new_cells=len(np.unique(cells[status == AddStatus.NEW])),
     )
 
 

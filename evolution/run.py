@@ -25,7 +25,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from ribs.archives import GridArchive
@@ -185,7 +185,8 @@ class _Run:
         )
         metrics_offset = self.folder.start_metrics()
         self.lineage = Lineage(self.folder.path)
-        state = RunState(make_archive(), rng, 0, 0, 0, metrics_offset, 0.0, self.lineage.state)
+        state = RunState(archive=make_archive(), rng=rng, iteration=0, evaluations=0, failed_evaluations=0,
+                         metrics_offset=metrics_offset, wall_seconds=0.0, lineage=self.lineage.state)
         self.step(state, genomes, iteration=0, lineage=self.lineage.initial(genomes, origins))
         return state
 
@@ -282,7 +283,13 @@ class _Run:
         )
 
 
-def check_run_folder(config: RunConfig, out_dir: str | Path, *, resume: bool = False, restart: bool = False) -> str:
+FolderAction = Literal["start", "restart", "resume"]
+"""What ``run_map_elites`` does in a run folder: start a new run, delete one and start again, or continue one."""
+
+
+def check_run_folder(
+    config: RunConfig, out_dir: str | Path, *, resume: bool = False, restart: bool = False
+) -> FolderAction:
     """Whether ``run_map_elites`` would "start", "restart" or "resume" in ``out_dir``; refuses what it would refuse.
 
     Changes nothing, so a caller can check before it starts workers.

@@ -129,7 +129,7 @@ METRIC_COLUMNS = (
 )
 
 
-@dataclass
+@dataclass(kw_only=True)
 class RunState:
     """Everything a run needs to go on from the end of an iteration (what a checkpoint holds)."""
 

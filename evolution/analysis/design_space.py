@@ -3,7 +3,7 @@
 The paper's open question: "are there regions that humans can reach that
 evolution struggles with, or vice versa?" Per environment, on the runs' own
 20 x 20 grid and features (``sim.morphology.features`` placed by the archive
-of ``evolution.archive``: ``study_report.design_cells``):
+of ``evolution.archive``: ``study_measures.design_cells``):
 
 - human cells: the cells of the participants' designs that have a fitness (a
   failed simulation is not a robot an archive could hold: evolution discards
@@ -30,14 +30,15 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from evorobogami.evolution.analysis import plots
 from evorobogami.evolution.analysis.runs import RunRecord, RunSet
-from evorobogami.evolution.analysis.study_report import StudyData, design_cells, load_study
-from evorobogami.evolution.analysis.tables import markdown_table, write_csv
+from evorobogami.evolution.analysis.study_data import StudyData, load_study
+from evorobogami.evolution.analysis.study_measures import design_cells
+from evorobogami.evolution.analysis.tables import markdown_table, number_cell, write_csv
 from evorobogami.evolution.errors import AnalysisError, EvolutionError
 from evorobogami.sim.design import Design, design_from_genome
 
@@ -133,6 +134,10 @@ class RegionCounts:
         return asdict(self)
 
 
+Region = Literal["only humans", "only evolution", "both"]
+"""Who reached a cell: the participants' designs only, the final archives only, or both."""
+
+
 @dataclass(frozen=True)
 class CellRow:
     """One cell that humans or evolution reached, and what each side's best there was (NaN: not reached)."""
@@ -141,7 +146,7 @@ class CellRow:
     condition: str
     i: int
     j: int
-    kind: str
+    kind: Region
     human_best: float
     evolution_best: float
 
@@ -158,7 +163,7 @@ class EnvironmentSpace:
     evolution: Mapping[str, Mapping[Cell, float]]  # condition -> cell -> best fitness over its repeats
     runs: Mapping[str, int]
 
-    def kind(self, condition: str, cell: Cell) -> str | None:
+    def kind(self, condition: str, cell: Cell) -> Region | None:
         ours, theirs = cell in self.human, cell in self.evolution[condition]
         return "both" if ours and theirs else "only humans" if ours else "only evolution" if theirs else None
 
@@ -221,9 +226,6 @@ def design_spaces(humans: HumanDesigns, runset: RunSet) -> tuple[list[Environmen
     return spaces, missing
 
 
-def _number(value: float, digits: int = 3) -> str:
-    return "n/a" if not math.isfinite(value) else f"{value:.{digits}f}"
-
 
 def design_space_section(
     humans: HumanDesigns, runset: RunSet, out: Path, files: list[Path], notes: list[str], *, heading: str = "##"
@@ -255,8 +257,8 @@ def design_space_section(
         ["env", "condition", "runs", "human cells", "evolution cells", "only humans", "only evolution", "both",
          "shared: humans better", "shared: human best (m)", "shared: evolution best (m)"],
         [[c.env, c.condition, str(c.runs), str(c.human_cells), str(c.evolution_cells), str(c.only_humans),
-          str(c.only_evolution), str(c.both), f"{c.humans_better}/{c.both}", _number(c.human_mean_best_shared),
-          _number(c.evolution_mean_best_shared)] for c in counts])
+          str(c.only_evolution), str(c.both), f"{c.humans_better}/{c.both}", number_cell(c.human_mean_best_shared),
+          number_cell(c.evolution_mean_best_shared)] for c in counts])
     return [
         f"{heading} Where humans and evolution go", "",
         "The paper's open question: are there regions that humans can reach that evolution struggles with, or "

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from evorobogami.evolution.analysis.tables import markdown_table, save_figure, write_csv
+from evorobogami.evolution.analysis.tables import markdown_table, pyplot, save_figure, write_csv
 from evorobogami.evolution.lineage import LINEAGE_FILE, read_lineage_rows
 
 
@@ -112,10 +112,9 @@ class RunLineage:
 
 def _plot(env: str, curves: dict[str, list[np.ndarray]], trees: dict[str, list[tuple[LineageRecord, int]]],
           path: Path) -> None:
-    import matplotlib
+    from matplotlib.colors import Normalize
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     count = 1 + len(trees)
     figure, axes = plt.subplots(1, count, figsize=(4.2 * count, 3.6), constrained_layout=True, squeeze=False)
@@ -154,7 +153,7 @@ def _plot(env: str, curves: dict[str, list[np.ndarray]], trees: dict[str, list[t
         axis.set_xlabel("iteration")
         axis.set_ylabel("fitness (m)")
         axis.grid(alpha=0.3)
-    mappable = plt.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(0, 1))
+    mappable = plt.cm.ScalarMappable(cmap=cmap, norm=Normalize(0, 1))
     if trees:
         figure.colorbar(mappable, ax=axes[0][1:].tolist(), label="human-ancestry share")
     figure.suptitle(f"{env.title()}: human genetic material in the archive (*: human seed, square: random)")

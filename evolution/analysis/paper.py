@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from evorobogami import data_file
-from evorobogami.evolution.analysis.tables import markdown_table, save_figure
+from evorobogami.evolution.analysis.tables import markdown_table, pyplot, save_figure
 from evorobogami.evolution.errors import AnalysisError
 
 PAPER_FILE = ("paper", "gecco2022.toml")
@@ -178,10 +178,7 @@ def plot_coverage_against_paper(
     paper_conditions = [c for c in curves if paper.milestones["coverage"].get(env, {}).get(c)]
     if not paper_conditions:
         return False
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     figure, axes = plt.subplots(figsize=(7, 4.2), dpi=110)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]

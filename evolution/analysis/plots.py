@@ -5,16 +5,13 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt
 import numpy as np
 
 from evorobogami.evolution.analysis.runs import RunRecord
-from evorobogami.evolution.analysis.tables import save_figure
+from evorobogami.evolution.analysis.tables import pyplot, save_figure
 from evorobogami.evolution.archive import FEATURE_RANGES_CM
+
+plt = pyplot()
 
 CURVES = (
     ("mean_fitness", "mean fitness (m)"),

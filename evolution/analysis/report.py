@@ -50,7 +50,7 @@ from evorobogami.evolution.analysis.measures import (
 from evorobogami.evolution.analysis.runs import RunRecord, RunSet, load_runs
 from evorobogami.evolution.analysis.seeding_effect import MilestoneEffect, effect_table, seeding_section
 from evorobogami.evolution.analysis.stats import compare, difference_cell, matrix_markdown, symbol_cell
-from evorobogami.evolution.analysis.tables import markdown_table, write_csv, write_text
+from evorobogami.evolution.analysis.tables import markdown_table, number_cell, write_csv, write_text
 from evorobogami.evolution.archive import QD_SCORE_OFFSET_M
 from evorobogami.evolution.errors import AnalysisError
 
@@ -68,9 +68,6 @@ class Report:
     notes: list[str] = field(default_factory=list)
 
 
-
-def _number(value: float, digits: int = 3) -> str:
-    return "n/a" if not math.isfinite(value) else f"{value:.{digits}f}"
 
 
 def _mean_std(values: list[float], digits: int = 3) -> str:
@@ -269,7 +266,7 @@ class _EnvironmentSection:
             path.parent.mkdir(parents=True, exist_ok=True)
             write_text(path, json.dumps(elite["design"], indent=2) + "\n")
             self.report.files.append(path)
-            row = [condition, _number(elite["fitness"], 4), f"{record.config.seed}", str(elite["cell"]),
+            row = [condition, number_cell(elite["fitness"], 4), f"{record.config.seed}", str(elite["cell"]),
                    f"[design]({_relative(path, self.out)})"]
             if gifs:
                 row.append(self._gif(condition, record, elite))

@@ -36,7 +36,7 @@ from evorobogami.evolution.analysis.measures import MILESTONE_LEVELS, coverage_m
 from evorobogami.evolution.analysis.paper import PaperFigures
 from evorobogami.evolution.analysis.runs import RunRecord
 from evorobogami.evolution.analysis.stats import Comparison, compare, direction
-from evorobogami.evolution.analysis.tables import markdown_table, write_csv
+from evorobogami.evolution.analysis.tables import markdown_table, number_cell, write_csv
 from evorobogami.evolution.run_folder import RunFolder
 
 BASELINE = "H0"
@@ -275,13 +275,10 @@ def smallest_p_value(first: int, second: int) -> float:
     return min(1.0, 2 / math.comb(first + second, first)) if first and second else math.nan
 
 
-def _number(value: float | None, digits: int = 3) -> str:
-    return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
-
 
 def _with_runs(value: float, reached: int, runs: int) -> str:
     """A mean over runs, always with how many runs it is of (a partial campaign must say so)."""
-    text = _number(value, 1)
+    text = number_cell(value, 1)
     return f"{text} (n={runs})" if reached == runs else f"{text} ({reached}/{runs} reached)"
 
 
@@ -300,7 +297,7 @@ def effect_table(effects: Sequence[MilestoneEffect], *, with_env: bool = False) 
         rows.append(([e.env] if with_env else []) + [
             e.level_text, e.condition, _with_runs(e.baseline_mean, e.baseline_reached, e.baseline_runs),
             _with_runs(e.condition_mean, e.condition_reached, e.condition_runs),
-            f"**{difference}**" if e.significant else difference, _number(e.p_value, 2), paper, verdict,
+            f"**{difference}**" if e.significant else difference, number_cell(e.p_value, 2), paper, verdict,
         ])
     return markdown_table((["environment"] if with_env else []) + header, rows)
 
@@ -319,8 +316,9 @@ def _seed_statement(profile: SeedProfile, paper: PaperFigures) -> str:
         f"{profile.condition}: its {profile.seeds} seeds are {profile.distinct_genomes} distinct designs of "
         f"{profile.participants} {kind}, in {profile.cells} feature-map cells (H0's {profile.random_designs} random "
         f"initial designs: {profile.random_cells} cells). Measured in the runs, the seeds' fitness is "
-        f"{_number(profile.seed_mean_fitness)} m on average (best {_number(profile.seed_best_fitness)} m), the random "
-        f"designs' {_number(profile.random_mean_fitness)} m (best {_number(profile.random_best_fitness)} m); "
+        f"{number_cell(profile.seed_mean_fitness)} m on average (best {number_cell(profile.seed_best_fitness)} m), "
+        f"the random designs' {number_cell(profile.random_mean_fitness)} m "
+        f"(best {number_cell(profile.random_best_fitness)} m); "
         f"{profile.seeds_better_than_random_best} seeds beat the best random design.{paper_text}"
     )
 
@@ -363,9 +361,9 @@ def seeding_section(
             ["iteration", "condition", "runs", "coverage", "mean fitness (m)", f"p vs {BASELINE}", "best fitness (m)",
              f"p vs {BASELINE}"],
             [[str(r.iteration), r.condition, str(r.runs), f"{100 * r.coverage:.1f}%",
-              f"{r.mean_fitness:.3f} ± {r.mean_fitness_std:.3f}", _number(r.p_mean_vs_baseline, 2),
+              f"{r.mean_fitness:.3f} ± {r.mean_fitness_std:.3f}", number_cell(r.p_mean_vs_baseline, 2),
               f"{r.best_fitness:.3f} ± {r.best_fitness_std:.3f}",
-              _number(r.p_best_vs_baseline, 2)] for r in early]), "",
+              number_cell(r.p_best_vs_baseline, 2)] for r in early]), "",
     ]
     if profiles:
         lines += ["**What the seeds are.** " + " ".join(_seed_statement(p, paper) for p in profiles), "",

@@ -1,5 +1,8 @@
 """The reports' files: one writer each for CSV and Markdown tables, figures and text, for every report.
 
+Also the two helpers every report shares: ``number_cell`` (a number as a
+table cell) and ``pyplot`` (matplotlib on its file-only Agg backend).
+
 Every file is written atomically (``evorobogami.files.atomic_write_bytes``): a
 full disk leaves the previous file or none, never a partial or empty one.
 """
@@ -8,8 +11,10 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from collections.abc import Sequence
 from pathlib import Path
+from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 from evorobogami.files import atomic_write_bytes
@@ -32,6 +37,24 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     """A GitHub-flavoured Markdown table (cells already formatted as text)."""
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
+
+
+def number_cell(value: float | None, digits: int = 3) -> str:
+    """A number as a table cell with ``digits`` decimals; "n/a" for None, NaN or an infinity."""
+    return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def pyplot() -> ModuleType:
+    """``matplotlib.pyplot`` on the Agg backend (files only, never a window), imported when a report first draws.
+
+    The one place that picks the backend: every report draws through it.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def write_text(path: Path, text: str) -> None:
