@@ -39,7 +39,7 @@ import io
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from ribs.archives import GridArchive
@@ -50,6 +50,9 @@ from evorobogami.evolution.evaluation import Evaluation
 from evorobogami.evolution.operators import VariationTrace
 from evorobogami.evolution.run_folder import LINEAGE_FILE, RunFolder, read_csv_rows, whole_number
 from evorobogami.sim.design import allele_paths, design_from_genome
+
+if TYPE_CHECKING:
+    from evorobogami.evolution.seeding import SeedOrigin
 
 LINEAGE_COLUMNS = ("id", "iteration", "parents", "operator", "origin", "fitness", "cell", "entered", "human_share",
                    "human_ancestor")
@@ -153,9 +156,9 @@ class Lineage:
         self.state.next_id += count
         return ids
 
-    def initial(self, genomes: np.ndarray, origins: list[dict[str, Any]]) -> Batch:
+    def initial(self, genomes: np.ndarray, origins: list[SeedOrigin]) -> Batch:
         """The initial population: human seeds (h = 1) and random designs (h = 0), in ``seeds.json`` order."""
-        human = np.array([o.get("origin") == "human" for o in origins], dtype=bool)
+        human = np.array([o["origin"] == "human" for o in origins], dtype=bool)
         shares = np.repeat(human[:, None].astype(float), genomes.shape[1], axis=1)
         labels = [f"{o.get('participant')}:{o.get('version')}" if h else "random" for o, h in zip(origins, human,
                                                                                                   strict=True)]

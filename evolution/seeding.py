@@ -47,7 +47,7 @@ from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, NotRequired, TypedDict
 
 import numpy as np
 
@@ -79,14 +79,10 @@ class HumanDesign:
     synthetic: bool = False
     source: str = ""
 
-    def describe(self) -> dict[str, Any]:
-        return {
-            "participant": self.participant,
-            "version": self.version,
-            "fitness": self.fitness,
-            "synthetic": self.synthetic,
-            "source": self.source,
-        }
+    def origin(self) -> SeedOrigin:
+        """This design as an initial genome's origin (``seeds.json``)."""
+        return SeedOrigin(origin="human", participant=self.participant, version=self.version, fitness=self.fitness,
+                          synthetic=self.synthetic, source=self.source)
 
 
 def default_cap(humans: int) -> int:
@@ -319,9 +315,21 @@ def _version_key(version: str) -> tuple[int, int | str]:
     return (0, int(version)) if version.isdigit() else (1, version)
 
 
+class SeedOrigin(TypedDict):
+    """Where one initial genome came from, as the run's ``seeds.json`` records it: a human design (who, which
+    version, its fitness in m, the dataset it came from) or a random genome."""
+
+    origin: Literal["human", "random"]
+    participant: NotRequired[str]
+    version: NotRequired[str]
+    fitness: NotRequired[float]
+    synthetic: NotRequired[bool]
+    source: NotRequired[str]
+
+
 def initial_population(
     humans: list[HumanDesign], size: int, rng: np.random.Generator
-) -> tuple[np.ndarray, list[dict[str, Any]]]:
+) -> tuple[np.ndarray, list[SeedOrigin]]:
     """(size, 53) genomes: the human designs first, then uniformly random genomes from ``rng``.
 
     Also returns, per genome, where it came from (for the run's ``seeds.json``).
@@ -330,6 +338,6 @@ def initial_population(
         raise SeedDatasetError(f"{len(humans)} human designs are more than the initial population of {size}")
     randoms = random_genomes(size - len(humans), rng)
     genomes = np.vstack([np.array([h.genome for h in humans]).reshape(-1, GENOME_LENGTH), randoms])
-    origins = [{"origin": "human", **h.describe()} for h in humans]
-    origins += [{"origin": "random"} for _ in range(len(randoms))]
+    origins = [h.origin() for h in humans]
+    origins += [SeedOrigin(origin="random") for _ in range(len(randoms))]
     return genomes, origins

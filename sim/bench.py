@@ -39,9 +39,9 @@ CONTACT_SAMPLE_EVERY = 10
 OLD_TERRAINS = {"ground": "ground", "sine": "sine-smooth", "valley": "valley-wide"}
 
 
-def measure(env_name: str, physics: dict[str, str] | None = None) -> dict[str, float]:
+def measure(env: str, physics: dict[str, str] | None = None) -> dict[str, float]:
     wall_start = time.perf_counter()
-    walk = Walk(build_morphology(neutral_design()), load_environment(env_name), dt=TIME_STEP_S,
+    walk = Walk(build_morphology(neutral_design()), load_environment(env), dt=TIME_STEP_S,
                 sample_every=SAMPLE_EVERY_STEPS, physics=physics)
     total_steps = round(DURATION_S / TIME_STEP_S)
     in_step = 0.0

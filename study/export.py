@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 from evorobogami.files import atomic_write_text
 from evorobogami.sim.design import design_to_dict
@@ -37,7 +37,33 @@ DATASET_FORMAT = "evorobogami-designs"
 DATASET_FORMAT_VERSION = 1
 
 
-def collect_dataset(data_dir: str | Path) -> tuple[dict[str, Any], list[str]]:
+class DatasetRecord(TypedDict):
+    """One exported design (a JSON object of the dataset file): fitness in metres, None for a failed evaluation."""
+
+    participant: str
+    version: int
+    fitness: float | None
+    synthetic: bool
+    design: dict[str, Any]  # the design JSON (``sim.design.design_to_dict``)
+    genome: list[float]
+
+
+class EnvironmentSummary(TypedDict):
+    participants: int
+    simulations: int  # every task simulation, duplicates included
+    unique_designs: int
+
+
+class Dataset(TypedDict):
+    """The dataset file's JSON object (see the module docstring)."""
+
+    format: str
+    format_version: int
+    environments: dict[str, list[DatasetRecord]]
+    summary: dict[str, EnvironmentSummary]
+
+
+def collect_dataset(data_dir: str | Path) -> tuple[Dataset, list[str]]:
     """The dataset of every participant's task designs, and warnings about bad log lines (skipped)."""
     from evorobogami.sim.environments import TASK_ENVIRONMENTS
 
@@ -48,7 +74,7 @@ def collect_dataset(data_dir: str | Path) -> tuple[dict[str, Any], list[str]]:
     if not participants:
         raise StudyError(f"no participant logs in {participants_dir(data_dir)}")
     warnings: list[str] = []
-    environments: dict[str, list[dict[str, Any]]] = {env: [] for env in TASK_ENVIRONMENTS}
+    environments: dict[str, list[DatasetRecord]] = {env: [] for env in TASK_ENVIRONMENTS}
     raw_counts: dict[str, int] = dict.fromkeys(TASK_ENVIRONMENTS, 0)
     people: dict[str, set[str]] = {env: set() for env in TASK_ENVIRONMENTS}
     for participant in participants:
@@ -71,21 +97,21 @@ def collect_dataset(data_dir: str | Path) -> tuple[dict[str, Any], list[str]]:
             seen[env].add(key)
             environments[env].append(record)
     summary = {
-        env: {"participants": len(people.get(env, ())), "simulations": raw_counts.get(env, 0),
-              "unique_designs": len(records)}
+        env: EnvironmentSummary(participants=len(people.get(env, ())), simulations=raw_counts.get(env, 0),
+                                unique_designs=len(records))
         for env, records in environments.items()
     }
-    dataset = {"format": DATASET_FORMAT, "format_version": DATASET_FORMAT_VERSION,
-               "environments": environments, "summary": summary}
+    dataset = Dataset(format=DATASET_FORMAT, format_version=DATASET_FORMAT_VERSION, environments=environments,
+                      summary=summary)
     return dataset, warnings
 
 
-def export_dataset(data_dir: str | Path) -> dict[str, Any]:
+def export_dataset(data_dir: str | Path) -> Dataset:
     """The dataset (see the module docstring); bad log lines are skipped (``collect_dataset`` lists them)."""
     return collect_dataset(data_dir)[0]
 
 
-def write_dataset(dataset: dict[str, Any], path: str | Path) -> None:
+def write_dataset(dataset: Dataset, path: str | Path) -> None:
     """Write the dataset atomically and durably (``evorobogami.files.atomic_write_text``)."""
     path = Path(path)
     if not path.parent.is_dir():
@@ -96,7 +122,7 @@ def write_dataset(dataset: dict[str, Any], path: str | Path) -> None:
         raise StudyError(f"cannot write {path}: {exc.strerror or exc}") from exc
 
 
-def format_summary(dataset: dict[str, Any]) -> str:
+def format_summary(dataset: Dataset) -> str:
     lines = [f"{'environment':<12} {'participants':>12} {'simulations':>12} {'unique designs':>15}"]
     for env, row in dataset["summary"].items():
         lines.append(f"{env:<12} {row['participants']:>12} {row['simulations']:>12} {row['unique_designs']:>15}")
@@ -110,12 +136,12 @@ def _is_synthetic(events: list[Event]) -> bool:
     return False
 
 
-def _dataset_record(participant: str, event: SimulationRecord, synthetic: bool) -> dict[str, Any]:
-    return {
-        "participant": participant,
-        "version": event.version,
-        "fitness": event.fitness,
-        "synthetic": synthetic,
-        "design": design_to_dict(event.design),
-        "genome": list(event.genome),
-    }
+def _dataset_record(participant: str, event: SimulationRecord, synthetic: bool) -> DatasetRecord:
+    return DatasetRecord(
+        participant=participant,
+        version=event.version,
+        fitness=event.fitness,
+        synthetic=synthetic,
+        design=design_to_dict(event.design),
+        genome=list(event.genome),
+    )

@@ -147,7 +147,7 @@ async def test_whole_protocol_writes_every_step(tmp_path, runner):
         seen = []
         for index, env in enumerate(session.environment_order):
             screen = app.screen
-            assert screen.env_name == env == session.current_environment
+            assert screen.env == env == session.current_environment
             seen.append(env)
             await wait_for(pilot, lambda s=screen: "2 of 2 left" in str(s.query_one("#budget", Static).render()))
             assert screen.design == neutral_design()
@@ -325,7 +325,7 @@ async def test_resume_same_environment_budget_and_design(tmp_path, runner):
         await wait_for_screen(pilot, ConfirmScreen)
         await pilot.click("#confirm-yes")
         await wait_for_screen(pilot, TaskScreen)
-        first_env = app.screen.env_name
+        first_env = app.screen.env
         await simulate(pilot)
         app.screen.query_one("#allele-num_legs", Select).value = 6
         await wait_for(pilot, lambda: app.screen.design.num_legs == 6)
@@ -343,7 +343,7 @@ async def test_resume_same_environment_budget_and_design(tmp_path, runner):
     async with app.run_test(size=(80, 24)) as pilot:
         await pilot.pause()
         screen = app.screen
-        assert isinstance(screen, TaskScreen) and screen.env_name == first_env
+        assert isinstance(screen, TaskScreen) and screen.env == first_env
         assert "2 of 4 left" in str(screen.query_one("#budget", Static).render())
         assert screen.design == edited and get_allele(screen.design, "num_legs") == 6
         last = str(screen.query_one("#last-result", Static).render())
@@ -692,10 +692,10 @@ async def test_at_80x24_the_panel_shows_the_description_and_keeps_its_buttons_in
                 assert "next in" in str(screen.query_one("#countdown", Static).render())
             description = screen.query_one("#env-description", Static)
             assert description.display and description.region.height >= 1
-            assert str(description.render()) == load_environment(screen.env_name).description
+            assert str(description.render()) == load_environment(screen.env).description
             for part in ("#simulate", "#load", "#next"):
                 region = screen.query_one(part).region
-                assert region.height == 1 and region.bottom <= panel.region.bottom, f"{part} in {screen.env_name}"
+                assert region.height == 1 and region.bottom <= panel.region.bottom, f"{part} in {screen.env}"
             await pilot.press("n")
             if isinstance(screen, PracticeScreen):
                 await wait_for_screen(pilot, ConfirmScreen)

@@ -27,11 +27,11 @@ import traceback
 from collections.abc import Callable
 from typing import ClassVar
 
-from textual import events, on
+from textual import events, on, work
 from textual.app import App
 from textual.binding import Binding, BindingType
 from textual.screen import Screen
-from textual.worker import WorkerFailed
+from textual.worker import Worker, WorkerFailed, WorkerState
 
 from evorobogami.files import open_in_folder
 from evorobogami.sim.design import Design
@@ -232,8 +232,9 @@ class StudyApp(App[None]):
             self._welcome_error(f"{participant_id} is open in another connection; close it there first.")
             return
         self._welcome_error(f"Taking over {participant_id}: waiting for the other connection to close…")
-        self.run_worker(self._take_over(participant_id), group="take-over", exclusive=True)
+        self._take_over(participant_id)
 
+    @work(group="take-over", exclusive=True, exit_on_error=False, description="take over a participant's session")
     async def _take_over(self, participant_id: str) -> None:
         try:
             session = await asyncio.to_thread(
@@ -312,13 +313,14 @@ class StudyApp(App[None]):
     def _simulate_requested(self, event: SimulateRequested) -> None:
         screen = self.screen
         if isinstance(screen, DesignerScreen):
-            self.run_worker(self._simulate(screen, event.design, event.env_name), group="simulation")
+            self._simulate(screen, event.design, event.env)
 
-    async def _simulate(self, screen: DesignerScreen, design: Design, env_name: str) -> None:
+    @work(group="simulation", exit_on_error=False, description="simulate the design and save it")
+    async def _simulate(self, screen: DesignerScreen, design: Design, env: str) -> None:
         assert self.session is not None
         started_at = utc_now_iso()
         try:
-            result = await self.runner.simulate(design, env_name, duration_s=self.config.simulation_duration_s)
+            result = await self.runner.simulate(design, env, duration_s=self.config.simulation_duration_s)
         except StudyError as exc:
             self._simulation_failed(screen, str(exc))
             return
@@ -386,12 +388,22 @@ class StudyApp(App[None]):
             self.session.close()
 
     def _handle_exception(self, error: Exception) -> None:
-        """Any unexpected error: the traceback to errors.log, a short message on screen (Textual would print it)."""
-        first = not self.failed
-        self.failed = True
-        self._return_code = 1
+        """Any unexpected error (Textual calls this private method; tests/test_textual_private.py pins it)."""
         if isinstance(error, WorkerFailed):  # a worker's error: its own traceback says where
             error = error.error  # type: ignore[assignment]
+        self._unexpected_error(error)
+
+    def on_worker_state_changed(self, event: Worker.StateChanged) -> None:
+        """A worker of the app's own (started with ``exit_on_error=False``) failed: as any unexpected error."""
+        error = event.worker.error
+        if event.state is WorkerState.ERROR and not event.worker.exit_on_error and isinstance(error, Exception):
+            self._unexpected_error(error)
+
+    def _unexpected_error(self, error: Exception) -> None:
+        """The traceback to errors.log, a short message on screen (Textual would print it) and exit status 1."""
+        first = not self.failed
+        self.failed = True
+        self._return_code = 1  # what return_code reads; exit() would end the app before the message is read
         write_error_log(self.config, error, self.session.participant_id if self.session is not None else None)
         if first:
             with contextlib.suppress(Exception):

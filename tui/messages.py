@@ -24,12 +24,12 @@ class ConsentGiven(Message):
 
 
 class SimulateRequested(Message):
-    """Simulate ``design`` on ``env_name`` (the screen checked the budget and the gap)."""
+    """Simulate ``design`` on ``env`` (the screen checked the budget and the gap)."""
 
-    def __init__(self, design: Design, env_name: str) -> None:
+    def __init__(self, design: Design, env: str) -> None:
         super().__init__()
         self.design = design
-        self.env_name = env_name
+        self.env = env
 
 
 class LoadRequested(Message):

@@ -132,7 +132,7 @@ class PilotActions:
         if isinstance(screen, DesignerScreen):
             if screen.running and self._simulation_since is not None:
                 running = time.monotonic() - self._simulation_since
-                parts.append(f"simulation in {screen.env_name} running for {running:.0f} s")
+                parts.append(f"simulation in {screen.env} running for {running:.0f} s")
             else:
                 parts.append("no simulation running")
         workers = [f"{worker.name or worker.group} {worker.state.name.lower()}" for worker in self.app.workers]
@@ -255,7 +255,7 @@ class PilotActions:
 
     async def load(self, version: int) -> None:
         screen = await self.designer()
-        records = self.session.history(screen.env_name)
+        records = self.session.history(screen.env)
         if version >= len(records):
             raise ReplayScriptError(f"replay {self.script.participant}: no earlier design v{version} to load")
         await self.wait_until(lambda: not screen.query_one("#load", Select).disabled, "the load list")
@@ -279,7 +279,7 @@ class PilotActions:
             raise StudyError(f"replay {self.script.participant}: simulation failed: {self.app.last_failure}")
         await self.wait_until(lambda: not screen.running, "the screen to show the result")
         self._simulation_since = None
-        return self.session.history(screen.env_name)[-1]
+        return self.session.history(screen.env)[-1]
 
 
 async def replay_in_app(

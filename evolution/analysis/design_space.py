@@ -28,9 +28,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 
@@ -130,9 +130,6 @@ class RegionCounts:
     human_mean_best_shared: float  # mean over the shared cells of the humans' best fitness (m); NaN: none shared
     evolution_mean_best_shared: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
 
 Region = Literal["only humans", "only evolution", "both"]
 """Who reached a cell: the participants' designs only, the final archives only, or both."""
@@ -149,9 +146,6 @@ class CellRow:
     kind: Region
     human_best: float
     evolution_best: float
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 @dataclass(frozen=True)
@@ -237,9 +231,9 @@ def design_space_section(
                      "humans and evolution go'")
         return []
     counts = [space.counts(c) for space in spaces for c in space.evolution]
-    write_csv(out / "tables" / "design-space.csv", [c.to_dict() for c in counts], files)
+    write_csv(out / "tables" / "design-space.csv", counts, files)
     write_csv(out / "tables" / "design-space-cells.csv",
-              [row.to_dict() for space in spaces for c in space.evolution for row in space.cells(c)], files)
+              [row for space in spaces for c in space.evolution for row in space.cells(c)], files)
     path = out / "figures" / FIGURE_FILE
     plots.plot_regions({space.env: {c: {cell: space.kind(c, cell) for cell in set(space.human)
                                         | set(space.evolution[c])} for c in space.evolution}

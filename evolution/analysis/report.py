@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -224,7 +224,7 @@ class _EnvironmentSection:
         for label, measure, title in (("A", "mean_fitness", "mean fitness"),
                                       ("B", "global_performance", "best fitness")):
             comparisons = compare(values[measure], self.conditions)
-            fitness_rows += [{"test": label, "measure": title, **c.to_dict()} for c in comparisons]
+            fitness_rows += [{"test": label, "measure": title, **asdict(c)} for c in comparisons]
             blocks.append(f"**{label}** ({title} of the final archive)\n\n"
                           + matrix_markdown(comparisons, self.conditions, label, symbol_cell))
         write_csv(self.out / "tables" / f"{self.env}-mannwhitney-fitness.csv", fitness_rows, self.report.files)
@@ -232,7 +232,7 @@ class _EnvironmentSection:
         for level in (0.5, 0.9):
             iterations = {c: [m[level] for m in self.coverage_reached[c]] for c in self.conditions}
             comparisons = compare(iterations, self.conditions)
-            coverage_rows += [{"coverage": f"{round(level * 100)}%", **c.to_dict()} for c in comparisons]
+            coverage_rows += [{"coverage": f"{round(level * 100)}%", **asdict(c)} for c in comparisons]
             blocks.append(f"**{round(level * 100)}% coverage** (iterations, column minus row)\n\n"
                           + matrix_markdown(comparisons, self.conditions, f"{round(level * 100)}%", difference_cell))
         write_csv(self.out / "tables" / f"{self.env}-mannwhitney-coverage.csv", coverage_rows, self.report.files)

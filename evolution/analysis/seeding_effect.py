@@ -112,9 +112,6 @@ class EarlyFitness:
     p_mean_vs_baseline: float  # Mann-Whitney U of the runs' mean fitness against H0's; NaN for H0 itself
     p_best_vs_baseline: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
 
 @dataclass(frozen=True)
 class SeedProfile:
@@ -135,9 +132,6 @@ class SeedProfile:
     random_mean_fitness: float
     random_best_fitness: float
     seeds_better_than_random_best: int  # seeds fitter than the best random design
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def _tested(comparison: Comparison) -> Comparison:
@@ -336,9 +330,9 @@ def seeding_section(
     early = early_fitness(env, groups)
     profiles = seed_profiles(env, groups)
     write_csv(tables / f"{env}-seeding-effect.csv", [e.to_dict() for e in effects], files)
-    write_csv(tables / f"{env}-early-fitness.csv", [e.to_dict() for e in early], files)
+    write_csv(tables / f"{env}-early-fitness.csv", early, files)
     if profiles:
-        write_csv(tables / f"{env}-seeds.csv", [p.to_dict() for p in profiles], files)
+        write_csv(tables / f"{env}-seeds.csv", profiles, files)
     sizes = sorted({(len(groups[BASELINE]), len(records)) for c, records in groups.items() if c != BASELINE})
     floors = "; ".join(f"with {a} against {b} runs the smallest exact p is {smallest_p_value(a, b):.2f} (where "
                        "values tie, scipy's normal approximation can print less, with no more evidence)"

@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.stats import mannwhitneyu
@@ -37,9 +36,6 @@ class Comparison:
     significant: bool
     row_n: int
     column_n: int
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def direction(row_mean: float, column_mean: float, tolerance: float = SAME_TOLERANCE) -> str:

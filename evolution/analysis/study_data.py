@@ -6,12 +6,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from evorobogami.evolution.errors import AnalysisError
 from evorobogami.sim.design import Design
+
+if TYPE_CHECKING:
+    from evorobogami.study.export import DatasetRecord
 
 ENV_ORDER = ("ground", "sine", "valley")
 
@@ -39,7 +42,7 @@ class StudyData:
     simulations: list[HumanSimulation]
     synthetic: dict[str, bool]  # participant -> synthetic
     environment_seconds: dict[tuple[str, str], float]  # (participant, env) -> start to end
-    unique: dict[str, list[dict[str, Any]]]  # env -> the export's unique-design records
+    unique: dict[str, list[DatasetRecord]]  # env -> the export's unique-design records
     warnings: list[str] = field(default_factory=list)
     durations_s: set[float] = field(default_factory=set)  # the study's simulation_duration_s, from session_start
     excluded: list[str] = field(default_factory=list)

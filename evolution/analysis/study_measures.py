@@ -10,7 +10,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
@@ -34,9 +34,6 @@ class DesignChange:
     genome_l1: float
     design_seconds: float  # from the end of the simulation before to the start of this one
 
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
 
 @dataclass(frozen=True, kw_only=True)
 class EnvironmentRow:
@@ -53,9 +50,6 @@ class EnvironmentRow:
     mean_environment_seconds: float
     mean_seconds_per_update: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
 
 @dataclass(frozen=True, kw_only=True)
 class ChangeSummary:
@@ -68,9 +62,6 @@ class ChangeSummary:
     median_alleles_changed: float
     mean_genome_l1: float
     median_genome_l1: float
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 @dataclass(frozen=True, kw_only=True)

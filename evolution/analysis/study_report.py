@@ -90,7 +90,7 @@ def build_study_report(
     changes = design_changes(study)
     environments = study.environments
     table = environment_table(study, changes)
-    write_csv(out / "tables" / "environments.csv", [r.to_dict() for r in table], report.files)
+    write_csv(out / "tables" / "environments.csv", table, report.files)
     lines += ["## Designs per environment", "", markdown_table(
         ["env", "participants", "simulations", "unique designs", "failed", "mean fitness (m)", "best fitness (m)",
          "time in env (s)", "design time per update (s)"],
@@ -118,8 +118,8 @@ def build_study_report(
                   "(black).*", ""]
 
     summary = change_summary(changes, environments)
-    write_csv(out / "tables" / "design-change.csv", [r.to_dict() for r in changes], report.files)
-    write_csv(out / "tables" / "design-change-summary.csv", [r.to_dict() for r in summary], report.files)
+    write_csv(out / "tables" / "design-change.csv", changes, report.files)
+    write_csv(out / "tables" / "design-change-summary.csv", summary, report.files)
     path = out / "figures" / "design-change.png"
     plot_design_change(summary, environments, path)
     report.files.append(path)

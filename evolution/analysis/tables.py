@@ -10,9 +10,10 @@ full disk leaves the previous file or none, never a partial or empty one.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
@@ -20,15 +21,20 @@ from typing import TYPE_CHECKING, Any
 from evorobogami.files import atomic_write_bytes
 
 if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
     from matplotlib.figure import Figure
 
 
-def write_csv(path: Path, rows: list[dict[str, Any]], files: list[Path]) -> None:
-    """Write ``rows`` (columns from the first row) to ``path`` and add it to the report's ``files``."""
+def write_csv(path: Path, rows: Sequence[Mapping[str, object] | DataclassInstance], files: list[Path]) -> None:
+    """Write ``rows`` (columns from the first row) to ``path`` and add it to the report's ``files``.
+
+    A row is a mapping, or a dataclass whose fields are the columns in their order.
+    """
+    table = [row if isinstance(row, Mapping) else dataclasses.asdict(row) for row in rows]
     buffer = io.StringIO(newline="")
-    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]) if rows else [], lineterminator="\n")
+    writer = csv.DictWriter(buffer, fieldnames=list(table[0]) if table else [], lineterminator="\n")
     writer.writeheader()
-    writer.writerows(rows)
+    writer.writerows(table)
     write_text(path, buffer.getvalue())
     files.append(path)
 

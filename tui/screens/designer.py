@@ -15,7 +15,7 @@ import contextlib
 import math
 from typing import TYPE_CHECKING, ClassVar
 
-from textual import on
+from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.screen import Screen
@@ -90,8 +90,9 @@ class ViewKeys:
         view = self.query_one(RobotView)  # type: ignore[attr-defined]
         drawing = [w for w in self.app.workers if w.node is view and w.group == "walk"]  # type: ignore[attr-defined]
         if drawing:
-            self.run_worker(self._refresh_keys_after(drawing[-1]), group="walk-key", exclusive=True)  # type: ignore[attr-defined]
+            self._refresh_keys_after(drawing[-1])
 
+    @work(group="walk-key", exclusive=True, description="show w once the walk is drawn")
     async def _refresh_keys_after(self, worker: Worker[object]) -> None:
         with contextlib.suppress(WorkerCancelled, WorkerFailed):
             await worker.wait()
@@ -127,7 +128,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
         super().__init__()
         assert session.current_environment is not None
         self.session = session
-        self.env_name = session.current_environment
+        self.env = session.current_environment
         self.renderer = renderer
         self.running = False
         self._status_timer: Timer | None = None
@@ -140,7 +141,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
     def compose(self) -> ComposeResult:
         yield Header(icon="")
         yield Designer(
-            design=self.session.current_design, env_name=self.env_name, renderer=self.renderer,
+            design=self.session.current_design, env_name=self.env, renderer=self.renderer,
             next_label=self.next_label(), id="designer-body",
         )
         yield Footer(compact=True)
@@ -159,7 +160,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
     def on_mount(self) -> None:
         self.title = self.app.title
         self.sub_title = self.subtitle()
-        records = self.session.history(self.env_name)
+        records = self.session.history(self.env)
         # Back after a reconnect: the last result is still shown.
         self._last_result = last_result_text(records[-1]) if records else ""
         self.refresh_history()
@@ -210,7 +211,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
         next_button.variant = "success" if not can_simulate else "default"
 
     def refresh_history(self) -> None:
-        records = self.session.history(self.env_name)
+        records = self.session.history(self.env)
         self.designer.panel.set_history([(record_label(r), r.version) for r in records])
 
     def on_screen_resume(self) -> None:
@@ -231,7 +232,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
         """Called by the app after the session made an earlier design current (and logged it)."""
         await self.designer.show_loaded_design(design)
         self.refresh_bindings()  # the loaded design's preview replaces the walk: no w
-        records = {r.version: r for r in self.session.history(self.env_name)}
+        records = {r.version: r for r in self.session.history(self.env)}
         result = f" ({fitness_text(records[version].result)})" if version in records else ""
         self.notify(f"Loaded the design of {simulation_name(version).lower()}{result}")
 
@@ -265,7 +266,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
         self.running = True
         self.designer.robot_view.stop_animation()
         self.refresh_status()
-        self.post_message(SimulateRequested(self.design, self.env_name))
+        self.post_message(SimulateRequested(self.design, self.env))
 
     def simulation_finished(self, record: SimulationRecord, result: Result) -> None:
         """Called by the app once the record is on disk: show the fitness, then the walk."""

@@ -18,12 +18,12 @@ if TYPE_CHECKING:
 
 def saved_summary(session: StudySession) -> str:
     lines = ["Your designs and results are saved."]
-    for env_name in session.environment_order:
-        records = session.history(env_name)
+    for env in session.environment_order:
+        records = session.history(env)
         finite = [r.fitness for r in records if r.fitness is not None]
         best = f", best fitness {max(finite):+.3f} m" if finite else ""
         count = len(records)
-        lines.append(f"  {load_environment(env_name).title}: {count} simulation{'s' if count != 1 else ''}{best}")
+        lines.append(f"  {load_environment(env).title}: {count} simulation{'s' if count != 1 else ''}{best}")
     return "\n".join(lines)
 
 

@@ -22,7 +22,7 @@ from evorobogami.tui.widgets.robot_view import TURN_BINDINGS, RobotView
 
 
 class RobotFullView(Screen[View]):
-    """``design`` (or its ``walk``) on ``env_name`` filling the terminal."""
+    """``design`` (or its ``walk``) on ``env`` filling the terminal."""
 
     DEFAULT_CSS = """
     RobotFullView RobotView {
@@ -40,7 +40,7 @@ class RobotFullView(Screen[View]):
     def __init__(
         self,
         renderer: PreviewRenderer,
-        env_name: str,
+        env: str,
         *,
         design: Design,
         walk: Walk | None,
@@ -49,14 +49,14 @@ class RobotFullView(Screen[View]):
     ) -> None:
         super().__init__()
         self.renderer = renderer
-        self.env_name = env_name
+        self.env = env
         self.design = design
         self.walk = walk
         self.view = view or View()
         self.walk_label = walk_label
 
     def compose(self) -> ComposeResult:
-        yield RobotView(self.renderer, self.env_name, view=self.view, id="robot-full-view")
+        yield RobotView(self.renderer, self.env, view=self.view, id="robot-full-view")
         yield Footer()
 
     def on_mount(self) -> None:
