@@ -98,15 +98,30 @@ class RunLineage:
     def final(self) -> dict[int, LineageRecord]:
         return elites_over_iterations(self.records)[-1]
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> LineageSummary:
         final = list(self.final.values())
         best = max(final, key=lambda r: r.fitness)
-        return {
-            "condition": self.condition, "seed": self.seed, "run": self.run, "elites": len(final),
-            "mean_human_share": float(np.mean([e.human_share for e in final])),
-            "fraction_with_human_ancestor": float(np.mean([e.human_ancestor for e in final])),
-            "best_id": best.id, "best_fitness": best.fitness, "best_human_share": best.human_share,
-        }
+        return LineageSummary(
+            condition=self.condition, seed=self.seed, run=self.run, elites=len(final),
+            mean_human_share=float(np.mean([e.human_share for e in final])),
+            fraction_with_human_ancestor=float(np.mean([e.human_ancestor for e in final])),
+            best_id=best.id, best_fitness=best.fitness, best_human_share=best.human_share,
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class LineageSummary:
+    """One run's final archive by human ancestry (a row of ``ENV-lineage.csv``); fitness in metres."""
+
+    condition: str
+    seed: int
+    run: str
+    elites: int
+    mean_human_share: float
+    fraction_with_human_ancestor: float
+    best_id: int
+    best_fitness: float
+    best_human_share: float
 
 
 
@@ -184,20 +199,20 @@ def lineage_section(groups: dict[str, list[Any]], env: str, runs_dir: Path, out:
     trees, lines = {}, ["### Human genetic material (lineage)", ""]
     table = []
     for condition, lineages in runs.items():
-        mine = [s for s in summaries if s["condition"] == condition]
-        best_run = max(lineages, key=lambda r: r.summary()["best_fitness"])
+        mine = [s for s in summaries if s.condition == condition]
+        best_run = max(lineages, key=lambda r: r.summary().best_fitness)
         best = best_run.summary()
-        tree = ancestors(best_run.records, best["best_id"])
+        tree = ancestors(best_run.records, best.best_id)
         trees[condition] = tree
         rows = [{"id": r.id, "generations_back": d, "iteration": r.iteration, "operator": r.operator,
                  "origin": r.origin, "parents": ";".join(map(str, r.parents)), "fitness": r.fitness,
                  "human_share": r.human_share} for r, d in tree]
         write_csv(out / "tables" / f"{env}-{condition}-best-ancestors.csv", rows, files)
         table.append([
-            condition, str(len(lineages)), _mean_std([s["mean_human_share"] for s in mine]),
-            _mean_std([s["fraction_with_human_ancestor"] for s in mine]),
-            f"{best['best_fitness']:.4f} (seed {best_run.seed}, id {best['best_id']})",
-            f"{best['best_human_share']:.3f}", _describe_ancestors(tree),
+            condition, str(len(lineages)), _mean_std([s.mean_human_share for s in mine]),
+            _mean_std([s.fraction_with_human_ancestor for s in mine]),
+            f"{best.best_fitness:.4f} (seed {best_run.seed}, id {best.best_id})",
+            f"{best.best_human_share:.3f}", _describe_ancestors(tree),
         ])
     path = out / "figures" / f"{env}-lineage.png"
     _plot(env, {c: [share_curve(r.records) for r in lineages] for c, lineages in runs.items()}, trees, path)
