@@ -1,15 +1,23 @@
-"""Evolution benchmark: evaluations per second with 1 and 2 worker processes, and the algorithm's own cost.
+"""Evolution benchmark: the process pool's speed-up and utilisation, old and new schedule, and the algorithm's cost.
 
-    .venv/bin/python bench/bench_evolution.py [--env ground] [--evaluations 40] [--duration 30]
+    .venv/bin/python bench/bench_evolution.py [--env ground] [--iterations 2] [--seed 21] [--workers 1 2]
 
-1. Throughput: the same batch of random genomes (seed 0), full-length
-   simulations, evaluated by a process pool of 1 and of 2 workers (each pool
-   warmed up first, so process start-up is not counted), and in this process.
-   The results must be identical across back-ends; the speedup is 2 workers
-   over 1 (target: at least 1.8x on 2 free cores). Each line also says how
-   much CPU time the simulations got out of the worker count's cores (from
-   each evaluation's ``cpu_seconds``): on a machine shared with other work the
-   workers get less than 100% and the speedup drops with it.
+1. The evaluation pool: the same short MAP-Elites run (``evolve --env ground
+   --iterations 2 --seed 21``: an initial population of 30 and 2 batches of 30,
+   30 s simulations) with process pools of 1 and of 2 workers, for each schedule
+   of ``ProcessPoolEvaluator``: ``chunks`` (the old one: each batch cut in order
+   into 4 chunks per worker), ``in-order`` (one genome a task, in the batch's
+   order) and ``longest-first`` (the default: one genome a task, most links
+   first). Each pool is warmed up first (process start-up not counted). For
+   each run it prints the evaluation time (the evaluation phases' wall time,
+   summed), the workers' utilisation (busy time summed over the workers, each
+   evaluation's wall time measured inside its worker, over workers x the
+   evaluation phases' wall time; target at least 95% with 2 workers; the host's
+   other load stretches both, so it hardly moves this), the CPU share the
+   simulations got (CPU time over workers x wall time: other load lowers it),
+   and the per-task overhead with 1 worker (evaluation time minus busy time,
+   per task). Then the speed-up 2 workers over 1 per schedule, which the other
+   load does move. Every run's archive and metrics must be identical.
 2. The algorithm's own time per iteration: a MAP-Elites run whose evaluator
    returns instantly (seeded random fitness and features, so the archive fills
    up to 400 elites and the checkpoint is at its largest), timing everything
@@ -18,8 +26,7 @@
    parents, human-ancestry shares and the fsynced ``lineage.csv`` rows, timed
    on their own too). Reported as a share of the evaluation time of one batch
    with 2 workers (target: at most 2%).
-The load average is printed before and after: other work on the machine
-lowers the measured speedup.
+The load average is printed before and after.
 """
 
 from __future__ import annotations
@@ -30,14 +37,22 @@ import os
 import tempfile
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from evorobogami.evolution.evaluation import Evaluation, ProcessPoolEvaluator, SerialEvaluator
+from evorobogami.evolution.evaluation import (
+    CHUNKS_PER_WORKER,
+    Evaluation,
+    ProcessPoolEvaluator,
+    Schedule,
+    SerialEvaluator,
+)
 from evorobogami.evolution.lineage import Lineage
 from evorobogami.evolution.operators import random_genomes
 from evorobogami.evolution.run import RunConfig, run_map_elites
-from evorobogami.evolution.run_folder import RunFolder
+from evorobogami.evolution.run_folder import ARCHIVE_FILE, METRIC_COLUMNS, RunFolder
 
 
 class InstantEvaluator(SerialEvaluator):
@@ -61,27 +76,114 @@ def _load() -> str:
     return f"load average {one:.2f} (1 min), {five:.2f} (5 min) on {os.cpu_count()} cores"
 
 
-def throughput(env: str, count: int, duration_s: float) -> dict[str, float]:
-    genomes = random_genomes(count, np.random.default_rng(0))
-    rates: dict[str, float] = {}
-    reference = None
-    for name, make in (("1 worker", lambda: ProcessPoolEvaluator(1)), ("2 workers", lambda: ProcessPoolEvaluator(2)),
-                       ("in process", SerialEvaluator)):
-        with make() as evaluator:
-            evaluator.evaluate(genomes[:4], env, 0.5)  # start the workers, import and JIT everything
-            begin = time.perf_counter()
-            results = evaluator.evaluate(genomes, env, duration_s)
-            seconds = time.perf_counter() - begin
-        fitness = [r.fitness for r in results]
-        if reference is None:
-            reference = fitness
-        assert np.array_equal(np.array(fitness), np.array(reference), equal_nan=True), f"{name} differs"
-        rates[name] = count / seconds
-        # CPU time the simulations got over the cores they could have had: below 100% means other load.
-        share = sum(r.cpu_seconds for r in results) / (seconds * evaluator.workers)
-        print(f"  {name:>10}: {count} evaluations in {seconds:6.2f} s = {rates[name]:6.2f} evaluations/s "
-              f"(simulations got {share:.0%} of {evaluator.workers} core{'s' if evaluator.workers > 1 else ''})")
-    return rates
+SCHEDULE_ROWS: tuple[tuple[Schedule, str], ...] = (
+    ("chunks", "old: 4 chunks per worker"),
+    ("in-order", "one genome a task, in order"),
+    ("longest-first", "new: one genome a task, most links first"),
+)
+TIMING_COLUMNS = ("eval_seconds", "wall_seconds")
+
+
+@dataclass
+class PoolRun:
+    """What one run's evaluation phases took: wall time in this process, busy and CPU time in the workers."""
+
+    workers: int
+    schedule: Schedule
+    tasks: int = 0
+    evaluations: int = 0
+    wall_seconds: float = 0.0
+    busy_seconds: float = 0.0
+    cpu_seconds: float = 0.0
+    phase_utilisation: list[float] = field(default_factory=list)
+
+    @property
+    def utilisation(self) -> float:
+        return self.busy_seconds / (self.workers * self.wall_seconds)
+
+    @property
+    def cpu_share(self) -> float:
+        return self.cpu_seconds / (self.workers * self.wall_seconds)
+
+    @property
+    def overhead_per_task(self) -> float:
+        """Evaluation time nobody was busy, per task: with 1 worker, the cost of handing a task out."""
+        return (self.workers * self.wall_seconds - self.busy_seconds) / self.tasks
+
+
+class _Recording(SerialEvaluator):
+    """Passes each batch to ``inner`` and adds up the phase's wall time and the workers' busy and CPU time."""
+
+    def __init__(self, inner: ProcessPoolEvaluator, record: PoolRun) -> None:
+        self.inner, self.record = inner, record
+        self.workers, self.description = inner.workers, inner.description
+
+    def evaluate(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
+        begin = time.perf_counter()
+        results = self.inner.evaluate(genomes, env, duration_s)
+        seconds = time.perf_counter() - begin
+        busy = sum(r.busy_seconds for r in results)
+        record = self.record
+        record.wall_seconds += seconds
+        record.busy_seconds += busy
+        record.cpu_seconds += sum(r.cpu_seconds for r in results)
+        record.evaluations += len(results)
+        if self.inner.schedule == "chunks":
+            chunk = max(1, math.ceil(len(results) / (self.workers * CHUNKS_PER_WORKER)))
+            record.tasks += math.ceil(len(results) / chunk)
+        else:
+            record.tasks += len(results)
+        record.phase_utilisation.append(busy / (self.workers * seconds))
+        return results
+
+
+def pool_run(config: RunConfig, folder: Path, workers: int, schedule: Schedule) -> PoolRun:
+    record = PoolRun(workers, schedule)
+    with ProcessPoolEvaluator(workers, schedule=schedule) as pool:
+        warm = random_genomes(2 * workers, np.random.default_rng(0))
+        pool.evaluate(warm, config.env, 0.5)  # start the workers, import and JIT everything
+        run_map_elites(config, folder, evaluator=_Recording(pool, record))
+    return record
+
+
+def _same_run(first: Path, second: Path) -> bool:
+    if (first / ARCHIVE_FILE).read_bytes() != (second / ARCHIVE_FILE).read_bytes():
+        return False
+    a, b = RunFolder(first).read_metrics(), RunFolder(second).read_metrics()
+    return all(np.array_equal(a[c], b[c], equal_nan=True) for c in METRIC_COLUMNS if c not in TIMING_COLUMNS)
+
+
+def evaluation_pool(config: RunConfig, worker_counts: Sequence[int]) -> dict[tuple[int, Schedule], PoolRun]:
+    runs: dict[tuple[int, Schedule], PoolRun] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        reference: Path | None = None
+        for workers in worker_counts:
+            for schedule, label in SCHEDULE_ROWS:
+                folder = Path(tmp) / f"{workers}-{schedule}"
+                run = runs[workers, schedule] = pool_run(config, folder, workers, schedule)
+                reference = reference or folder
+                same = _same_run(reference, folder)
+                worst = min(run.phase_utilisation)
+                print(f"  {workers} worker{'s' if workers > 1 else ' '} {schedule:>13} ({label}): "
+                      f"{run.evaluations} evaluations in {run.wall_seconds:6.2f} s, utilisation "
+                      f"{run.utilisation:6.1%} (lowest batch {worst:.1%}), CPU share {run.cpu_share:.0%}, "
+                      f"{run.tasks} tasks, {run.overhead_per_task * 1e3:.1f} ms idle a task; "
+                      f"archive {'identical' if same else 'DIFFERS'}")
+                if not same:
+                    raise SystemExit(f"the archive of {workers} workers with {schedule} differs from the first run's")
+    return runs
+
+
+def pool_table(runs: dict[tuple[int, Schedule], PoolRun], worker_counts: Sequence[int]) -> None:
+    one, most = min(worker_counts), max(worker_counts)
+    print(f"  schedule        evaluation s ({one} / {most} workers)  speed-up  utilisation ({one} / {most})")
+    for schedule, _ in SCHEDULE_ROWS:
+        a, b = runs[one, schedule], runs[most, schedule]
+        print(f"  {schedule:<14}  {a.wall_seconds:8.2f} / {b.wall_seconds:6.2f}               "
+              f"{a.wall_seconds / b.wall_seconds:5.2f}x   {a.utilisation:6.1%} / {b.utilisation:6.1%}")
+    old, new = runs[most, "chunks"], runs[most, "longest-first"]
+    print(f"  {most} workers, new over old: utilisation {old.utilisation:.1%} -> {new.utilisation:.1%} "
+          f"(target >= 95%), evaluation time {new.wall_seconds / old.wall_seconds:.3f} of the old")
 
 
 class _LineageTimer:
@@ -129,24 +231,32 @@ def algorithm_cost(env: str, iterations: int, batch: int) -> tuple[float, float]
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="ground")
-    parser.add_argument("--evaluations", type=int, default=40, help="batch size for the throughput test")
+    parser.add_argument("--seed", type=int, default=21, help="seed of the pool's MAP-Elites runs")
+    parser.add_argument("--iterations", type=int, default=2, help="iterations of the pool's MAP-Elites runs")
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="pool sizes to compare")
     parser.add_argument("--duration", type=float, default=30.0, help="simulated seconds per evaluation")
-    parser.add_argument("--iterations", type=int, default=200, help="iterations of the algorithm-cost run")
-    parser.add_argument("--batch", type=int, default=30, help="children per iteration")
+    parser.add_argument("--batch", type=int, default=30, help="children per iteration (and initial population)")
+    parser.add_argument("--cost-iterations", type=int, default=200, help="iterations of the algorithm-cost run")
     args = parser.parse_args(argv)
+    workers = sorted(set(args.workers))
+    if len(workers) < 2 or workers[0] < 1:
+        parser.error("--workers needs two or more pool sizes, each at least 1")
 
     print(f"evolution benchmark ({_load()})")
-    print(f"1. throughput, {args.env}, {args.duration:g} s simulations:")
-    rates = throughput(args.env, args.evaluations, args.duration)
-    speedup = rates["2 workers"] / rates["1 worker"]
-    print(f"  speedup 2 workers / 1 worker: {speedup:.2f}x (target >= 1.8x)")
+    config = RunConfig(env=args.env, seed=args.seed, iterations=args.iterations, batch_size=args.batch,
+                       initial_population=args.batch, duration_s=args.duration)
+    print(f"1. evaluation pool, {args.env}, seed {args.seed}, {args.batch} + {args.iterations} x {args.batch} "
+          f"evaluations of {args.duration:g} s:")
+    runs = evaluation_pool(config, workers)
+    pool_table(runs, workers)
     print(f"2. algorithm's own time per iteration (batch {args.batch}):")
-    cost, lineage_cost = algorithm_cost(args.env, args.iterations, args.batch)
-    batch_eval_seconds = args.batch / rates["2 workers"]
+    cost, lineage_cost = algorithm_cost(args.env, args.cost_iterations, args.batch)
+    new = runs[workers[-1], "longest-first"]
+    batch_eval_seconds = args.batch * new.wall_seconds / new.evaluations
     share = cost / batch_eval_seconds
     print(f"  {cost * 1e3:.2f} ms per iteration, of which the lineage {lineage_cost * 1e3:.2f} ms; one batch of "
-          f"{args.batch} evaluations takes {batch_eval_seconds:.2f} s with 2 workers: {share:.2%} of the evaluation "
-          f"time (target <= 2%; the lineage alone {lineage_cost / batch_eval_seconds:.2%})")
+          f"{args.batch} evaluations takes {batch_eval_seconds:.2f} s with {workers[-1]} workers: {share:.2%} of the "
+          f"evaluation time (target <= 2%; the lineage alone {lineage_cost / batch_eval_seconds:.2%})")
     print(f"done ({_load()})")
     return 0 if math.isfinite(share) else 1
 

@@ -9,10 +9,13 @@ same whatever the back-end or the number of workers.
 - ``ProcessPoolEvaluator``: ``concurrent.futures.ProcessPoolExecutor`` with
   the ``forkserver`` start method (a clean server process that has imported
   the simulator once; workers fork from it, never from a parent that holds
-  threads). The batch is cut into chunks of about a quarter of a batch per
-  worker, so that a slow robot does not hold back a whole half batch. The
-  pool comes from ``evorobogami.workers`` (shared with the study app): its
-  workers end when this process ends, however it ends.
+  threads). One genome is one task, handed out longest expected first
+  (``expected_cost``: the robot's number of links): a worker takes the next
+  genome as soon as it is free, so no worker idles while genomes are left, and
+  the short ones that remain at the end fill the gaps. The results are put back
+  in the order of the genomes. The pool comes from ``evorobogami.workers``
+  (shared with the study app): its workers end when this process ends, however
+  it ends.
 - ``DaskEvaluator``: an existing ``dask.distributed`` scheduler
   (``tcp://HOST:8786``); one task per genome, gathered in submission order.
   Its workers need this project installed (``pip install -e .``).
@@ -26,7 +29,7 @@ import time
 from collections.abc import Sequence
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -34,6 +37,11 @@ from evorobogami.evolution.errors import EvolutionError
 from evorobogami.files import nan_to_none
 from evorobogami.workers import start_worker_pool
 
+# How a process pool hands out a batch. "longest-first" (the default): one genome a task, the robots with the
+# most links first; "in-order": one genome a task in the batch's order; "chunks": the batch cut in order into
+# about CHUNKS_PER_WORKER chunks per worker (the schedule before 2026-12-17, kept for bench/bench_evolution.py).
+Schedule = Literal["longest-first", "in-order", "chunks"]
+SCHEDULES: tuple[Schedule, ...] = ("longest-first", "in-order", "chunks")
 CHUNKS_PER_WORKER = 4
 DASK_CONNECT_TIMEOUT_S = 20
 
@@ -51,6 +59,7 @@ class Evaluation:
     reason: str
     wall_seconds: float
     cpu_seconds: float = 0.0  # CPU time of the worker process for this evaluation
+    busy_seconds: float = 0.0  # wall time of the whole evaluation in the worker (decoding, building, simulating)
 
     def to_dict(self) -> dict[str, Any]:
         return nan_to_none(asdict(self))  # features as a list, NaN fitness/dx/dy as null
@@ -62,7 +71,7 @@ def evaluate_genome(genome: Sequence[float] | np.ndarray, env: str, duration_s: 
     from evorobogami.sim.morphology import build_morphology, features
     from evorobogami.sim.simulate import simulate
 
-    cpu_start = time.process_time()
+    wall_start, cpu_start = time.perf_counter(), time.process_time()
     design = design_from_genome(np.asarray(genome, dtype=float))
     morphology = build_morphology(design)
     result = simulate(morphology, env, duration_s=duration_s, record_trajectory=False)
@@ -76,11 +85,24 @@ def evaluate_genome(genome: Sequence[float] | np.ndarray, env: str, duration_s: 
         reason=result.reason,
         wall_seconds=float(result.wall_seconds),
         cpu_seconds=time.process_time() - cpu_start,
+        busy_seconds=time.perf_counter() - wall_start,
     )
 
 
 def evaluate_chunk(genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
     return [evaluate_genome(genome, env, duration_s) for genome in genomes]
+
+
+def expected_cost(genome: Sequence[float] | np.ndarray) -> int:
+    """How long a genome's simulation is expected to take, as a rank: its number of leg links.
+
+    Each link is a body and a joint in the DART world, so the constraint rows and
+    contacts grow with it; on 30 random Ground robots the links and the CPU time
+    of the evaluation correlate at 0.74 (0.37 s for 4 links, 0.6-1.8 s for 13-16).
+    """
+    from evorobogami.sim.design import design_from_genome
+
+    return sum(leg.num_links for leg in design_from_genome(np.asarray(genome, dtype=float)).legs)
 
 
 class Evaluator(Protocol):
@@ -118,10 +140,15 @@ class SerialEvaluator(_ClosingContext):
 
 
 class ProcessPoolEvaluator(_ClosingContext):
-    def __init__(self, workers: int) -> None:
+    """A local process pool; ``schedule`` says how a batch is handed out (see ``Schedule``)."""
+
+    def __init__(self, workers: int, *, schedule: Schedule = "longest-first") -> None:
         if workers < 1:
             raise EvolutionError(f"the number of workers must be at least 1, got {workers}")
+        if schedule not in SCHEDULES:
+            raise EvolutionError(f"the schedule must be one of {', '.join(SCHEDULES)}, got {schedule!r}")
         self.workers = workers
+        self.schedule = schedule
         self.description = f"process pool of {workers} worker{'s' if workers > 1 else ''}"
         self._executor = start_worker_pool(
             workers, preload=("evorobogami.sim.simulate", "evorobogami.evolution.evaluation")
@@ -131,16 +158,27 @@ class ProcessPoolEvaluator(_ClosingContext):
         genomes = np.asarray(genomes, dtype=float)
         if len(genomes) == 0:
             return []
-        chunk = max(1, math.ceil(len(genomes) / (self.workers * CHUNKS_PER_WORKER)))
-        chunks = [genomes[start : start + chunk] for start in range(0, len(genomes), chunk)]
         try:
-            futures = [self._executor.submit(evaluate_chunk, part, env, duration_s) for part in chunks]
-            return [evaluation for future in futures for evaluation in future.result()]
+            if self.schedule == "chunks":
+                return self._evaluate_chunks(genomes, env, duration_s)
+            order = list(range(len(genomes)))
+            if self.schedule == "longest-first":  # a stable sort: equal costs keep the batch's order
+                order.sort(key=lambda index: -expected_cost(genomes[index]))
+            # The executor keeps only workers + 1 tasks in its call queue and a free worker takes the next one.
+            futures = {index: self._executor.submit(evaluate_genome, genomes[index], env, duration_s)
+                       for index in order}
+            return [futures[index].result() for index in range(len(genomes))]
         except BrokenProcessPool as exc:
             raise EvolutionError(
                 "a worker process died during an evaluation (out of memory, or killed); the run's checkpoint is "
                 "intact: continue it with --resume"
             ) from exc
+
+    def _evaluate_chunks(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
+        chunk = max(1, math.ceil(len(genomes) / (self.workers * CHUNKS_PER_WORKER)))
+        chunks = [genomes[start : start + chunk] for start in range(0, len(genomes), chunk)]
+        futures = [self._executor.submit(evaluate_chunk, part, env, duration_s) for part in chunks]
+        return [evaluation for future in futures for evaluation in future.result()]
 
     def close(self) -> None:
         self._executor.shutdown(wait=True, cancel_futures=True)
