@@ -8,7 +8,8 @@
    of ``ProcessPoolEvaluator``: ``chunks`` (the old one: each batch cut in order
    into 4 chunks per worker), ``in-order`` (one genome a task, in the batch's
    order) and ``longest-first`` (the default: one genome a task, most links
-   first). Each pool is warmed up first (process start-up not counted). For
+   first; with the largest pool only, since one worker cannot idle while work
+   is left). Each pool is warmed up first (process start-up not counted). For
    each run it prints the evaluation time (the evaluation phases' wall time,
    summed), the workers' utilisation (busy time summed over the workers, each
    evaluation's wall time measured inside its worker, over workers x the
@@ -154,23 +155,26 @@ def _same_run(first: Path, second: Path) -> bool:
 
 
 def evaluation_pool(config: RunConfig, worker_counts: Sequence[int]) -> dict[tuple[int, Schedule], PoolRun]:
+    """Old and new schedule with each pool size, pairs side by side; "in-order" with the largest pool only
+    (with one worker it is "longest-first": a lone worker cannot idle while work is left)."""
+    labels = dict(SCHEDULE_ROWS)
+    plan = [(workers, schedule) for schedule in ("chunks", "longest-first") for workers in worker_counts]
+    plan.append((max(worker_counts), "in-order"))
     runs: dict[tuple[int, Schedule], PoolRun] = {}
     with tempfile.TemporaryDirectory() as tmp:
         reference: Path | None = None
-        for workers in worker_counts:
-            for schedule, label in SCHEDULE_ROWS:
-                folder = Path(tmp) / f"{workers}-{schedule}"
-                run = runs[workers, schedule] = pool_run(config, folder, workers, schedule)
-                reference = reference or folder
-                same = _same_run(reference, folder)
-                worst = min(run.phase_utilisation)
-                print(f"  {workers} worker{'s' if workers > 1 else ' '} {schedule:>13} ({label}): "
-                      f"{run.evaluations} evaluations in {run.wall_seconds:6.2f} s, utilisation "
-                      f"{run.utilisation:6.1%} (lowest batch {worst:.1%}), CPU share {run.cpu_share:.0%}, "
-                      f"{run.tasks} tasks, {run.overhead_per_task * 1e3:.1f} ms idle a task; "
-                      f"archive {'identical' if same else 'DIFFERS'}")
-                if not same:
-                    raise SystemExit(f"the archive of {workers} workers with {schedule} differs from the first run's")
+        for workers, schedule in plan:
+            folder = Path(tmp) / f"{workers}-{schedule}"
+            run = runs[workers, schedule] = pool_run(config, folder, workers, schedule)
+            reference = reference or folder
+            same = _same_run(reference, folder)
+            print(f"  {workers} worker{'s' if workers > 1 else ' '} {schedule:>13} ({labels[schedule]}): "
+                  f"{run.evaluations} evaluations in {run.wall_seconds:6.2f} s, utilisation "
+                  f"{run.utilisation:6.1%} (lowest batch {min(run.phase_utilisation):.1%}), CPU share "
+                  f"{run.cpu_share:.0%}, {run.tasks} tasks, {run.overhead_per_task * 1e3:.1f} ms idle a task; "
+                  f"archive {'identical' if same else 'DIFFERS'}", flush=True)
+            if not same:
+                raise SystemExit(f"the archive of {workers} workers with {schedule} differs from the first run's")
     return runs
 
 
@@ -178,9 +182,11 @@ def pool_table(runs: dict[tuple[int, Schedule], PoolRun], worker_counts: Sequenc
     one, most = min(worker_counts), max(worker_counts)
     print(f"  schedule        evaluation s ({one} / {most} workers)  speed-up  utilisation ({one} / {most})")
     for schedule, _ in SCHEDULE_ROWS:
-        a, b = runs[one, schedule], runs[most, schedule]
+        b = runs[most, schedule]
+        a = runs.get((one, schedule), runs[one, "longest-first"])
+        mark = "" if (one, schedule) in runs else f"  ({one} worker: the longest-first run)"
         print(f"  {schedule:<14}  {a.wall_seconds:8.2f} / {b.wall_seconds:6.2f}               "
-              f"{a.wall_seconds / b.wall_seconds:5.2f}x   {a.utilisation:6.1%} / {b.utilisation:6.1%}")
+              f"{a.wall_seconds / b.wall_seconds:5.2f}x   {a.utilisation:6.1%} / {b.utilisation:6.1%}{mark}")
     old, new = runs[most, "chunks"], runs[most, "longest-first"]
     print(f"  {most} workers, new over old: utilisation {old.utilisation:.1%} -> {new.utilisation:.1%} "
           f"(target >= 95%), evaluation time {new.wall_seconds / old.wall_seconds:.3f} of the old")
