@@ -33,6 +33,7 @@ The load average is printed before and after.
 from __future__ import annotations
 
 import argparse
+import heapq
 import math
 import os
 import tempfile
@@ -49,6 +50,7 @@ from evorobogami.evolution.evaluation import (
     ProcessPoolEvaluator,
     Schedule,
     SerialEvaluator,
+    expected_cost,
 )
 from evorobogami.evolution.lineage import Lineage
 from evorobogami.evolution.operators import random_genomes
@@ -97,6 +99,8 @@ class PoolRun:
     busy_seconds: float = 0.0
     cpu_seconds: float = 0.0
     phase_utilisation: list[float] = field(default_factory=list)
+    # per batch: each evaluation's busy seconds and expected cost, in the batch's order
+    batches: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
 
     @property
     def utilisation(self) -> float:
@@ -135,6 +139,8 @@ class _Recording(SerialEvaluator):
         else:
             record.tasks += len(results)
         record.phase_utilisation.append(busy / (self.workers * seconds))
+        record.batches.append((np.array([r.busy_seconds for r in results]),
+                               np.array([expected_cost(genome) for genome in genomes])))
         return results
 
 
@@ -190,6 +196,33 @@ def pool_table(runs: dict[tuple[int, Schedule], PoolRun], worker_counts: Sequenc
     old, new = runs[most, "chunks"], runs[most, "longest-first"]
     print(f"  {most} workers, new over old: utilisation {old.utilisation:.1%} -> {new.utilisation:.1%} "
           f"(target >= 95%), evaluation time {new.wall_seconds / old.wall_seconds:.3f} of the old")
+
+
+def _makespan(tasks: np.ndarray, workers: int) -> float:
+    """When the last of ``tasks`` (seconds, in hand-out order) ends if each goes to the first free worker."""
+    free = [0.0] * workers
+    for seconds in tasks:
+        heapq.heapreplace(free, free[0] + float(seconds))
+    return max(free)
+
+
+def modelled_utilisation(run: PoolRun, workers: int, orders: int = 2000) -> dict[Schedule, tuple[float, float]]:
+    """Each schedule's utilisation (mean, worst 5%) over random orders of the run's measured batches."""
+    rng = np.random.default_rng(0)
+    shares: dict[Schedule, list[float]] = {schedule: [] for schedule, _ in SCHEDULE_ROWS}
+    for busy, cost in run.batches:
+        chunk = max(1, math.ceil(len(busy) / (workers * CHUNKS_PER_WORKER)))
+        for _ in range(orders):
+            order = rng.permutation(len(busy))
+            seconds, ranks = busy[order], cost[order]
+            hand_outs: dict[Schedule, np.ndarray] = {
+                "chunks": np.add.reduceat(seconds, np.arange(0, len(seconds), chunk)),
+                "in-order": seconds,
+                "longest-first": seconds[np.argsort(-ranks, kind="stable")],
+            }
+            for schedule, tasks in hand_outs.items():
+                shares[schedule].append(busy.sum() / (workers * _makespan(tasks, workers)))
+    return {schedule: (float(np.mean(v)), float(np.quantile(v, 0.05))) for schedule, v in shares.items()}
 
 
 class _LineageTimer:
@@ -255,6 +288,11 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"evaluations of {args.duration:g} s:")
     runs = evaluation_pool(config, workers)
     pool_table(runs, workers)
+    source = runs[workers[-1], "longest-first"]
+    model = modelled_utilisation(source, workers[-1])
+    print(f"  model: the {source.evaluations} busy times of the {workers[-1]}-worker longest-first run, each batch in "
+          f"2000 random orders, handed to {workers[-1]} workers: utilisation mean (worst 5% of batches) "
+          + ", ".join(f"{schedule} {mean:.1%} ({low:.1%})" for schedule, (mean, low) in model.items()))
     print(f"2. algorithm's own time per iteration (batch {args.batch}):")
     cost, lineage_cost = algorithm_cost(args.env, args.cost_iterations, args.batch)
     new = runs[workers[-1], "longest-first"]
