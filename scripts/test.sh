@@ -6,9 +6,9 @@ set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
 cd "$ROOT"
 
-# System packages only the tests use: openssh-server (tests/test_ssh.py runs a real sshd on loopback), tmux
+# System packages only the tests use: openssh-server (tests/e2e/test_ssh.py runs a real sshd on loopback), tmux
 # (the pty that test reads the screen from), acl (scripts/setup-ssh-study.sh grants read access with it) and
-# Debian's chromium (tests/test_browser.py; Playwright drives it by path, no browser is ever downloaded).
+# Debian's chromium (tests/e2e/test_browser.py; Playwright drives it by path, no browser is ever downloaded).
 # Installed when root with apt-get; otherwise those tests are skipped and say which package is missing.
 test_apt=()
 [ -x /usr/sbin/sshd ] || test_apt+=("openssh-server")
@@ -30,7 +30,9 @@ fi
 
 ruff check .
 bash scripts/docs.sh --strict   # a broken link, a missing page or an unmakeable reference fails here
-python -m pytest -q "$@"
+# Two workers on 2 cores (pytest-xdist); --dist loadgroup keeps each xdist_group (the sshd tests, the browser
+# tests) on one worker, one test after another. `bash scripts/test.sh -m "not slow"` is the quick loop.
+python -m pytest -q -n auto --dist loadgroup "$@"
 # With no arguments (as CI runs it): the installed wheel, from outside the checkout.
 if [ $# -eq 0 ]; then
   bash scripts/check-wheel.sh

@@ -7,6 +7,8 @@ import fcntl
 import json
 import os
 import pty
+import signal
+import socket
 import struct
 import subprocess
 import termios
@@ -56,12 +58,33 @@ class PtyProcess:
     def output(self) -> bytes:
         return b"".join(self._output)
 
+    @property
+    def text(self) -> str:
+        """What it wrote so far, decoded (a character cut in two at the end shows as U+FFFD)."""
+        return self.output.decode("utf-8", "replace")
+
+    def wait(self, timeout_s: float) -> int:
+        """Its exit status, once it has ended within ``timeout_s`` (and the reader has read what it left)."""
+        try:
+            return self.process.wait(timeout=timeout_s)
+        finally:
+            self._reader.join(timeout=2)
+
     def close(self) -> None:
+        """Kill it and its session (it leads one of its own) if still running, and close the pty."""
         if self.process.poll() is None:
-            self.process.kill()
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.process.pid, signal.SIGKILL)
         self.process.wait()
-        os.close(self.master)
         self._reader.join(timeout=5)
+        os.close(self.master)
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now (the kernel's pick, so parallel tests do not collide)."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
 
 
 def wait_until(condition: Callable[[], object], timeout_s: float, what: str | Callable[[], str], *,

@@ -184,10 +184,8 @@ def study_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture()
-def data(study_data: Path, tmp_path: Path) -> Path:
-    copy = tmp_path / "data"
-    shutil.copytree(study_data, copy)
-    return copy
+def data(study_data: Path, fresh_copy: Callable[[Path, str], Path]) -> Path:
+    return fresh_copy(study_data, "data")
 
 
 @pytest.fixture(scope="module")
@@ -200,10 +198,8 @@ def finished_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture()
-def run_dir(finished_run: Path, tmp_path: Path) -> Path:
-    copy = tmp_path / "runs" / "run"
-    shutil.copytree(finished_run, copy)
-    return copy
+def run_dir(finished_run: Path, fresh_copy: Callable[[Path, str], Path]) -> Path:
+    return fresh_copy(finished_run, "runs/run")
 
 
 # ---------------------------------------------------------------- refused before the heavy imports

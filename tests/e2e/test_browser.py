@@ -25,7 +25,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from processes import EVOROBOGAMI, ROOT, describe, end_within, events, kill_all, kinds, wait_until
+from processes import EVOROBOGAMI, ROOT, describe, end_within, events, free_port, kill_all, kinds, wait_until
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -40,7 +40,11 @@ min_seconds_between_simulations = 0
 """
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="Playwright is not installed (pip install -e '.[dev]')")
-pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="no /usr/bin/chromium (apt-get install chromium)")
+pytestmark = [
+    pytest.mark.skipif(not CHROMIUM.exists(), reason="no /usr/bin/chromium (apt-get install chromium)"),
+    # One worker runs them one after another (pytest-xdist's --dist loadgroup): each drives a whole Chromium.
+    pytest.mark.xdist_group("browser"),
+]
 
 CURSOR_MOVE = re.compile(rb"\x1b\[(\d+);(\d+)H")
 ESCAPE = re.compile(rb"\x1b(\[[0-9;?<>=]*[ -/]*[@-~]|\][^\x07\x1b]*(\x07|\x1b\\)|[PX^_][^\x1b]*\x1b\\|[ -/]*[0-~])")
@@ -81,12 +85,6 @@ class TerminalStream:
                     return int(move.group(1)), int(move.group(2)) + cells
             end = start
         return None
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 @pytest.fixture

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-from processes import ROOT, Tmux, describe, events, kinds, living, wait_until
+from processes import ROOT, Tmux, describe, events, free_port, kinds, living, wait_until
 
 SETUP = ROOT / "scripts" / "setup-ssh-study.sh"
 SSHD = Path("/usr/sbin/sshd")
@@ -43,6 +43,8 @@ pytestmark = [
     pytest.mark.skipif(not SSHD.exists(), reason="no /usr/sbin/sshd (apt-get install openssh-server)"),
     pytest.mark.skipif(shutil.which("tmux") is None, reason="no tmux to give ssh a pty (apt-get install tmux)"),
     pytest.mark.skipif(shutil.which("setfacl") is None, reason="no setfacl (apt-get install acl)"),
+    # One worker runs them one after another (pytest-xdist's --dist loadgroup): each makes accounts and an sshd.
+    pytest.mark.xdist_group("sshd"),
 ]
 
 
@@ -55,12 +57,6 @@ class Study:
     port: int
     sshd_block: str
     work: Path
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def unused_account() -> str:

@@ -2,26 +2,28 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from evorobogami.sim.design import design_from_dict
-from evorobogami.study.config import StudyConfig, load_config
+from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import SessionLockedError
 from evorobogami.study.log import read_events
 from evorobogami.study.protocol import Stage, StudySession, session_lock_holder, take_over_session
 from evorobogami.study.registry import REGISTRY_FILE, events_path
 from evorobogami.study.replay import replay_script_from_dict, run_replay_headless
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 BUDGET = 5
 CHILD_REPLAY = """
 import json, sys
@@ -61,13 +63,15 @@ time.sleep(60)
 """
 
 
-def overrides(data_dir: Path, **extra: Any) -> dict[str, Any]:
-    return {"data_dir": str(data_dir), "simulation_duration_s": 0.5, "min_seconds_between_simulations": 0,
-            "simulations_per_environment": BUDGET, **extra}
+@pytest.fixture(scope="session")
+def overrides(study_overrides: Callable[..., dict[str, Any]]) -> Callable[..., dict[str, Any]]:
+    """The fast study's overrides with a budget of BUDGET simulations an environment (for the child processes)."""
+    return functools.partial(study_overrides, simulations_per_environment=BUDGET)
 
 
-def config_of(data_dir: Path, **extra: Any) -> StudyConfig:
-    return load_config(overrides=overrides(data_dir, **extra))
+@pytest.fixture(scope="session")
+def config_of(study_config: Callable[..., StudyConfig]) -> Callable[..., StudyConfig]:
+    return functools.partial(study_config, simulations_per_environment=BUDGET)
 
 
 def script_data(participant: str) -> dict[str, Any]:
@@ -109,14 +113,14 @@ def task_results(data_dir: Path, participant: str) -> dict[str, list[tuple[Any, 
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[tuple[Any, Any]]]:
+def reference(tmp_path_factory: pytest.TempPathFactory, config_of) -> dict[str, list[tuple[Any, Any]]]:
     """Per environment, the (design, fitness) sequence of an uninterrupted run of the same script."""
     data_dir = tmp_path_factory.mktemp("reference")
     run_replay_headless(replay_script_from_dict(script_data("ref")), config_of(data_dir))
     return task_results(data_dir, "ref")
 
 
-def test_kill_9_mid_environment_loses_nothing_completed(tmp_path: Path, reference: dict) -> None:
+def test_kill_9_mid_environment_loses_nothing_completed(tmp_path: Path, reference: dict, overrides, config_of) -> None:
     data_dir = tmp_path / "data"
     child = start_child(CHILD_REPLAY, {"script": str(write_script(tmp_path, "P01")), "overrides": overrides(data_dir)})
     assert child.stdout is not None
@@ -150,7 +154,7 @@ def test_kill_9_mid_environment_loses_nothing_completed(tmp_path: Path, referenc
     assert task_results(data_dir, "P01") == reference
 
 
-def test_kill_9_at_arbitrary_moments_then_resume(tmp_path: Path) -> None:
+def test_kill_9_at_arbitrary_moments_then_resume(tmp_path: Path, overrides, config_of) -> None:
     # Longer walks, so that the kills land while simulations and their writes are under way.
     slower = {"simulation_duration_s": 4.0}
     run_replay_headless(replay_script_from_dict(script_data("ref")), config_of(tmp_path / "ref", **slower))
@@ -180,7 +184,7 @@ def test_kill_9_at_arbitrary_moments_then_resume(tmp_path: Path) -> None:
     assert task_results(data_dir, "P02") == expected
 
 
-def test_same_participant_in_two_processes(tmp_path: Path) -> None:
+def test_same_participant_in_two_processes(tmp_path: Path, overrides, config_of) -> None:
     data_dir = tmp_path / "data"
     holder = start_child(CHILD_HOLD, {"participant": "P03", "overrides": overrides(data_dir)})
     try:
@@ -202,7 +206,7 @@ def test_same_participant_in_two_processes(tmp_path: Path) -> None:
     assert warnings == [] and [e["event"] for e in events].count("session_start") == 2
 
 
-def test_several_participants_at_once(tmp_path: Path, reference: dict) -> None:
+def test_several_participants_at_once(tmp_path: Path, reference: dict, overrides) -> None:
     data_dir = tmp_path / "data"
     names = ["A1", "B2", "C3"]
     children = [
@@ -227,7 +231,9 @@ def test_several_participants_at_once(tmp_path: Path, reference: dict) -> None:
 
 
 @pytest.mark.parametrize("graceful", [True, False])
-def test_take_over_ends_the_other_connection_and_continues_here(tmp_path: Path, graceful: bool) -> None:
+def test_take_over_ends_the_other_connection_and_continues_here(
+    tmp_path: Path, graceful: bool, overrides, config_of
+) -> None:
     data_dir = tmp_path / "data"
     config = config_of(data_dir)
     assert session_lock_holder(config, "P04") is None
@@ -251,7 +257,7 @@ def test_take_over_ends_the_other_connection_and_continues_here(tmp_path: Path, 
     assert kinds == ["consent", "session_start", *closes, "session_start", "session_close"]
 
 
-def test_take_over_refuses_a_holder_it_cannot_end(tmp_path: Path) -> None:
+def test_take_over_refuses_a_holder_it_cannot_end(tmp_path: Path, overrides, config_of) -> None:
     data_dir = tmp_path / "data"
     holder = start_child(CHILD_HOLD_GRACEFUL.replace("signal.signal(signal.SIGTERM, end)",
                                                      "signal.signal(signal.SIGTERM, signal.SIG_IGN)"),

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from evorobogami.cli import main as cli_main
@@ -13,29 +12,8 @@ from evorobogami.evolution.campaign import load_campaign, run_campaign
 from evorobogami.evolution.errors import CampaignConfigError
 from evorobogami.evolution.evaluation import SerialEvaluator
 from evorobogami.evolution.run_folder import ARCHIVE_FILE
-from evorobogami.sim.design import design_from_genome, design_to_dict
 
-REPO = Path(__file__).resolve().parent.parent
-
-
-def write_dataset(path: Path, participants: int = 3, versions: int = 2, envs=("ground", "sine")) -> Path:
-    """An export-format dataset with assigned fitness values (test input, not results)."""
-    rng = np.random.default_rng(42)
-    environments = {}
-    for env in envs:
-        environments[env] = [
-            {"participant": f"P{p:02d}", "version": v, "fitness": float(rng.normal(0.05, 0.05)), "synthetic": False,
-             "design": design_to_dict(design_from_genome(rng.random(53)))}
-            for p in range(participants) for v in range(versions)
-        ]
-    path.write_text(json.dumps({"format": "evorobogami-designs", "format_version": 1, "environments": environments}))
-    return path
-
-
-def write_config(folder: Path, body: str) -> Path:
-    path = folder / "campaign.toml"
-    path.write_text(body)
-    return path
+REPO = Path(__file__).resolve().parents[2]
 
 
 TINY = """
@@ -64,7 +42,7 @@ def test_shipped_configs_load():
     assert Path(default.designs).exists()
 
 
-def test_run_seeds_are_stable_and_distinct(tmp_path: Path):
+def test_run_seeds_are_stable_and_distinct(tmp_path: Path, write_dataset, write_config):
     write_dataset(tmp_path / "designs.json")
     config = load_campaign(write_config(tmp_path, TINY))
     seeds = [run.seed for run, _ in config.runs(tmp_path)]
@@ -74,7 +52,7 @@ def test_run_seeds_are_stable_and_distinct(tmp_path: Path):
     assert set(seeds) <= {run.seed for run, _ in more.runs(tmp_path)}
 
 
-def test_campaign_runs_then_skips_finished_runs_and_resumes_unfinished(tmp_path: Path):
+def test_campaign_runs_then_skips_finished_runs_and_resumes_unfinished(tmp_path: Path, write_dataset, write_config):
     write_dataset(tmp_path / "designs.json")
     config = load_campaign(write_config(tmp_path, TINY))
     out = tmp_path / "runs"
@@ -96,7 +74,7 @@ def test_campaign_runs_then_skips_finished_runs_and_resumes_unfinished(tmp_path:
     assert {p: (p / ARCHIVE_FILE).read_bytes() for p in summary.run_dirs} == before
 
 
-def test_experiment_cli(tmp_path: Path, capsys):
+def test_experiment_cli(tmp_path: Path, capsys, write_dataset, write_config):
     write_dataset(tmp_path / "designs.json")
     config = write_config(tmp_path, TINY.replace("repeats = 2", "repeats = 1"))
     assert cli_main(["experiment", str(config), "--out", str(tmp_path / "runs"), "--no-progress"]) == 0
@@ -124,7 +102,7 @@ def test_experiment_cli(tmp_path: Path, capsys):
         (("name = \"tiny\"", "name = [1"), "not valid TOML"),
     ],
 )
-def test_bad_configs_name_the_key(tmp_path: Path, capsys, change, message):
+def test_bad_configs_name_the_key(tmp_path: Path, capsys, change, message, write_dataset, write_config):
     write_dataset(tmp_path / "designs.json")
     path = write_config(tmp_path, TINY.replace(*change))
     with pytest.raises(CampaignConfigError) as caught:

@@ -26,7 +26,7 @@ from evorobogami.sim.morphology import build_morphology
 from evorobogami.sim.simulate import rest_pose_transforms, simulate
 from evorobogami.tui.rendering import QUADRANT, TERMINAL_SUPERSAMPLE, picture_pixels, to_glyph_grid
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 NEUTRAL_JSON = REPO / "data" / "designs" / "neutral.json"
 TUTORIAL_JSON = REPO / "data" / "designs" / "tutorial.json"
 DESIGNS = {"neutral": neutral_design(), "tutorial": load_design(TUTORIAL_JSON)}

@@ -24,7 +24,7 @@ from evorobogami.sim.design import (
     set_allele,
 )
 
-DATA = Path(__file__).resolve().parent.parent / "data" / "designs"
+DATA = Path(__file__).resolve().parents[2] / "data" / "designs"
 genomes = st.lists(st.floats(0.0, 1.0), min_size=GENOME_LENGTH, max_size=GENOME_LENGTH)
 
 

@@ -11,20 +11,15 @@ import pytest
 
 from evorobogami.sim.design import design_from_dict, design_to_genome, neutral_design, set_allele
 from evorobogami.sim.simulate import simulate
-from evorobogami.study.config import StudyConfig, load_config
+from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import StudyError
 from evorobogami.study.export import collect_dataset, export_dataset, write_dataset
 from evorobogami.study.log import utc_now_iso
 from evorobogami.study.protocol import StudySession
 from evorobogami.study.replay import replay_script_from_dict, run_replay_headless
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 EVOROBOGAMI = ROOT / ".venv" / "bin" / "evorobogami"
-
-
-def config_of(data_dir: Path, **extra: Any) -> StudyConfig:
-    return load_config(overrides={"data_dir": data_dir, "simulation_duration_s": 0.5,
-                                  "min_seconds_between_simulations": 0, **extra})
 
 
 def script(participant: str, steps: list[dict[str, Any]]) -> Any:
@@ -48,10 +43,11 @@ STEPS = [
 ]
 
 
-def human_participant(data_dir: Path, participant: str) -> None:
-    """A participant driven through the session API directly (not synthetic), who does all of ground only."""
-    with StudySession.open(config_of(data_dir, practice_enabled=False, simulations_per_environment=2),
-                           participant) as session:
+def human_participant(config: StudyConfig, participant: str) -> None:
+    """A participant driven through the session API directly (not synthetic), who does all of ground only.
+
+    ``config``: one with no practice and 2 simulations an environment."""
+    with StudySession.open(config, participant) as session:
         session.accept_consent()
         session.finish_tutorial()
         while session.current_environment != "ground":
@@ -63,11 +59,11 @@ def human_participant(data_dir: Path, participant: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def data_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def data_dir(tmp_path_factory: pytest.TempPathFactory, study_config) -> Path:
     folder = tmp_path_factory.mktemp("study-data")
-    run_replay_headless(script("synthetic-a", STEPS), config_of(folder))
-    run_replay_headless(script("synthetic-b", STEPS[:3]), config_of(folder))
-    human_participant(folder, "P01")
+    run_replay_headless(script("synthetic-a", STEPS), study_config(folder))
+    run_replay_headless(script("synthetic-b", STEPS[:3]), study_config(folder))
+    human_participant(study_config(folder, practice_enabled=False, simulations_per_environment=2), "P01")
     return folder
 
 
@@ -109,9 +105,9 @@ def test_the_exact_format(data_dir: Path, tmp_path: Path) -> None:
     assert not any(r["participant"] == "P01" for r in written["environments"]["valley"])
 
 
-def test_a_corrupted_log_line_is_reported_and_the_rest_exported(tmp_path: Path) -> None:
+def test_a_corrupted_log_line_is_reported_and_the_rest_exported(tmp_path: Path, study_config) -> None:
     folder = tmp_path / "data"
-    run_replay_headless(script("synthetic-c", STEPS[:1]), config_of(folder))
+    run_replay_headless(script("synthetic-c", STEPS[:1]), study_config(folder))
     log = folder / "participants" / "synthetic-c" / "events.jsonl"
     with log.open("a") as handle:
         handle.write('{"event": "simulation", "time": "x", "environment": "ground", "version": 9, "design": {}}\n')

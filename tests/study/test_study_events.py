@@ -3,8 +3,10 @@ damaged records, the practice clock over reconnects, and a registry that never h
 
 from __future__ import annotations
 
+import functools
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +15,7 @@ import pytest
 from evorobogami.sim.design import neutral_design, set_allele
 from evorobogami.sim.simulate import simulate
 from evorobogami.sim.summary import ResultSummary
-from evorobogami.study.config import StudyConfig, load_config
+from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import LogFormatError, StudyError
 from evorobogami.study.events import (
     EVENT_TYPES,
@@ -40,11 +42,10 @@ from evorobogami.study.registry import REGISTRY_FILE, events_path, register_part
 DURATION_S = 0.3
 
 
-def make_config(data_dir: Path, **overrides: Any) -> StudyConfig:
-    values = {"data_dir": data_dir, "simulation_duration_s": DURATION_S, "min_seconds_between_simulations": 0,
-              "simulations_per_environment": 3, "practice_enabled": False}
-    values.update(overrides)
-    return load_config(overrides=values)
+@pytest.fixture(scope="session")
+def make_config(make_config: Callable[..., StudyConfig]) -> Callable[..., StudyConfig]:
+    """tests/study/conftest.py's, with no practice and the simulations of DURATION_S."""
+    return functools.partial(make_config, simulation_duration_s=DURATION_S, practice_enabled=False)
 
 
 def consented(config: StudyConfig, participant: str) -> StudySession:
@@ -129,9 +130,8 @@ def test_damaged_event_fields_are_named() -> None:
 # ---------------------------------------------------------------- one parser, one rule
 
 
-def finished_participant(data_dir: Path, participant: str) -> Path:
+def finished_participant(config: StudyConfig, participant: str) -> Path:
     """A participant who did two simulations in each environment (no practice); returns their log."""
-    config = make_config(data_dir)
     with StudySession.open(config, participant) as session:
         session.accept_consent()
         session.finish_tutorial()
@@ -157,8 +157,8 @@ def edit_line(path: Path, change: Any) -> int:
     return number + 1
 
 
-def test_a_fitness_that_is_not_a_number_is_a_damaged_line_for_session_and_export(tmp_path: Path) -> None:
-    log = finished_participant(tmp_path, "P01")
+def test_a_fitness_that_is_not_a_number_is_a_damaged_line_for_session_and_export(tmp_path: Path, make_config) -> None:
+    log = finished_participant(make_config(tmp_path), "P01")
     line = edit_line(log, lambda e: e["result"].update(fitness="high"))
     dataset, warnings = collect_dataset(tmp_path)
     assert warnings == [f"{log} line {line} (simulation event): result field 'fitness': 'high' is not a number "
@@ -171,8 +171,8 @@ def test_a_fitness_that_is_not_a_number_is_a_damaged_line_for_session_and_export
         assert [r.version for r in session.history(first_env)] == [1]
 
 
-def test_a_missing_genome_is_recomputed_by_session_and_export_alike(tmp_path: Path) -> None:
-    log = finished_participant(tmp_path, "P01")
+def test_a_missing_genome_is_recomputed_by_session_and_export_alike(tmp_path: Path, make_config) -> None:
+    log = finished_participant(make_config(tmp_path), "P01")
     edit_line(log, lambda e: e.pop("genome"))
     first_env = json.loads(log.read_text().splitlines()[1])["environment_order"][0]
     dataset, warnings = collect_dataset(tmp_path)
@@ -185,8 +185,8 @@ def test_a_missing_genome_is_recomputed_by_session_and_export_alike(tmp_path: Pa
         assert session.history(first_env)[0].genome == (0.5,) * 53
 
 
-def test_logs_of_versions_1_and_2_are_read_and_a_newer_one_is_refused(tmp_path: Path) -> None:
-    log = finished_participant(tmp_path, "P01")
+def test_logs_of_versions_1_and_2_are_read_and_a_newer_one_is_refused(tmp_path: Path, make_config) -> None:
+    log = finished_participant(make_config(tmp_path), "P01")
     lines = log.read_text().splitlines()
     consent, start = json.loads(lines[0]), json.loads(lines[1])
     assert (consent["event"], consent["consent_version"], start["event"], start["format_version"]) == (
@@ -217,7 +217,7 @@ def test_logs_of_versions_1_and_2_are_read_and_a_newer_one_is_refused(tmp_path: 
     assert log.read_bytes() == before  # refused, not appended to
 
 
-def test_a_version_1_log_stopped_at_consent_records_only_the_consent(tmp_path: Path) -> None:
+def test_a_version_1_log_stopped_at_consent_records_only_the_consent(tmp_path: Path, make_config) -> None:
     """Version 1 wrote session_start at the ID: that participant keeps their number and gets no second start."""
     config = make_config(tmp_path)
     with StudySession.open(config, "P01") as session:
@@ -236,7 +236,7 @@ def test_a_version_1_log_stopped_at_consent_records_only_the_consent(tmp_path: P
 # ---------------------------------------------------------------- the practice clock
 
 
-def test_practice_clock_counts_connected_time_only(tmp_path: Path) -> None:
+def test_practice_clock_counts_connected_time_only(tmp_path: Path, make_config) -> None:
     config = make_config(tmp_path, practice_enabled=True, practice_time_limit_s=600)
     session = StudySession.open(config, "P05")
     session.accept_consent()
@@ -270,7 +270,7 @@ def numbers(data_dir: Path) -> dict[str, int]:
     return found
 
 
-def test_a_deleted_registry_is_rebuilt_from_the_logs(tmp_path: Path) -> None:
+def test_a_deleted_registry_is_rebuilt_from_the_logs(tmp_path: Path, make_config) -> None:
     config = make_config(tmp_path, order_mode="latin_square")
     for name in ("amy", "bob", "cat"):
         consented(config, name).close()
@@ -284,7 +284,7 @@ def test_a_deleted_registry_is_rebuilt_from_the_logs(tmp_path: Path) -> None:
     assert register_participant(tmp_path, "bob") == 2  # a returning participant keeps their number
 
 
-def test_a_damaged_registry_line_never_gives_its_number_again(tmp_path: Path) -> None:
+def test_a_damaged_registry_line_never_gives_its_number_again(tmp_path: Path, make_config) -> None:
     config = make_config(tmp_path)
     for name in ("amy", "bob"):
         consented(config, name).close()
@@ -300,7 +300,7 @@ def test_a_damaged_registry_line_never_gives_its_number_again(tmp_path: Path) ->
     assert sorted(numbers(tmp_path).values()) == [1, 2, 4, 5]
 
 
-def test_an_unreadable_registry_is_one_clear_error(tmp_path: Path) -> None:
+def test_an_unreadable_registry_is_one_clear_error(tmp_path: Path, make_config) -> None:
     (tmp_path / REGISTRY_FILE).mkdir(parents=True)
     session = StudySession.open(make_config(tmp_path), "P01")  # nothing is registered before the consent
     with pytest.raises(StudyError, match=r"registry\.jsonl"):

@@ -14,7 +14,6 @@ import pytest
 
 from evorobogami.sim.design import design_from_dict, load_design, neutral_design, set_allele
 from evorobogami.sim.simulate import simulate
-from evorobogami.study.config import StudyConfig, load_config
 from evorobogami.study.errors import ProtocolError, SessionLockedError, StudyCompleteError, StudyError
 from evorobogami.study.log import read_events, utc_now_iso
 from evorobogami.study.order import balanced_latin_square, random_order
@@ -26,14 +25,7 @@ from evorobogami.study.protocol import (
     session_lock_holder,
 )
 
-DURATION_S = 0.5
-
-
-def make_config(data_dir: Path, **overrides: Any) -> StudyConfig:
-    values = {"data_dir": data_dir, "simulation_duration_s": DURATION_S, "min_seconds_between_simulations": 0,
-              "simulations_per_environment": 3}
-    values.update(overrides)
-    return load_config(overrides=values)
+DURATION_S = 0.5  # the fast study's (tests/conftest.py)
 
 
 def simulate_now(session: StudySession, design=None):
@@ -53,7 +45,7 @@ def snapshot(session: StudySession) -> dict[str, Any]:
     }
 
 
-def test_whole_protocol_end_to_end(tmp_path: Path) -> None:
+def test_whole_protocol_end_to_end(tmp_path: Path, make_config) -> None:
     config = make_config(tmp_path)
     session = StudySession.open(config, "P01")
     assert session.stage is Stage.WELCOME
@@ -107,7 +99,7 @@ def test_whole_protocol_end_to_end(tmp_path: Path) -> None:
         StudySession.open(config, "P01")
 
 
-def test_practice_off_goes_from_tutorial_to_task(tmp_path: Path) -> None:
+def test_practice_off_goes_from_tutorial_to_task(tmp_path: Path, make_config) -> None:
     with StudySession.open(make_config(tmp_path, practice_enabled=False), "P02") as session:
         session.accept_consent()
         session.finish_tutorial()
@@ -115,7 +107,7 @@ def test_practice_off_goes_from_tutorial_to_task(tmp_path: Path) -> None:
         assert session.current_environment == session.environment_order[0]
 
 
-def test_actions_out_of_stage_are_refused(tmp_path: Path) -> None:
+def test_actions_out_of_stage_are_refused(tmp_path: Path, make_config) -> None:
     with StudySession.open(make_config(tmp_path), "P03") as session:
         with pytest.raises(ProtocolError, match="cannot finish the tutorial at the welcome stage"):
             session.finish_tutorial()
@@ -132,7 +124,7 @@ def test_actions_out_of_stage_are_refused(tmp_path: Path) -> None:
             session.load_earlier_design(0)
 
 
-def test_min_gap_counts_from_the_end_of_the_last_simulation(tmp_path: Path) -> None:
+def test_min_gap_counts_from_the_end_of_the_last_simulation(tmp_path: Path, make_config) -> None:
     with StudySession.open(make_config(tmp_path, min_seconds_between_simulations=20), "P04") as session:
         session.accept_consent()
         session.finish_tutorial()
@@ -147,7 +139,7 @@ def test_min_gap_counts_from_the_end_of_the_last_simulation(tmp_path: Path) -> N
         assert session.seconds_until_next_simulation(now=finished + 1) == 0.0
 
 
-def test_practice_time_left_survives_a_reconnect(tmp_path: Path) -> None:
+def test_practice_time_left_survives_a_reconnect(tmp_path: Path, make_config) -> None:
     config = make_config(tmp_path, practice_time_limit_s=600)
     with StudySession.open(config, "P05") as session:
         session.accept_consent()
@@ -160,7 +152,7 @@ def test_practice_time_left_survives_a_reconnect(tmp_path: Path) -> None:
         assert later is not None and 490 < later <= 500
 
 
-def test_resume_restores_the_same_state_after_every_action(tmp_path: Path) -> None:
+def test_resume_restores_the_same_state_after_every_action(tmp_path: Path, make_config) -> None:
     config = make_config(tmp_path)
     legs6 = set_allele(neutral_design(), "num_legs", 6)
     actions = [
@@ -198,7 +190,7 @@ def test_resume_restores_the_same_state_after_every_action(tmp_path: Path) -> No
         StudySession.open(config, "P06")
 
 
-def test_random_order_is_seeded_per_participant_and_recorded(tmp_path: Path) -> None:
+def test_random_order_is_seeded_per_participant_and_recorded(tmp_path: Path, make_config) -> None:
     envs = ("ground", "sine", "valley")
     assert random_order(envs, seed=1, participant_id="P01") == random_order(envs, seed=1, participant_id="P01")
     orders = {random_order(envs, seed=1, participant_id=f"P{n:02d}") for n in range(40)}
@@ -216,7 +208,7 @@ def test_random_order_is_seeded_per_participant_and_recorded(tmp_path: Path) -> 
         assert session.environment_order == order
 
 
-def test_latin_square_is_balanced_by_registration_number(tmp_path: Path) -> None:
+def test_latin_square_is_balanced_by_registration_number(tmp_path: Path, make_config) -> None:
     for count in (2, 3, 4, 5):
         rows = balanced_latin_square(count)
         assert len(rows) == (count if count % 2 == 0 else 2 * count)
@@ -239,7 +231,7 @@ def test_latin_square_is_balanced_by_registration_number(tmp_path: Path) -> None
         assert session.participant_number == 2 and session.environment_order == orders[1]
 
 
-def test_same_participant_twice_is_refused(tmp_path: Path) -> None:
+def test_same_participant_twice_is_refused(tmp_path: Path, make_config) -> None:
     config = make_config(tmp_path)
     with StudySession.open(config, "P08") as session:
         session.accept_consent()
@@ -256,7 +248,7 @@ def test_same_participant_twice_is_refused(tmp_path: Path) -> None:
     assert not (tmp_path / "participants" / "nobody-yet").exists()  # checking creates nothing
 
 
-def test_nothing_is_written_for_a_participant_before_consent(tmp_path: Path) -> None:
+def test_nothing_is_written_for_a_participant_before_consent(tmp_path: Path, make_config) -> None:
     config = make_config(tmp_path)
     with StudySession.open(config, "P20") as session:  # the ID entered, the consent text shown, then quit
         assert session.stage is Stage.WELCOME
@@ -277,7 +269,7 @@ def test_nothing_is_written_for_a_participant_before_consent(tmp_path: Path) -> 
     assert start["format_version"] == 2
 
 
-def test_two_connections_with_a_new_id_the_first_consent_takes_it(tmp_path: Path) -> None:
+def test_two_connections_with_a_new_id_the_first_consent_takes_it(tmp_path: Path, make_config) -> None:
     config = make_config(tmp_path)
     first, second = StudySession.open(config, "P21"), StudySession.open(config, "P21")  # neither holds anything yet
     first.accept_consent()
@@ -296,7 +288,7 @@ def test_two_connections_with_a_new_id_the_first_consent_takes_it(tmp_path: Path
     assert not (tmp_path / "participants" / "P22").exists()
 
 
-def test_corrupted_and_truncated_lines_are_reported_and_skipped(tmp_path: Path) -> None:
+def test_corrupted_and_truncated_lines_are_reported_and_skipped(tmp_path: Path, make_config) -> None:
     config = make_config(tmp_path)
     with StudySession.open(config, "P09") as session:
         session.accept_consent()

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from evorobogami.sim.design import design_from_dict, design_from_genome, neutral_design, set_allele
-from evorobogami.study.config import StudyConfig, load_config
+from evorobogami.study.config import load_config
 from evorobogami.study.errors import ReplayScriptError
 from evorobogami.study.log import read_events
 from evorobogami.study.registry import events_path
@@ -22,11 +22,7 @@ from evorobogami.study.replay import (
 )
 from evorobogami.study.synthetic import design_assignments, generate_synthetic_script
 
-REPLAYS = Path(__file__).resolve().parent.parent / "data" / "replays"
-
-
-def config_of(data_dir: Path, **extra: Any) -> StudyConfig:
-    return load_config(overrides={"data_dir": data_dir, "simulation_duration_s": 0.5, **extra})
+REPLAYS = Path(__file__).resolve().parents[2] / "data" / "replays"
 
 
 def base_script(**changes: Any) -> dict[str, Any]:
@@ -87,18 +83,18 @@ def test_bad_scripts_name_the_problem(tmp_path: Path, changes: dict[str, Any], m
     assert message in str(caught.value)
 
 
-def test_scripts_that_do_not_fit_the_config(tmp_path: Path) -> None:
+def test_scripts_that_do_not_fit_the_config(tmp_path: Path, study_config) -> None:
     script = replay_script_from_dict(base_script(environments={"ground": [{"simulate": True}] * 3}))
     with pytest.raises(ReplayScriptError, match="has no steps for environment 'sine'"):
-        run_replay_headless(script, config_of(tmp_path))
+        run_replay_headless(script, study_config(tmp_path))
     with pytest.raises(ReplayScriptError, match="3 simulate steps in ground, more than the budget of 2"):
-        run_replay_headless(script, config_of(tmp_path, environments=["ground"], simulations_per_environment=2))
+        run_replay_headless(script, study_config(tmp_path, environments=["ground"], simulations_per_environment=2))
     assert not (tmp_path / "participants").exists()  # refused before anything was logged
 
 
-def test_headless_demo_writes_what_the_steps_say(tmp_path: Path) -> None:
+def test_headless_demo_writes_what_the_steps_say(tmp_path: Path, study_config) -> None:
     script = load_replay_script(REPLAYS / "demo.json")
-    report = run_replay_headless(script, config_of(tmp_path, min_seconds_between_simulations=20))
+    report = run_replay_headless(script, study_config(tmp_path, min_seconds_between_simulations=20))
     assert report.simulations == 1 + 3 * 3 and not report.resumed and report.mismatches == []
     events, warnings = read_events(events_path(tmp_path, "demo"))
     assert warnings == []
@@ -127,7 +123,7 @@ def test_design_assignments_reproduce_any_design() -> None:
         assert design == target
 
 
-def test_a_synthetic_participant_improves_and_replays_to_the_same_fitness(tmp_path: Path) -> None:
+def test_a_synthetic_participant_improves_and_replays_to_the_same_fitness(tmp_path: Path, study_config) -> None:
     script = generate_synthetic_script("synthetic-t", seed=4, environments=("ground",), duration_s=0.5, proposals=2)
     fitness = script.expected_fitness["ground"]
     assert len(fitness) == 11 and list(fitness) == sorted(fitness) and fitness[-1] > fitness[0]
@@ -135,7 +131,7 @@ def test_a_synthetic_participant_improves_and_replays_to_the_same_fitness(tmp_pa
     save_replay_script(script, path)
     again = load_replay_script(path)
     assert again.to_json() == script.to_json()
-    report = run_replay_headless(again, config_of(tmp_path, environments=["ground"]))
+    report = run_replay_headless(again, study_config(tmp_path, environments=["ground"]))
     assert report.mismatches == []
     assert report.fitness["ground"] == list(fitness)
 

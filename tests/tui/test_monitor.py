@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import asyncio
+import functools
 import json
 import os
-import shutil
 import socket
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -18,7 +18,7 @@ from evorobogami.cli import main
 from evorobogami.sim.design import neutral_design
 from evorobogami.sim.summary import ResultSummary
 from evorobogami.study import monitor as monitor_module
-from evorobogami.study.config import StudyConfig, load_config
+from evorobogami.study.config import StudyConfig
 from evorobogami.study.log import read_events, utc_now_iso
 from evorobogami.study.monitor import StudyMonitor, held_flocks
 from evorobogami.study.protocol import StudySession
@@ -27,7 +27,7 @@ from evorobogami.study.replay import load_replay_script, run_replay_headless
 from evorobogami.tui.app import write_error_log
 from evorobogami.tui.monitor.app import MonitorApp
 
-REPLAYS = Path(__file__).resolve().parent.parent / "data" / "replays"
+REPLAYS = Path(__file__).resolve().parents[2] / "data" / "replays"
 DAMAGED_TAIL = b'{"event": "simulation", "time": "2026-'
 
 
@@ -35,16 +35,17 @@ class _StopReplayError(Exception):
     pass
 
 
-def _config(data_dir: Path) -> StudyConfig:
-    return load_config(overrides={"data_dir": data_dir, "simulation_duration_s": 0.3})
+@pytest.fixture(scope="session")
+def monitor_config(study_config: Callable[..., StudyConfig]) -> Callable[[Path], StudyConfig]:
+    return functools.partial(study_config, simulation_duration_s=0.3)
 
 
 @pytest.fixture(scope="module")
-def replayed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def replayed(tmp_path_factory: pytest.TempPathFactory, monitor_config) -> Path:
     """synthetic-01 finished; synthetic-02 finished, its log ending in a damaged line; synthetic-03 stopped
     3 simulations into its second environment."""
     data = tmp_path_factory.mktemp("monitor") / "data"
-    config = _config(data)
+    config = monitor_config(data)
     for name in ("synthetic-01", "synthetic-02"):
         run_replay_headless(load_replay_script(REPLAYS / f"{name}.json"), config)
     saved = []
@@ -64,10 +65,8 @@ def replayed(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture()
-def data_dir(replayed: Path, tmp_path: Path) -> Path:
-    copy = tmp_path / "data"
-    shutil.copytree(replayed, copy)
-    return copy
+def data_dir(replayed: Path, fresh_copy: Callable[[Path, str], Path]) -> Path:
+    return fresh_copy(replayed, "data")
 
 
 def _task_fitness(data: Path, participant: str) -> dict[str, list[float | None]]:
@@ -119,10 +118,10 @@ def test_poll_matches_the_capture_logs(data_dir: Path) -> None:
     assert damaged.stage == "finished"
 
 
-def test_connected_while_a_session_holds_the_lock_and_the_monitor_takes_none(data_dir: Path) -> None:
+def test_connected_while_a_session_holds_the_lock_and_the_monitor_takes_none(data_dir: Path, monitor_config) -> None:
     monitor = StudyMonitor(data_dir)
     before = _folder_state(data_dir)
-    session = StudySession.open(_config(data_dir), "synthetic-03")
+    session = StudySession.open(monitor_config(data_dir), "synthetic-03")
     try:
         status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
         assert status.connected and status.pid == os.getpid()
@@ -150,12 +149,14 @@ def test_connected_while_a_session_holds_the_lock_and_the_monitor_takes_none(dat
     assert changed == {"participants/synthetic-03/events.jsonl", "participants/synthetic-03/session.lock"}
 
 
-def test_fallback_to_the_recorded_pid_without_proc_locks(data_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_fallback_to_the_recorded_pid_without_proc_locks(
+    data_dir: Path, monkeypatch: pytest.MonkeyPatch, monitor_config
+) -> None:
     monkeypatch.setattr(monitor_module, "PROC_LOCKS", data_dir / "no-such-file")
     assert held_flocks(data_dir / "no-such-file") is None
     monitor = StudyMonitor(data_dir)
     lock = data_dir / "participants" / "synthetic-03" / "session.lock"
-    with StudySession.open(_config(data_dir), "synthetic-03"):
+    with StudySession.open(monitor_config(data_dir), "synthetic-03"):
         status = {s.participant: s for s in monitor.poll()}["synthetic-03"]
         assert status.connected and status.pid == os.getpid() and status.connection_check == "lock file pid"
         record = lock.read_bytes()
@@ -181,8 +182,8 @@ def test_a_stale_record_with_a_live_pid_is_caught_by_proc_locks(data_dir: Path) 
     assert not status.connected and status.connection_check == "lock file pid + /proc/locks"
 
 
-def test_errors_log_entries_are_warnings_of_their_participant(data_dir: Path) -> None:
-    config = _config(data_dir)
+def test_errors_log_entries_are_warnings_of_their_participant(data_dir: Path, monitor_config) -> None:
+    config = monitor_config(data_dir)
     for participant in ("synthetic-01", "synthetic-01", None):
         try:
             raise ZeroDivisionError("division by zero")
@@ -211,11 +212,7 @@ def test_once_json_and_text(data_dir: Path, capsys: pytest.CaptureFixture[str]) 
 
 
 @pytest.mark.parametrize("size", [(80, 24), (100, 30)])
-def test_app_shows_and_refreshes_the_table(data_dir: Path, size: tuple[int, int]) -> None:
-    asyncio.run(_app_shows_and_refreshes_the_table(data_dir, size))  # the project has no pytest async plugin
-
-
-async def _app_shows_and_refreshes_the_table(data_dir: Path, size: tuple[int, int]) -> None:
+async def test_app_shows_and_refreshes_the_table(data_dir: Path, size: tuple[int, int], monitor_config) -> None:
     before = _folder_state(data_dir)
     app = MonitorApp(data_dir, interval_s=0.2)
     async with app.run_test(size=size) as pilot:
@@ -229,7 +226,7 @@ async def _app_shows_and_refreshes_the_table(data_dir: Path, size: tuple[int, in
         await pilot.press("down")
         details = str(app.query_one("#details").render())
         assert "synthetic-02" in details and "truncated last line" in details
-        with StudySession.open(_config(data_dir), "synthetic-03") as session:
+        with StudySession.open(monitor_config(data_dir), "synthetic-03") as session:
             started = utc_now_iso()
             session.record_simulation(neutral_design(), _summary(0.5), started, utc_now_iso())
             polls = app.polls

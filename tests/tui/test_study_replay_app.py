@@ -23,7 +23,7 @@ from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.replay import ReplayStalledError, default_step_timeout_s, replay_in_app
 from evorobogami.tui.simulation import SimulationRunner
 
-DEMO_SCRIPT = Path(__file__).resolve().parent.parent / "data" / "replays" / "demo.json"
+DEMO_SCRIPT = Path(__file__).resolve().parents[2] / "data" / "replays" / "demo.json"
 SIM_SECONDS = 0.5
 # Each burner ends by itself after this long, should the test die before it stops them.
 BURN_LIMIT_S = 600

@@ -9,11 +9,11 @@ walk is played.
 from __future__ import annotations
 
 import asyncio
-import functools
 import json
 from pathlib import Path
 
 import pytest
+from pilots import wait_for, wait_for_screen
 from textual.widgets import Button, Input, Select, Static
 
 from evorobogami.sim.design import get_allele, neutral_design
@@ -34,59 +34,17 @@ from evorobogami.tui.screens.practice import PracticeScreen
 from evorobogami.tui.screens.task import TaskScreen
 from evorobogami.tui.screens.tutorial import TutorialScreen
 from evorobogami.tui.screens.welcome import WelcomeScreen
-from evorobogami.tui.simulation import SimulationRunner
 from evorobogami.tui.widgets.allele_controls import AlleleControls, AlleleSlider
 from evorobogami.tui.widgets.environment_panel import LOAD_PROMPT
 from evorobogami.tui.widgets.robot_view import RobotView
 from evorobogami.tui.widgets.tutorial_guide import GUIDE_TEXT_MAX_LINES, TutorialGuide
 
-DEMO_SCRIPT = Path(__file__).resolve().parent.parent / "data" / "replays" / "demo.json"
+DEMO_SCRIPT = Path(__file__).resolve().parents[2] / "data" / "replays" / "demo.json"
 SIM_SECONDS = 0.5
-
-
-def run_async(test):
-    """Run an async test with asyncio.run (the project has no pytest async plugin)."""
-
-    @functools.wraps(test)
-    def wrapper(*args, **kwargs):
-        return asyncio.run(test(*args, **kwargs))
-
-    return wrapper
-
-
-@pytest.fixture(scope="module")
-def runner():
-    with SimulationRunner() as pool:
-        yield pool
-
-
-def small_config(data_dir: Path, **overrides):
-    values = {
-        "data_dir": data_dir, "simulation_duration_s": SIM_SECONDS, "min_seconds_between_simulations": 0,
-        "simulations_per_environment": 2, "practice_time_limit_s": 0,
-    }
-    values.update(overrides)
-    return load_config(overrides=values)
 
 
 def make_app(config, runner, session=None, renderer=None) -> StudyApp:
     return StudyApp(config, runner=runner, renderer=renderer or PreviewRenderer(enabled=False), session=session)
-
-
-async def wait_for(pilot, condition, timeout_s: float = 30.0) -> None:
-    for _ in range(int(timeout_s / 0.02)):
-        if condition():
-            return
-        await pilot.pause(0.02)
-    raise AssertionError("condition not met in time")
-
-
-async def wait_for_screen(pilot, screen_class, timeout_s: float = 30.0) -> None:
-    """Until a ``screen_class`` screen is on top and mounted (its widgets can be clicked)."""
-    app = pilot.app
-    await wait_for(pilot, lambda: isinstance(app.screen, screen_class) and app.screen.is_mounted
-                   and bool(app.screen.children), timeout_s)
-    await pilot.pause()
 
 
 async def type_id(pilot, participant: str) -> None:
@@ -117,8 +75,7 @@ def error_text(screen) -> str:
 # ---------------------------------------------------------------- the protocol
 
 
-@run_async
-async def test_whole_protocol_writes_every_step(tmp_path, runner):
+async def test_whole_protocol_writes_every_step(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     app = make_app(config, runner)
     async with app.run_test(size=(80, 24)) as pilot:
@@ -184,8 +141,7 @@ async def test_whole_protocol_writes_every_step(tmp_path, runner):
         StudySession.open(config, "P01")
 
 
-@run_async
-async def test_bad_ids_get_their_message_on_screen(tmp_path, runner):
+async def test_bad_ids_get_their_message_on_screen(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     holder = StudySession.open(config, "busy")  # another process's session, as far as the app can tell
     holder.accept_consent()
@@ -219,8 +175,7 @@ async def test_bad_ids_get_their_message_on_screen(tmp_path, runner):
     assert not (tmp_path / "participants" / "..").resolve().joinpath("etc").exists()
 
 
-@run_async
-async def test_a_pasted_id_of_3000_characters_is_refused_not_cut(tmp_path, runner):
+async def test_a_pasted_id_of_3000_characters_is_refused_not_cut(tmp_path, runner, small_config):
     app = make_app(small_config(tmp_path), runner)
     async with app.run_test(size=(80, 24)) as pilot:
         await pilot.click("#participant-id")
@@ -232,8 +187,7 @@ async def test_a_pasted_id_of_3000_characters_is_refused_not_cut(tmp_path, runne
     assert list(tmp_path.iterdir()) == []
 
 
-@run_async
-async def test_nothing_is_stored_before_consent_and_enter_agrees(tmp_path, runner):
+async def test_nothing_is_stored_before_consent_and_enter_agrees(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     app = make_app(config, runner)
     async with app.run_test(size=(80, 24)) as pilot:
@@ -256,8 +210,7 @@ async def test_nothing_is_stored_before_consent_and_enter_agrees(tmp_path, runne
     assert [e["event"] for e in events].count("consent") == 1
 
 
-@run_async
-async def test_the_same_new_id_consented_elsewhere_first_is_asked_about_at_consent(tmp_path, runner):
+async def test_the_same_new_id_consented_elsewhere_first_is_asked_about_at_consent(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     app = make_app(config, runner)
     async with app.run_test(size=(80, 24)) as pilot:
@@ -282,8 +235,7 @@ async def test_the_same_new_id_consented_elsewhere_first_is_asked_about_at_conse
 
 
 @pytest.mark.parametrize("size", [(80, 24), (100, 30)])
-@run_async
-async def test_every_tutorial_page_leaves_every_control_in_view(tmp_path, runner, size):
+async def test_every_tutorial_page_leaves_every_control_in_view(tmp_path, runner, size, small_config):
     """A guide page of 6 lines squeezed the designer at 80x24 until Leg 6 was behind a scrollbar."""
     session = StudySession.open(small_config(tmp_path), "P32")
     session.accept_consent()
@@ -310,8 +262,7 @@ async def test_every_tutorial_page_leaves_every_control_in_view(tmp_path, runner
     assert f"'{LOAD_PROMPT}' (key l)" in said and "Load earlier design" not in said  # the control's own label
 
 
-@run_async
-async def test_resume_same_environment_budget_and_design(tmp_path, runner):
+async def test_resume_same_environment_budget_and_design(tmp_path, runner, small_config):
     config = small_config(tmp_path, simulations_per_environment=4)
     session = StudySession.open(config, "P03")
     app = make_app(config, runner, session=session)
@@ -353,8 +304,7 @@ async def test_resume_same_environment_budget_and_design(tmp_path, runner):
         await pilot.press("ctrl+q")
 
 
-@run_async
-async def test_keyboard_and_mouse_edit_the_design(tmp_path, runner):
+async def test_keyboard_and_mouse_edit_the_design(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     session = StudySession.open(config, "P04")
     session.accept_consent()
@@ -385,8 +335,7 @@ async def test_keyboard_and_mouse_edit_the_design(tmp_path, runner):
     assert record.design.num_legs == 2
 
 
-@run_async
-async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner):
+async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner, small_config):
     config = small_config(tmp_path, simulation_duration_s=1.0)
     session = StudySession.open(config, "P05")
     session.accept_consent()
@@ -410,8 +359,7 @@ async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner):
         renderer.close()
 
 
-@run_async
-async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner):
+async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner, small_config):
     config = small_config(tmp_path, min_seconds_between_simulations=4.0)
     session = StudySession.open(config, "P06")
     session.accept_consent()
@@ -441,8 +389,7 @@ async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner)
     assert iso_to_epoch(second.started_at) - iso_to_epoch(first.finished_at) >= 4.0
 
 
-@run_async
-async def test_practice_time_limit_moves_on_to_the_task(tmp_path, runner):
+async def test_practice_time_limit_moves_on_to_the_task(tmp_path, runner, small_config):
     # The clock as shown (a limit no loaded machine runs out while the test looks) ...
     shown = small_config(tmp_path / "shown", practice_time_limit_s=600.0)
     with StudySession.open(shown, "P07") as session:
@@ -464,8 +411,7 @@ async def test_practice_time_limit_moves_on_to_the_task(tmp_path, runner):
         await pilot.press("ctrl+q")
 
 
-@run_async
-async def test_back_after_the_practice_time_ran_out_goes_to_the_task(tmp_path, runner):
+async def test_back_after_the_practice_time_ran_out_goes_to_the_task(tmp_path, runner, small_config):
     config = small_config(tmp_path, practice_time_limit_s=0.2)
     session = StudySession.open(config, "P08")
     session.accept_consent()
@@ -484,7 +430,6 @@ async def test_back_after_the_practice_time_ran_out_goes_to_the_task(tmp_path, r
 # ---------------------------------------------------------------- replay
 
 
-@run_async
 async def test_replay_of_demo_writes_what_the_headless_driver_writes(tmp_path, runner):
     script = load_replay_script(DEMO_SCRIPT)
     config = load_config(overrides={"data_dir": tmp_path / "app", "simulation_duration_s": SIM_SECONDS})
@@ -617,8 +562,7 @@ def test_concurrent_replays_of_two_participants_keep_separate_whole_logs(tmp_pat
         assert simulations(events) == simulations(expected)
 
 
-@run_async
-async def test_last_environment_budget_spent_no_countdown_and_the_footer_says_finish(tmp_path, runner):
+async def test_last_environment_budget_spent_no_countdown_and_the_footer_says_finish(tmp_path, runner, small_config):
     from textual.widgets._footer import FooterKey
 
     config = small_config(tmp_path, min_seconds_between_simulations=30, simulations_per_environment=1)
@@ -643,8 +587,7 @@ async def test_last_environment_budget_spent_no_countdown_and_the_footer_says_fi
         await wait_for_screen(pilot, FinishScreen)
 
 
-@run_async
-async def test_leaving_an_environment_early_asks_with_no_focused_and_says_the_keys(tmp_path, runner):
+async def test_leaving_an_environment_early_asks_with_no_focused_and_says_the_keys(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     session = StudySession.open(config, "P33")
     session.accept_consent()
@@ -669,8 +612,9 @@ async def test_leaving_an_environment_early_asks_with_no_focused_and_says_the_ke
         await wait_for(pilot, lambda: session.current_environment != first_env)
 
 
-@run_async
-async def test_at_80x24_the_panel_shows_the_description_and_keeps_its_buttons_in_every_environment(tmp_path, runner):
+async def test_at_80x24_the_panel_shows_the_description_and_keeps_its_buttons_in_every_environment(
+    tmp_path, runner, small_config
+):
     """The description was hidden below 100x30; shown, it must not push "Next environment" off the panel."""
     # The fullest panels: the practice with its clock (3 lines) and a countdown, each task with its budget spent.
     config = small_config(tmp_path, simulations_per_environment=1, practice_time_limit_s=600,

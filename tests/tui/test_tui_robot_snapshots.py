@@ -5,25 +5,24 @@ simulator in the app's worker process (0.5 s simulations). The legibility
 test measures the picture exactly as the app draws it (square pixels at the
 quadrant grid for a view's cells, then averaged to the glyphs' grid); the
 robot's pixels are those that change when the robot is hidden.
-Snapshots: update with ``pytest tests/test_tui_robot_snapshots.py --snapshot-update``
+Snapshots: update with ``pytest tests/tui/test_tui_robot_snapshots.py --snapshot-update``
 after looking at the differences in the report.
 """
 
 from __future__ import annotations
 
 import asyncio
-import functools
 import gc
 
 import numpy as np
 import pytest
+from pilots import wait_for
 from textual.widgets import Static
 
 from evorobogami import data_file
 from evorobogami.render.stills import preview_scene
 from evorobogami.sim.design import Design, load_design, neutral_design, set_allele
 from evorobogami.sim.morphology import build_morphology
-from evorobogami.study.config import load_config
 from evorobogami.study.protocol import StudySession
 from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import (
@@ -34,7 +33,6 @@ from evorobogami.tui.rendering import (
     to_glyph_grid,
 )
 from evorobogami.tui.screens.robot_full_view import RobotFullView
-from evorobogami.tui.simulation import SimulationRunner
 from evorobogami.tui.widgets.robot_view import NOT_SIMULATED, WALK_PLAYS, WATCH_AGAIN_HINT, RobotView
 
 PARTICIPANT = "robot-01"
@@ -97,34 +95,11 @@ def test_preview_robot_fills_half_the_view_and_stands_out_from_the_floor(name, c
 # ---------------------------------------------------------------- the app
 
 
-def run_async(test):
-    @functools.wraps(test)
-    def wrapper(*args, **kwargs):
-        return asyncio.run(test(*args, **kwargs))
-
-    return wrapper
-
-
-@pytest.fixture(scope="module")
-def runner():
-    with SimulationRunner() as pool:
-        yield pool
-
-
 @pytest.fixture(scope="module")
 def renderer():
     pictures = PreviewRenderer(glyphs=QUADRANT, graphics_protocol=False)
     yield pictures
     pictures.close()
-
-
-@pytest.fixture
-def config(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    return load_config(overrides={
-        "data_dir": "study-data", "simulation_duration_s": 0.5, "min_seconds_between_simulations": 0,
-        "simulations_per_environment": 3, "practice_time_limit_s": 0,
-    })
 
 
 def practice_app(config, runner, renderer, design: Design) -> StudyApp:
@@ -133,14 +108,6 @@ def practice_app(config, runner, renderer, design: Design) -> StudyApp:
     session.finish_tutorial()
     session.set_design(design)
     return StudyApp(config, runner=runner, renderer=renderer, session=session)
-
-
-async def wait_for(pilot, condition, timeout_s: float = 20.0) -> None:
-    for _ in range(int(timeout_s / 0.05)):
-        if condition():
-            return
-        await pilot.pause(0.05)
-    raise AssertionError("timed out waiting for the app")
 
 
 async def preview_shown(pilot) -> None:
@@ -169,7 +136,6 @@ def test_full_view_snapshot(snap_compare, config, runner, renderer):
     assert snap_compare(app, run_before=open_full_view, terminal_size=(80, 24))
 
 
-@run_async
 async def test_walk_plays_twice_then_rests_and_plays_again_on_request(config, runner, renderer):
     app = practice_app(config, runner, renderer, neutral_design())
     async with app.run_test(size=(80, 24)) as pilot:
@@ -229,7 +195,6 @@ async def picture_for(pilot, view: RobotView, condition) -> None:
                    and condition(image.picture))
 
 
-@run_async
 async def test_the_part_being_edited_is_highlighted_and_leg_rows_say_where_the_leg_is(config, runner, renderer):
     from textual.widgets import Collapsible
 
@@ -255,7 +220,6 @@ async def test_the_part_being_edited_is_highlighted_and_leg_rows_say_where_the_l
         await wait_for(pilot, lambda: view.view.highlight == "legs[2]")
 
 
-@run_async
 async def test_going_to_a_legs_controls_after_a_walk_shows_that_leg_lit_and_w_still_plays_the_walk(
     config, runner, renderer
 ):
@@ -280,7 +244,6 @@ async def test_going_to_a_legs_controls_after_a_walk_shows_that_leg_lit_and_w_st
         await wait_for(pilot, lambda: view.walk is walk and view.playing)
 
 
-@run_async
 async def test_a_click_on_a_leg_in_the_picture_opens_that_legs_controls(config, runner, renderer):
     from textual.widgets import Collapsible
 
@@ -299,7 +262,6 @@ async def test_a_click_on_a_leg_in_the_picture_opens_that_legs_controls(config, 
         await wait_for(pilot, lambda: view.view.highlight == "legs[1]")
 
 
-@run_async
 async def test_the_view_turns_in_steps_and_looks_from_above_in_the_designer_and_the_full_view(
     config, runner, renderer
 ):
@@ -324,7 +286,6 @@ async def test_the_view_turns_in_steps_and_looks_from_above_in_the_designer_and_
         assert (view.view.turns, view.view.from_above) == (-1, False)  # and the designer's follows it back
 
 
-@run_async
 async def test_pictures_are_drawn_again_for_a_resized_terminal_and_the_status_says_whose_fitness_it_is(
     config, runner, renderer
 ):
@@ -382,7 +343,6 @@ def test_a_16_colour_terminal_gets_a_palette_chosen_for_the_robot(renderer):
 
 
 @pytest.mark.parametrize("size", [(100, 30), (120, 40)], ids=lambda s: f"{s[0]}x{s[1]}")
-@run_async
 async def test_the_first_preview_is_drawn_for_the_cells_it_ends_up_in(config, runner, renderer, size):
     # The caption above the picture settles its height after the first layout; the preview follows it.
     app = practice_app(config, runner, renderer, neutral_design())

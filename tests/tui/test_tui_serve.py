@@ -5,19 +5,14 @@ A real server process on a loopback port; the page is fetched over HTTP.
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 import time
 import urllib.request
 
+from processes import free_port
+
 from evorobogami.tui.app import STUDY_TITLE
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def test_the_served_page_has_the_study_title(tmp_path):

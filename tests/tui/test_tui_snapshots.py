@@ -5,7 +5,7 @@ Deterministic by construction: fixed terminal sizes, a fixed participant
 countdown text), pictures off (the robot view shows its text summary only;
 the pictures are tested with the robot view), notifications cleared, and
 real simulations whose results are the same on every run. Update with
-``pytest tests/test_tui_snapshots.py --snapshot-update`` after checking the
+``pytest tests/tui/test_tui_snapshots.py --snapshot-update`` after checking the
 differences in the report.
 """
 
@@ -16,30 +16,13 @@ import time
 
 import pytest
 
-from evorobogami.study.config import load_config
 from evorobogami.study.protocol import StudySession
 from evorobogami.study.registry import SESSION_LOCK
 from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import PreviewRenderer
-from evorobogami.tui.simulation import SimulationRunner
 
 PARTICIPANT = "snap-01"
 SIZES = [pytest.param((80, 24), id="80x24"), pytest.param((100, 30), id="100x30")]
-
-
-@pytest.fixture(scope="module")
-def runner():
-    with SimulationRunner() as pool:
-        yield pool
-
-
-@pytest.fixture
-def config(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    return load_config(overrides={
-        "data_dir": "study-data", "simulation_duration_s": 0.5, "min_seconds_between_simulations": 0,
-        "simulations_per_environment": 3, "practice_time_limit_s": 0,
-    })
 
 
 def app_at(config, runner, *, stage: str | None) -> StudyApp:

@@ -6,7 +6,6 @@ import math
 
 import pytest
 from PIL import Image
-from test_evolution_campaign import write_config, write_dataset
 
 from evorobogami.evolution.analysis.paper import (
     RunSettings,
@@ -78,7 +77,7 @@ duration_s = 0.3
 """
 
 
-def test_the_report_puts_the_paper_beside_matching_conditions_only(tmp_path):
+def test_the_report_puts_the_paper_beside_matching_conditions_only(tmp_path, write_dataset, write_config):
     write_dataset(tmp_path / "designs.json")
     config = load_campaign(write_config(tmp_path, CAMPAIGN))
     run_campaign(config, tmp_path / "runs", evaluator=SerialEvaluator(), progress=False)

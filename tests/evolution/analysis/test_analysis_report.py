@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from test_evolution_campaign import write_config, write_dataset
 
 from evorobogami.cli import main as cli_main
 from evorobogami.evolution.analysis.measures import (
@@ -104,7 +103,7 @@ duration_s = 0.5
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
+def report(tmp_path_factory, write_dataset, write_config):
     folder = tmp_path_factory.mktemp("campaign")
     write_dataset(folder / "designs.json")
     config = load_campaign(write_config(folder, CAMPAIGN))

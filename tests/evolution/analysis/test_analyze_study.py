@@ -21,7 +21,7 @@ from evorobogami.study.log import read_events
 from evorobogami.study.registry import events_path, list_participants
 from evorobogami.study.replay import load_replay_script, replay_script_from_dict, run_replay_headless
 
-REPLAYS = Path(__file__).resolve().parent.parent / "data" / "replays"
+REPLAYS = Path(__file__).resolve().parents[3] / "data" / "replays"
 
 
 @pytest.fixture(scope="module")
