@@ -648,6 +648,7 @@ def _crafted_pickle(marker: Path) -> bytes:
     return f"evorobogami-checkpoint 2 {len(payload)} {hashlib.sha256(payload).hexdigest()}\n".encode() + payload
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["as checkpoint.pkl, the only checkpoint", "as the last checkpoint",
                                    "as a bare pickle"])
 def test_a_crafted_pickle_checkpoint_never_runs(where: str, run_dir: Path, outside: Path, capsys) -> None:
@@ -716,6 +717,7 @@ def test_evolve_resume_refuses_edited_run_files(case: str, message: str, run_dir
     assert_one_line_exit_2(in_process(capsys, args), message, run_dir.parent)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("case", "message"),
     [

@@ -148,6 +148,7 @@ def test_some_blocks_are_runnable() -> None:
     assert all(block.lang in SHELL_LANGUAGES for block in RUNNABLE)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("block", RUNNABLE, ids=[f"{b.path.relative_to(ROOT)}:{b.line}" for b in RUNNABLE])
 def test_runnable_blocks_run(block: Block, tmp_path: Path) -> None:
     (tmp_path / "data").symlink_to(ROOT / "data")

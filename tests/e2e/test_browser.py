@@ -44,6 +44,7 @@ pytestmark = [
     pytest.mark.skipif(not CHROMIUM.exists(), reason="no /usr/bin/chromium (apt-get install chromium)"),
     # One worker runs them one after another (pytest-xdist's --dist loadgroup): each drives a whole Chromium.
     pytest.mark.xdist_group("browser"),
+    pytest.mark.slow,
 ]
 
 CURSOR_MOVE = re.compile(rb"\x1b\[(\d+);(\d+)H")

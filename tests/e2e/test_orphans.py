@@ -17,6 +17,7 @@ import textwrap
 from pathlib import Path
 
 import psutil
+import pytest
 from processes import EVOROBOGAMI, ROOT, PtyProcess, describe, end_within, kill_all, wait_until
 
 DEMO_SCRIPT = ROOT / "data" / "replays" / "demo.json"
@@ -61,6 +62,7 @@ def test_kill_9_of_the_study_app_leaves_no_process(tmp_path: Path):
         app.close()
 
 
+@pytest.mark.slow
 def test_kill_9_of_a_replay_leaves_no_process(tmp_path: Path):
     config = tmp_path / "short.toml"
     config.write_text("simulation_duration_s = 0.5\nmin_seconds_between_simulations = 0\n")

@@ -45,6 +45,7 @@ pytestmark = [
     pytest.mark.skipif(shutil.which("setfacl") is None, reason="no setfacl (apt-get install acl)"),
     # One worker runs them one after another (pytest-xdist's --dist loadgroup): each makes accounts and an sshd.
     pytest.mark.xdist_group("sshd"),
+    pytest.mark.slow,
 ]
 
 

@@ -154,6 +154,7 @@ def test_kill_9_mid_environment_loses_nothing_completed(tmp_path: Path, referenc
     assert task_results(data_dir, "P01") == reference
 
 
+@pytest.mark.slow
 def test_kill_9_at_arbitrary_moments_then_resume(tmp_path: Path, overrides, config_of) -> None:
     # Longer walks, so that the kills land while simulations and their writes are under way.
     slower = {"simulation_duration_s": 4.0}
@@ -206,6 +207,7 @@ def test_same_participant_in_two_processes(tmp_path: Path, overrides, config_of)
     assert warnings == [] and [e["event"] for e in events].count("session_start") == 2
 
 
+@pytest.mark.slow
 def test_several_participants_at_once(tmp_path: Path, reference: dict, overrides) -> None:
     data_dir = tmp_path / "data"
     names = ["A1", "B2", "C3"]

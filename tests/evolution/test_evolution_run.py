@@ -235,6 +235,7 @@ def test_interrupted_mid_iteration_then_resumed_equals_uninterrupted(reference: 
     _assert_same_run(reference, out)
 
 
+@pytest.mark.slow
 def test_killed_process_resumes_to_the_same_archive(tmp_path: Path):
     """SIGKILL a real `evorobogami evolve` process mid-run, resume it with the CLI, compare."""
     out, straight = tmp_path / "killed", tmp_path / "straight"

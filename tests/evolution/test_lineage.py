@@ -158,6 +158,7 @@ def test_tracing_does_not_change_the_children() -> None:
     assert trace.parent_rows is not None and len(trace.parent_rows) == 10 and len(trace.crossed) == 5
 
 
+@pytest.mark.slow
 def test_analyze_reports_the_lineage(reference: Path, tmp_path: Path) -> None:
     runs = tmp_path / "runs"
     runs.mkdir()

@@ -136,6 +136,7 @@ def test_a_synthetic_participant_improves_and_replays_to_the_same_fitness(tmp_pa
     assert report.fitness["ground"] == list(fitness)
 
 
+@pytest.mark.slow
 def test_shipped_synthetic_participant_reproduces_its_fitness_at_30_s(tmp_path: Path) -> None:
     script = load_replay_script(REPLAYS / "synthetic-01.json")
     config = load_config(overrides={"data_dir": tmp_path, "environments": ["ground"], "practice_enabled": False})

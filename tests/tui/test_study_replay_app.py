@@ -37,6 +37,7 @@ def simulations(log: Path) -> list[tuple]:
             for e in events if e["event"] == "simulation"]
 
 
+@pytest.mark.slow
 def test_a_replay_on_a_busy_machine_saves_what_a_quiet_run_saves(tmp_path: Path) -> None:
     script = load_replay_script(DEMO_SCRIPT)
     burners = [subprocess.Popen([sys.executable, "-c", BURN.format(limit=BURN_LIMIT_S)])
@@ -58,6 +59,7 @@ def test_a_replay_on_a_busy_machine_saves_what_a_quiet_run_saves(tmp_path: Path)
     assert busy_log == simulations(tmp_path / "quiet" / "participants" / "demo" / "events.jsonl")
 
 
+@pytest.mark.slow
 def test_the_guard_says_what_the_app_was_doing(tmp_path: Path) -> None:
     script = replay_script_from_dict({
         "format": "evorobogami-replay", "format_version": 1, "participant": "slow", "practice": [{"simulate": True}],

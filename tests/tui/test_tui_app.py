@@ -75,6 +75,7 @@ def error_text(screen) -> str:
 # ---------------------------------------------------------------- the protocol
 
 
+@pytest.mark.slow
 async def test_whole_protocol_writes_every_step(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     app = make_app(config, runner)
@@ -141,6 +142,7 @@ async def test_whole_protocol_writes_every_step(tmp_path, runner, small_config):
         StudySession.open(config, "P01")
 
 
+@pytest.mark.slow
 async def test_bad_ids_get_their_message_on_screen(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     holder = StudySession.open(config, "busy")  # another process's session, as far as the app can tell
@@ -187,6 +189,7 @@ async def test_a_pasted_id_of_3000_characters_is_refused_not_cut(tmp_path, runne
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 async def test_nothing_is_stored_before_consent_and_enter_agrees(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     app = make_app(config, runner)
@@ -210,6 +213,7 @@ async def test_nothing_is_stored_before_consent_and_enter_agrees(tmp_path, runne
     assert [e["event"] for e in events].count("consent") == 1
 
 
+@pytest.mark.slow
 async def test_the_same_new_id_consented_elsewhere_first_is_asked_about_at_consent(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     app = make_app(config, runner)
@@ -234,6 +238,7 @@ async def test_the_same_new_id_consented_elsewhere_first_is_asked_about_at_conse
     assert kinds == ["consent", "session_start", "session_close", "session_start", "session_close"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", [(80, 24), (100, 30)])
 async def test_every_tutorial_page_leaves_every_control_in_view(tmp_path, runner, size, small_config):
     """A guide page of 6 lines squeezed the designer at 80x24 until Leg 6 was behind a scrollbar."""
@@ -262,6 +267,7 @@ async def test_every_tutorial_page_leaves_every_control_in_view(tmp_path, runner
     assert f"'{LOAD_PROMPT}' (key l)" in said and "Load earlier design" not in said  # the control's own label
 
 
+@pytest.mark.slow
 async def test_resume_same_environment_budget_and_design(tmp_path, runner, small_config):
     config = small_config(tmp_path, simulations_per_environment=4)
     session = StudySession.open(config, "P03")
@@ -304,6 +310,7 @@ async def test_resume_same_environment_budget_and_design(tmp_path, runner, small
         await pilot.press("ctrl+q")
 
 
+@pytest.mark.slow
 async def test_keyboard_and_mouse_edit_the_design(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     session = StudySession.open(config, "P04")
@@ -335,6 +342,7 @@ async def test_keyboard_and_mouse_edit_the_design(tmp_path, runner, small_config
     assert record.design.num_legs == 2
 
 
+@pytest.mark.slow
 async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner, small_config):
     config = small_config(tmp_path, simulation_duration_s=1.0)
     session = StudySession.open(config, "P05")
@@ -359,6 +367,7 @@ async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner, small_
         renderer.close()
 
 
+@pytest.mark.slow
 async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner, small_config):
     config = small_config(tmp_path, min_seconds_between_simulations=4.0)
     session = StudySession.open(config, "P06")
@@ -389,6 +398,7 @@ async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner,
     assert iso_to_epoch(second.started_at) - iso_to_epoch(first.finished_at) >= 4.0
 
 
+@pytest.mark.slow
 async def test_practice_time_limit_moves_on_to_the_task(tmp_path, runner, small_config):
     # The clock as shown (a limit no loaded machine runs out while the test looks) ...
     shown = small_config(tmp_path / "shown", practice_time_limit_s=600.0)
@@ -430,6 +440,7 @@ async def test_back_after_the_practice_time_ran_out_goes_to_the_task(tmp_path, r
 # ---------------------------------------------------------------- replay
 
 
+@pytest.mark.slow
 async def test_replay_of_demo_writes_what_the_headless_driver_writes(tmp_path, runner):
     script = load_replay_script(DEMO_SCRIPT)
     config = load_config(overrides={"data_dir": tmp_path / "app", "simulation_duration_s": SIM_SECONDS})
@@ -453,6 +464,7 @@ async def test_replay_of_demo_writes_what_the_headless_driver_writes(tmp_path, r
     assert [e["event"] for e in events][-2:] == ["session_end", "session_close"]
 
 
+@pytest.mark.slow
 def test_replay_killed_mid_environment_resumes_with_nothing_lost(tmp_path):
     """kill -9 the replay app between two simulations, run it again: the log ends as one uninterrupted run's."""
     import os
@@ -517,6 +529,7 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert "needs a terminal" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_concurrent_replays_of_two_participants_keep_separate_whole_logs(tmp_path):
     """Two `evorobogami replay` processes at once on one data folder, as two SSH participants would be."""
     import subprocess
@@ -587,6 +600,7 @@ async def test_last_environment_budget_spent_no_countdown_and_the_footer_says_fi
         await wait_for_screen(pilot, FinishScreen)
 
 
+@pytest.mark.slow
 async def test_leaving_an_environment_early_asks_with_no_focused_and_says_the_keys(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     session = StudySession.open(config, "P33")
@@ -612,6 +626,7 @@ async def test_leaving_an_environment_early_asks_with_no_focused_and_says_the_ke
         await wait_for(pilot, lambda: session.current_environment != first_env)
 
 
+@pytest.mark.slow
 async def test_at_80x24_the_panel_shows_the_description_and_keeps_its_buttons_in_every_environment(
     tmp_path, runner, small_config
 ):

@@ -117,6 +117,7 @@ async def preview_shown(pilot) -> None:
     await pilot.pause()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", [(80, 24), (100, 30)], ids=lambda s: f"{s[0]}x{s[1]}")
 @pytest.mark.parametrize("name", sorted(DESIGNS))
 def test_preview_snapshot(snap_compare, config, runner, renderer, name, size):
@@ -124,6 +125,7 @@ def test_preview_snapshot(snap_compare, config, runner, renderer, name, size):
     assert snap_compare(app, run_before=preview_shown, terminal_size=size)
 
 
+@pytest.mark.slow
 def test_full_view_snapshot(snap_compare, config, runner, renderer):
     async def open_full_view(pilot):
         await preview_shown(pilot)
@@ -136,6 +138,7 @@ def test_full_view_snapshot(snap_compare, config, runner, renderer):
     assert snap_compare(app, run_before=open_full_view, terminal_size=(80, 24))
 
 
+@pytest.mark.slow
 async def test_walk_plays_twice_then_rests_and_plays_again_on_request(config, runner, renderer):
     app = practice_app(config, runner, renderer, neutral_design())
     async with app.run_test(size=(80, 24)) as pilot:
@@ -195,6 +198,7 @@ async def picture_for(pilot, view: RobotView, condition) -> None:
                    and condition(image.picture))
 
 
+@pytest.mark.slow
 async def test_the_part_being_edited_is_highlighted_and_leg_rows_say_where_the_leg_is(config, runner, renderer):
     from textual.widgets import Collapsible
 
@@ -220,6 +224,7 @@ async def test_the_part_being_edited_is_highlighted_and_leg_rows_say_where_the_l
         await wait_for(pilot, lambda: view.view.highlight == "legs[2]")
 
 
+@pytest.mark.slow
 async def test_going_to_a_legs_controls_after_a_walk_shows_that_leg_lit_and_w_still_plays_the_walk(
     config, runner, renderer
 ):
@@ -244,6 +249,7 @@ async def test_going_to_a_legs_controls_after_a_walk_shows_that_leg_lit_and_w_st
         await wait_for(pilot, lambda: view.walk is walk and view.playing)
 
 
+@pytest.mark.slow
 async def test_a_click_on_a_leg_in_the_picture_opens_that_legs_controls(config, runner, renderer):
     from textual.widgets import Collapsible
 
@@ -262,6 +268,7 @@ async def test_a_click_on_a_leg_in_the_picture_opens_that_legs_controls(config, 
         await wait_for(pilot, lambda: view.view.highlight == "legs[1]")
 
 
+@pytest.mark.slow
 async def test_the_view_turns_in_steps_and_looks_from_above_in_the_designer_and_the_full_view(
     config, runner, renderer
 ):
@@ -286,6 +293,7 @@ async def test_the_view_turns_in_steps_and_looks_from_above_in_the_designer_and_
         assert (view.view.turns, view.view.from_above) == (-1, False)  # and the designer's follows it back
 
 
+@pytest.mark.slow
 async def test_pictures_are_drawn_again_for_a_resized_terminal_and_the_status_says_whose_fitness_it_is(
     config, runner, renderer
 ):
@@ -342,6 +350,7 @@ def test_a_16_colour_terminal_gets_a_palette_chosen_for_the_robot(renderer):
     assert {black, body, highlight} <= numbers and numbers & legs and numbers & front_left
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", [(100, 30), (120, 40)], ids=lambda s: f"{s[0]}x{s[1]}")
 async def test_the_first_preview_is_drawn_for_the_cells_it_ends_up_in(config, runner, renderer, size):
     # The caption above the picture settles its height after the first layout; the preview follows it.

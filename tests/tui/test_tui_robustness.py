@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from pilots import wait_for, wait_for_screen
 from processes import PtyProcess, Tmux, wait_until
 from textual.widgets import Input, Static
@@ -99,6 +100,7 @@ def on_a_terminal(command: list[str], *, columns: int = 80, rows: int = 24) -> P
     return PtyProcess(command, env=env, columns=columns, rows=rows)
 
 
+@pytest.mark.slow
 def test_a_paste_start_without_its_end_does_not_take_the_keyboard(tmp_path):
     """A lone ESC [200~ made Textual hold every key back, ctrl+q included, until an end that never came."""
     terminal = on_a_terminal(study_command(tmp_path))
@@ -146,6 +148,7 @@ def test_a_terminal_with_no_window_size_gets_one_line_and_no_traceback(tmp_path)
     assert "no window size" in out and "Traceback" not in out and "ZeroDivisionError" not in out
 
 
+@pytest.mark.slow
 def test_no_input_prints_no_probe_warning_and_sigterm_saves_and_quits(tmp_path, small_config):
     """Under `script` with no input the terminal answers no probe; SIGTERM then ends the app as ctrl+q does."""
     config = small_config(tmp_path)
@@ -167,6 +170,7 @@ def test_no_input_prints_no_probe_warning_and_sigterm_saves_and_quits(tmp_path, 
     assert kinds[-2:] == ["session_start", "session_close"]
 
 
+@pytest.mark.slow
 async def test_the_same_id_in_a_second_connection_takes_over_the_first(tmp_path, small_config):
     config = small_config(tmp_path)
     with StudySession.open(config, "P07") as session:

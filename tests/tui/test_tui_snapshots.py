@@ -108,6 +108,7 @@ def test_take_over_prompt(snap_compare, config, runner, size, monkeypatch):
 # ---------------------------------------------------------------- tutorial
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 @pytest.mark.parametrize("page", [1, 2, 3, 5, 8])  # 5: which leg is which; 8, the last, the longest
 def test_tutorial_page(snap_compare, config, runner, size, page):
@@ -123,6 +124,7 @@ def test_practice_designer(snap_compare, config, runner, size):
     assert snap_compare(app_at(config, runner, stage="practice"), run_before=settle, terminal_size=size)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_practice_load_list_opens_on_the_first_design(snap_compare, config, runner, size):
     async def simulate_and_open_the_list(pilot):
@@ -136,6 +138,7 @@ def test_practice_load_list_opens_on_the_first_design(snap_compare, config, runn
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_task_designer_after_a_simulation(snap_compare, config, runner, size):
     async def simulate_and_open_a_leg(pilot):
@@ -147,6 +150,7 @@ def test_task_designer_after_a_simulation(snap_compare, config, runner, size):
     assert snap_compare(app_at(config, runner, stage="task"), run_before=simulate_and_open_a_leg, terminal_size=size)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_task_focused_slider_and_mirrored_on(snap_compare, config, runner, size):
     async def focus_a_slider(pilot):
@@ -164,6 +168,7 @@ def test_next_environment_asks_first(snap_compare, config, runner, size):
     assert snap_compare(app_at(config, runner, stage="task"), run_before=press("n"), terminal_size=size)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_last_environment_with_the_budget_spent(snap_compare, config, runner, size):
     async def spend_the_budget(pilot):
@@ -173,6 +178,7 @@ def test_last_environment_with_the_budget_spent(snap_compare, config, runner, si
     assert snap_compare(app_at(config, runner, stage="last"), run_before=spend_the_budget, terminal_size=size)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_finish_says_what_was_saved(snap_compare, config, runner, size):
     async def finish(pilot):

@@ -77,6 +77,7 @@ duration_s = 0.3
 """
 
 
+@pytest.mark.slow
 def test_the_report_puts_the_paper_beside_matching_conditions_only(tmp_path, write_dataset, write_config):
     write_dataset(tmp_path / "designs.json")
     config = load_campaign(write_config(tmp_path, CAMPAIGN))

@@ -113,6 +113,7 @@ def report(tmp_path_factory, write_dataset, write_config):
     return build_report(folder / "runs", folder / "report"), folder / "report"
 
 
+@pytest.mark.slow
 def test_report_has_every_figure_and_table(report):
     result, out = report
     assert result.runs == 12
@@ -161,6 +162,7 @@ def test_report_tables_hold_one_row_per_run_or_pair(report):
     assert runs.condition_order == ["H0", "H2", "H4"] and runs.environments == ["ground", "sine"]
 
 
+@pytest.mark.slow
 def test_analyze_cli_and_its_errors(report, tmp_path: Path, capsys):
     _, out = report
     assert cli_main(["analyze", str(out.parent / "runs"), "--out", str(tmp_path / "again"), "--no-gifs"]) == 0
@@ -227,6 +229,7 @@ def _rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
+@pytest.mark.slow
 def test_report_compares_each_seeded_condition_with_h0_from_the_run_folders(report):
     import json
 

@@ -118,6 +118,7 @@ def test_tables_match_the_capture_logs(study: Path, tmp_path: Path) -> None:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"figures/{name}" in text
 
 
+@pytest.mark.slow
 def test_exclude_synthetic_and_the_table_against_runs(study: Path, tmp_path: Path) -> None:
     designs = tmp_path / "designs.json"
     write_dataset(export_dataset(study), designs)
@@ -174,6 +175,7 @@ def tiny_campaign(study: Path, tmp_path_factory: pytest.TempPathFactory) -> Path
     return folder / "runs"
 
 
+@pytest.mark.slow
 def test_where_humans_and_evolution_go_matches_a_hand_count(study: Path, tiny_campaign: Path, tmp_path: Path) -> None:
     out = tmp_path / "report"
     assert main(["analyze-study", "--data", str(study), "--out", str(out), "--runs", str(tiny_campaign)]) == 0
