@@ -470,6 +470,7 @@ def test_experiment_bad_settings_speak_in_its_keys(change: str, message: str, in
     assert "--" not in line.split("error:")[1]  # a campaign file's error names its keys, not the CLI's options
 
 
+@pytest.mark.slow
 def test_simulate_a_utf16_design_in_a_real_process(inputs: Path) -> None:
     design = bad_file(inputs, "utf-16 with BOM", ".json")
     assert_one_line_exit_2(in_subprocess(["simulate", design], inputs), "UTF-16 text, not UTF-8")
@@ -511,6 +512,7 @@ DATA_LINKS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", DATA_LINKS)
 def test_replay_refuses_a_link_in_the_data_folder(where: str, data: Path, outside: Path, capsys) -> None:
     if where == f"{PARTICIPANTS_DIR}/demo/{SESSION_LOCK}":
@@ -812,6 +814,7 @@ def test_serve_names_a_port_in_use(data: Path, capsys) -> None:
         assert_one_line_exit_2(in_process(capsys, args), f"cannot listen on 127.0.0.1:{port}", data)
 
 
+@pytest.mark.slow
 def test_serve_with_port_0_prints_the_port_it_took_and_public_warns(data: Path, tmp_path: Path) -> None:
     """A real `serve` process: the port it prints is listening; --public says anyone can take part."""
     import socket

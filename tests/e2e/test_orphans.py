@@ -50,6 +50,7 @@ def assert_killing_leaves_nothing(pid: int, descendants: list[psutil.Process]) -
     assert not survivors, f"still alive {ORPHAN_DEADLINE_S:.0f} s after kill -9 of {pid}:\n{seen}"
 
 
+@pytest.mark.slow
 def test_kill_9_of_the_study_app_leaves_no_process(tmp_path: Path):
     env = dict(os.environ, TERM="xterm-256color", PYOPENGL_PLATFORM="osmesa")
     app = PtyProcess([str(EVOROBOGAMI), "study", "--data", str(tmp_path / "data"), "--participant", "P01",

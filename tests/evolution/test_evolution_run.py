@@ -88,6 +88,7 @@ def test_an_elite_simulates_again_to_its_archived_fitness(reference: Path):
     assert result.fitness == elite["fitness"]
 
 
+@pytest.mark.slow
 def test_same_seed_same_archive_with_one_or_two_worker_processes(reference: Path, tmp_path: Path):
     with ProcessPoolEvaluator(2) as pool:
         run_map_elites(_config(iterations=6), tmp_path / "pool", evaluator=pool)
@@ -187,6 +188,7 @@ def test_a_pickle_checkpoint_is_read_only_when_trusted_and_then_resumes_bit_for_
     assert (out / CHECKPOINT_FILE).read_bytes().startswith(b"evorobogami-checkpoint 3 ")
 
 
+@pytest.mark.slow
 def test_resume_without_a_checkpoint_is_refused_and_restart_starts_again(reference: Path, tmp_path: Path):
     from evorobogami.evolution.errors import RunDirectoryError
 

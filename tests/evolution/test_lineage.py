@@ -138,6 +138,7 @@ class _Interrupting(SerialEvaluator):
         return super().evaluate(genomes, env, duration_s)
 
 
+@pytest.mark.slow
 def test_interrupted_and_resumed_lineage_is_the_same_bytes(reference: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt):

@@ -291,6 +291,7 @@ def run_without_osmesa(tmp_path: Path, *args: str) -> subprocess.CompletedProces
     )
 
 
+@pytest.mark.slow
 def test_missing_osmesa_is_one_line_naming_the_package_from_the_cli(tmp_path):
     completed = run_without_osmesa(
         tmp_path, "-m", "evorobogami.cli", "render", str(NEUTRAL_JSON), "--out", str(tmp_path / "robot.png")
@@ -302,6 +303,7 @@ def test_missing_osmesa_is_one_line_naming_the_package_from_the_cli(tmp_path):
     assert not (tmp_path / "robot.png").exists()
 
 
+@pytest.mark.slow
 def test_missing_osmesa_raises_render_error_from_the_library(tmp_path):
     script = (
         "from render import preview, OSMesaUnavailableError\n"
@@ -314,6 +316,7 @@ def test_missing_osmesa_raises_render_error_from_the_library(tmp_path):
     assert completed.stdout.startswith("caught:") and "libosmesa6" in completed.stdout
 
 
+@pytest.mark.slow
 def test_mesh_export_works_without_osmesa(tmp_path):
     script = (
         "from render import export_mesh\nfrom sim.design import neutral_design\n"

@@ -43,6 +43,7 @@ def test_shipped_tutorial_design_is_valid_and_not_neutral():
     assert load_design(DATA / "tutorial.json") != neutral_design()
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(genomes)
 def test_genome_to_design_to_genome_to_design_is_lossless(genes):

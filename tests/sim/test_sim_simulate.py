@@ -45,6 +45,7 @@ def test_the_same_design_and_environment_give_bit_identical_results():
     assert np.array_equal(first.trajectory.quaternions, second.trajectory.quaternions)
 
 
+@pytest.mark.slow
 def test_the_neutral_robot_walks_forward_on_ground():
     result = simulate(neutral_design(), "ground")
     assert result.reason == REASON_COMPLETED and not result.fell_off and not result.failed
@@ -119,6 +120,7 @@ def _cli(*args):
     return subprocess.run([sys.executable, "-m", "evorobogami.cli", *args], capture_output=True, text=True)
 
 
+@pytest.mark.slow
 def test_cli_prints_one_json_object_with_the_result():
     completed = _cli("simulate", "data/designs/neutral.json", "--env", "ground", "--duration", "1", "--json")
     assert completed.returncode == 0, completed.stderr

@@ -20,6 +20,8 @@ from evorobogami.study.replay import replay_script_from_dict, run_replay_headles
 
 ROOT = Path(__file__).resolve().parents[2]
 EVOROBOGAMI = ROOT / ".venv" / "bin" / "evorobogami"
+# On one worker (pytest-xdist's --dist loadgroup): the replayed data folder is made once, not once a worker.
+pytestmark = pytest.mark.xdist_group("export")
 
 
 def script(participant: str, steps: list[dict[str, Any]]) -> Any:

@@ -236,6 +236,7 @@ def test_a_version_1_log_stopped_at_consent_records_only_the_consent(tmp_path: P
 # ---------------------------------------------------------------- the practice clock
 
 
+@pytest.mark.slow
 def test_practice_clock_counts_connected_time_only(tmp_path: Path, make_config) -> None:
     config = make_config(tmp_path, practice_enabled=True, practice_time_limit_s=600)
     session = StudySession.open(config, "P05")

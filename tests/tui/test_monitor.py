@@ -29,6 +29,8 @@ from evorobogami.tui.monitor.app import MonitorApp
 
 REPLAYS = Path(__file__).resolve().parents[2] / "data" / "replays"
 DAMAGED_TAIL = b'{"event": "simulation", "time": "2026-'
+# On one worker (pytest-xdist's --dist loadgroup): the replayed data folder is made once, not once a worker.
+pytestmark = pytest.mark.xdist_group("monitor")
 
 
 class _StopReplayError(Exception):

@@ -421,6 +421,7 @@ async def test_practice_time_limit_moves_on_to_the_task(tmp_path, runner, small_
         await pilot.press("ctrl+q")
 
 
+@pytest.mark.slow
 async def test_back_after_the_practice_time_ran_out_goes_to_the_task(tmp_path, runner, small_config):
     config = small_config(tmp_path, practice_time_limit_s=0.2)
     session = StudySession.open(config, "P08")
@@ -575,6 +576,7 @@ def test_concurrent_replays_of_two_participants_keep_separate_whole_logs(tmp_pat
         assert simulations(events) == simulations(expected)
 
 
+@pytest.mark.slow
 async def test_last_environment_budget_spent_no_countdown_and_the_footer_says_finish(tmp_path, runner, small_config):
     from textual.widgets._footer import FooterKey
 

@@ -42,6 +42,7 @@ class BrokenRunner:
 # ---------------------------------------------------------------- inside the app (Pilot)
 
 
+@pytest.mark.slow
 async def test_an_unexpected_error_shows_a_short_message_and_logs_the_traceback(tmp_path, small_config):
     config = small_config(tmp_path)
     session = StudySession.open(config, "P20")
@@ -114,6 +115,7 @@ def test_a_paste_start_without_its_end_does_not_take_the_keyboard(tmp_path):
         terminal.close()
 
 
+@pytest.mark.slow
 def test_the_terminal_title_is_the_studys_not_the_image_probe(tmp_path):
     """tmux takes textual-image's kitty graphics query (an APC string) as the pane's title."""
     tmux = Tmux(study_command(tmp_path), socket_name=f"evorobogami-title-{os.getpid()}", columns=80, rows=24)

@@ -10,11 +10,13 @@ import sys
 import time
 import urllib.request
 
+import pytest
 from processes import free_port
 
 from evorobogami.tui.app import STUDY_TITLE
 
 
+@pytest.mark.slow
 def test_the_served_page_has_the_study_title(tmp_path):
     port = free_port()
     server = subprocess.Popen(

@@ -86,6 +86,7 @@ def test_consent(snap_compare, config, runner, size):
     assert snap_compare(app_at(config, runner, stage="consent"), run_before=settle, terminal_size=size)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_take_over_prompt(snap_compare, config, runner, size, monkeypatch):
     monkeypatch.setenv("TZ", "UTC")
@@ -119,6 +120,7 @@ def test_tutorial_page(snap_compare, config, runner, size, page):
 # ---------------------------------------------------------------- practice and task
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_practice_designer(snap_compare, config, runner, size):
     assert snap_compare(app_at(config, runner, stage="practice"), run_before=settle, terminal_size=size)
@@ -163,6 +165,7 @@ def test_task_focused_slider_and_mirrored_on(snap_compare, config, runner, size)
     assert snap_compare(app_at(config, runner, stage="task"), run_before=focus_a_slider, terminal_size=size)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_next_environment_asks_first(snap_compare, config, runner, size):
     assert snap_compare(app_at(config, runner, stage="task"), run_before=press("n"), terminal_size=size)
@@ -194,6 +197,7 @@ def test_finish_says_what_was_saved(snap_compare, config, runner, size):
 # ---------------------------------------------------------------- notices
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", [pytest.param((60, 20), id="60x20"), pytest.param((79, 30), id="79x30")])
 def test_enlarge_the_window(snap_compare, config, runner, size):
     assert snap_compare(app_at(config, runner, stage="practice"), run_before=settle, terminal_size=size)
@@ -204,6 +208,7 @@ class BrokenRunner:
         raise RuntimeError("an unexpected bug")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_something_went_wrong(snap_compare, config, runner, size):
     app = app_at(config, runner, stage="practice")

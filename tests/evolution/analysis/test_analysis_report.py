@@ -145,6 +145,7 @@ def test_report_has_every_figure_and_table(report):
     assert any("unfinished runs left out" in note for note in result.notes)
 
 
+@pytest.mark.slow
 def test_report_tables_hold_one_row_per_run_or_pair(report):
     _, out = report
     with open(out / "tables/ground-final.csv") as handle:

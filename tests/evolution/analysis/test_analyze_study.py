@@ -63,6 +63,7 @@ def test_alleles_changed_counts_paths() -> None:
     assert alleles_changed(neutral, six_legs) == 15
 
 
+@pytest.mark.slow
 def test_tables_match_the_capture_logs(study: Path, tmp_path: Path) -> None:
     report = build_study_report(study, tmp_path / "report")
     logged = _logged(study)
