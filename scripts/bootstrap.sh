@@ -30,13 +30,15 @@ if [ ${#need_apt[@]} -gt 0 ]; then
   fi
 fi
 
+# --no-compile: the same packages, without byte-compiling every module of them at install time (Python compiles
+# and caches each module on its first import; most are never imported).
 stamp="$VENV/.evorobogami-installed"
 wanted="$(cat "$ROOT/requirements/constraints.txt" "$ROOT/pyproject.toml" | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$wanted" ]; then
   [ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
   echo "Installing the pinned dependencies into $VENV (log: $VENV/install.log)" >&2
   if ! { "$VENV/bin/python" -m pip install --disable-pip-version-check --upgrade pip &&
-         "$VENV/bin/python" -m pip install --disable-pip-version-check \
+         "$VENV/bin/python" -m pip install --disable-pip-version-check --no-compile \
            -c "$ROOT/requirements/constraints.txt" -e "$ROOT[dev]"; } > "$VENV/install.log" 2>&1; then
     tail -n 20 "$VENV/install.log" >&2
     echo "Installing the dependencies failed; the whole log is $VENV/install.log" >&2

@@ -43,7 +43,8 @@ PY
 
 step "installing it into a fresh venv with the pinned constraints"
 "$PYTHON" -m venv "$work/venv"
-"$work/venv/bin/python" -m pip install --quiet --disable-pip-version-check \
+# --no-compile: modules are compiled on first import instead of all at install time (the same packages).
+"$work/venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-compile \
   -c "$ROOT/requirements/constraints.txt" "${wheel[0]}" > "$work/install.log" 2>&1 ||
   { tail -n 20 "$work/install.log" >&2; fail "pip install"; }
 
