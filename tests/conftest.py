@@ -1,6 +1,5 @@
 """Test-wide settings and fixtures: reproducible property-based examples, no process left behind by the suite,
-the slow tests first and the machine to itself for a test that loads every core, and the small, fast study config
-that the study, app and end-to-end tests start from.
+the slow tests first, and the small, fast study config that the study, app and end-to-end tests start from.
 
 Hypothesis would otherwise pick new random examples each run; derandomised, a
 CI result is reproducible (the examples depend only on the test's code).
@@ -17,12 +16,11 @@ command line, and is killed.
 from __future__ import annotations
 
 import ctypes
-import fcntl
 import multiprocessing.forkserver
 import multiprocessing.resource_tracker
 import os
 import shutil
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -62,33 +60,6 @@ def _own_pool_services() -> set[int]:
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """The slow tests first (in their files' order), so that the workers end together on short ones."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
-
-
-@pytest.fixture(autouse=True)
-def machine_share(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """Under pytest-xdist, a shared hold on the machine for each test and a whole one for an ``alone`` test.
-
-    Two locks in the run's own temporary folder (the workers' common parent): the turnstile, taken briefly before
-    a shared hold and for the whole of an ``alone`` test, lets a waiting ``alone`` test in ahead of new shared ones.
-    """
-    if "PYTEST_XDIST_WORKER" not in os.environ:
-        yield
-        return
-    root = tmp_path_factory.getbasetemp().parent
-    alone = request.node.get_closest_marker("alone") is not None
-    with open(root / "machine.turnstile", "a") as turnstile, open(root / "machine.lock", "a") as machine:
-        fcntl.flock(turnstile, fcntl.LOCK_EX)
-        try:
-            fcntl.flock(machine, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
-        finally:
-            if not alone:
-                fcntl.flock(turnstile, fcntl.LOCK_UN)
-        try:
-            yield
-        finally:
-            fcntl.flock(machine, fcntl.LOCK_UN)
-            if alone:
-                fcntl.flock(turnstile, fcntl.LOCK_UN)
 
 
 @pytest.fixture(scope="session", autouse=True)

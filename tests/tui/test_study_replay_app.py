@@ -38,7 +38,6 @@ def simulations(log: Path) -> list[tuple]:
 
 
 @pytest.mark.slow
-@pytest.mark.alone  # its burners keep every core busy: a test beside it would be slowed down too
 def test_a_replay_on_a_busy_machine_saves_what_a_quiet_run_saves(tmp_path: Path) -> None:
     script = load_replay_script(DEMO_SCRIPT)
     burners = [subprocess.Popen([sys.executable, "-c", BURN.format(limit=BURN_LIMIT_S)])
