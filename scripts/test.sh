@@ -6,9 +6,9 @@ set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
 cd "$ROOT"
 
-# System packages only the tests use: openssh-server (tests/test_ssh.py runs a real sshd on loopback), tmux
+# System packages only the tests use: openssh-server (tests/e2e/test_ssh.py runs a real sshd on loopback), tmux
 # (the pty that test reads the screen from), acl (scripts/setup-ssh-study.sh grants read access with it) and
-# Debian's chromium (tests/test_browser.py; Playwright drives it by path, no browser is ever downloaded).
+# Debian's chromium (tests/e2e/test_browser.py; Playwright drives it by path, no browser is ever downloaded).
 # Installed when root with apt-get; otherwise those tests are skipped and say which package is missing.
 test_apt=()
 [ -x /usr/sbin/sshd ] || test_apt+=("openssh-server")
@@ -30,8 +30,22 @@ fi
 
 ruff check .
 bash scripts/docs.sh --strict   # a broken link, a missing page or an unmakeable reference fails here
-python -m pytest -q "$@"
-# With no arguments (as CI runs it): the installed wheel, from outside the checkout.
+# With no arguments (as CI runs it): the installed wheel, from outside the checkout (scripts/check-wheel.sh), beside
+# pytest: it has its own venv and folder, and fills the time the tests spend waiting on their processes. Its output
+# is shown once pytest has ended; it is stopped, with all it started, if this script ends first.
+wheel_pid=""
 if [ $# -eq 0 ]; then
-  bash scripts/check-wheel.sh
+  wheel_log="$(mktemp)"
+  setsid --wait bash scripts/check-wheel.sh > "$wheel_log" 2>&1 &
+  wheel_pid=$!
+  trap 'kill -- "-$wheel_pid" 2>/dev/null || kill "$wheel_pid" 2>/dev/null || true; rm -f "$wheel_log"' EXIT
+fi
+# Two workers on 2 cores (pytest-xdist); --dist loadgroup keeps each xdist_group (the sshd tests, the browser
+# tests) on one worker, one test after another. `bash scripts/test.sh -m "not slow"` is the quick loop.
+python -m pytest -q -n auto --dist loadgroup "$@"
+if [ -n "$wheel_pid" ]; then
+  wheel_status=0
+  wait "$wheel_pid" || wheel_status=$?
+  cat "$wheel_log" >&2
+  [ "$wheel_status" -eq 0 ] || { echo "scripts/check-wheel.sh failed (exit $wheel_status)" >&2; exit "$wheel_status"; }
 fi

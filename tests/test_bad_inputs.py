@@ -184,10 +184,8 @@ def study_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture()
-def data(study_data: Path, tmp_path: Path) -> Path:
-    copy = tmp_path / "data"
-    shutil.copytree(study_data, copy)
-    return copy
+def data(study_data: Path, fresh_copy: Callable[[Path, str], Path]) -> Path:
+    return fresh_copy(study_data, "data")
 
 
 @pytest.fixture(scope="module")
@@ -200,10 +198,8 @@ def finished_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture()
-def run_dir(finished_run: Path, tmp_path: Path) -> Path:
-    copy = tmp_path / "runs" / "run"
-    shutil.copytree(finished_run, copy)
-    return copy
+def run_dir(finished_run: Path, fresh_copy: Callable[[Path, str], Path]) -> Path:
+    return fresh_copy(finished_run, "runs/run")
 
 
 # ---------------------------------------------------------------- refused before the heavy imports
@@ -477,6 +473,7 @@ def test_experiment_bad_settings_speak_in_its_keys(change: str, message: str, in
     assert "--" not in line.split("error:")[1]  # a campaign file's error names its keys, not the CLI's options
 
 
+@pytest.mark.slow
 def test_simulate_a_utf16_design_in_a_real_process(inputs: Path) -> None:
     design = bad_file(inputs, "utf-16 with BOM", ".json")
     assert_one_line_exit_2(in_subprocess(["simulate", design], inputs), "UTF-16 text, not UTF-8")
@@ -518,6 +515,7 @@ DATA_LINKS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", DATA_LINKS)
 def test_replay_refuses_a_link_in_the_data_folder(where: str, data: Path, outside: Path, capsys) -> None:
     if where == f"{PARTICIPANTS_DIR}/demo/{SESSION_LOCK}":
@@ -655,6 +653,7 @@ def _crafted_pickle(marker: Path) -> bytes:
     return f"evorobogami-checkpoint 2 {len(payload)} {hashlib.sha256(payload).hexdigest()}\n".encode() + payload
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["as checkpoint.pkl, the only checkpoint", "as the last checkpoint",
                                    "as a bare pickle"])
 def test_a_crafted_pickle_checkpoint_never_runs(where: str, run_dir: Path, outside: Path, capsys) -> None:
@@ -723,6 +722,7 @@ def test_evolve_resume_refuses_edited_run_files(case: str, message: str, run_dir
     assert_one_line_exit_2(in_process(capsys, args), message, run_dir.parent)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("case", "message"),
     [
@@ -817,6 +817,7 @@ def test_serve_names_a_port_in_use(data: Path, capsys) -> None:
         assert_one_line_exit_2(in_process(capsys, args), f"cannot listen on 127.0.0.1:{port}", data)
 
 
+@pytest.mark.slow
 def test_serve_with_port_0_prints_the_port_it_took_and_public_warns(data: Path, tmp_path: Path) -> None:
     """A real `serve` process: the port it prints is listening; --public says anyone can take part."""
     import socket

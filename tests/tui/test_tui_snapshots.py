@@ -5,7 +5,7 @@ Deterministic by construction: fixed terminal sizes, a fixed participant
 countdown text), pictures off (the robot view shows its text summary only;
 the pictures are tested with the robot view), notifications cleared, and
 real simulations whose results are the same on every run. Update with
-``pytest tests/test_tui_snapshots.py --snapshot-update`` after checking the
+``pytest tests/tui/test_tui_snapshots.py --snapshot-update`` after checking the
 differences in the report.
 """
 
@@ -16,30 +16,13 @@ import time
 
 import pytest
 
-from evorobogami.study.config import load_config
 from evorobogami.study.protocol import StudySession
 from evorobogami.study.registry import SESSION_LOCK
 from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import PreviewRenderer
-from evorobogami.tui.simulation import SimulationRunner
 
 PARTICIPANT = "snap-01"
 SIZES = [pytest.param((80, 24), id="80x24"), pytest.param((100, 30), id="100x30")]
-
-
-@pytest.fixture(scope="module")
-def runner():
-    with SimulationRunner() as pool:
-        yield pool
-
-
-@pytest.fixture
-def config(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    return load_config(overrides={
-        "data_dir": "study-data", "simulation_duration_s": 0.5, "min_seconds_between_simulations": 0,
-        "simulations_per_environment": 3, "practice_time_limit_s": 0,
-    })
 
 
 def app_at(config, runner, *, stage: str | None) -> StudyApp:
@@ -103,6 +86,7 @@ def test_consent(snap_compare, config, runner, size):
     assert snap_compare(app_at(config, runner, stage="consent"), run_before=settle, terminal_size=size)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_take_over_prompt(snap_compare, config, runner, size, monkeypatch):
     monkeypatch.setenv("TZ", "UTC")
@@ -125,6 +109,7 @@ def test_take_over_prompt(snap_compare, config, runner, size, monkeypatch):
 # ---------------------------------------------------------------- tutorial
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 @pytest.mark.parametrize("page", [1, 2, 3, 5, 8])  # 5: which leg is which; 8, the last, the longest
 def test_tutorial_page(snap_compare, config, runner, size, page):
@@ -135,11 +120,13 @@ def test_tutorial_page(snap_compare, config, runner, size, page):
 # ---------------------------------------------------------------- practice and task
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_practice_designer(snap_compare, config, runner, size):
     assert snap_compare(app_at(config, runner, stage="practice"), run_before=settle, terminal_size=size)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_practice_load_list_opens_on_the_first_design(snap_compare, config, runner, size):
     async def simulate_and_open_the_list(pilot):
@@ -153,6 +140,7 @@ def test_practice_load_list_opens_on_the_first_design(snap_compare, config, runn
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_task_designer_after_a_simulation(snap_compare, config, runner, size):
     async def simulate_and_open_a_leg(pilot):
@@ -164,6 +152,7 @@ def test_task_designer_after_a_simulation(snap_compare, config, runner, size):
     assert snap_compare(app_at(config, runner, stage="task"), run_before=simulate_and_open_a_leg, terminal_size=size)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_task_focused_slider_and_mirrored_on(snap_compare, config, runner, size):
     async def focus_a_slider(pilot):
@@ -176,11 +165,13 @@ def test_task_focused_slider_and_mirrored_on(snap_compare, config, runner, size)
     assert snap_compare(app_at(config, runner, stage="task"), run_before=focus_a_slider, terminal_size=size)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_next_environment_asks_first(snap_compare, config, runner, size):
     assert snap_compare(app_at(config, runner, stage="task"), run_before=press("n"), terminal_size=size)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_last_environment_with_the_budget_spent(snap_compare, config, runner, size):
     async def spend_the_budget(pilot):
@@ -190,6 +181,7 @@ def test_last_environment_with_the_budget_spent(snap_compare, config, runner, si
     assert snap_compare(app_at(config, runner, stage="last"), run_before=spend_the_budget, terminal_size=size)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_finish_says_what_was_saved(snap_compare, config, runner, size):
     async def finish(pilot):
@@ -205,6 +197,7 @@ def test_finish_says_what_was_saved(snap_compare, config, runner, size):
 # ---------------------------------------------------------------- notices
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", [pytest.param((60, 20), id="60x20"), pytest.param((79, 30), id="79x30")])
 def test_enlarge_the_window(snap_compare, config, runner, size):
     assert snap_compare(app_at(config, runner, stage="practice"), run_before=settle, terminal_size=size)
@@ -215,6 +208,7 @@ class BrokenRunner:
         raise RuntimeError("an unexpected bug")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 def test_something_went_wrong(snap_compare, config, runner, size):
     app = app_at(config, runner, stage="practice")

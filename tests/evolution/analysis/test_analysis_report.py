@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from test_evolution_campaign import write_config, write_dataset
 
 from evorobogami.cli import main as cli_main
 from evorobogami.evolution.analysis.measures import (
@@ -104,7 +103,7 @@ duration_s = 0.5
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
+def report(tmp_path_factory, write_dataset, write_config):
     folder = tmp_path_factory.mktemp("campaign")
     write_dataset(folder / "designs.json")
     config = load_campaign(write_config(folder, CAMPAIGN))
@@ -114,6 +113,7 @@ def report(tmp_path_factory):
     return build_report(folder / "runs", folder / "report"), folder / "report"
 
 
+@pytest.mark.slow
 def test_report_has_every_figure_and_table(report):
     result, out = report
     assert result.runs == 12
@@ -145,6 +145,7 @@ def test_report_has_every_figure_and_table(report):
     assert any("unfinished runs left out" in note for note in result.notes)
 
 
+@pytest.mark.slow
 def test_report_tables_hold_one_row_per_run_or_pair(report):
     _, out = report
     with open(out / "tables/ground-final.csv") as handle:
@@ -162,6 +163,7 @@ def test_report_tables_hold_one_row_per_run_or_pair(report):
     assert runs.condition_order == ["H0", "H2", "H4"] and runs.environments == ["ground", "sine"]
 
 
+@pytest.mark.slow
 def test_analyze_cli_and_its_errors(report, tmp_path: Path, capsys):
     _, out = report
     assert cli_main(["analyze", str(out.parent / "runs"), "--out", str(tmp_path / "again"), "--no-gifs"]) == 0
@@ -228,6 +230,7 @@ def _rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
+@pytest.mark.slow
 def test_report_compares_each_seeded_condition_with_h0_from_the_run_folders(report):
     import json
 

@@ -138,6 +138,7 @@ class _Interrupting(SerialEvaluator):
         return super().evaluate(genomes, env, duration_s)
 
 
+@pytest.mark.slow
 def test_interrupted_and_resumed_lineage_is_the_same_bytes(reference: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt):
@@ -158,6 +159,7 @@ def test_tracing_does_not_change_the_children() -> None:
     assert trace.parent_rows is not None and len(trace.parent_rows) == 10 and len(trace.crossed) == 5
 
 
+@pytest.mark.slow
 def test_analyze_reports_the_lineage(reference: Path, tmp_path: Path) -> None:
     runs = tmp_path / "runs"
     runs.mkdir()
