@@ -16,7 +16,6 @@ Textual (8.x) has no public way to do any of these:
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import inspect
 
@@ -45,44 +44,39 @@ class _Recording(App[None]):
         self._return_code = 1
 
 
-def test_an_unhandled_error_reaches_the_apps_handle_exception_and_the_app_goes_on() -> None:
+async def test_an_unhandled_error_reaches_the_apps_handle_exception_and_the_app_goes_on() -> None:
     parameters = list(inspect.signature(App._handle_exception).parameters)
     assert parameters == ["self", "error"]
 
     async def broken_worker() -> None:
         raise ValueError("a worker broke")
 
-    async def run() -> _Recording:
-        app = _Recording()
-        async with app.run_test() as pilot:
-            app.run_worker(broken_worker())  # exit_on_error: Textual hands the error to _handle_exception
-            with contextlib.suppress(WorkerFailed):  # waiting re-raises it here too
-                await app.workers.wait_for_complete()
-            await pilot.pause()
-            (failed,) = app.handled
-            assert isinstance(failed, WorkerFailed) and str(failed.error) == "a worker broke"  # StudyApp unwraps it
-            assert app.is_running and app.return_code == 1  # _return_code is what the public property reads
-            await pilot.press("x")  # still answering
-        return app
-
-    assert asyncio.run(run()).return_code == 1
+    app = _Recording()
+    async with app.run_test() as pilot:
+        app.run_worker(broken_worker())  # exit_on_error: Textual hands the error to _handle_exception
+        with contextlib.suppress(WorkerFailed):  # waiting re-raises it here too
+            await app.workers.wait_for_complete()
+        await pilot.pause()
+        (failed,) = app.handled
+        assert isinstance(failed, WorkerFailed) and str(failed.error) == "a worker broke"  # StudyApp unwraps it
+        assert app.is_running and app.return_code == 1  # _return_code is what the public property reads
+        await pilot.press("x")  # still answering
+    assert app.return_code == 1
 
 
-def test_replacing_notice_withdraws_its_previous_toast_only() -> None:
+async def test_replacing_notice_withdraws_its_previous_toast_only() -> None:
     parameters = list(inspect.signature(App._unnotify).parameters)
     assert parameters == ["self", "notification", "refresh"]
 
-    async def run() -> list[str]:
-        app = _Recording()
-        async with app.run_test() as pilot:
-            app.notify("a warning still being read", severity="warning")
-            notice = ReplacingNotice()
-            for seconds in (3, 2, 1):
-                notice.show(app, f"Please wait {seconds} s")
-                await pilot.pause()
-            return [notification.message for notification in app._notifications]
-
-    assert asyncio.run(run()) == ["a warning still being read", "Please wait 1 s"]
+    app = _Recording()
+    async with app.run_test() as pilot:
+        app.notify("a warning still being read", severity="warning")
+        notice = ReplacingNotice()
+        for seconds in (3, 2, 1):
+            notice.show(app, f"Please wait {seconds} s")
+            await pilot.pause()
+        messages = [notification.message for notification in app._notifications]
+    assert messages == ["a warning still being read", "Please wait 1 s"]
 
 
 def test_the_drivers_build_textuals_xterm_parser_by_name() -> None:
