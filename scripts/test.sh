@@ -30,22 +30,10 @@ fi
 
 ruff check .
 bash scripts/docs.sh --strict   # a broken link, a missing page or an unmakeable reference fails here
-# With no arguments (as CI runs it): the installed wheel, from outside the checkout (scripts/check-wheel.sh), beside
-# pytest: it has its own venv and folder, and fills the time the tests spend waiting on their processes. Its output
-# is shown once pytest has ended; it is stopped, with all it started, if this script ends first.
-wheel_pid=""
-if [ $# -eq 0 ]; then
-  wheel_log="$(mktemp)"
-  setsid --wait bash scripts/check-wheel.sh > "$wheel_log" 2>&1 &
-  wheel_pid=$!
-  trap 'kill -- "-$wheel_pid" 2>/dev/null || kill "$wheel_pid" 2>/dev/null || true; rm -f "$wheel_log"' EXIT
-fi
 # Two workers on 2 cores (pytest-xdist); --dist loadgroup keeps each xdist_group (the sshd tests, the browser
 # tests) on one worker, one test after another. `bash scripts/test.sh -m "not slow"` is the quick loop.
 python -m pytest -q -n auto --dist loadgroup "$@"
-if [ -n "$wheel_pid" ]; then
-  wheel_status=0
-  wait "$wheel_pid" || wheel_status=$?
-  cat "$wheel_log" >&2
-  [ "$wheel_status" -eq 0 ] || { echo "scripts/check-wheel.sh failed (exit $wheel_status)" >&2; exit "$wheel_status"; }
+# With no arguments (as CI runs it): the installed wheel, from outside the checkout.
+if [ $# -eq 0 ]; then
+  bash scripts/check-wheel.sh
 fi
