@@ -32,6 +32,7 @@ _PUBLIC = {
     "warm_up": "evorobogami.render.stills",
     "animate": "evorobogami.render.animation",
     "animation_frames": "evorobogami.render.animation",
+    "iter_animation_frames": "evorobogami.render.animation",
     "save_animation": "evorobogami.render.animation",
     "frame_count": "evorobogami.render.animation",
     "frame_captions": "evorobogami.render.animation",

@@ -24,7 +24,7 @@ from __future__ import annotations
 import functools
 import io
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -164,7 +164,7 @@ def _caption_font(image_height: int) -> Any:
     return ImageFont.load_default(size=max(9, round(image_height / 18)))
 
 
-def animation_frames(
+def iter_animation_frames(
     result: Result,
     design: Design,
     env: Environment | str | None = None,
@@ -178,15 +178,18 @@ def animation_frames(
     azimuth_deg: float = CAMERA_AZIMUTH_DEG,
     elevation_deg: float = CAMERA_ELEVATION_DEG,
     draw: Callable[[RobotScene], np.ndarray] | None = None,
-) -> list[np.ndarray]:
-    """The walk as (height, width, 3) uint8 RGB frames; ``frame_count(last sample time, speedup, fps)`` of them.
+) -> Iterator[np.ndarray]:
+    """The walk as (height, width, 3) uint8 RGB frames, one at a time as they are drawn (the first is out after the
+    set-up, before the rest are drawn); ``frame_count(last sample time, speedup, fps)`` of them.
+
+    The checks and the camera's framing run before the first frame is asked for: a bad input raises at the
+    call, not at the first ``next``.
 
     ``env`` defaults to the result's own environment; it must be the one that was simulated.
     ``caption``: draw time and fitness into each frame (else see ``frame_captions``).
     ``supersample``: as for ``render.preview``; ``azimuth_deg``, ``elevation_deg``: where the camera looks from.
     ``draw``: what each frame is, from its posed scene (default ``RobotScene.render``; e.g. its part ids).
     """
-    from evorobogami.render.context import offscreen_context
     from evorobogami.render.robot_mesh import box_corners
     from evorobogami.render.scene import SUPERSAMPLE, RobotScene, fit_camera, unoccluded_elevation
 
@@ -233,14 +236,33 @@ def animation_frames(
     factor = SUPERSAMPLE if supersample is None else supersample
     scene = RobotScene(morphology, environment, width=width, height=height, supersample=factor)
     captions = frame_captions(result, speedup=speedup, fps=fps) if caption else None
-    frames = []
-    with offscreen_context().held():
+
+    def frames() -> Iterator[np.ndarray]:
+        # Each frame takes the shared context for its own drawing only: another thread may draw between two.
         for index, sample in enumerate(samples):
             scene.set_part_transforms(trajectory.transforms(int(sample)))
             scene.aim_camera(camera_path[sample] + offset, distance, azimuth_deg, elevation)
             image = scene.render() if draw is None else draw(scene)
-            frames.append(image if captions is None else _draw_caption(image, captions[index]))
-    return frames
+            yield image if captions is None else _draw_caption(image, captions[index])
+
+    return frames()
+
+
+def animation_frames(
+    result: Result,
+    design: Design,
+    env: Environment | str | None = None,
+    **options: Any,
+) -> list[np.ndarray]:
+    """The walk as (height, width, 3) uint8 RGB frames; ``frame_count(last sample time, speedup, fps)`` of them.
+
+    ``options``: as for ``iter_animation_frames``. The context is held for the whole walk.
+    """
+    from evorobogami.render.context import offscreen_context
+
+    frames = iter_animation_frames(result, design, env, **options)
+    with offscreen_context().held():
+        return list(frames)
 
 
 def gif_bytes(frames: list[np.ndarray], fps: float) -> bytes:

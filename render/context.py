@@ -17,7 +17,7 @@ import atexit
 import os
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
@@ -176,8 +176,13 @@ class OffscreenContext:
         with self._lock:
             yield self
 
-    def render(self, scene: pyrender.Scene, width: int, height: int, flags: int = 0) -> np.ndarray:
-        """Draw ``scene`` from its main camera with pyrender ``flags``: (height, width, 3) uint8 RGB, a fresh array."""
+    def render(
+        self, scene: pyrender.Scene, width: int, height: int, flags: int = 0, before: Callable[[], None] | None = None
+    ) -> np.ndarray:
+        """Draw ``scene`` from its main camera with pyrender ``flags``: (height, width, 3) uint8 RGB, a fresh array.
+
+        ``before``: called with the context current, just before drawing (e.g. to update a vertex buffer).
+        """
         check_size(width, height)
         with self._lock:
             if (width, height) != self.size:
@@ -185,6 +190,8 @@ class OffscreenContext:
                 self._renderer.viewport_width, self._renderer.viewport_height = width, height
             self._platform.make_current()
             try:
+                if before is not None:
+                    before()
                 self._renderer.render(scene, flags)
                 color = self._renderer.read_color_buf()
             finally:

@@ -185,10 +185,11 @@ def _environment_silhouette(env: Environment, pid: int) -> pyrender.Mesh:
 class RobotScene:
     """A robot on its environment and a camera; pose parts and camera, then render.
 
-    The robot is one mesh, rebuilt from the part poses at each
+    The robot is one mesh, its vertices worked out from the part poses at each
     ``set_part_transforms``: one draw call rather than one per part, each of
     which costs pyrender about 1 ms of Python, while uploading a few hundred
-    vertices costs well under that.
+    vertices costs well under that. The mesh is made once; later poses
+    overwrite its vertex buffer in place when it is next drawn.
     """
 
     def __init__(
@@ -234,20 +235,19 @@ class RobotScene:
         if transforms.shape != (len(self.morphology.parts), 4, 4):
             raise RenderError(f"expected {len(self.morphology.parts)} part transforms, got shape {transforms.shape}")
         rotations, translations = transforms[:, :3, :3], transforms[:, :3, 3]
-        positions = np.einsum("pij,pvj->pvi", rotations, self._local_positions) + translations[:, None, :]
-        normals = np.einsum("pij,pvj->pvi", rotations, self._local_normals).reshape(-1, 3)
-        primitive = pyrender.Primitive(
-            positions=positions.reshape(-1, 3),
-            color_0=_with_alpha(self._vertex_colors * shade(normals)[:, None]),
-            material=self._robot_material,
+        positions = (np.einsum("pij,pvj->pvi", rotations, self._local_positions) + translations[:, None, :]).reshape(
+            -1, 3
         )
-        if self._robot_node is not None:
-            self.scene.remove_node(self._robot_node)
-        self._robot_node = self.scene.add(pyrender.Mesh(primitives=[primitive], name="robot"))
-        self._world_positions = positions.reshape(-1, 3)
-        if self._id_node is not None:  # rebuilt when next asked for
-            self._id_scene.remove_node(self._id_node)
-            self._id_node = None
+        normals = np.einsum("pij,pvj->pvi", rotations, self._local_normals).reshape(-1, 3)
+        colours = _with_alpha(self._vertex_colors * shade(normals)[:, None])
+        self._world_positions = positions
+        if self._robot_node is None:
+            primitive = pyrender.Primitive(positions=positions, color_0=colours, material=self._robot_material)
+            self._robot_node = self.scene.add(pyrender.Mesh(primitives=[primitive], name="robot"))
+        else:
+            _replace_vertices(self._robot_node.mesh.primitives[0], positions, colours)
+        if self._id_node is not None:
+            _replace_vertices(self._id_node.mesh.primitives[0], positions, None)
 
     def show_robot(self, visible: bool) -> None:
         """Hide or show the robot (a picture of the terrain alone tells which pixels are the robot's)."""
@@ -273,7 +273,9 @@ class RobotScene:
     def render(self) -> np.ndarray:
         """(height, width, 3) uint8 RGB, drawn at ``supersample`` times the size in the shared context, averaged."""
         factor = self.supersample
-        big = offscreen_context().render(self.scene, self.width * factor, self.height * factor, int(RenderFlags.FLAT))
+        big = offscreen_context().render(
+            self.scene, self.width * factor, self.height * factor, int(RenderFlags.FLAT), before=self._upload
+        )
         if factor == 1:
             return big
         # Pillow's box reduction: the exact rounded mean of each block, several times faster than numpy here.
@@ -293,5 +295,43 @@ class RobotScene:
             )
             self._id_node = self._id_scene.add(pyrender.Mesh(primitives=[primitive], name="robot-ids"))
         width, height = width or self.width, height or self.height
-        image = offscreen_context().render(self._id_scene, width, height, int(RenderFlags.FLAT))
+        image = offscreen_context().render(self._id_scene, width, height, int(RenderFlags.FLAT), before=self._upload)
         return image[..., 0].astype(int) - 1
+
+    def _upload(self) -> None:
+        """With the context current: send the moved robot's vertices to the buffers it already has there."""
+        for node in (self._robot_node, self._id_node):
+            if node is not None:
+                _upload_vertices(node.mesh.primitives[0])
+
+
+def _replace_vertices(primitive: pyrender.Primitive, positions: np.ndarray, colours: np.ndarray | None) -> None:
+    """New vertex data for a primitive of the same size; sent to its GL buffer by ``_upload_vertices``.
+
+    The robot moves every frame: rebuilding its mesh made pyrender create and
+    delete a vertex array and its buffers in the context each frame (about
+    1 ms of Python a frame at a terminal's size).
+    """
+    primitive.positions = positions
+    if colours is not None:
+        primitive.color_0 = colours
+    primitive._stale_vertices = True
+
+
+def _upload_vertices(primitive: pyrender.Primitive) -> None:
+    """Overwrite the vertex buffer pyrender made for ``primitive`` (positions then RGBA, as pyrender lays them out).
+
+    A primitive not in the context (never drawn, or dropped by pyrender while
+    another scene was drawn) is uploaded whole by pyrender from its current data.
+    """
+    if not getattr(primitive, "_stale_vertices", False):
+        return
+    primitive._stale_vertices = False
+    if primitive._vaid is None or not primitive._buffers:
+        return
+    from OpenGL.GL import GL_ARRAY_BUFFER, glBindBuffer, glBufferSubData
+
+    data = np.ascontiguousarray(np.hstack([primitive.positions, primitive.color_0]), dtype=np.float32)
+    glBindBuffer(GL_ARRAY_BUFFER, primitive._buffers[0])
+    glBufferSubData(GL_ARRAY_BUFFER, 0, data.nbytes, data)
+    glBindBuffer(GL_ARRAY_BUFFER, 0)

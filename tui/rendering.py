@@ -44,8 +44,11 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import gc
-from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
+import os
+import sys
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -67,8 +70,17 @@ if TYPE_CHECKING:
 TURN_STEP_DEG = 45.0
 # Animation playback: the 30 s walk is shown sped up, this many frames a second.
 ANIMATION_FPS = 10.0
-# Pictures are drawn at this many times the square-pixel grid and averaged: thin legs keep their colour.
+# Previews are drawn at this many times the square-pixel grid and averaged: thin legs keep their colour.
 TERMINAL_SUPERSAMPLE = 3
+# A walk's frames are drawn at the square-pixel grid itself: a picture that changes ten times a second does not
+# need the supersampling (it tripled the frames' cost), and their colours are rounded to multiples of this step
+# (at most 4 of 255 off a channel), so cells repeat colours and their styles are made once, not once a cell.
+WALK_SUPERSAMPLE = 1
+WALK_COLOUR_STEP = 8
+# A walk's thread runs this much nicer than the app (and its simulations), as ``nice -n 10`` would.
+WALK_NICENESS = 10
+# Styles kept for walks at most (about 200 bytes each); the cache starts afresh when full.
+MAX_CACHED_STYLES = 50_000
 # Pixels per cell assumed for a graphics protocol; textual-image scales to the cells.
 CELL_PIXELS = (10, 20)
 MAX_PROTOCOL_WIDTH_PX = 640
@@ -126,23 +138,53 @@ def _cell_span(cell: int, cells: int, pixels: int) -> slice:
     return slice(start, max((cell + 1) * pixels // cells, start + 1))
 
 
-@dataclass(frozen=True)
-class Walk:
-    """A simulation's walk prepared for the screen: its frames, a caption per frame, and what it shows."""
+@dataclass(eq=False)
+class TerminalWalk:
+    """A simulation's walk as the terminal shows it: a caption per frame, what it shows, and its frames, which
+    arrive one by one while they are drawn (``drawn`` of ``len(walk)``; ``complete`` once the last is in).
+
+    ``PreviewRenderer.animation`` hands it over with its first frame, so it can play while the rest are drawn.
+    (``sim.simulate.Walk`` is the simulation itself; this is its pictures.)
+    """
 
     result: Result
     design: Design
     env_name: str
-    frames: tuple[Picture, ...]
     captions: tuple[str, ...]
-    fitness_text: str = field(default="")  # the recorded fitness in words, as the last frame's caption gives it
+    fitness_text: str = ""  # the recorded fitness in words, as the last frame's caption gives it
     fell_over: bool = False
+    frames: list[Picture] = field(default_factory=list)
+    complete: bool = False
+    failure: Exception | None = None  # why drawing stopped before the last frame
+    _stop: threading.Event = field(default_factory=threading.Event, repr=False)
+    _done: Future[None] | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
-        return len(self.frames)
+        """The frames the walk has when complete (one per caption)."""
+        return len(self.captions)
 
     def __bool__(self) -> bool:
-        return bool(self.frames)
+        return bool(self.captions)
+
+    @property
+    def drawn(self) -> int:
+        return len(self.frames)
+
+    def has_frame(self, index: int) -> bool:
+        return index < len(self.frames)
+
+    def cancel(self) -> None:
+        """Stop drawing the frames not drawn yet (the walk is no longer wanted)."""
+        self._stop.set()
+
+    @property
+    def cancelled(self) -> bool:
+        return self._stop.is_set()
+
+    async def finished(self) -> None:
+        """Return once every frame is drawn, drawing stopped (``cancel``) or it failed (``failure``)."""
+        if self._done is not None:
+            await asyncio.wrap_future(self._done)
 
 
 @dataclass(frozen=True)
@@ -201,39 +243,68 @@ def to_glyph_grid(image: np.ndarray, glyphs: str) -> np.ndarray:
     return image if factor == 1 else np.asarray(Image.fromarray(image).reduce((1, factor)))
 
 
-class _StyleCache(dict[tuple[int, ...], Style]):
-    """Rich styles by (foreground RGB, background RGB): a picture repeats few colours."""
+class _StyleCache(dict[int, Style]):
+    """Rich styles by a cell's two colours packed in one int (``_colour_keys``): a picture repeats few colours."""
 
-    def __missing__(self, key: tuple[int, ...]) -> Style:
-        style = Style(color=Color.from_rgb(*key[:3]), bgcolor=Color.from_rgb(*key[3:]))
+    def __missing__(self, key: int) -> Style:
+        foreground = Color.from_rgb((key >> 40) & 255, (key >> 32) & 255, (key >> 24) & 255)
+        background = Color.from_rgb((key >> 16) & 255, (key >> 8) & 255, key & 255)
+        style = Style(color=foreground, bgcolor=background)
+        if len(self) >= MAX_CACHED_STYLES:
+            self.clear()
         self[key] = style
         return style
+
+
+# The walks' styles, kept from one walk to the next (their colours are rounded: they repeat across walks).
+_WALK_STYLES = _StyleCache()
+
+
+def _colour_keys(foreground: np.ndarray, background: np.ndarray) -> np.ndarray:
+    """(R, C) int64: each cell's foreground and background RGB (R, C, 3) uint8 in one number."""
+    channels = np.concatenate([foreground, background], axis=2).astype(np.int64)
+    shifts = np.arange(40, -1, -8, dtype=np.int64)
+    return (channels << shifts).sum(axis=2)
+
+
+def quantised(colours: np.ndarray, step: int) -> np.ndarray:
+    """uint8 colours rounded to the nearest multiple of ``step`` (255 at the top), per channel; step 1: as they are."""
+    if step <= 1:
+        return colours
+    return np.minimum((colours.astype(np.uint16) + step // 2) // step * step, 255).astype(np.uint8)
 
 
 def _strips(
     glyphs: np.ndarray, foreground: np.ndarray, background: np.ndarray, styles: _StyleCache
 ) -> tuple[Strip, ...]:
-    """Lines of cells: ``glyphs`` (R, C) str, colours (R, C, 3) uint8; runs of one style become one segment."""
-    lines = []
-    colours = np.concatenate([foreground, background], axis=2).tolist()
-    for row_glyphs, row_colours in zip(glyphs.tolist(), colours, strict=True):
-        segments: list[Segment] = []
-        run_text, run_key = "", None
-        for glyph, colour in zip(row_glyphs, row_colours, strict=True):
-            key = tuple(colour)
-            if key != run_key and run_text:
-                segments.append(Segment(run_text, styles[run_key]))
-                run_text = ""
-            run_key = key
-            run_text += glyph
-        if run_text:
-            segments.append(Segment(run_text, styles[run_key]))
-        lines.append(Strip(segments, len(row_glyphs)))
-    return tuple(lines)
+    """Lines of cells: ``glyphs`` (R, C) str, colours (R, C, 3) uint8; runs of one style become one segment.
+
+    The runs are found with numpy for the whole picture at once; Python touches each run once, not each cell.
+    """
+    keys = _colour_keys(foreground, background)
+    rows, columns = keys.shape
+    starts_here = np.ones(keys.shape, dtype=bool)  # a run starts at each row's first cell and at each change
+    starts_here[:, 1:] = keys[:, 1:] != keys[:, :-1]
+    starts = np.flatnonzero(starts_here)
+    # A run ends where the next one starts: the next run of its row, or the next row's first.
+    bounds = [*starts.tolist(), rows * columns]
+    text = "".join(glyphs.ravel().tolist())
+    run_keys = keys.ravel()[starts].tolist()
+    segments = [
+        Segment(text[start:end], styles[key]) for start, end, key in zip(bounds, bounds[1:], run_keys, strict=False)
+    ]
+    row_ends = np.cumsum(starts_here.sum(axis=1)).tolist()
+    return tuple(
+        Strip(segments[start:end], columns) for start, end in zip([0, *row_ends], row_ends, strict=False)
+    )
 
 
-def half_block_lines(image: np.ndarray, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
-    """(2R, C, 3) uint8 RGB as R lines of "▀": top pixel in the foreground, bottom in the background."""
+def half_block_lines(
+    image: np.ndarray, styles: _StyleCache | None = None, colour_step: int = 1
+) -> tuple[Strip, ...]:
+    """(2R, C, 3) uint8 RGB as R lines of "▀": top pixel in the foreground, bottom in the background (rounded to
+    multiples of ``colour_step``)."""
+    image = quantised(image, colour_step)
     top, bottom = image[0::2], image[1::2]
     glyphs = np.full(top.shape[:2], "▀")
     return _strips(glyphs, top, bottom, _StyleCache() if styles is None else styles)
@@ -249,36 +320,39 @@ def quadrant_cells(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     cells = image[: rows * 2, : columns * 2].reshape(rows, 2, columns, 2, 3).transpose(0, 2, 1, 3, 4)
     pixels = cells.reshape(rows, columns, 4, 3).astype(float)  # order: top-left, top-right, bottom-left, bottom-right
     # A split's squared error is sum |p|^2 - |S_in|^2 / n_in - |S_out|^2 / n_out (S: a group's colour sum), and the
-    # first term is the same for every split: the best split maximises the rest.
-    masks = _QUADRANT_MASKS.astype(float)  # (16, 4)
-    count_in = masks.sum(axis=1)[:, None, None, None]
+    # first term is the same for every split: the best split maximises the rest. Masks m and 15 - m are the same
+    # split (the groups swapped): only the first 8 are tried, and argmax keeps the lowest of ties, so no cell is
+    # drawn inverted for nothing (a cell of one colour is mask 0, all background).
+    masks = _QUADRANT_MASKS[:8].astype(float)  # (8, 4)
+    count_in = masks.sum(axis=1)
     count_out = 4 - count_in
-    sum_in = np.tensordot(masks, pixels, axes=([1], [2]))  # (16, R, C, 3)
-    sum_out = pixels.sum(axis=2)[None] - sum_in
-    mean_in = sum_in / np.maximum(count_in, 1)
-    mean_out = sum_out / np.maximum(count_out, 1)
-    score = (sum_in * mean_in).sum(axis=3) + (sum_out * mean_out).sum(axis=3)  # (16, R, C)
-    # Masks m and 15 - m tie: argmax keeps the lower, so no cell is drawn inverted for nothing.
-    best = score.argmax(axis=0)
-    pick = best[None, :, :, None]
-    foreground = np.take_along_axis(mean_in, pick, axis=0)[0]
-    background = np.take_along_axis(mean_out, pick, axis=0)[0]
+    sum_in = np.matmul(masks, pixels)  # (R, C, 8, 3)
+    sum_out = pixels.sum(axis=2, keepdims=True) - sum_in
+    score = (sum_in * sum_in).sum(axis=3) / np.maximum(count_in, 1) + (sum_out * sum_out).sum(axis=3) / count_out
+    best = score.argmax(axis=2)
+    pick = best[:, :, None, None]
+    foreground = np.take_along_axis(sum_in, pick, axis=2)[:, :, 0] / np.maximum(count_in[best], 1)[..., None]
+    background = np.take_along_axis(sum_out, pick, axis=2)[:, :, 0] / count_out[best][..., None]
     # An empty group's mean is 0: give it the other group's colour, so the cell's style repeats its neighbours'.
-    full = best == 15
-    background[full] = foreground[full]
     empty = best == 0
     foreground[empty] = background[empty]
     return best, np.rint(foreground).astype(np.uint8), np.rint(background).astype(np.uint8)
 
 
 def quadrant_lines(
-    image: np.ndarray, styles: _StyleCache | None = None, palette: np.ndarray | None = None
+    image: np.ndarray,
+    styles: _StyleCache | None = None,
+    palette: np.ndarray | None = None,
+    colour_step: int = 1,
 ) -> tuple[Strip, ...]:
     """(2R, 2C, 3) uint8 RGB as R lines of quadrant blocks; with a ``palette`` (K, 3), every cell's two
-    colours are the nearest of its (a cell of three colours would otherwise show a mean of them)."""
+    colours are the nearest of its (a cell of three colours would otherwise show a mean of them); else
+    rounded to multiples of ``colour_step`` (``quantised``)."""
     best, foreground, background = quadrant_cells(image)
     if palette is not None:
         foreground, background = (_nearest(colours, palette) for colours in (foreground, background))
+    else:
+        foreground, background = quantised(foreground, colour_step), quantised(background, colour_step)
     glyphs = np.asarray(list(QUADRANT_GLYPHS))[best]
     return _strips(glyphs, foreground, background, _StyleCache() if styles is None else styles)
 
@@ -314,10 +388,15 @@ def quadrant_reconstruction(image: np.ndarray) -> np.ndarray:
     return shown.reshape(rows, columns, 2, 2, 3).transpose(0, 2, 1, 3, 4).reshape(rows * 2, columns * 2, 3)
 
 
-def terminal_lines(image: np.ndarray, glyphs: str, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
-    """A picture drawn at ``picture_pixels`` for ``glyphs`` as lines of cells."""
+def terminal_lines(
+    image: np.ndarray, glyphs: str, styles: _StyleCache | None = None, colour_step: int = 1
+) -> tuple[Strip, ...]:
+    """A picture drawn at ``picture_pixels`` for ``glyphs`` as lines of cells (colours rounded to ``colour_step``)."""
     grid = to_glyph_grid(image, glyphs)
-    return (half_block_lines if glyphs == HALF else quadrant_lines)(grid, styles)
+    styles = _StyleCache() if styles is None else styles
+    if glyphs == HALF:
+        return half_block_lines(grid, styles, colour_step)
+    return quadrant_lines(grid, styles, colour_step=colour_step)
 
 
 def ansi16_lines(grid: np.ndarray, glyphs: str, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
@@ -360,6 +439,13 @@ class PreviewRenderer:
         self.glyphs = glyphs
         self.graphics_protocol = terminal_has_graphics_protocol() if graphics_protocol is None else graphics_protocol
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="render") if enabled else None
+        # Walks are drawn on a thread of their own at a lower priority: a simulation (this participant's next, or
+        # another's on the same server) gets the CPU first, and a preview is not queued behind a walk.
+        self._walk_executor = (
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix="walk", initializer=lower_thread_priority)
+            if enabled
+            else None
+        )
         if self._executor is not None:
             # The context and its shaders take about 0.5 s: make them while the participant reads the welcome.
             self._executor.submit(_warm_up)
@@ -395,18 +481,41 @@ class PreviewRenderer:
         height: int,
         view: View | None = None,
         colors16: bool = False,
-    ) -> Walk:
-        """The walk of ``result`` as frames ``width`` x ``height`` cells (no frames when drawing is off)."""
-        if self._executor is None:
-            return Walk(result, design, env_name, (), ())
+    ) -> TerminalWalk:
+        """The walk of ``result`` as frames ``width`` x ``height`` cells (no frames when drawing is off).
+
+        Returns as soon as the first frame is drawn; the others follow on the walk thread (``TerminalWalk.drawn``,
+        ``finished``). A failure before the first frame is raised; a later one stops the frames (``failure``).
+        """
+        from evorobogami import render
+
+        captions = tuple(caption.replace("\n", " · ") for caption in render.frame_captions(result, fps=ANIMATION_FPS))
+        fell = not result.failed and render.fell_over(result)
+        walk = TerminalWalk(result, design, env_name, captions, render.recorded_fitness_text(result), fell)
+        if self._walk_executor is None:
+            walk.captions, walk.complete = (), True
+            return walk
         loop = asyncio.get_running_loop()
-        return await loop.run_in_executor(
-            self._executor, self._draw_walk, result, design, env_name, (width, height), view or View(), colors16
+        first: asyncio.Future[None] = loop.create_future()
+
+        def first_frame_drawn() -> None:
+            loop.call_soon_threadsafe(_settle, first, None)
+
+        walk._done = self._walk_executor.submit(
+            self._draw_walk, walk, (width, height), view or View(), colors16, first_frame_drawn
         )
+        walk._done.add_done_callback(lambda done: loop.call_soon_threadsafe(_settle, first, done.exception()))
+        try:
+            await first
+        except asyncio.CancelledError:
+            walk.cancel()
+            raise
+        return walk
 
     def close(self) -> None:
-        if self._executor is not None:
-            self._executor.shutdown(wait=True, cancel_futures=True)
+        for executor in (self._walk_executor, self._executor):
+            if executor is not None:
+                executor.shutdown(wait=True, cancel_futures=True)
 
     # ------------------------------------------------------------ on the render thread
 
@@ -436,49 +545,107 @@ class PreviewRenderer:
 
     def _draw_walk(
         self,
-        result: Result,
-        design: Design,
-        env_name: str,
+        walk: TerminalWalk,
+        cells: tuple[int, int],
+        view: View,
+        colors16: bool,
+        first_frame_drawn: Callable[[], None],
+    ) -> None:
+        """Draw ``walk``'s frames in order into ``walk.frames``, calling ``first_frame_drawn`` after the first;
+        stops early when the walk is cancelled. A failure after the first frame is kept in ``walk.failure``."""
+        try:
+            for picture in self.walk_pictures(walk, cells, view, colors16):
+                walk.frames.append(picture)
+                if len(walk.frames) == 1:
+                    first_frame_drawn()
+                if walk._stop.is_set():
+                    return
+        except Exception as exc:
+            walk.failure = exc
+            if not walk.frames:
+                raise  # to the caller, which has no frame to show
+            return
+        walk.complete = True
+
+    def walk_pictures(
+        self,
+        walk: TerminalWalk,
         cells: tuple[int, int],
         view: View | None = None,
         colors16: bool = False,
-    ) -> Walk:
+        *,
+        supersample: int = WALK_SUPERSAMPLE,
+        colour_step: int = WALK_COLOUR_STEP,
+    ) -> Iterator[Picture]:
+        """``walk``'s frames as pictures, one at a time (on the thread that holds the walk's drawing).
+
+        ``supersample``, ``colour_step``: as ``WALK_SUPERSAMPLE`` and ``WALK_COLOUR_STEP`` (a benchmark draws the
+        frames as they were drawn before: 3 and 1). The objects made are left out of the collector's full scans
+        (``long_lived_objects``) a batch of frames at a time.
+        """
         from evorobogami import render
 
         view = view or View()
-        captions = tuple(caption.replace("\n", " · ") for caption in render.frame_captions(result, fps=ANIMATION_FPS))
         options = {"fps": ANIMATION_FPS, "caption": False, **view.walk_camera()}
+        result, design, env_name = walk.result, walk.design, walk.env_name
         if self.graphics_protocol:
             width, height = _protocol_pixels(cells)
-            images = render.animation_frames(result, design, env_name, width=width, height=height, **options)
-            frames = tuple(Picture(cells, image=_to_image(image)) for image in images)
-        else:
-            width, height = picture_pixels(cells, self.glyphs)
-            styles = _StyleCache()
-            if colors16:
-                from evorobogami.sim.morphology import build_morphology
+            for image in render.iter_animation_frames(result, design, env_name, width=width, height=height, **options):
+                yield Picture(cells, image=_to_image(image))
+            return
+        width, height = picture_pixels(cells, self.glyphs)
+        styles = _WALK_STYLES if colour_step > 1 else _StyleCache()
+        if colors16:
+            from evorobogami.sim.morphology import build_morphology
 
-                morphology = build_morphology(design)
-                grid = _glyph_grid_pixels(cells, self.glyphs)
-                ids = render.animation_frames(
-                    result, design, env_name, width=width, height=height, supersample=1,
-                    draw=lambda scene: scene.render_part_ids(*grid), **options,
-                )
-                with long_lived_objects():
-                    frames = tuple(
-                        Picture(cells, lines=ansi16_lines(ansi16_picture(frame, morphology, ()), self.glyphs, styles))
-                        for frame in ids
-                    )
-            else:
-                images = render.animation_frames(
-                    result, design, env_name, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options
-                )
-                with long_lived_objects():
-                    frames = tuple(
-                        Picture(cells, lines=terminal_lines(image, self.glyphs, styles)) for image in images
-                    )
-        fell = not result.failed and render.fell_over(result)
-        return Walk(result, design, env_name, frames, captions, render.recorded_fitness_text(result), fell)
+            morphology = build_morphology(design)
+            grid = _glyph_grid_pixels(cells, self.glyphs)
+            ids = render.iter_animation_frames(
+                result, design, env_name, width=width, height=height, supersample=1,
+                draw=lambda scene: scene.render_part_ids(*grid), **options,
+            )
+            pictures = (
+                Picture(cells, lines=ansi16_lines(ansi16_picture(frame, morphology, ()), self.glyphs, styles))
+                for frame in ids
+            )
+        else:
+            images = render.iter_animation_frames(
+                result, design, env_name, width=width, height=height, supersample=supersample, **options
+            )
+            pictures = (
+                Picture(cells, lines=terminal_lines(image, self.glyphs, styles, colour_step)) for image in images
+            )
+        yield from _frozen_in_batches(pictures)
+
+
+def _settle(future: asyncio.Future[None], exception: BaseException | None) -> None:
+    if future.done():
+        return
+    if exception is None:
+        future.set_result(None)
+    else:
+        future.set_exception(exception)
+
+
+def _frozen_in_batches(pictures: Iterator[Picture], batch: int = 16) -> Iterator[Picture]:
+    """``pictures``, each batch of them made inside ``long_lived_objects`` (the first alone: it is awaited)."""
+    size = 1
+    while True:
+        with long_lived_objects():
+            made = [picture for _, picture in zip(range(size), pictures, strict=False)]
+        yield from made
+        if len(made) < size:
+            return
+        size = batch
+
+
+def lower_thread_priority() -> None:
+    """Lower the calling thread's CPU priority by ``WALK_NICENESS`` (Linux: a thread's own niceness), so the
+    processes at the default priority (simulations, the apps' event loops) get the CPU first."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError):
+            niceness = os.getpriority(os.PRIO_PROCESS, 0) + WALK_NICENESS
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), niceness)
 
 
 @contextlib.contextmanager

@@ -17,7 +17,7 @@ from textual.screen import Screen
 from textual.widgets import Footer
 
 from evorobogami.sim.design import Design
-from evorobogami.tui.rendering import PreviewRenderer, View, Walk
+from evorobogami.tui.rendering import PreviewRenderer, TerminalWalk, View
 from evorobogami.tui.widgets.robot_view import TURN_BINDINGS, RobotView
 
 
@@ -43,7 +43,7 @@ class RobotFullView(Screen[View]):
         env_name: str,
         *,
         design: Design,
-        walk: Walk | None,
+        walk: TerminalWalk | None,
         view: View | None = None,
         walk_label: str = "",
     ) -> None:

@@ -39,7 +39,7 @@ from evorobogami.render.errors import RenderError
 from evorobogami.sim.design import Design
 from evorobogami.sim.morphology import build_morphology
 from evorobogami.sim.simulate import Result
-from evorobogami.tui.rendering import ANIMATION_FPS, Picture, PreviewRenderer, View, Walk
+from evorobogami.tui.rendering import ANIMATION_FPS, Picture, PreviewRenderer, TerminalWalk, View
 
 PREVIEW_DEBOUNCE_S = 0.25
 # The walk is played this many times after a simulation, then rests on its last frame.
@@ -148,7 +148,7 @@ class RobotView(Vertical):
         self.view = view or View()
         self._design: Design | None = None
         self._debounce: Timer | None = None
-        self._walk: Walk | None = None
+        self._walk: TerminalWalk | None = None
         self._frame_index = 0
         self._plays_left = 0
         self._held_ticks = 0
@@ -157,8 +157,9 @@ class RobotView(Vertical):
         self._walk_cells: tuple[int, int] | None = None
         self._walk_redraw: Timer | None = None
         self._walk_label = ""
-        self._set_aside: Walk | None = None  # the design's walk, put aside for its preview while a part is lit
+        self._set_aside: TerminalWalk | None = None  # the design's walk, put aside for its preview while a part is lit
         self._last_walk_text = ""  # what the last walk's fitness was, and of which version, once edited away
+        self._drawing: TerminalWalk | None = None  # the walk whose frames are being drawn now
 
     def compose(self) -> ComposeResult:
         picture_class = _ProtocolPicture if self.renderer.graphics_protocol else CellPicture
@@ -177,7 +178,7 @@ class RobotView(Vertical):
         return self._design
 
     @property
-    def walk(self) -> Walk | None:
+    def walk(self) -> TerminalWalk | None:
         """The walk shown (playing or resting on its last frame), or None while the preview is shown."""
         return self._walk
 
@@ -194,6 +195,7 @@ class RobotView(Vertical):
         if last is not None and design != last.design:
             self._last_walk_text = self._walk_fitness_line(last)
             self._set_aside = None
+            self._stop_drawing()  # its frames are not wanted any more: the walk thread is free for the next
         self._design = design
         self.stop_animation()
         self._walk = None
@@ -317,7 +319,13 @@ class RobotView(Vertical):
         ``label`` names the design simulated ("Sim 4", counted from 1): the fitness shown is said to be that one's.
         """
         self._walk_label = label
+        self._stop_drawing()
         self.run_worker(self._draw_walk(result, design), group="walk", exclusive=True)
+
+    def _stop_drawing(self) -> None:
+        if self._drawing is not None:
+            self._drawing.cancel()
+            self._drawing = None
 
     def _redraw_walk_soon(self) -> None:
         """Draw the walk shown again (another size, another side) after a short quiet spell, then rest on its
@@ -330,9 +338,11 @@ class RobotView(Vertical):
         self._walk_redraw = None
         if self._walk is not None:
             walk = self._walk
+            self._stop_drawing()
             self.run_worker(self._draw_walk(walk.result, walk.design, play=False), group="walk", exclusive=True)
 
     async def _draw_walk(self, result: Result, design: Design, *, play: bool = True) -> None:
+        """Draw the walk; play it from its first frame while the others are drawn (``play``), or show its last."""
         width, height = self.animation_size()
         view = self.view
         self.show_render_problem("drawing the walk…")
@@ -343,23 +353,30 @@ class RobotView(Vertical):
         except RenderError as exc:
             self.show_render_problem(f"(no animation: {exc})")
             return
-        if design != self._design:  # edited while the frames were drawn
+        self._drawing = walk
+        if design != self._design:  # edited while the first frame was drawn
+            self._stop_drawing()
             self._show_status(self._preview_status())
             return
         self._walk_cells = (width, height)
         if play:
             self.play(walk)
-        else:
-            self.stop_animation()
-            self._walk = walk
-            self._rest()
-            self._show_frame_picture(len(walk) - 1)
+            return
+        await walk.finished()  # the last frame, to rest on
+        if walk is not self._drawing:  # another walk, design or size meanwhile
+            return
+        self.stop_animation()
+        self._walk = walk
+        if self._frames_failed(walk, len(walk) - 1):
+            return
+        self._rest()
+        self._show_frame_picture(len(walk) - 1)
 
     def animation_size(self) -> tuple[int, int]:
         """The size to draw a walk at for this view, in cells (what ``PreviewRenderer.animation`` takes)."""
         return self.picture_cells()
 
-    def play(self, walk: Walk) -> None:
+    def play(self, walk: TerminalWalk) -> None:
         """Play ``walk`` ``WALK_PLAYS`` times, then rest on its last frame (until the next design)."""
         self.stop_animation()
         if not walk:
@@ -399,6 +416,9 @@ class RobotView(Vertical):
     def _next_frame(self) -> None:
         assert self._walk is not None
         if self._frame_index < len(self._walk) - 1:
+            if not self._walk.has_frame(self._frame_index + 1):  # still being drawn: hold this frame a tick
+                self._frames_failed(self._walk, self._frame_index + 1)
+                return
             self._frame_index += 1
             self._show_frame(self._frame_index)
             return
@@ -413,11 +433,20 @@ class RobotView(Vertical):
             self._held_ticks = 0
             self._show_frame(0)
 
-    def _walk_fitness_line(self, walk: Walk) -> str:
+    def _frames_failed(self, walk: TerminalWalk, index: int) -> bool:
+        """Whether frame ``index`` will never come (drawing failed or stopped): then say so and stop playing."""
+        if walk.has_frame(index) or (walk.failure is None and not walk.cancelled):
+            return False
+        self.stop_animation()  # a cancelled walk is being replaced: its successor says what it shows
+        if walk.failure is not None:
+            self.show_render_problem(f"(no animation: {walk.failure})")
+        return True
+
+    def _walk_fitness_line(self, walk: TerminalWalk) -> str:
         """'Sim 4: fitness +0.017 m': the recorded fitness, and of which version."""
         return f"{self._walk_label}: {walk.fitness_text}" if self._walk_label else walk.fitness_text
 
-    def _resting_status(self, walk: Walk) -> str:
+    def _resting_status(self, walk: TerminalWalk) -> str:
         """Under a walk that ended: its recorded fitness, then that the robot fell over or how to replay it."""
         return f"{self._walk_fitness_line(walk)}\n{FELL_OVER if walk.fell_over else WATCH_AGAIN_HINT}"
 
