@@ -185,6 +185,37 @@ def test_animation_frames_match_the_gif_frame_count_and_size(short_walk):
     assert all(frame.shape == (120, 160, 3) and frame.dtype == np.uint8 for frame in frames)
 
 
+def test_a_scene_moved_in_place_draws_what_a_scene_built_for_that_pose_draws(short_walk):
+    # The robot's vertex buffer is overwritten in place between frames; a fresh scene per pose is the reference.
+    design, result = short_walk
+    morphology, env = build_morphology(design), load_environment("ground")
+    moved = RobotScene(morphology, env, width=64, height=48, supersample=1)
+    target = result.trajectory.positions[0, 0]
+    pictures = []
+    for sample in (0, len(result.trajectory.times) // 2, len(result.trajectory.times) - 1):
+        transforms = result.trajectory.transforms(sample)
+        fresh = RobotScene(morphology, env, width=64, height=48, supersample=1)
+        for scene in (moved, fresh):
+            scene.set_part_transforms(transforms)
+            scene.aim_camera(target, 0.8, 65.0, 24.0)
+        drawn = moved.render()
+        assert np.array_equal(drawn, fresh.render())
+        assert np.array_equal(moved.render_part_ids(), fresh.render_part_ids())
+        pictures.append(drawn)
+    assert not np.array_equal(pictures[0], pictures[-1]), "the robot moved: the frames differ"
+
+
+def test_the_frames_come_one_at_a_time_and_match_the_whole_walk(short_walk):
+    from evorobogami.render.animation import iter_animation_frames
+
+    design, result = short_walk
+    frames = iter_animation_frames(result, design, width=64, height=48, supersample=1, caption=False)
+    first = next(frames)
+    rest = list(frames)
+    whole = animation_frames(result, design, width=64, height=48, supersample=1, caption=False)
+    assert len(whole) == 1 + len(rest) and all(np.array_equal(a, b) for a, b in zip([first, *rest], whole, strict=True))
+
+
 def test_a_failed_evaluation_is_animated_and_says_so(short_walk):
     design, result = short_walk
     failed = dataclasses.replace(

@@ -14,6 +14,9 @@ from __future__ import annotations
 import asyncio
 import functools
 import gc
+import os
+import sys
+import threading
 
 import numpy as np
 import pytest
@@ -29,6 +32,8 @@ from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import (
     QUADRANT,
     TERMINAL_SUPERSAMPLE,
+    WALK_COLOUR_STEP,
+    WALK_NICENESS,
     PreviewRenderer,
     picture_pixels,
     to_glyph_grid,
@@ -180,7 +185,7 @@ async def test_walk_plays_twice_then_rests_and_plays_again_on_request(config, ru
         original_show = picture.show
         picture.show = lambda frame: (shown.append(frame), original_show(frame))
         await pilot.press("s")
-        await wait_for(pilot, lambda: view.walk is not None)
+        await wait_for(pilot, lambda: view.walk is not None and view.walk.complete)
         walk = view.walk
         # Its ~100,000 segments are frozen out of the collector's full scans (they were its longest pauses).
         line = walk.frames[0].lines[0]
@@ -206,6 +211,66 @@ async def test_walk_plays_twice_then_rests_and_plays_again_on_request(config, ru
         await pilot.press("escape")
         await wait_for(pilot, lambda: not isinstance(app.screen, RobotFullView))
         assert app.screen.query_one(RobotView) is view
+
+
+class GatedRenderer(PreviewRenderer):
+    """The real renderer, whose walk thread waits at ``gate`` after each walk's first frame (to see streaming)."""
+
+    def __init__(self) -> None:
+        super().__init__(glyphs=QUADRANT, graphics_protocol=False)
+        self.gate = threading.Event()
+
+    def walk_pictures(self, *args, **kwargs):
+        for index, picture in enumerate(super().walk_pictures(*args, **kwargs)):
+            yield picture
+            if index == 0:
+                assert self.gate.wait(30)
+
+
+@run_async
+async def test_the_walk_plays_from_its_first_frame_while_the_others_are_drawn(config, runner):
+    renderer = GatedRenderer()
+    try:
+        app = practice_app(config, runner, renderer, neutral_design())
+        async with app.run_test(size=(80, 24)) as pilot:
+            await preview_shown(pilot)
+            view = app.screen.query_one(RobotView)
+            picture = view.query_one("#robot-image")
+            await pilot.press("s")
+            await wait_for(pilot, lambda: view.walk is not None)
+            walk = view.walk
+            assert view.playing and walk.drawn == 1 < len(walk) and not walk.complete
+            assert picture.picture is walk.frames[0]
+            await pilot.pause(0.5)  # five ticks: the view holds the first frame until the next is drawn
+            assert view.playing and picture.picture is walk.frames[0]
+            renderer.gate.set()
+            await wait_for(pilot, lambda: not view.playing)
+            assert walk.complete and walk.drawn == len(walk) and picture.picture is walk.frames[-1]
+            status = str(view.query_one("#robot-placeholder", Static).render())
+            assert walk.fitness_text in status and WATCH_AGAIN_HINT in status
+            assert sum(yellow_cells(frame) for frame in walk.frames) == 0  # (this terminal: 16 colours)
+            # In a terminal of millions of colours: rounded (so styles repeat), and none the highlight's yellow.
+            renderer.gate.set()
+            frames = list(renderer.walk_pictures(walk, view.picture_cells()))
+            colours = {c.get_truecolor() for frame in frames for line in frame.lines for segment in line
+                       for c in (segment.style.color, segment.style.bgcolor)}
+            assert len(colours) > 10
+            assert all(v % WALK_COLOUR_STEP == 0 or v == 255 for colour in colours for v in colour)
+            assert sum(yellow_cells(frame) for frame in frames) == 0
+    finally:
+        renderer.gate.set()
+        renderer.close()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a thread's own niceness is Linux's")
+def test_walks_are_drawn_at_a_lower_priority_than_the_app_and_its_simulations(renderer):
+    def niceness() -> int:
+        return os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    app_niceness = niceness()
+    walk_niceness = renderer._walk_executor.submit(niceness).result()
+    assert walk_niceness == min(19, app_niceness + WALK_NICENESS)
+    assert renderer._executor.submit(niceness).result() == app_niceness  # previews are not put behind
 
 
 # ---------------------------------------------------------------- the part being edited, clicks, turns, refits

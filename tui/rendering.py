@@ -318,25 +318,49 @@ def quadrant_cells(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     """
     rows, columns = image.shape[0] // 2, image.shape[1] // 2
     cells = image[: rows * 2, : columns * 2].reshape(rows, 2, columns, 2, 3).transpose(0, 2, 1, 3, 4)
-    pixels = cells.reshape(rows, columns, 4, 3).astype(float)  # order: top-left, top-right, bottom-left, bottom-right
-    # A split's squared error is sum |p|^2 - |S_in|^2 / n_in - |S_out|^2 / n_out (S: a group's colour sum), and the
-    # first term is the same for every split: the best split maximises the rest. Masks m and 15 - m are the same
-    # split (the groups swapped): only the first 8 are tried, and argmax keeps the lowest of ties, so no cell is
-    # drawn inverted for nothing (a cell of one colour is mask 0, all background).
-    masks = _QUADRANT_MASKS[:8].astype(float)  # (8, 4)
+    pixels = cells.reshape(rows * columns, 4, 3)  # order: top-left, top-right, bottom-left, bottom-right
+    best = np.zeros(rows * columns, dtype=np.intp)
+    foreground = pixels[:, 0].astype(float)
+    background = foreground.copy()
+    # A cell of one colour is mask 0 (all background); only the others are split.
+    mixed = np.flatnonzero((pixels != pixels[:, :1]).any(axis=(1, 2)))
+    if mixed.size:
+        split, foreground[mixed], background[mixed] = _best_splits(pixels[mixed].astype(np.int64))
+        best[mixed] = split
+    shape = (rows, columns)
+    return (
+        best.reshape(shape),
+        np.rint(foreground).astype(np.uint8).reshape(*shape, 3),
+        np.rint(background).astype(np.uint8).reshape(*shape, 3),
+    )
+
+
+def _best_splits(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(N, 4, 3) int cells: (mask index (N,), foreground mean (N, 3), background mean (N, 3)) of the best split.
+
+    A split's squared error is sum |p|^2 - |S_in|^2 / n_in - |S_out|^2 / n_out
+    (S: a group's colour sum), and the first term is the same for every split:
+    the best split maximises the rest, here times 12 so it is an exact integer.
+    Masks m and 15 - m are the same split (the groups swapped): only the first 8
+    are tried, and argmax keeps the lowest of ties, so no cell is drawn inverted
+    for nothing.
+    """
+    masks = _QUADRANT_MASKS[:8].astype(np.int64)  # (8, 4)
     count_in = masks.sum(axis=1)
     count_out = 4 - count_in
-    sum_in = np.matmul(masks, pixels)  # (R, C, 8, 3)
-    sum_out = pixels.sum(axis=2, keepdims=True) - sum_in
-    score = (sum_in * sum_in).sum(axis=3) / np.maximum(count_in, 1) + (sum_out * sum_out).sum(axis=3) / count_out
-    best = score.argmax(axis=2)
-    pick = best[:, :, None, None]
-    foreground = np.take_along_axis(sum_in, pick, axis=2)[:, :, 0] / np.maximum(count_in[best], 1)[..., None]
-    background = np.take_along_axis(sum_out, pick, axis=2)[:, :, 0] / count_out[best][..., None]
+    sum_in = np.matmul(masks, pixels)  # (N, 8, 3)
+    sum_out = pixels.sum(axis=1, keepdims=True) - sum_in
+    weight_in = np.where(count_in > 0, 12 // np.maximum(count_in, 1), 0)
+    score = np.einsum("nmk,nmk->nm", sum_in, sum_in) * weight_in
+    score += np.einsum("nmk,nmk->nm", sum_out, sum_out) * (12 // count_out)
+    best = score.argmax(axis=1)
+    chosen = np.arange(len(best))
+    foreground = sum_in[chosen, best] / np.maximum(count_in[best], 1)[:, None]
+    background = sum_out[chosen, best] / count_out[best][:, None]
     # An empty group's mean is 0: give it the other group's colour, so the cell's style repeats its neighbours'.
     empty = best == 0
     foreground[empty] = background[empty]
-    return best, np.rint(foreground).astype(np.uint8), np.rint(background).astype(np.uint8)
+    return best, foreground, background
 
 
 def quadrant_lines(
@@ -354,7 +378,17 @@ def quadrant_lines(
     else:
         foreground, background = quantised(foreground, colour_step), quantised(background, colour_step)
     glyphs = np.asarray(list(QUADRANT_GLYPHS))[best]
+    foreground = _unseen_foreground_repeated(best, foreground)
     return _strips(glyphs, foreground, background, _StyleCache() if styles is None else styles)
+
+
+def _unseen_foreground_repeated(best: np.ndarray, foreground: np.ndarray) -> np.ndarray:
+    """A blank cell (mask 0) shows no foreground: give it the one of the last cell before it in its row that has
+    one, so a run of one style goes on through it (fewer segments, the same picture)."""
+    columns = np.arange(best.shape[1])
+    source = np.maximum.accumulate(np.where(best != 0, columns, -1), axis=1)
+    source = np.where((best == 0) & (source >= 0), source, columns)
+    return np.take_along_axis(foreground, source[..., None], axis=1)
 
 
 def _nearest(colours: np.ndarray, palette: np.ndarray) -> np.ndarray:
