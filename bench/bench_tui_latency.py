@@ -2,7 +2,9 @@
 
 `python bench/bench_tui_latency.py`: the real app headless (Pilot) at 80x24, the
 real simulator in the app's worker process, real previews; a timer ticks every
-10 ms and the longest gap between ticks is printed for each phase.
+10 ms and the longest gap between ticks is printed for each phase, with the
+time from the fitness in the panel to the walk's first frame in the picture
+(the target is 0.3 s) and until its last frame is drawn (it plays meanwhile).
 """
 
 import asyncio
@@ -14,6 +16,8 @@ from evorobogami.study.protocol import StudySession
 from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.simulation import SimulationRunner
+
+FIRST_FRAME_TARGET_S = 0.3
 
 
 async def measure(runner: SimulationRunner) -> None:
@@ -41,9 +45,16 @@ async def measure(runner: SimulationRunner) -> None:
               f"longest event-loop pause {max(gaps) * 1000:.0f} ms")
         gaps.clear()
         started = time.perf_counter()
-        while not app.screen.query_one("RobotView").playing:
+        view = app.screen.query_one("RobotView")
+        picture = view.query_one("#robot-image")
+        while view.walk is None or picture.picture is not view.walk.frames[0]:
+            await asyncio.sleep(0.002)
+        first = time.perf_counter() - started
+        while not view.walk.complete:
             await asyncio.sleep(0.005)
-        print(f"drawing the walk's frames: {time.perf_counter() - started:.2f} s, "
+        print(f"the walk's first frame on screen {first:.3f} s after the fitness "
+              f"[{'ok' if first <= FIRST_FRAME_TARGET_S else 'OVER'} the {FIRST_FRAME_TARGET_S:g} s target]; "
+              f"all {len(view.walk)} frames drawn after {time.perf_counter() - started:.2f} s, "
               f"longest event-loop pause {max(gaps) * 1000:.0f} ms")
         await pilot.press("ctrl+q")
 

@@ -8,11 +8,19 @@ the caller, which shows it instead of the picture; the study goes on.
 ``PreviewRenderer(enabled=False)`` draws nothing (the views then show a text
 summary only), which keeps snapshot tests independent of OSMesa.
 
-A picture is drawn at exactly the terminal's pixel grid for its cells (four
-times supersampled) and turned into Textual ``Strip`` lines on the render
-thread, once: the walk's frames are prepared once per simulation, so playing
-(or replaying) it only swaps prepared lines. Two cell encodings, measured
-against each other with ``bench/bench_render.py --glyphs``:
+A picture is drawn at exactly the terminal's pixel grid for its cells and
+turned into Textual ``Strip`` lines once: a preview on the render thread
+(three times supersampled), a walk's frames on the walk thread, one at a time
+and in order (``TerminalWalk``): the first is handed over as soon as it is
+drawn and plays while the rest are drawn, so the walk starts within tens of
+milliseconds of the fitness instead of after every frame. A walk's frames are
+drawn without supersampling and their colours rounded to multiples of
+``WALK_COLOUR_STEP`` (cells then repeat colours and each style is made once,
+kept from walk to walk); the walk thread runs ``WALK_NICENESS`` lower, so a
+simulation gets the CPU first (``bench/bench_render.py --walk`` measures all
+of it against the old path). Playing or replaying a walk only swaps prepared
+lines. Two cell encodings, measured against each other with
+``bench/bench_render.py --glyphs``:
 
 - ``half``: one "▀" per cell, its two pixels exact (foreground top, background
   bottom): a cell is 1x2 pixels.

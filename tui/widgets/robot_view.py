@@ -3,8 +3,10 @@
 The preview is redrawn after each change, debounced (a slider drag asks for
 many), and drawn off the UI thread by ``tui.rendering.PreviewRenderer`` at
 the picture's size in cells; a newer request supersedes an older one. A walk
-plays ``WALK_PLAYS`` times (its frames prepared once, as terminal lines, so a
-replay costs only the swaps), then rests on its last frame with the fitness
+starts playing with its first frame while the others are drawn (a frame not
+drawn yet holds the one shown a tick longer), plays ``WALK_PLAYS`` times (its
+frames prepared once, as terminal lines, so a replay costs only the swaps),
+then rests on its last frame with the fitness
 beside it as text and "w: watch the walk again"; nothing runs while it rests.
 Captions are text under the picture, never drawn into it. Under them, a
 one-line summary of the design (sizes, mass) that needs no renderer.
