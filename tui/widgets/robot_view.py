@@ -331,7 +331,7 @@ class RobotView(Vertical):
 
     def _redraw_walk_soon(self) -> None:
         """Draw the walk shown again (another size, another side) after a short quiet spell, then rest on its
-        last frame: a resize sends several sizes, and each drawing of a walk takes a second or more."""
+        last frame: a resize sends several sizes, and each drawing of a walk takes a few tenths of a second."""
         if self._walk_redraw is not None:
             self._walk_redraw.stop()
         self._walk_redraw = self.set_timer(PREVIEW_DEBOUNCE_S, self._redraw_walk)
