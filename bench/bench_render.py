@@ -342,7 +342,7 @@ def first_frame_at_size(renderer, result, design, env, label, cells) -> None:
     _, _, old_wall = cpu_timed(old_walk_lines, result, design, env, cells, _OldStyleCache())
     first, whole, walk = asyncio.run(first_frame())
     print(f"first walk frame at {label}, from the fitness: old {old_wall:.3f} s (every frame drawn first), "
-          f"new {first:.3f} s (all {walk.drawn} drawn after {whole:.3f} s, while it plays at "
+          f"new {first:.3f} s (all {walk.drawn} drawn, paced, after {whole:.3f} s, while it plays at "
           f"{rendering.ANIMATION_FPS:g} frames a second)  [{verdict(first, FIRST_FRAME_TARGET_S)}]")
 
 
@@ -350,25 +350,22 @@ def _pinned(cpu: int) -> None:
     os.sched_setaffinity(0, {cpu})
 
 
-def _draw_walks(renderer, result, design, env, core, lower, stop) -> None:
-    """Draw walks over and over on ``core`` (at a lower priority when ``lower``) until ``stop``."""
+def _draw_walks(renderer, result, design, env, core, paced, stop) -> None:
+    """Draw walks over and over on ``core`` (paced as the app draws a walk that plays, or at full speed as before)
+    until ``stop``."""
     from evorobogami import render
-    from evorobogami.tui import rendering
-    from evorobogami.tui.rendering import TerminalWalk
+    from evorobogami.tui.rendering import TerminalWalk, View
 
     _pinned(core)
-    if lower:
-        rendering.lower_thread_priority()
     while not stop.is_set():
         walk = TerminalWalk(result, design, env, tuple(render.frame_captions(result, fps=10.0)))
-        for _ in renderer.walk_pictures(walk, WALK_CELLS["100x30"]):
-            if stop.is_set():
-                break
+        walk._stop = stop  # one event stops this walk and the loop
+        renderer._draw_walk(walk, WALK_CELLS["100x30"], View(), False, lambda: None, paced)
 
 
 def contention_figures(env: str) -> None:
-    """A simulation and a walk drawing on one core: how much the walk slows the simulation, at the walk thread's
-    old priority (the app's) and its new one (``WALK_NICENESS`` lower)."""
+    """A simulation and walks being drawn on one core: how much the walks slow the simulation, drawn at full
+    speed (as every walk was before) and paced (as the app draws a walk that plays)."""
     import threading
     from concurrent.futures import ProcessPoolExecutor
 
@@ -385,10 +382,10 @@ def contention_figures(env: str) -> None:
             pool.submit(simulate, design, env).result()
             alone.append(time.perf_counter() - started)
         figures = {}
-        for name, lower in (("old (walk at the app's priority)", False), ("new (walk thread niced)", True)):
+        for name, paced in (("old (walks drawn at full speed)", False), ("new (paced)", True)):
             renderer = PreviewRenderer(glyphs=QUADRANT, graphics_protocol=False)
             stop = threading.Event()
-            drawer = threading.Thread(target=_draw_walks, args=(renderer, result, design, env, core, lower, stop))
+            drawer = threading.Thread(target=_draw_walks, args=(renderer, result, design, env, core, paced, stop))
             drawer.start()
             time.sleep(0.3)
             started = time.perf_counter()

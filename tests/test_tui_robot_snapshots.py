@@ -14,9 +14,8 @@ from __future__ import annotations
 import asyncio
 import functools
 import gc
-import os
-import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -26,14 +25,16 @@ from evorobogami import data_file
 from evorobogami.render.stills import preview_scene
 from evorobogami.sim.design import Design, load_design, neutral_design, set_allele
 from evorobogami.sim.morphology import build_morphology
+from evorobogami.sim.simulate import simulate
 from evorobogami.study.config import load_config
 from evorobogami.study.protocol import StudySession
 from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import (
     QUADRANT,
     TERMINAL_SUPERSAMPLE,
+    WALK_BURST_FRAMES,
     WALK_COLOUR_STEP,
-    WALK_NICENESS,
+    WALK_DRAW_FPS,
     PreviewRenderer,
     picture_pixels,
     to_glyph_grid,
@@ -262,15 +263,22 @@ async def test_the_walk_plays_from_its_first_frame_while_the_others_are_drawn(co
         renderer.close()
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a thread's own niceness is Linux's")
-def test_walks_are_drawn_at_a_lower_priority_than_the_app_and_its_simulations(renderer):
-    def niceness() -> int:
-        return os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+def test_after_its_first_second_a_walk_is_drawn_at_a_few_times_the_speed_it_plays(renderer):
+    # Paced, so a simulation started meanwhile finds the CPU free; unpaced (to rest on its last frame) at full speed.
+    design = neutral_design()
+    result = simulate(design, "ground", duration_s=6.0)
 
-    app_niceness = niceness()
-    walk_niceness = renderer._walk_executor.submit(niceness).result()
-    assert walk_niceness == min(19, app_niceness + WALK_NICENESS)
-    assert renderer._executor.submit(niceness).result() == app_niceness  # previews are not put behind
+    async def drawn_in(paced: bool) -> tuple[float, int]:
+        started = time.monotonic()
+        walk = await renderer.animation(result, design, "ground", width=25, height=17, paced=paced)
+        await walk.finished()
+        return time.monotonic() - started, walk.drawn
+
+    paced_s, frames = asyncio.run(drawn_in(True))
+    assert frames == 21
+    assert paced_s >= (frames - WALK_BURST_FRAMES) / WALK_DRAW_FPS
+    full_s, _ = asyncio.run(drawn_in(False))
+    assert full_s < paced_s
 
 
 # ---------------------------------------------------------------- the part being edited, clicks, turns, refits

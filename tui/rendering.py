@@ -16,8 +16,9 @@ drawn and plays while the rest are drawn, so the walk starts within tens of
 milliseconds of the fitness instead of after every frame. A walk's frames are
 drawn without supersampling and their colours rounded to multiples of
 ``WALK_COLOUR_STEP`` (cells then repeat colours and each style is made once,
-kept from walk to walk); the walk thread runs ``WALK_NICENESS`` lower, so a
-simulation gets the CPU first (``bench/bench_render.py --walk`` measures all
+kept from walk to walk); after its first second a walk is drawn at
+``WALK_DRAW_FPS``, three times as fast as it plays, so a simulation started
+meanwhile finds the CPU free (``bench/bench_render.py --walk`` measures all
 of it against the old path). Playing or replaying a walk only swaps prepared
 lines. Two cell encodings, measured against each other with
 ``bench/bench_render.py --glyphs``:
@@ -52,9 +53,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import gc
-import os
-import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -85,8 +85,13 @@ TERMINAL_SUPERSAMPLE = 3
 # (at most 4 of 255 off a channel), so cells repeat colours and their styles are made once, not once a cell.
 WALK_SUPERSAMPLE = 1
 WALK_COLOUR_STEP = 8
-# A walk's thread runs this much nicer than the app (and its simulations), as ``nice -n 10`` would.
-WALK_NICENESS = 10
+# A walk's first second is drawn at full speed; then its frames are drawn at most this many a second (three times
+# as fast as they play): the drawing takes a few per cent of a core at any moment, so a simulation started meanwhile
+# (this participant's, or another's on the same server) is not kept waiting for the CPU. (A lower thread priority
+# was tried: a thread that holds the GIL and is kept off the CPU stalls the app's event loop, 0.6 s with four
+# participants.)
+WALK_BURST_FRAMES = 10
+WALK_DRAW_FPS = 3 * ANIMATION_FPS
 # Styles kept for walks at most (about 200 bytes each); the cache starts afresh when full.
 MAX_CACHED_STYLES = 50_000
 # Pixels per cell assumed for a graphics protocol; textual-image scales to the cells.
@@ -481,13 +486,8 @@ class PreviewRenderer:
         self.glyphs = glyphs
         self.graphics_protocol = terminal_has_graphics_protocol() if graphics_protocol is None else graphics_protocol
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="render") if enabled else None
-        # Walks are drawn on a thread of their own at a lower priority: a simulation (this participant's next, or
-        # another's on the same server) gets the CPU first, and a preview is not queued behind a walk.
-        self._walk_executor = (
-            ThreadPoolExecutor(max_workers=1, thread_name_prefix="walk", initializer=lower_thread_priority)
-            if enabled
-            else None
-        )
+        # Walks are drawn on a thread of their own, paced (``WALK_DRAW_FPS``): a preview is not queued behind a walk.
+        self._walk_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="walk") if enabled else None
         if self._executor is not None:
             # The context and its shaders take about 0.5 s: make them while the participant reads the welcome.
             self._executor.submit(_warm_up)
@@ -523,11 +523,14 @@ class PreviewRenderer:
         height: int,
         view: View | None = None,
         colors16: bool = False,
+        paced: bool = True,
     ) -> TerminalWalk:
         """The walk of ``result`` as frames ``width`` x ``height`` cells (no frames when drawing is off).
 
         Returns as soon as the first frame is drawn; the others follow on the walk thread (``TerminalWalk.drawn``,
-        ``finished``). A failure before the first frame is raised; a later one stops the frames (``failure``).
+        ``finished``), after the first ``WALK_BURST_FRAMES`` at most ``WALK_DRAW_FPS`` a second when ``paced``
+        (a walk to play; one to rest on its last frame is drawn at full speed). A failure before the first frame
+        is raised; a later one stops the frames (``failure``).
         """
         from evorobogami import render
 
@@ -544,7 +547,7 @@ class PreviewRenderer:
             loop.call_soon_threadsafe(_settle, first, None)
 
         walk._done = self._walk_executor.submit(
-            self._draw_walk, walk, (width, height), view or View(), colors16, first_frame_drawn
+            self._draw_walk, walk, (width, height), view or View(), colors16, first_frame_drawn, paced
         )
         walk._done.add_done_callback(lambda done: loop.call_soon_threadsafe(_settle, first, done.exception()))
         try:
@@ -592,14 +595,23 @@ class PreviewRenderer:
         view: View,
         colors16: bool,
         first_frame_drawn: Callable[[], None],
+        paced: bool = True,
     ) -> None:
         """Draw ``walk``'s frames in order into ``walk.frames``, calling ``first_frame_drawn`` after the first;
-        stops early when the walk is cancelled. A failure after the first frame is kept in ``walk.failure``."""
+        stops early when the walk is cancelled. A failure after the first frame is kept in ``walk.failure``.
+
+        ``paced``: after ``WALK_BURST_FRAMES``, frame n is not drawn before ``(n - WALK_BURST_FRAMES) /
+        WALK_DRAW_FPS`` s from the start (a wait that holds neither the CPU nor the GIL).
+        """
+        started = time.monotonic()
         try:
             for picture in self.walk_pictures(walk, cells, view, colors16):
                 walk.frames.append(picture)
-                if len(walk.frames) == 1:
+                drawn = len(walk.frames)
+                if drawn == 1:
                     first_frame_drawn()
+                if paced and drawn >= WALK_BURST_FRAMES:
+                    walk._stop.wait(started + (drawn + 1 - WALK_BURST_FRAMES) / WALK_DRAW_FPS - time.monotonic())
                 if walk._stop.is_set():
                     return
         except Exception as exc:
@@ -679,15 +691,6 @@ def _frozen_in_batches(pictures: Iterator[Picture], batch: int = 16) -> Iterator
         if len(made) < size:
             return
         size = batch
-
-
-def lower_thread_priority() -> None:
-    """Lower the calling thread's CPU priority by ``WALK_NICENESS`` (Linux: a thread's own niceness), so the
-    processes at the default priority (simulations, the apps' event loops) get the CPU first."""
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError):
-            niceness = os.getpriority(os.PRIO_PROCESS, 0) + WALK_NICENESS
-            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), niceness)
 
 
 @contextlib.contextmanager

@@ -350,7 +350,8 @@ class RobotView(Vertical):
         self.show_render_problem("drawing the walk…")
         try:
             walk = await self.renderer.animation(
-                result, design, self.env_name, width=width, height=height, view=view, colors16=self.colors16
+                result, design, self.env_name, width=width, height=height, view=view, colors16=self.colors16,
+                paced=play,  # a walk that plays is drawn ahead of it; one to rest on is wanted whole now
             )
         except RenderError as exc:
             self.show_render_problem(f"(no animation: {exc})")
