@@ -162,7 +162,7 @@ class TerminalWalk:
 
     result: Result
     design: Design
-    env_name: str
+    env: str
     captions: tuple[str, ...]
     fitness_text: str = ""  # the recorded fitness in words, as the last frame's caption gives it
     fell_over: bool = False
@@ -495,14 +495,14 @@ class PreviewRenderer:
     async def preview(
         self,
         design: Design,
-        env_name: str,
+        env: str,
         *,
         width: int,
         height: int,
         view: View | None = None,
         colors16: bool = False,
     ) -> Picture | None:
-        """The design on ``env_name`` as a picture ``width`` x ``height`` cells (None when drawing is off).
+        """The design on ``env`` as a picture ``width`` x ``height`` cells (None when drawing is off).
 
         ``colors16``: for a terminal of 16 colours (``ANSI16_COLORS``).
         """
@@ -510,14 +510,14 @@ class PreviewRenderer:
             return None
         loop = asyncio.get_running_loop()
         return await loop.run_in_executor(
-            self._executor, self._draw_preview, design, env_name, (width, height), view or View(), colors16
+            self._executor, self._draw_preview, design, env, (width, height), view or View(), colors16
         )
 
     async def animation(
         self,
         result: Result,
         design: Design,
-        env_name: str,
+        env: str,
         *,
         width: int,
         height: int,
@@ -536,7 +536,7 @@ class PreviewRenderer:
 
         captions = tuple(caption.replace("\n", " · ") for caption in render.frame_captions(result, fps=ANIMATION_FPS))
         fell = not result.failed and render.fell_over(result)
-        walk = TerminalWalk(result, design, env_name, captions, render.recorded_fitness_text(result), fell)
+        walk = TerminalWalk(result, design, env, captions, render.recorded_fitness_text(result), fell)
         if self._walk_executor is None:
             walk.captions, walk.complete = (), True
             return walk
@@ -565,7 +565,7 @@ class PreviewRenderer:
     # ------------------------------------------------------------ on the render thread
 
     def _draw_preview(
-        self, design: Design, env_name: str, cells: tuple[int, int], view: View | None = None, colors16: bool = False
+        self, design: Design, env: str, cells: tuple[int, int], view: View | None = None, colors16: bool = False
     ) -> Picture:
         from evorobogami.render.stills import preview_scene
         from evorobogami.sim.morphology import build_morphology
@@ -573,7 +573,7 @@ class PreviewRenderer:
         view = view or View()
         morphology = build_morphology(design)
         highlight = view.parts(morphology)
-        options = {"env": env_name, "highlight": highlight, **view.camera()}
+        options = {"env": env, "highlight": highlight, **view.camera()}
         if self.graphics_protocol:
             width, height = _protocol_pixels(cells)
             scene = preview_scene(morphology, width=width, height=height, **options)
@@ -641,10 +641,10 @@ class PreviewRenderer:
 
         view = view or View()
         options = {"fps": ANIMATION_FPS, "caption": False, **view.walk_camera()}
-        result, design, env_name = walk.result, walk.design, walk.env_name
+        result, design, env = walk.result, walk.design, walk.env
         if self.graphics_protocol:
             width, height = _protocol_pixels(cells)
-            for image in render.iter_animation_frames(result, design, env_name, width=width, height=height, **options):
+            for image in render.iter_animation_frames(result, design, env, width=width, height=height, **options):
                 yield Picture(cells, image=_to_image(image))
             return
         width, height = picture_pixels(cells, self.glyphs)
@@ -655,7 +655,7 @@ class PreviewRenderer:
             morphology = build_morphology(design)
             grid = _glyph_grid_pixels(cells, self.glyphs)
             ids = render.iter_animation_frames(
-                result, design, env_name, width=width, height=height, supersample=1,
+                result, design, env, width=width, height=height, supersample=1,
                 draw=lambda scene: scene.render_part_ids(*grid), **options,
             )
             pictures = (
@@ -664,7 +664,7 @@ class PreviewRenderer:
             )
         else:
             images = render.iter_animation_frames(
-                result, design, env_name, width=width, height=height, supersample=supersample, **options
+                result, design, env, width=width, height=height, supersample=supersample, **options
             )
             pictures = (
                 Picture(cells, lines=terminal_lines(image, self.glyphs, styles, colour_step)) for image in images

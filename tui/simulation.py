@@ -38,8 +38,8 @@ def _load_terrains() -> None:
         build_terrain(load_environment(name))
 
 
-def _simulate_in_worker(design: Design, env_name: str, duration_s: float) -> Result:
-    return simulate(design, env_name, duration_s=duration_s, record_trajectory=True)
+def _simulate_in_worker(design: Design, env: str, duration_s: float) -> Result:
+    return simulate(design, env, duration_s=duration_s, record_trajectory=True)
 
 
 class SimulationRunner:
@@ -51,11 +51,11 @@ class SimulationRunner:
         self._executor.submit(_warm_up).result()  # fork server and worker up before the app takes the terminal
         self._executor.submit(_load_terrains)  # not waited for: the app starts meanwhile, a simulation queues behind it
 
-    async def simulate(self, design: Design, env_name: str, *, duration_s: float) -> Result:
+    async def simulate(self, design: Design, env: str, *, duration_s: float) -> Result:
         """Simulate in the worker; a crashed worker is replaced and reported as a StudyError."""
         loop = asyncio.get_running_loop()
         try:
-            return await loop.run_in_executor(self._executor, _simulate_in_worker, design, env_name, duration_s)
+            return await loop.run_in_executor(self._executor, _simulate_in_worker, design, env, duration_s)
         except BrokenProcessPool as exc:
             self._executor.shutdown(wait=False, cancel_futures=True)
             self._executor = start_worker_pool(1, preload=PRELOAD)

@@ -79,9 +79,9 @@ def test_a_robot_started_beyond_an_edge_falls_off_and_keeps_the_fitness_of_its_l
     assert math.isfinite(result.fitness) and result.fitness == fitness_of(result.dx, result.dy)
 
 
-def _push_sideways(env_name: str, force_n: float, seconds: float) -> float:
+def _push_sideways(env: str, force_n: float, seconds: float) -> float:
     """Body y after pushing the neutral robot towards -y for ``seconds``."""
-    walk = Walk(build_morphology(neutral_design()), load_environment(env_name), dt=0.005, sample_every=20)
+    walk = Walk(build_morphology(neutral_design()), load_environment(env), dt=0.005, sample_every=20)
     body = walk.robot.getBodyNode(0)
     for _ in range(round(seconds / 0.005)):
         walk.control()

@@ -35,7 +35,7 @@ from evorobogami.tui.terminal import PASTE_IDLE_LIMIT_S
 class BrokenRunner:
     """A simulation service with a bug in it: what an unexpected error inside the app looks like."""
 
-    async def simulate(self, design, env_name, *, duration_s):
+    async def simulate(self, design, env, *, duration_s):
         raise RuntimeError("an unexpected bug /secret/path/in/the/message")
 
 

@@ -204,7 +204,7 @@ def test_enlarge_the_window(snap_compare, config, runner, size):
 
 
 class BrokenRunner:
-    async def simulate(self, design, env_name, *, duration_s):
+    async def simulate(self, design, env, *, duration_s):
         raise RuntimeError("an unexpected bug")
 
 

@@ -141,7 +141,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
     def compose(self) -> ComposeResult:
         yield Header(icon="")
         yield Designer(
-            design=self.session.current_design, env_name=self.env, renderer=self.renderer,
+            design=self.session.current_design, env=self.env, renderer=self.renderer,
             next_label=self.next_label(), id="designer-body",
         )
         yield Footer(compact=True)

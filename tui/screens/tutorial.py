@@ -52,7 +52,7 @@ class TutorialScreen(ViewKeys, Screen[None]):
     def compose(self) -> ComposeResult:
         yield Header(icon="")
         yield Designer(
-            design=self.design, env_name=TUTORIAL_ENVIRONMENT, renderer=self.renderer,
+            design=self.design, env=TUTORIAL_ENVIRONMENT, renderer=self.renderer,
             next_label="Start practice", log_edits=False, id="designer-body",
         )
         yield TutorialGuide(self.pages, id="tutorial-guide")

@@ -37,7 +37,7 @@ DESIGN_LOG_DEBOUNCE_S = 0.5
 
 
 class Designer(Horizontal):
-    """Edit ``design`` on ``env_name``; ``next_label`` names the panel's move-on button."""
+    """Edit ``design`` on ``env``; ``next_label`` names the panel's move-on button."""
 
     # Out of the footer, which is full at 80 columns: the picture's frame names the keys (RobotView.TURN_HINT).
     BINDINGS: ClassVar[list[BindingType]] = [dataclasses.replace(binding, show=False) for binding in TURN_BINDINGS]
@@ -53,7 +53,7 @@ class Designer(Horizontal):
         self,
         *,
         design: Design,
-        env_name: str,
+        env: str,
         renderer: PreviewRenderer,
         next_label: str,
         log_edits: bool = True,
@@ -61,15 +61,15 @@ class Designer(Horizontal):
     ) -> None:
         super().__init__(id=id)
         self.design = design
-        self.env_name = env_name
+        self.env = env
         self.renderer = renderer
         self.next_label = next_label
         self.log_edits = log_edits
         self._log_timer: Timer | None = None
 
     def compose(self) -> ComposeResult:
-        yield EnvironmentPanel(self.env_name, next_label=self.next_label, id="environment-panel")
-        yield RobotView(self.renderer, self.env_name, id="robot-view")
+        yield EnvironmentPanel(self.env, next_label=self.next_label, id="environment-panel")
+        yield RobotView(self.renderer, self.env, id="robot-view")
         yield AlleleControls(self.design, id="allele-controls")
 
     def on_mount(self) -> None:

@@ -28,17 +28,17 @@ def fitness_text(result: ResultSummary) -> str:
 
 
 class EnvironmentPanel(Vertical):
-    def __init__(self, env_name: str, *, next_label: str, id: str | None = None) -> None:
+    def __init__(self, env: str, *, next_label: str, id: str | None = None) -> None:
         super().__init__(id=id)
-        self.env_name = env_name
+        self.env = env
         self.next_label = next_label
         self._shown: dict[str, str] = {}
 
     def compose(self) -> ComposeResult:
-        env = load_environment(self.env_name)
+        environment = load_environment(self.env)
         yield Static("Environment", classes="panel-heading")
-        yield Static(env.title, id="env-name")
-        yield Static(env.description, id="env-description")
+        yield Static(environment.title, id="env-name")
+        yield Static(environment.description, id="env-description")
         yield Static("", id="budget")
         yield Button("Simulate", id="simulate", variant="primary", compact=True)
         yield Static("", id="countdown").set_styles("display: none;")

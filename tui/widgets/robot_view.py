@@ -132,7 +132,7 @@ class _ProtocolPicture(Widget):
 
 
 class RobotView(Vertical):
-    """Shows ``design`` on ``env_name``; ``play`` shows a walk until the next design."""
+    """Shows ``design`` on ``env``; ``play`` shows a walk until the next design."""
 
     class PartClicked(Message):
         """The participant clicked ``part`` (a ``Morphology.parts_at`` path: 'legs[2]' or 'body') in the picture."""
@@ -142,11 +142,11 @@ class RobotView(Vertical):
             self.part = part
 
     def __init__(
-        self, renderer: PreviewRenderer, env_name: str, *, view: View | None = None, id: str | None = None
+        self, renderer: PreviewRenderer, env: str, *, view: View | None = None, id: str | None = None
     ) -> None:
         super().__init__(id=id)
         self.renderer = renderer
-        self.env_name = env_name
+        self.env = env
         self.view = view or View()
         self._design: Design | None = None
         self._debounce: Timer | None = None
@@ -274,7 +274,7 @@ class RobotView(Vertical):
         view = self.view
         try:
             picture = await self.renderer.preview(
-                design, self.env_name, width=width, height=height, view=view, colors16=self.colors16
+                design, self.env, width=width, height=height, view=view, colors16=self.colors16
             )
         except RenderError as exc:
             self.show_render_problem(f"(no picture: {exc})")
@@ -350,7 +350,7 @@ class RobotView(Vertical):
         self.show_render_problem("drawing the walk…")
         try:
             walk = await self.renderer.animation(
-                result, design, self.env_name, width=width, height=height, view=view, colors16=self.colors16,
+                result, design, self.env, width=width, height=height, view=view, colors16=self.colors16,
                 paced=play,  # a walk that plays is drawn ahead of it; one to rest on is wanted whole now
             )
         except RenderError as exc:
@@ -479,7 +479,7 @@ class RobotView(Vertical):
         if self._design is None:
             return
         full_view = RobotFullView(
-            self.renderer, self.env_name, design=self._design, walk=self._walk, view=self.view,
+            self.renderer, self.env, design=self._design, walk=self._walk, view=self.view,
             walk_label=self._walk_label,
         )
         # Back from the full view the robot is shown as it was turned there.
