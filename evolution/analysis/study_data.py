@@ -12,11 +12,11 @@ import numpy as np
 
 from evorobogami.evolution.errors import AnalysisError
 from evorobogami.sim.design import Design
+from evorobogami.sim.environments import TASK_ENVIRONMENTS
 
 if TYPE_CHECKING:
     from evorobogami.study.export import DatasetRecord
 
-ENV_ORDER = ("ground", "sine", "valley")
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ class StudyData:
     @property
     def environments(self) -> list[str]:
         names = {s.env for s in self.simulations} | set(self.unique)
-        return sorted(names, key=lambda e: (ENV_ORDER.index(e) if e in ENV_ORDER else 99, e))
+        return sorted(names, key=lambda e: (TASK_ENVIRONMENTS.index(e) if e in TASK_ENVIRONMENTS else 99, e))
 
     def of(self, env: str) -> list[HumanSimulation]:
         return [s for s in self.simulations if s.env == env]
