@@ -2,19 +2,29 @@
 # The installed product, not the checkout: build the wheel, install it with the
 # pinned constraints into a fresh venv outside the checkout, and from another
 # folder run simulate, render to PNG, replay of the demo script and a
-# 2-iteration evolve. Run by scripts/test.sh (CI); on its own after the set-up:
+# 2-iteration evolve. The wheel is built from a copy of the checkout's files
+# (those git tracks or would track), so nothing is written into the checkout
+# and scripts/test.sh (CI) can run this beside the tests. On its own after the
+# set-up:
 #   bash scripts/check-wheel.sh
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 PYTHON="${PYTHON:-python3}"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
+trap 'exit 143' TERM   # scripts/test.sh stops it this way when the tests fail first: the EXIT trap still cleans up
 
 step() { printf 'check-wheel: %s\n' "$*" >&2; }
 fail() { printf 'check-wheel: FAILED: %s\n' "$*" >&2; exit 1; }
 
 step "building the wheel"
-"$PYTHON" -m pip wheel --quiet --disable-pip-version-check --no-deps -w "$work/dist" "$ROOT" > "$work/build.log" 2>&1 ||
+# setuptools builds in the source tree (build/, *.egg-info): give it a copy. A file deleted but not yet
+# committed is still listed by git; tar skips it.
+mkdir "$work/src"
+git -C "$ROOT" ls-files -z --cached --others --exclude-standard |
+  tar -C "$ROOT" --null --ignore-failed-read -T - -cf - 2>/dev/null | tar -C "$work/src" -xf - ||
+  fail "copying the checkout's files"
+"$PYTHON" -m pip wheel --quiet --disable-pip-version-check --no-deps -w "$work/dist" "$work/src" > "$work/build.log" 2>&1 ||
   { tail -n 20 "$work/build.log" >&2; fail "pip wheel"; }
 wheel=("$work"/dist/evorobogami-*.whl)
 
@@ -65,14 +75,14 @@ step "render to PNG"
 evorobogami render neutral.json --env valley --out neutral.png || fail "render"
 "$work/venv/bin/python" -c 'from PIL import Image; assert Image.open("neutral.png").size[0] > 0' || fail "render wrote no PNG"
 step "replay of the demo script"
-printf 'simulation_duration_s = 2\nmin_seconds_between_simulations = 0\n' > short.toml
+printf 'simulation_duration_s = 0.5\nmin_seconds_between_simulations = 0\n' > short.toml
 evorobogami replay "$data/replays/demo.json" --config short.toml --data study-data --no-preview || fail "replay"
 test -s study-data/participants/demo/events.jsonl || fail "replay wrote no capture log"
 step "monitor --once --json"
 evorobogami monitor --data study-data --once --json > monitor.json || fail "monitor"
 "$work/venv/bin/python" -c 'import json; json.load(open("monitor.json"))' || fail "monitor printed no JSON"
 step "a 2-iteration evolve"
-evorobogami evolve --env ground --iterations 2 --batch 4 --duration 2 --seed 1 --workers 1 --out run --no-progress ||
+evorobogami evolve --env ground --iterations 2 --batch 4 --duration 1 --seed 1 --workers 1 --out run --no-progress ||
   fail "evolve"
 test -s run/metrics.csv || fail "evolve wrote no metrics"
 step "passed"

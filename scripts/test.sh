@@ -30,10 +30,30 @@ fi
 
 ruff check .
 bash scripts/docs.sh --strict   # a broken link, a missing page or an unmakeable reference fails here
+# With no arguments (as CI runs it): the installed wheel, from outside the checkout (scripts/check-wheel.sh),
+# beside the tests. It writes nothing into the checkout, and the tests leave a core idle about a sixth of the
+# time (waits on subprocesses, sshd, the browser), which it fills. Its output is printed once the tests end.
+wheel_pid=""
+if [ $# -eq 0 ]; then
+  wheel_log="$(mktemp)"
+  set -m   # job control for this one job: it gets its own process group, so that it can be ended as a whole
+  bash scripts/check-wheel.sh > "$wheel_log" 2>&1 &
+  wheel_pid=$!
+  set +m
+  # Tests failing first (set -e), ctrl+c or a TERM end the check and everything it started.
+  trap 'kill -TERM -- "-$wheel_pid" 2>/dev/null || true; wait "$wheel_pid" 2>/dev/null || true; rm -f "$wheel_log"' EXIT
+  trap 'exit 130' INT
+  trap 'exit 143' TERM
+  echo "check-wheel: started beside the tests; its output follows them" >&2
+fi
 # Two workers on 2 cores (pytest-xdist); --dist loadgroup keeps each xdist_group (the sshd tests, the browser
 # tests) on one worker, one test after another. `bash scripts/test.sh -m "not slow"` is the quick loop.
 python -m pytest -q -n auto --dist loadgroup "$@"
-# With no arguments (as CI runs it): the installed wheel, from outside the checkout.
-if [ $# -eq 0 ]; then
-  bash scripts/check-wheel.sh
+if [ -n "$wheel_pid" ]; then
+  wheel_status=0
+  wait "$wheel_pid" || wheel_status=$?
+  cat "$wheel_log" >&2
+  trap - EXIT
+  rm -f "$wheel_log"
+  exit "$wheel_status"
 fi
