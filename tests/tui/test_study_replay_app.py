@@ -38,8 +38,8 @@ def simulations(log: Path) -> list[tuple]:
 
 
 @pytest.mark.slow
-def test_a_replay_on_a_busy_machine_saves_what_a_quiet_run_saves(tmp_path: Path) -> None:
-    script = load_replay_script(DEMO_SCRIPT)
+def test_a_replay_on_a_busy_machine_saves_what_a_quiet_run_saves(tmp_path: Path, short_replay_script) -> None:
+    script = load_replay_script(short_replay_script("busy"))
     burners = [subprocess.Popen([sys.executable, "-c", BURN.format(limit=BURN_LIMIT_S)])
                for _ in range(os.cpu_count() or 2)]
     try:
@@ -54,9 +54,9 @@ def test_a_replay_on_a_busy_machine_saves_what_a_quiet_run_saves(tmp_path: Path)
     quiet = run_replay_headless(
         script, load_config(overrides={"data_dir": tmp_path / "quiet", "simulation_duration_s": SIM_SECONDS}))
     assert report.mismatches == [] and report.fitness == quiet.fitness
-    assert report.simulations == quiet.simulations == 10
-    busy_log = simulations(tmp_path / "busy" / "participants" / "demo" / "events.jsonl")
-    assert busy_log == simulations(tmp_path / "quiet" / "participants" / "demo" / "events.jsonl")
+    assert report.simulations == quiet.simulations == 4
+    busy_log = simulations(tmp_path / "busy" / "participants" / "busy" / "events.jsonl")
+    assert busy_log == simulations(tmp_path / "quiet" / "participants" / "busy" / "events.jsonl")
 
 
 @pytest.mark.slow

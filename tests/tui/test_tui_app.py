@@ -151,7 +151,7 @@ async def test_bad_ids_get_their_message_on_screen(tmp_path, runner, small_confi
     try:
         async with app.run_test(size=(80, 24)) as pilot:
             for bad, message in [("", "empty"), ("../etc", "'.'"), ("a b", "' '"), ("é1", "ASCII letters"),
-                                 ("P" * 300, "300 characters long (at most 64)")]:
+                                 ("P" * 65, "65 characters long (at most 64)")]:
                 await type_id(pilot, bad)
                 await pilot.click("#continue")
                 await pilot.pause()
@@ -531,16 +531,14 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_concurrent_replays_of_two_participants_keep_separate_whole_logs(tmp_path):
+def test_concurrent_replays_of_two_participants_keep_separate_whole_logs(tmp_path, short_replay_script):
     """Two `evorobogami replay` processes at once on one data folder, as two SSH participants would be."""
     import subprocess
     import sys
 
     config_file = tmp_path / "short.toml"
     config_file.write_text(f"simulation_duration_s = {SIM_SECONDS}\n")
-    second_script = tmp_path / "demo-b.json"
-    second_script.write_text(DEMO_SCRIPT.read_text().replace('"participant": "demo"', '"participant": "demo-b"'))
-    scripts = {"demo": DEMO_SCRIPT, "demo-b": second_script}
+    scripts = {name: short_replay_script(name) for name in ("p-a", "p-b")}
     processes = {
         name: subprocess.Popen(
             [sys.executable, "-m", "evorobogami.cli", "replay", str(script), "--data", str(tmp_path / "app"),
