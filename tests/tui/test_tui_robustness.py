@@ -63,6 +63,33 @@ async def test_an_unexpected_error_shows_a_short_message_and_logs_the_traceback(
     assert kinds[-1] == "session_close"  # the session was still closed properly
 
 
+class BrokenPictures(PreviewRenderer):
+    """Pictures with a bug in them: an unexpected error inside the robot view's drawing worker."""
+
+    def __init__(self) -> None:
+        super().__init__(enabled=True, graphics_protocol=False)
+
+    async def preview(self, design, env, **_drawing):
+        raise RuntimeError("a bug in the picture /secret/path")
+
+
+@pytest.mark.slow
+async def test_an_unexpected_error_while_drawing_takes_the_one_error_path(tmp_path, small_config):
+    config = small_config(tmp_path)
+    session = StudySession.open(config, "P22")
+    session.accept_consent()
+    session.finish_tutorial()
+    with SimulationRunner() as runner:
+        app = StudyApp(config, runner=runner, renderer=BrokenPictures(), session=session)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await wait_for_screen(pilot, ErrorScreen)  # the practice's first preview fails
+            assert str(app.screen.query_one("#error-text", Static).render()) == SOMETHING_WENT_WRONG
+            await pilot.press("q")
+    assert app.failed and app.return_code == 1
+    log = (tmp_path / ERRORS_LOG).read_text()
+    assert "RuntimeError: a bug in the picture" in log and "participant P22" in log and "_draw_preview" in log
+
+
 async def test_a_small_window_is_asked_to_grow_and_the_study_goes_on(tmp_path, small_config):
     config = small_config(tmp_path)
     with SimulationRunner() as runner:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Vertical
@@ -267,8 +268,11 @@ class RobotView(Vertical):
     def _request_preview(self) -> None:
         self._debounce = None
         if self._design is not None:
-            self.run_worker(self._draw_preview(self._design), group="preview", exclusive=True)
+            self._draw_preview(self._design)
 
+    # exit_on_error left True: a failure goes to the app's _handle_exception, its one error path (a widget's
+    # Worker.StateChanged does not bubble to StudyApp.on_worker_state_changed).
+    @work(group="preview", exclusive=True, description="draw the design's preview")
     async def _draw_preview(self, design: Design) -> None:
         width, height = self.picture_cells()
         view = self.view
@@ -322,7 +326,7 @@ class RobotView(Vertical):
         """
         self._walk_label = label
         self._stop_drawing()
-        self.run_worker(self._draw_walk(result, design), group="walk", exclusive=True)
+        self._draw_walk(result, design)
 
     def _stop_drawing(self) -> None:
         if self._drawing is not None:
@@ -341,8 +345,9 @@ class RobotView(Vertical):
         if self._walk is not None:
             walk = self._walk
             self._stop_drawing()
-            self.run_worker(self._draw_walk(walk.result, walk.design, play=False), group="walk", exclusive=True)
+            self._draw_walk(walk.result, walk.design, play=False)
 
+    @work(group="walk", exclusive=True, description="draw the walk and play it")  # errors: as the preview's
     async def _draw_walk(self, result: Result, design: Design, *, play: bool = True) -> None:
         """Draw the walk; play it from its first frame while the others are drawn (``play``), or show its last."""
         width, height = self.animation_size()
