@@ -42,15 +42,30 @@ class BrokenRunner:
 # ---------------------------------------------------------------- inside the app (Pilot)
 
 
+class BrokenPictures(PreviewRenderer):
+    """Pictures with a bug in them: an unexpected error inside the robot view's drawing worker."""
+
+    def __init__(self) -> None:
+        super().__init__(enabled=True, graphics_protocol=False)
+
+    async def preview(self, design, env, **_drawing):
+        raise RuntimeError("an unexpected bug /secret/path/in/the/picture")
+
+
 @pytest.mark.slow
-async def test_an_unexpected_error_shows_a_short_message_and_logs_the_traceback(tmp_path, small_config):
+@pytest.mark.parametrize("broken", ["simulation", "picture"])
+async def test_an_unexpected_error_shows_a_short_message_and_logs_the_traceback(tmp_path, small_config, broken):
+    """A bug in the app's simulation worker or in the robot view's drawing worker: the same one error path."""
     config = small_config(tmp_path)
     session = StudySession.open(config, "P20")
     session.accept_consent()
     session.finish_tutorial()
-    app = StudyApp(config, runner=BrokenRunner(), renderer=PreviewRenderer(enabled=False), session=session)
+    renderer = BrokenPictures() if broken == "picture" else PreviewRenderer(enabled=False)
+    app = StudyApp(config, runner=BrokenRunner(), renderer=renderer, session=session)
     async with app.run_test(size=(80, 24)) as pilot:
-        await pilot.press("s")
+        if broken == "simulation":
+            await pilot.press("s")
+        # else the practice's first preview fails
         await wait_for_screen(pilot, ErrorScreen)
         shown = str(app.screen.query_one("#error-text", Static).render())
         assert shown == SOMETHING_WENT_WRONG
@@ -59,35 +74,9 @@ async def test_an_unexpected_error_shows_a_short_message_and_logs_the_traceback(
     assert app.failed and app.return_code == 1
     log = (tmp_path / ERRORS_LOG).read_text()
     assert "Traceback" in log and "RuntimeError: an unexpected bug" in log and "participant P20" in log
+    assert ("_draw_preview" in log) == (broken == "picture")
     kinds = [e["event"] for e in read_events(session.log_path)[0]]
     assert kinds[-1] == "session_close"  # the session was still closed properly
-
-
-class BrokenPictures(PreviewRenderer):
-    """Pictures with a bug in them: an unexpected error inside the robot view's drawing worker."""
-
-    def __init__(self) -> None:
-        super().__init__(enabled=True, graphics_protocol=False)
-
-    async def preview(self, design, env, **_drawing):
-        raise RuntimeError("a bug in the picture /secret/path")
-
-
-@pytest.mark.slow
-async def test_an_unexpected_error_while_drawing_takes_the_one_error_path(tmp_path, small_config):
-    config = small_config(tmp_path)
-    session = StudySession.open(config, "P22")
-    session.accept_consent()
-    session.finish_tutorial()
-    with SimulationRunner() as runner:
-        app = StudyApp(config, runner=runner, renderer=BrokenPictures(), session=session)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await wait_for_screen(pilot, ErrorScreen)  # the practice's first preview fails
-            assert str(app.screen.query_one("#error-text", Static).render()) == SOMETHING_WENT_WRONG
-            await pilot.press("q")
-    assert app.failed and app.return_code == 1
-    log = (tmp_path / ERRORS_LOG).read_text()
-    assert "RuntimeError: a bug in the picture" in log and "participant P22" in log and "_draw_preview" in log
 
 
 async def test_a_small_window_is_asked_to_grow_and_the_study_goes_on(tmp_path, small_config):
