@@ -28,6 +28,7 @@ recorded, alive on this host with no ``session_close`` after it
 
 from __future__ import annotations
 
+import enum
 import math
 import os
 import socket
@@ -64,9 +65,20 @@ from evorobogami.study.registry import (
 
 PROC_LOCKS = Path("/proc/locks")
 
-# Stages as the monitor names them: the protocol's, with the two before its first, and a task environment named by
-# itself ("ground", ...) rather than "task".
-NOT_STARTED, CONSENT, TUTORIAL, FINISHED = "not started", "consent", Stage.TUTORIAL.value, Stage.FINISHED.value
+
+
+class MonitorStage(enum.StrEnum):
+    """Where a participant is, as the monitor tells it: the protocol's ``Stage`` from the tutorial on, with the two
+    steps before it (a session opened, consent not given yet). A task's environment is ``ParticipantStatus``'s
+    ``environment``; ``ParticipantStatus.stage_label`` names a task stage by it ("ground", ...), as the table does."""
+
+    NOT_STARTED = "not started"
+    CONSENT = "consent"
+    TUTORIAL = Stage.TUTORIAL.value
+    PRACTICE = Stage.PRACTICE.value
+    TASK = Stage.TASK.value
+    FINISHED = Stage.FINISHED.value
+
 
 ConnectionCheck = Literal["lock file pid + /proc/locks", "lock file pid", "/proc/locks", "session_start pid"]
 """How ``connected`` was decided, best first (see the module docstring)."""
@@ -91,13 +103,14 @@ class ParticipantStatus:
     fitness values (metres, None: none yet or failed) are for that
     environment; ``budget`` is None where it is unlimited (practice) or not
     known. ``stage_seconds`` counts from the event that began the stage.
+    In ``to_json`` (``monitor --json``) ``stage`` is ``stage_label``.
     """
 
     participant: str
     number: int | None
     environment_order: tuple[str, ...]
     synthetic: bool
-    stage: str
+    stage: MonitorStage
     environment: str | None
     simulations: int
     budget: int | None
@@ -113,8 +126,14 @@ class ParticipantStatus:
     failed_evaluations: int
     warnings: tuple[str, ...] = field(default_factory=tuple)
 
+    @property
+    def stage_label(self) -> str:
+        """The stage in a word: a task stage by its environment ("ground"), any other by its name ("tutorial")."""
+        return self.environment if self.stage is MonitorStage.TASK and self.environment else self.stage.value
+
     def to_json(self) -> dict[str, Any]:
         data = asdict(self)
+        data["stage"] = self.stage_label
         data["environment_order"] = list(self.environment_order)
         data["warnings"] = list(self.warnings)
         for key in ("last_fitness", "best_fitness", "stage_seconds"):
@@ -130,7 +149,7 @@ class _Progress:
     number: int | None = None
     order: tuple[str, ...] = ()
     synthetic: bool = False
-    stage: str = NOT_STARTED
+    stage: MonitorStage = MonitorStage.NOT_STARTED
     environment: str | None = None
     stage_started_at: str | None = None
     last_event_at: str | None = None
@@ -159,27 +178,27 @@ def _apply(progress: _Progress, event: Event) -> None:
             progress.order = event.environment_order
             progress.number = event.participant_number
             progress.synthetic = event.synthetic
-        if progress.stage == NOT_STARTED:
-            progress.stage, progress.stage_started_at = CONSENT, stamp
+        if progress.stage is MonitorStage.NOT_STARTED:
+            progress.stage, progress.stage_started_at = MonitorStage.CONSENT, stamp
         progress.session_pid, progress.session_host = event.pid, event.host
         progress.closed_after_start = False
     elif isinstance(event, SessionClose):
         progress.closed_after_start = True
     elif isinstance(event, Consent):
-        progress.stage, progress.stage_started_at = TUTORIAL, stamp
+        progress.stage, progress.stage_started_at = MonitorStage.TUTORIAL, stamp
     elif isinstance(event, PracticeStart):
-        progress.stage, progress.stage_started_at = PRACTICE_ENVIRONMENT, stamp
+        progress.stage, progress.stage_started_at = MonitorStage.PRACTICE, stamp
         progress.environment = PRACTICE_ENVIRONMENT
     elif isinstance(event, EnvironmentStart):
         progress.budgets[event.environment] = event.budget
-        progress.stage, progress.stage_started_at = event.environment, stamp
+        progress.stage, progress.stage_started_at = MonitorStage.TASK, stamp
         progress.environment = event.environment
     elif isinstance(event, SimulationRecord):
         if event.fitness is None or event.result.failed:
             progress.failed.append(f"{event.environment} v{event.version}")
         progress.fitness.setdefault(event.environment, []).append(event.fitness)
     elif isinstance(event, SessionEnd):
-        progress.stage, progress.stage_started_at = FINISHED, stamp
+        progress.stage, progress.stage_started_at = MonitorStage.FINISHED, stamp
 
 
 # ---------------------------------------------------------------- the lock, without taking it

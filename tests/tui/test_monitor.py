@@ -20,7 +20,7 @@ from evorobogami.sim.summary import ResultSummary
 from evorobogami.study import monitor as monitor_module
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.log import read_events, utc_now_iso
-from evorobogami.study.monitor import StudyMonitor, held_flocks
+from evorobogami.study.monitor import MonitorStage, StudyMonitor, held_flocks
 from evorobogami.study.protocol import StudySession
 from evorobogami.study.registry import events_path
 from evorobogami.study.replay import load_replay_script, run_replay_headless
@@ -111,13 +111,14 @@ def test_poll_matches_the_capture_logs(data_dir: Path) -> None:
         assert status.last_fitness == fitness[-1]
         assert status.best_fitness == max(f for f in fitness if f is not None)
     finished = statuses["synthetic-01"]
-    assert finished.stage == "finished" and finished.environment == finished.environment_order[-1]
+    assert finished.stage is MonitorStage.FINISHED and finished.environment == finished.environment_order[-1]
     assert (finished.simulations, finished.budget, finished.warnings) == (11, 11, ())
     middle = statuses["synthetic-03"]
-    assert middle.stage == middle.environment_order[1] and (middle.simulations, middle.budget) == (3, 11)
+    assert middle.stage is MonitorStage.TASK and middle.stage_label == middle.environment_order[1]
+    assert (middle.simulations, middle.budget) == (3, 11)
     damaged = statuses["synthetic-02"]
     assert len(damaged.warnings) == 1 and "truncated last line" in damaged.warnings[0]
-    assert damaged.stage == "finished"
+    assert damaged.stage is MonitorStage.FINISHED
 
 
 def test_connected_while_a_session_holds_the_lock_and_the_monitor_takes_none(data_dir: Path, monitor_config) -> None:

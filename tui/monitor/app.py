@@ -19,10 +19,7 @@ from textual.widgets import DataTable, Footer, Static
 
 from evorobogami.study.errors import StudyError
 from evorobogami.study.monitor import (
-    CONSENT,
-    FINISHED,
-    NOT_STARTED,
-    TUTORIAL,
+    MonitorStage,
     ParticipantStatus,
     StudyMonitor,
     disk_warning,
@@ -54,14 +51,14 @@ def order_initials(order: tuple[str, ...]) -> str:
 def row_cells(status: ParticipantStatus) -> dict[str, Text | str]:
     """The table's cells for one participant, keyed by column."""
     sims = str(status.simulations) if status.budget is None else f"{status.simulations}/{status.budget}"
-    if status.stage in (NOT_STARTED, CONSENT, TUTORIAL):
+    if status.stage in (MonitorStage.NOT_STARTED, MonitorStage.CONSENT, MonitorStage.TUTORIAL):
         sims = "-"
     name = status.participant + ("*" if status.synthetic else "")
     conn = Text("yes", style="bold green") if status.connected else Text("no", style="dim")
     warn = Text(f"{len(status.warnings)}", style="bold red") if status.warnings else Text("-", style="dim")
     return {
         "id": name, "number": "-" if status.number is None else str(status.number),
-        "order": order_initials(status.environment_order), "stage": status.stage, "sims": sims,
+        "order": order_initials(status.environment_order), "stage": status.stage_label, "sims": sims,
         "last": format_fitness(status.last_fitness), "best": format_fitness(status.best_fitness),
         "time": format_seconds(status.stage_seconds), "conn": conn, "warn": warn,
     }
@@ -146,7 +143,7 @@ class MonitorApp(App[None]):
                 table.add_row(*cells.values(), key=status.participant)
         self.statuses = {status.participant: status for status in statuses}
         connected = sum(status.connected for status in statuses)
-        finished = sum(status.stage == FINISHED for status in statuses)
+        finished = sum(status.stage is MonitorStage.FINISHED for status in statuses)
         warned = sum(bool(status.warnings) for status in statuses)
         clock = datetime.now().strftime("%H:%M:%S")
         unattributed = self.monitor.unattributed_errors
