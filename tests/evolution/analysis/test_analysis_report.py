@@ -102,6 +102,10 @@ duration_s = 0.5
 """
 
 
+# On one worker (pytest-xdist's --dist loadgroup): the campaign behind ``report`` is run once, not once a worker.
+pytestmark = pytest.mark.xdist_group("analysis-report")
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory, write_dataset, write_config):
     folder = tmp_path_factory.mktemp("campaign")
