@@ -66,7 +66,6 @@ from evorobogami.study.registry import (
 PROC_LOCKS = Path("/proc/locks")
 
 
-
 class MonitorStage(enum.StrEnum):
     """Where a participant is, as the monitor tells it: the protocol's ``Stage`` from the tutorial on, with the two
     steps before it (a session opened, consent not given yet). A task's environment is ``ParticipantStatus``'s
