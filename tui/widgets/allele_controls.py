@@ -196,12 +196,16 @@ class AlleleControls(VerticalScroll):
         if self._structure != old_structure:
             await self._rebuild_keeping_focus()
             return
+        # Every edit comes here: only the controls whose value differs are touched (each change restyles and
+        # lays out its row, and a design has 15-40 controls).
         for control in self.query("AlleleSelect, AlleleCheckbox, AlleleSlider"):
             value = get_allele(design, control.allele_path)  # type: ignore[attr-defined]
             if isinstance(control, AlleleSlider):
-                control.value = scale_to_slider(value)
+                position = scale_to_slider(value)
+                if control.value != position:
+                    control.value = position
                 self._show_scale_value(control.allele_path, value)
-            else:
+            elif control.value != value:  # type: ignore[attr-defined]
                 control.value = value  # type: ignore[attr-defined]
 
     async def _rebuild_keeping_focus(self) -> None:
@@ -220,8 +224,10 @@ class AlleleControls(VerticalScroll):
                 matches.first().focus()
 
     def _show_scale_value(self, path: str, value: float) -> None:
+        text = f"{value:.2f}"
         for label in self.query(f"#{allele_widget_id(path)}-value").results(Label):
-            label.update(f"{value:.2f}")
+            if label.content != text:  # an update lays the screen out again, even with the same text
+                label.update(text)
 
     # ------------------------------------------------------------ showing focus
 
