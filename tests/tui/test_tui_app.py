@@ -466,7 +466,7 @@ async def test_replay_of_demo_writes_what_the_headless_driver_writes(tmp_path, r
 
 
 @pytest.mark.slow
-def test_replay_killed_mid_environment_resumes_with_nothing_lost(tmp_path):
+def test_replay_killed_mid_environment_resumes_with_nothing_lost(tmp_path, short_replay_script):
     """kill -9 the replay app between two simulations, run it again: the log ends as one uninterrupted run's."""
     import os
     import signal
@@ -476,27 +476,28 @@ def test_replay_killed_mid_environment_resumes_with_nothing_lost(tmp_path):
 
     config_file = tmp_path / "short.toml"
     config_file.write_text(f"simulation_duration_s = {SIM_SECONDS}\n")
-    command = [sys.executable, "-m", "evorobogami.cli", "replay", str(DEMO_SCRIPT), "--data", str(tmp_path / "app"),
+    script = short_replay_script("killed")  # 1 simulation in the practice, then 3 in Ground
+    command = [sys.executable, "-m", "evorobogami.cli", "replay", str(script), "--data", str(tmp_path / "app"),
                "--config", str(config_file), "--no-preview"]
-    log = tmp_path / "app" / "participants" / "demo" / "events.jsonl"
+    log = tmp_path / "app" / "participants" / "killed" / "events.jsonl"
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
-            if log.exists() and log.read_text().count('"event": "simulation"') >= 5:  # mid second environment
+            if log.exists() and log.read_text().count('"event": "simulation"') >= 2:  # Ground's first saved
                 break
             time.sleep(0.05)
         os.kill(process.pid, signal.SIGKILL)
     finally:
         process.wait()
     kinds = [e["event"] for e in read_events(log)[0]]
-    assert "session_end" not in kinds and kinds.count("simulation") >= 5
+    assert "session_end" not in kinds and kinds.count("simulation") in (2, 3)  # mid-Ground
     done = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert "resumed" in done.stdout
 
     headless = tmp_path / "headless"
-    run_replay_headless(load_replay_script(DEMO_SCRIPT),
+    run_replay_headless(load_replay_script(script),
                         load_config(overrides={"data_dir": headless, "simulation_duration_s": SIM_SECONDS}))
 
     def simulations(path: Path) -> list[tuple]:
@@ -504,7 +505,7 @@ def test_replay_killed_mid_environment_resumes_with_nothing_lost(tmp_path):
         return [(e["environment"], e["version"], e["genome"], e["result"]["fitness"])
                 for e in events if e["event"] == "simulation"]
 
-    assert simulations(log) == simulations(headless / "participants" / "demo" / "events.jsonl")
+    assert simulations(log) == simulations(headless / "participants" / "killed" / "events.jsonl")
 
 
 # ---------------------------------------------------------------- CLI
