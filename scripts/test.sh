@@ -1,10 +1,31 @@
 #!/usr/bin/env bash
 # The whole test suite (ruff, the documentation site built with --strict, then pytest), after the same set-up
-# as the main job; with no arguments (as CI runs it) it then checks the installed wheel from outside the checkout
-# (scripts/check-wheel.sh).
+# as the main job; with no arguments (as CI runs it) it also checks the installed wheel from outside the checkout
+# (scripts/check-wheel.sh), beside the rest.
 set -euo pipefail
-source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
+EVOROBOGAMI_BOOTSTRAP=steps source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
 cd "$ROOT"
+bootstrap_system
+
+# With no arguments (as CI runs it): the installed wheel, from outside the checkout (scripts/check-wheel.sh),
+# beside the rest. It needs only the system Python and OSMesa (checked just above), and writes nothing into the
+# checkout: it makes its own venv while .venv is made, then runs the installed CLI while the tests run (they
+# leave a core idle about a sixth of the time: waits on subprocesses, sshd, the browser). Its output is printed
+# once the tests end.
+wheel_pid=""
+if [ $# -eq 0 ]; then
+  wheel_log="$(mktemp)"
+  set -m   # job control for this one job: it gets its own process group, so that it can be ended as a whole
+  bash scripts/check-wheel.sh > "$wheel_log" 2>&1 &
+  wheel_pid=$!
+  set +m
+  # A failure first (set -e), ctrl+c or a TERM end the check and everything it started.
+  trap 'kill -TERM -- "-$wheel_pid" 2>/dev/null || true; wait "$wheel_pid" 2>/dev/null || true; rm -f "$wheel_log"' EXIT
+  trap 'exit 130' INT
+  trap 'exit 143' TERM
+  echo "check-wheel: started beside the set-up and the tests; its output follows them" >&2
+fi
+bootstrap_venv
 
 # System packages only the tests use: openssh-server (tests/e2e/test_ssh.py runs a real sshd on loopback), tmux
 # (the pty that test reads the screen from), acl (scripts/setup-ssh-study.sh grants read access with it) and
@@ -30,22 +51,6 @@ fi
 
 ruff check .
 bash scripts/docs.sh --strict   # a broken link, a missing page or an unmakeable reference fails here
-# With no arguments (as CI runs it): the installed wheel, from outside the checkout (scripts/check-wheel.sh),
-# beside the tests. It writes nothing into the checkout, and the tests leave a core idle about a sixth of the
-# time (waits on subprocesses, sshd, the browser), which it fills. Its output is printed once the tests end.
-wheel_pid=""
-if [ $# -eq 0 ]; then
-  wheel_log="$(mktemp)"
-  set -m   # job control for this one job: it gets its own process group, so that it can be ended as a whole
-  bash scripts/check-wheel.sh > "$wheel_log" 2>&1 &
-  wheel_pid=$!
-  set +m
-  # Tests failing first (set -e), ctrl+c or a TERM end the check and everything it started.
-  trap 'kill -TERM -- "-$wheel_pid" 2>/dev/null || true; wait "$wheel_pid" 2>/dev/null || true; rm -f "$wheel_log"' EXIT
-  trap 'exit 130' INT
-  trap 'exit 143' TERM
-  echo "check-wheel: started beside the tests; its output follows them" >&2
-fi
 # Two workers on 2 cores (pytest-xdist); --dist loadgroup keeps each xdist_group (the sshd tests, the browser
 # tests) on one worker, one test after another. `bash scripts/test.sh -m "not slow"` is the quick loop.
 python -m pytest -q -n auto --dist loadgroup "$@"
