@@ -36,7 +36,7 @@ def small_config(study_config: Callable[..., StudyConfig]) -> Callable[..., Stud
 def short_replay_script(tmp_path) -> Callable[[str], Path]:
     """``short_replay_script(participant)``: a replay script file with every step type (set, load, simulate) in 4
     simulations, the practice's and three in Ground; the other environments are left at once. For the tests whose
-    property does not need the demo's 10 simulations (a busy machine, two participants at once)."""
+    property does not need the demo's 10 simulations (a busy machine, two participants at once, kill -9)."""
 
     def write(participant: str) -> Path:
         path = tmp_path / f"short-{participant}.json"
