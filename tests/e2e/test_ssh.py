@@ -34,6 +34,7 @@ import shlex
 import shutil
 import socket
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -93,6 +94,7 @@ class Study:
     data: Path
     config: Path
     key: Path
+    install: Path
     block: Path
     keys_file: Path
     options: list[str]  # the set-up's options, without the keys
@@ -126,6 +128,30 @@ def plant_live_study(live: Path) -> None:
     for path in [srv / "study-data", *(srv / "study-data").rglob("*")]:
         os.chown(path, daemon.pw_uid, daemon.pw_gid)
     (srv / "study-data").chmod(0o700)
+
+
+# pyproject.toml's package-dir: where each installed package's files are in the checkout.
+PACKAGES = {"evorobogami": "evorobogami", "evorobogami/sim": "sim", "evorobogami/render": "render",
+            "evorobogami/study": "study", "evorobogami/tui": "tui", "evorobogami/evolution": "evolution",
+            "evorobogami/data": "data"}
+
+
+def plain_install(venv: Path) -> Path:
+    """A plain (not editable) install, as the docs' first step makes, without pip or the network: a venv whose
+    site-packages holds a copy of the project and reads the dependencies from .venv's. Run from the checkout,
+    its Python finds the checkout's own evorobogami/ folder first unless it runs isolated."""
+    subprocess.run([str(INSTALL / "bin" / "python"), "-m", "venv", "--without-pip", str(venv)], check=True)
+    version = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    site = venv / "lib" / version / "site-packages"
+    for target, source in PACKAGES.items():
+        shutil.copytree(ROOT / source, site / target, ignore=shutil.ignore_patterns("__pycache__"),
+                        dirs_exist_ok=True)
+    (site / "evorobogami-dependencies.pth").write_text(f"{INSTALL / 'lib' / version / 'site-packages'}\n")
+    app = venv / "bin" / "evorobogami"
+    app.write_text(f"#!{venv}/bin/python\nimport sys\nfrom evorobogami.cli import main\n"  # as pip writes it
+                   "if __name__ == '__main__':\n    sys.exit(main())\n")
+    app.chmod(0o755)
+    return venv
 
 
 def account_exists(name: str) -> bool:
@@ -209,7 +235,7 @@ def setup_script(server: Server, *args: str, sudo_user: str | None = None) -> su
     return done
 
 
-def set_up(server: Server, name: str, *keys: str, data: Path | None = None) -> Study:
+def set_up(server: Server, name: str, *keys: str, data: Path | None = None, install: Path = INSTALL) -> Study:
     account = server.prefix + name
     study_dir = server.work / name
     study_dir.mkdir(exist_ok=True)
@@ -217,7 +243,7 @@ def set_up(server: Server, name: str, *keys: str, data: Path | None = None) -> S
     config.write_text(STUDY_CONFIG)  # kept as it is by the script, which only fixes its owner and mode
     data = data or study_dir / "data"
     block = server.blocks / f"{account}.conf"
-    options = ["--account", account, "--install", str(INSTALL), "--data", str(data), "--config", str(config),
+    options = ["--account", account, "--install", str(install), "--data", str(data), "--config", str(config),
                "--sshd-config", str(block), *server_options(server)]
     reloads = server.reloads()
     server.made.append(account)
@@ -227,14 +253,14 @@ def set_up(server: Server, name: str, *keys: str, data: Path | None = None) -> S
     wait_until(lambda: server.reloads() > reloads, 10, "sshd to get the SIGHUP")
     wait_for_sshd(server)
     return Study(account=account, data=data, config=config, key=Path(keys[-1].split("=")[-1]).with_suffix(""),
-                 block=block, keys_file=server.keys / account, options=options)
+                 install=install, block=block, keys_file=server.keys / account, options=options)
 
 
 @pytest.fixture(scope="module")
 def shared(server: Server) -> Study:
-    """An account with one shared key (the app asks for the ID), set up once for the module."""
+    """An account with one shared key (the app asks for the ID) and a plain install, set up once for the module."""
     key = new_key(server.work / "shared_key", "lab-laptop")
-    return set_up(server, "s", "--key", f"{key}.pub")
+    return set_up(server, "s", "--key", f"{key}.pub", install=plain_install(server.work / "install"))
 
 
 def ssh(server: Server, account: str, key: Path, *command: str, tty: bool = False,
@@ -263,7 +289,7 @@ def state_of(*paths: Path) -> list[tuple[bytes, int, int]]:
 
 def test_set_up_writes_a_checked_block_and_keys_only_root_can_change(server: Server, shared: Study) -> None:
     block = shared.block.read_text()
-    command = f"{INSTALL}/bin/evorobogami study --config {shared.config} --data {shared.data}"
+    command = f"{shared.install}/bin/evorobogami study --config {shared.config} --data {shared.data}"
     assert block.splitlines()[2:] == [
         f"Match User {shared.account}",
         f"    ForceCommand {command}",
