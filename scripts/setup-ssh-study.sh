@@ -12,6 +12,7 @@
 # EVOROBOGAMI_SETUP_ROOT=DIR (the tests set it): every default path is taken under DIR instead of /, and
 # --account must be given, so that an option left out can never reach a live study.
 set -euo pipefail
+umask 022  # the folders it makes (mkdir -p) writable by root alone, whatever the caller's umask
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 ARGS=("$@")

@@ -428,16 +428,16 @@ def test_participant_logs_in_over_ssh_and_simulates(server: Server, shared: Stud
 
 
 def test_a_rerun_changes_nothing_and_adds_keys(server: Server, shared: Study) -> None:
-    before = [shared.block.read_bytes(), shared.keys_file.read_bytes()]
-    again = setup_script(server, *shared.options, "--key", f"{shared.key}.pub")
-    assert again.returncode == 0, again.stderr
+    before, reloads = [shared.block.read_bytes(), shared.keys_file.read_bytes()], server.reloads()
+    again = setup_script(server, *shared.options, "--key", f"{shared.key}.pub", "--no-reload")
+    assert again.returncode == 0 and "not reloaded (--no-reload)" in again.stderr, again.stderr
     assert [shared.block.read_bytes(), shared.keys_file.read_bytes()] == before
     second = new_key(server.work / "second_key", "second-laptop")
-    added = setup_script(server, *shared.options, "--key", f"{second}.pub", "--key", f"{shared.key}.pub")
+    added = setup_script(server, "--key", f"{second}.pub", *shared.options)
     assert added.returncode == 0, added.stderr
-    lines = shared.keys_file.read_text().splitlines()
+    assert server.reloads() == reloads + 1  # the second run's reload only
     second_line = f"restrict,pty {second.with_suffix('.pub').read_text().strip()}"
-    assert sorted(lines) == sorted([before[1].decode().strip(), second_line])
+    assert shared.keys_file.read_text().splitlines() == [before[1].decode().strip(), second_line]  # kept, added
     assert shared.block.read_bytes() == before[0]
     wait_for_sshd(server)
     login_gets_only_the_app(server, shared, second)
@@ -473,9 +473,13 @@ def test_a_failed_rerun_keeps_the_block_and_keys_and_never_opens_a_shell(server:
             assert refused in failing_rerun(server, shared)
         finally:
             shadow.unlink()
+    include, rest = server.main.read_text().split("\n", 1)
     elsewhere = server.work / "sshd_config_without_include"
-    elsewhere.write_text(server.main.read_text().split("\n", 1)[1])
+    elsewhere.write_text(rest)
     assert "has no Include that reads" in failing_rerun(server, shared, "--sshd-main", str(elsewhere))
+    not_for_the_account = server.work / "sshd_config_include_for_another"  # the block read for another user only
+    not_for_the_account.write_text(f"{rest}Match User {server.prefix}-nobody\n    {include}\n")
+    assert "forcecommand" in failing_rerun(server, shared, "--sshd-main", str(not_for_the_account))
     login_gets_only_the_app(server, shared)
 
 
