@@ -526,7 +526,11 @@ def test_participant_keys_fix_the_id_and_remove_keeps_a_data_folder_it_did_not_m
     data.mkdir(parents=True)
     (data / "notes.txt").write_text("made before the set-up\n")
     key = new_key(server.work / "p07_key", "p07")
+    # The block as the script's earlier versions printed it (piped into the file): replaced, not refused.
+    (server.blocks / f"{server.prefix}p.conf").write_text(f"Match User {server.prefix}p\n    ForceCommand true\n")
     study = set_up(server, "p", "--participant-key", f"P07={key}.pub", data=data)
+    header = study.block.read_text().splitlines()[0]
+    assert header == f"# Written by scripts/setup-ssh-study.sh for the account {study.account}"
     assert "ForceCommand" not in study.block.read_text()
     command = f"{INSTALL}/bin/evorobogami study --config {study.config} --data {data}"
     assert study.keys_file.read_text() == \
