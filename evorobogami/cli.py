@@ -25,6 +25,7 @@ from evorobogami.errors import EvorobogamiError
 COMMAND_MODULES = (
     "evorobogami.tui.cli",
     "evorobogami.study.cli",
+    "evorobogami.study.links_cli",
     "evorobogami.sim.cli",
     "evorobogami.render.cli",
     "evorobogami.evolution.cli",

@@ -20,6 +20,9 @@ from evorobogami.study.errors import ConfigError
 
 DEFAULT_CONFIG_PATH = data_file("study.toml")
 ORDER_MODES = ("random", "latin_square")
+# Where `evorobogami serve` takes the participant ID from (the SSH app always asks, or takes --participant).
+PARTICIPANT_ID_SOURCES = ("typed", "signed_link", "url_parameter")
+MAX_PARTICIPANTS_AT_ONCE = 1000
 MAX_CONFIG_FILE_BYTES = MIB  # a config is a few KB (the consent text included); refuse more before reading it
 # The ranges a study can sensibly use (docs/study/config.md states them): wide enough for any
 # real study, narrow enough that a typo (an extra zero, 1e308) is refused instead of logged as the plan.
@@ -44,6 +47,12 @@ class StudyConfig:
     simulation_duration_s: float
     seed: int
     data_dir: Path
+    # The online study (`evorobogami serve`, docs/study/online.md).
+    participant_id_from: str
+    participant_url_parameter: str
+    completion_code: str
+    completion_url: str
+    max_participants_at_once: int
 
     def to_json(self) -> dict[str, Any]:
         """JSON-ready values (for the capture log)."""
@@ -171,6 +180,39 @@ def _data_dir(value: Any) -> Path:
     return Path(value)
 
 
+def _participant_id_from(value: Any) -> str:
+    if value not in PARTICIPANT_ID_SOURCES:
+        raise _BadValueError(f"must be one of {', '.join(PARTICIPANT_ID_SOURCES)}, got {_show(value)}")
+    return value
+
+
+def _url_parameter(value: Any) -> str:
+    text = _text(value)
+    if not 1 <= len(text) <= 64 or not all(ch.isascii() and (ch.isalnum() or ch in "-_") for ch in text):
+        raise _BadValueError(f"must be a URL parameter name (1-64 ASCII letters, digits, - and _), got {_show(value)}")
+    return text
+
+
+def _completion_code(value: Any) -> str:
+    text = _text(value).strip()
+    if len(text) > 64 or not text.isprintable():
+        raise _BadValueError(f"must be a code on one line (at most 64 characters; empty: none), got {_show(value)}")
+    return text
+
+
+def _completion_url(value: Any) -> str:
+    from urllib.parse import urlsplit
+
+    text = _text(value).strip()
+    if not text:
+        return text
+    parts = urlsplit(text)
+    if parts.scheme not in ("https", "http") or not parts.netloc or len(text) > 2000 or not text.isprintable() \
+            or " " in text:
+        raise _BadValueError(f"must be an http:// or https:// address (empty: none), got {_show(value)}")
+    return text
+
+
 _PARSERS: dict[str, Callable[[Any], Any]] = {
     "consent_text": _consent,
     "consent_version": _consent_version,
@@ -183,4 +225,9 @@ _PARSERS: dict[str, Callable[[Any], Any]] = {
     "simulation_duration_s": _number(0.0, MAX_SIMULATION_DURATION_S, low_open=True),
     "seed": _integer(0, MAX_SEED),
     "data_dir": _data_dir,
+    "participant_id_from": _participant_id_from,
+    "participant_url_parameter": _url_parameter,
+    "completion_code": _completion_code,
+    "completion_url": _completion_url,
+    "max_participants_at_once": _integer(1, MAX_PARTICIPANTS_AT_ONCE),
 }

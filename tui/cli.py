@@ -27,16 +27,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     serve = subparsers.add_parser(
         "serve",
-        help="serve the study app to browsers (textual-serve; one app process per browser tab)",
-        description="Serve the study app over HTTP with textual-serve. It has no login: keep it on localhost "
-        "behind an SSH tunnel or an authenticating TLS reverse proxy (then give --public-url).",
+        help="serve the study app to browsers (textual-serve; one app process per participant in the study)",
+        description="Serve the study app over HTTP with textual-serve: participant IDs from study links or typed "
+        "(the config's participant_id_from), a waiting room past max_participants_at_once, a completion code. "
+        "Put it behind a TLS reverse proxy on the internet (docs/study/online.md), then give --public-url.",
     )
     serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default: 127.0.0.1; "
                        "another than loopback needs --public)")
     serve.add_argument("--port", type=int, default=8000, help="port, 1-65535, or 0 for a free one (default: 8000)")
     serve.add_argument("--public", action="store_true",
                        help="allow a --host that is not loopback: anyone who can reach the port can take part")
-    serve.add_argument("--public-url", metavar="URL", help="the address browsers use, when behind a proxy")
+    serve.add_argument("--public-url", metavar="URL", help="the address browsers open, e.g. the proxy's https://...; "
+                       "needed with --public")
     serve.add_argument("--config", metavar="FILE", help="study config TOML (default: the embedded data/study.toml)")
     serve.add_argument("--data", metavar="DIR", help="data folder (default: the config's data_dir)")
     serve.add_argument("--no-preview", action="store_true", help="draw no robot pictures (text summary only)")
@@ -164,35 +166,9 @@ def _run_app(config, args: argparse.Namespace, session):  # type: ignore[no-unty
 
 
 def run_serve(args: argparse.Namespace) -> int:
-    import shlex
+    from evorobogami.tui.serve import run_serve as serve
 
-    from evorobogami.study.errors import StudyError
-    from evorobogami.tui.app import STUDY_TITLE
-    from evorobogami.tui.serve import is_loopback, study_server
-
-    if not 0 <= args.port <= MAX_PORT:
-        raise StudyError(f"--port must be in [0, {MAX_PORT}] (0: a free port), got {args.port}")
-    loopback = is_loopback(args.host)
-    if not loopback and not args.public:
-        raise StudyError(f"--host {args.host} is not a loopback address and the study has no login; keep it on "
-                         "127.0.0.1 behind an SSH tunnel or a proxy, or pass --public to let anyone who can reach "
-                         "the port take part")
-    config = _load_config(args)  # a bad config is one line here, not in every browser tab
-    if config.data_dir.exists() and not config.data_dir.is_dir():
-        raise StudyError(f"--data {config.data_dir} is not a folder")
-    command = [sys.executable, "-m", "evorobogami.cli", "study", "--data", str(config.data_dir.resolve())]
-    if args.config:
-        command += ["--config", str(Path(args.config).resolve())]
-    if args.no_preview:
-        command.append("--no-preview")
-    server = study_server(shlex.join(command), host=args.host, port=args.port, title=STUDY_TITLE,
-                          public_url=args.public_url)
-    if not loopback:
-        print(f"warning: serving on {args.host}:{server.port} with --public: anyone who can reach this port can "
-              "take part in the study (there is no login)", file=sys.stderr, flush=True)
-    print(f"serve: listening on {args.host}:{server.port}; browsers open {server.public_url}", flush=True)
-    server.serve()
-    return 0
+    return serve(args)
 
 
 def run_replay(args: argparse.Namespace) -> int:

@@ -203,6 +203,10 @@ def _allowed(parser: Callable[..., Any]) -> str:
         "_order_mode": "one of " + ", ".join(f'`"{mode}"`' for mode in config.ORDER_MODES),
         "_environments": "a non-empty list of distinct names from " + ", ".join(f"`{e}`" for e in TASK_ENVIRONMENTS),
         "_data_dir": "a non-empty path",
+        "_participant_id_from": "one of " + ", ".join(f'`"{mode}"`' for mode in config.PARTICIPANT_ID_SOURCES),
+        "_url_parameter": "1-64 ASCII letters, digits, `-` and `_`",
+        "_completion_code": "text on one line, at most 64 characters (empty: none)",
+        "_completion_url": "an `http://` or `https://` address (empty: none)",
     }
     if name not in named:
         raise GeneratorError(f"study config parser {parser.__qualname__} is not described in docs/hooks/reference.py")
