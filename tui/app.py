@@ -56,7 +56,7 @@ from evorobogami.tui.screens.notices import MIN_COLUMNS, MIN_ROWS, EnlargeScreen
 from evorobogami.tui.screens.practice import PracticeScreen
 from evorobogami.tui.screens.task import TaskScreen
 from evorobogami.tui.screens.tutorial import TutorialScreen
-from evorobogami.tui.screens.welcome import WelcomeScreen
+from evorobogami.tui.screens.welcome import WelcomeScreen, participant_message
 from evorobogami.tui.simulation import SimulationRunner
 from evorobogami.tui.widgets.designer import Designer
 from evorobogami.tui.widgets.tutorial_guide import guide_pages
@@ -210,7 +210,7 @@ class StudyApp(App[None]):
             self._ask_to_take_over(exc, event.participant_id)
             return
         except StudyError as exc:
-            self._welcome_error(str(exc))
+            self._welcome_error(participant_message(exc, event.participant_id))
             return
         self._session_opened()
 

@@ -5,7 +5,9 @@ entered; Enter (or Continue) on a valid ID posts ``ParticipantEntered`` and
 the app opens the session at once, so a lock held by another connection or
 a finished study is reported here, before the consent text (a new
 participant's session writes nothing until they consent). The app shows
-any problem with ``show_error``.
+any problem with ``show_error``, worded by ``participant_message`` (a finished
+participant is told so without the data folder's path). Nothing exists yet on
+this screen, so it offers no "Save & quit" (ctrl+q still quits).
 """
 
 from __future__ import annotations
@@ -14,13 +16,21 @@ from textual import on
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.screen import Screen
-from textual.widgets import Button, Footer, Header, Input, Label, Static
+from textual.widgets import Button, Header, Input, Label, Static
 
-from evorobogami.study.errors import StudyError
+from evorobogami.study.errors import StudyCompleteError, StudyError
 from evorobogami.study.participant import validate_participant_id
 from evorobogami.tui.messages import ParticipantEntered
 
 ID_HINT = "ASCII letters, digits, - and _; e.g. P07"
+
+
+def participant_message(error: StudyError, participant_id: str) -> str:
+    """What the welcome screen says about ``error``: a finished participant without the data folder's path."""
+    if isinstance(error, StudyCompleteError):
+        return (f"The study is already complete for {participant_id}: thank you! A finished participant cannot "
+                "take part again.")
+    return str(error)
 
 
 class WelcomeScreen(Screen[None]):
@@ -35,7 +45,6 @@ class WelcomeScreen(Screen[None]):
                 yield Input(placeholder=ID_HINT, id="participant-id", compact=True)
             yield Static("", id="participant-error")
             yield Button("Continue", id="continue", variant="primary", compact=True)
-        yield Footer(compact=True)
 
     def on_mount(self) -> None:
         self.title = self.app.title
