@@ -483,7 +483,7 @@ class StudyServer(Server):
 
     async def _show_queue(self, seat: Seat) -> None:
         assert self.room is not None
-        while not seat.websocket.closed:
+        while not seat.websocket.closed and seat in self.room.queue:
             place = self.room.place(seat)
             lines = [self.title, "",
                      f"The study is full at the moment: you are number {place} in the queue.",
