@@ -43,6 +43,7 @@ nav:
       - Set up and run: study/running.md
       - What a participant sees: study/participant.md
       - Study config: study/config.md
+      - An online study: study/online.md
       - Scripted replay and synthetic participants: study/replay.md
   - Evolution and campaigns: evolution.md
   - Analysis:

@@ -29,13 +29,16 @@ bootstrap_venv
 
 # System packages only the tests use: openssh-server (tests/e2e/test_ssh.py runs a real sshd on loopback), tmux
 # (the pty that test reads the screen from), acl (scripts/setup-ssh-study.sh grants read access with it) and
-# Debian's chromium (tests/e2e/test_browser.py; Playwright drives it by path, no browser is ever downloaded).
+# Debian's chromium (tests/e2e/test_browser.py; Playwright drives it by path, no browser is ever downloaded),
+# caddy and openssl (tests/tui/test_tui_serve_proxy.py runs the TLS reverse-proxy recipe on loopback).
 # Installed when root with apt-get; otherwise those tests are skipped and say which package is missing.
 test_apt=()
 [ -x /usr/sbin/sshd ] || test_apt+=("openssh-server")
 command -v tmux >/dev/null || test_apt+=("tmux")
 command -v setfacl >/dev/null || test_apt+=("acl")
 [ -x /usr/bin/chromium ] || test_apt+=("chromium")
+command -v caddy >/dev/null || test_apt+=("caddy")
+command -v openssl >/dev/null || test_apt+=("openssl")
 if [ ${#test_apt[@]} -gt 0 ] && [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null; then
   echo "Installing the tests' system packages: ${test_apt[*]}" >&2
   # No service may start from the install (openssh-server would start an sshd on port 22).

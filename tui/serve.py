@@ -144,6 +144,7 @@ HEARTBEAT_S = 60.0
 TICKET_LIFETIME_S = 600.0
 QUEUE_REFRESH_S = 5.0
 REPLACE_TIMEOUT_S = 20.0
+SHUTDOWN_WAIT_S = 60.0  # an app that is still starting reads its quit only once it is up
 APP_NICENESS = 5  # the apps yield the CPU to the server, which must answer every page at once
 
 
@@ -345,7 +346,7 @@ class StudyServer(Server):
         loop.add_signal_handler(signal.SIGINT, self.request_exit)
         loop.add_signal_handler(signal.SIGTERM, self.request_exit)
         web.run_app(self._make_app(), sock=self._sock, handle_signals=False, loop=loop, print=lambda *args: None,
-                    access_log=None, shutdown_timeout=REPLACE_TIMEOUT_S)
+                    access_log=None, shutdown_timeout=SHUTDOWN_WAIT_S)
 
     async def _make_app(self) -> web.Application:
         app = web.Application()
@@ -364,7 +365,12 @@ class StudyServer(Server):
 
     async def on_shutdown(self, app: web.Application) -> None:
         """Each open tab is told the server is restarting; its app saves and ends as on a quit."""
-        await asyncio.gather(*(self._end(seat, "server") for seat in list(self._seats)), return_exceptions=True)
+        seats = list(self._seats)
+        await asyncio.gather(*(self._end(seat, "server") for seat in seats), return_exceptions=True)
+        # Then wait for their apps to save and end, so that none outlives the server.
+        waits = [asyncio.ensure_future(seat.app_ended.wait()) for seat in seats]
+        if waits:
+            await asyncio.wait(waits, timeout=SHUTDOWN_WAIT_S)
 
     # ------------------------------------------------------------ the page
 
@@ -522,6 +528,10 @@ class StudyServer(Server):
             pass  # a closed or misbehaving page: the app is stopped below, which saves
         finally:
             await service.stop()
+            process = service._process  # its output has ended; the process itself (saving) may take a moment
+            if process is not None:
+                with _suppressed_timeout():
+                    await asyncio.wait_for(process.wait(), SHUTDOWN_WAIT_S)
 
     async def _end(self, seat: Seat, why: str) -> None:
         """End ``seat`` by the server (replaced by a new tab, the server stopping): tell the page, close it."""
