@@ -771,7 +771,8 @@ HUGE = str(10**20)
     [
         *[(["serve", "--port", port], "--port must be in [0, 65535]") for port in ("-1", "65536", HUGE)],
         (["serve", "--host", "0.0.0.0"], "is not a loopback address"),
-        (["serve", "--host", "no-such-host.invalid", "--public", "--port", "0"],
+        (["serve", "--host", "no-such-host.invalid", "--public", "--public-url", "https://study.example.org",
+          "--port", "0"],
          "cannot listen on no-such-host.invalid:0"),
         (["serve", "--data", "FILE"], "is not a folder"),
         *[([*EVOLVE, "--workers", n, "--out", "RUNS/new"], "--workers must be in [1, 4096]") for n in ("0", HUGE)],
@@ -823,7 +824,8 @@ def test_serve_with_port_0_prints_the_port_it_took_and_public_warns(data: Path, 
     import socket
 
     process = subprocess.Popen([sys.executable, "-m", "evorobogami.cli", "serve", "--data", str(data), "--port", "0",
-                                "--host", "0.0.0.0", "--public"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                "--host", "0.0.0.0", "--public", "--public-url", "https://study.example.org"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True, cwd=tmp_path)
     try:
         warning = process.stderr.readline()  # type: ignore[union-attr]

@@ -327,6 +327,7 @@ class StudyServer(Server):
         self._tickets: dict[str, tuple[str | None, float]] = {}
         self._by_participant: dict[str, Seat] = {}
         self._seats: set[Seat] = set()
+        self._background: set[asyncio.Task[None]] = set()
         self.room: WaitingRoom | None = None  # made in the server's loop
         self._origin = origin_of(self.public_url)
 
@@ -458,6 +459,10 @@ class StudyServer(Server):
                 await asyncio.wait_for(previous.app_ended.wait(), REPLACE_TIMEOUT_S)
         if seat.websocket.closed:
             return
+        if seat.participant_id is not None and await asyncio.to_thread(
+                participant_finished, self.config.data_dir, seat.participant_id):
+            await self._end(seat, "finished")  # finished in another tab since this page was opened
+            return
         await self._run_app(seat)
 
     async def _wait_for(self, event: asyncio.Event, seat: Seat) -> bool:
@@ -505,9 +510,20 @@ class StudyServer(Server):
         if seat.participant_id is not None:
             command += ["--participant", seat.participant_id]
 
-        async def app_closed() -> None:  # the app ended by itself: quit, finished, or it failed
+        drawn = False
+
+        async def draw(data: bytes) -> None:
+            nonlocal drawn
+            drawn = True
+            await seat.websocket.send_bytes(data)
+
+        async def app_closed() -> None:  # the app ended by itself: quit, finished, or it never started
+            if seat.websocket.closed:
+                return
             if seat.end is None:
-                if seat.participant_id is None:
+                if not drawn:
+                    seat.end = "failed"
+                elif seat.participant_id is None:
                     seat.end = "quit_typed"
                 else:
                     finished = await asyncio.to_thread(participant_finished, self.config.data_dir,
@@ -518,10 +534,14 @@ class StudyServer(Server):
 
         service = AppService(
             shlex.join(["nice", "-n", str(APP_NICENESS), *command]),
-            write_bytes=seat.websocket.send_bytes, write_str=seat.websocket.send_str, close=app_closed,
+            write_bytes=draw, write_str=seat.websocket.send_str, close=app_closed,
             download_manager=self.download_manager,
         )
         await service.start(seat.width, seat.height)
+        # An app whose output ends without its "exit" (it failed to start, or was killed) ends the page too.
+        assert service._task is not None
+        ended = asyncio.ensure_future(asyncio.shield(service._task))
+        ended.add_done_callback(lambda _task: self._later(app_closed()))
         try:
             await self._process_messages(seat.websocket, service)
         except (ConnectionResetError, AssertionError, ValueError, TypeError, KeyError, IndexError):
@@ -532,6 +552,11 @@ class StudyServer(Server):
             if process is not None:
                 with _suppressed_timeout():
                     await asyncio.wait_for(process.wait(), SHUTDOWN_WAIT_S)
+
+    def _later(self, coroutine: Any) -> None:
+        task = asyncio.ensure_future(coroutine)
+        self._background.add(task)
+        task.add_done_callback(self._background.discard)
 
     async def _end(self, seat: Seat, why: str) -> None:
         """End ``seat`` by the server (replaced by a new tab, the server stopping): tell the page, close it."""
@@ -654,8 +679,10 @@ def run_serve(args: Any) -> int:
     public_url = args.public_url or f"http://{shown}:{port}"
     server = StudyServer(ServeOptions(config, command, public_url, STUDY_TITLE), sock=sock, host=args.host, port=port)
     if not loopback:
-        print(f"warning: serving on {args.host}:{port} with --public: anyone who can reach this port can "
-              "open the study page", file=sys.stderr, flush=True)
+        who = ("can take part in the study (there is no login)" if config.participant_id_from == "typed"
+               else "can open the study page; only a study link opens the study")
+        print(f"warning: serving on {args.host}:{port} with --public: anyone who can reach this port {who}",
+              file=sys.stderr, flush=True)
     modes = {"typed": "participants type their ID", "signed_link": "signed links only (evorobogami links)",
              "url_parameter": f"the ID from the link's {config.participant_url_parameter} parameter"}
     print(f"serve: listening on {args.host}:{port}; browsers open {server.public_url}; "

@@ -2,8 +2,9 @@
 Playwright, one participant.
 
 The participant types an ID, clicks "Continue" and "I agree", pages through the
-tutorial, clicks Simulate in the practice and sees the fitness; the test
-asserts the fitness text on the page and the simulation's record in the log.
+tutorial, clicks Simulate in the practice and sees the fitness, then quits; the
+test asserts the fitness text on the page, the simulation's record in the log,
+and the page's end message (what to do to continue).
 
 xterm.js draws the terminal on a canvas, so the page's text is read from what
 the server sends it: the WebSocket frames are the terminal's byte stream, and
@@ -209,6 +210,13 @@ def test_participant_in_a_browser_reaches_a_practice_fitness(server: tuple[int, 
             shown = f"f = {record['result']['fitness']:+.3f} m"
             wait(lambda: shown in stream.text(), 30, lambda: f"'{shown}' on the page; {shot()}")
             mark("fitness on the page")
+            # ctrl+q: the page says what happened and what to do, in place of textual-serve's "Session ended".
+            page.keyboard.press("Control+q")
+            dialog = page.locator(".closed-dialog .message")
+            wait(lambda: dialog.is_visible() and "type the same participant ID" in dialog.inner_text(), 30,
+                 lambda: f"the end message; {shot()}")
+            assert page.locator(".closed-dialog button").inner_text() == "Open the study again"
+            mark("end message")
         finally:
             browser.close()
 
