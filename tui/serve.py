@@ -143,7 +143,7 @@ ENDS: dict[str, tuple[str, str | None]] = {
 HEARTBEAT_S = 60.0
 TICKET_LIFETIME_S = 600.0
 QUEUE_REFRESH_S = 5.0
-REPLACE_TIMEOUT_S = 20.0
+REPLACE_TIMEOUT_S = 60.0
 SHUTDOWN_WAIT_S = 60.0  # an app that is still starting reads its quit only once it is up
 APP_NICENESS = 5  # the apps yield the CPU to the server, which must answer every page at once
 
