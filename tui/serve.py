@@ -13,7 +13,8 @@ study needs (docs/study/online.md):
 - a waiting room: at most ``max_participants_at_once`` apps at once; the others
   see their place and an estimate on the page's terminal at once, and are let in
   in order; a participant who leaves frees the place;
-- safe defaults: the WebSocket's Origin must be the study's own, the static
+- safe defaults: the WebSocket's Origin must be the study's own address (``--public-url``; on loopback
+  without it, loopback's names), the static
   files have no folder listing, the page loads nothing from another site (the
   font comes from textual-serve's own files), no client address or browser is
   logged (aiohttp's access log is off), and the server's heartbeat waits 30 s
@@ -311,6 +312,7 @@ class ServeOptions:
     command: list[str]  # the app's command line, without --participant
     public_url: str
     title: str
+    other_origins: tuple[str, ...] = ()  # more addresses browsers may use (loopback's other names)
 
 
 class StudyServer(Server):
@@ -329,7 +331,7 @@ class StudyServer(Server):
         self._seats: set[Seat] = set()
         self._background: set[asyncio.Task[None]] = set()
         self.room: WaitingRoom | None = None  # made in the server's loop
-        self._origin = origin_of(self.public_url)
+        self._origins = {origin_of(self.public_url), *options.other_origins}
 
     # ------------------------------------------------------------ running
 
@@ -402,11 +404,9 @@ class StudyServer(Server):
     # ------------------------------------------------------------ the socket
 
     def _origin_allowed(self, request: web.Request) -> bool:
-        origin = request.headers.get("Origin", "").lower()
-        if not origin:
-            return False
-        # The study's own address, or the address this request came to (the page's own origin).
-        return origin == self._origin or urlsplit(origin).netloc == request.host.lower()
+        # Only the study's own address: not whatever Host the request names, which a page on another
+        # site can make point here (DNS rebinding).
+        return request.headers.get("Origin", "").lower() in self._origins
 
     async def handle_websocket(self, request: web.Request) -> web.StreamResponse:
         if not self._origin_allowed(request):
@@ -677,7 +677,11 @@ def run_serve(args: Any) -> int:
     port = sock.getsockname()[1]
     shown = f"[{args.host}]" if ":" in args.host else args.host
     public_url = args.public_url or f"http://{shown}:{port}"
-    server = StudyServer(ServeOptions(config, command, public_url, STUDY_TITLE), sock=sock, host=args.host, port=port)
+    # Without --public-url on loopback, a browser on this machine may name it any of loopback's ways.
+    other = () if args.public_url or not loopback else tuple(
+        f"http://{name}:{port}" for name in ("127.0.0.1", "localhost", "[::1]"))
+    server = StudyServer(ServeOptions(config, command, public_url, STUDY_TITLE, other), sock=sock, host=args.host,
+                         port=port)
     if not loopback:
         who = ("can take part in the study (there is no login)" if config.participant_id_from == "typed"
                else "can open the study page; only a study link opens the study")

@@ -158,7 +158,9 @@ async def test_the_page_is_safe_and_a_link_opens_only_its_participant(server: Se
                 assert response.status == 403
                 assert words in await response.text()
         ws_url = re.search(r'data-session-websocket-url="([^"]+)"', page).group(1)  # type: ignore[union-attr]
-        for headers in ({"Origin": "https://evil.example"}, {}):
+        # Another site, none, and another site whose name points here (DNS rebinding: its Host is its own).
+        rebound = f"evil.example:{server.port}"
+        for headers in ({"Origin": "https://evil.example"}, {}, {"Origin": f"http://{rebound}", "Host": rebound}):
             with pytest.raises(aiohttp.WSServerHandshakeError) as refused:
                 await session.ws_connect(f"{ws_url}?width=80&height=24", headers=headers)
             assert refused.value.status == 403
