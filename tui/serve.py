@@ -143,6 +143,7 @@ ENDS: dict[str, tuple[str, str | None]] = {
 # The server's heartbeat: a ping every HEARTBEAT_S, and the session ends when no pong came within half of it.
 HEARTBEAT_S = 60.0
 TICKET_LIFETIME_S = 600.0
+MAX_TICKETS = 10_000
 QUEUE_REFRESH_S = 5.0
 REPLACE_TIMEOUT_S = 60.0
 SHUTDOWN_WAIT_S = 60.0  # an app that is still starting reads its quit only once it is up
@@ -387,6 +388,8 @@ class StudyServer(Server):
             return finished_page(self.title, self.config)
         now = time.monotonic()
         self._tickets = {k: v for k, v in self._tickets.items() if now - v[1] < TICKET_LIFETIME_S}
+        while len(self._tickets) >= MAX_TICKETS:  # a flood of page loads: the oldest unused ones go first
+            del self._tickets[next(iter(self._tickets))]
         ticket = secrets.token_urlsafe(24)
         self._tickets[ticket] = (participant_id, now)
         static_url = f"{self.public_url}/static/"
