@@ -72,7 +72,7 @@ def _load_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
 
 def run_study(args: argparse.Namespace) -> int:
-    from evorobogami.study.errors import SessionLockedError, StudyError
+    from evorobogami.study.errors import SessionLockedError, StudyCompleteError, StudyError
     from evorobogami.study.participant import validate_participant_id
     from evorobogami.study.protocol import Stage, StudySession
 
@@ -99,6 +99,11 @@ def run_study(args: argparse.Namespace) -> int:
             session = StudySession.open(config, args.participant)
         except SessionLockedError:
             session = None  # the app offers to take over
+        except StudyCompleteError as exc:  # said as the welcome screen says it: no data folder's path
+            from evorobogami.tui.screens.welcome import participant_message
+
+            print(participant_message(exc, args.participant), file=sys.stderr)
+            return 2
     try:
         app = _run_app(config, args, session)
     except Exception as exc:
