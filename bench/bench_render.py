@@ -24,7 +24,7 @@ from evorobogami.render.animation import animation_frames, gif_bytes
 from evorobogami.render.stills import preview
 from evorobogami.sim.design import load_design, neutral_design
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
-from evorobogami.sim.simulate import simulate
+from evorobogami.sim.simulation import simulate
 
 REPO = Path(__file__).resolve().parent.parent
 PREVIEW_TARGET_S = 0.2

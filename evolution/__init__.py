@@ -11,13 +11,47 @@ checkpoints, final archive (``evolution.run_folder``), campaigns from a TOML
 file (``evolution.campaign``) and the paper's analysis (``evolution.analysis``).
 It uses sim/, and render/ only for the report's GIFs.
 
-Public API::
+The public names are importable from here, loaded when first used (pyribs
+and DEAP load with the first of them, so the CLI's ``--help`` stays fast)::
 
-    from evorobogami.evolution.run import RunConfig, run_map_elites       # one run into a folder
-    from evorobogami.evolution.campaign import load_campaign, run_campaign  # a campaign
-    from evorobogami.evolution.analysis.report import build_report        # a report on a runs folder
-    from evorobogami.evolution.seeding import load_designs, select_humans   # seed datasets
-
-The modules import pyribs and DEAP when they are first used, not here, so the
-CLI's ``--help`` stays fast.
+    from evorobogami.evolution import RunConfig, run_map_elites       # one run into a folder
+    from evorobogami.evolution import load_campaign, run_campaign     # a campaign from a TOML file
+    from evorobogami.evolution import build_report                    # a report on a runs folder
+    from evorobogami.evolution import load_designs, select_humans     # seed datasets
 """
+
+from __future__ import annotations
+
+from evorobogami import lazy_getattr
+
+_PUBLIC = {
+    **dict.fromkeys(("RunConfig", "RunResult", "read_run_config", "run_map_elites"), "evorobogami.evolution.run"),
+    **dict.fromkeys(("CampaignConfig", "CampaignSummary", "Condition", "load_campaign", "run_campaign"),
+                    "evorobogami.evolution.campaign"),
+    **dict.fromkeys(("HumanDesign", "load_designs", "select_humans"), "evorobogami.evolution.seeding"),
+    **dict.fromkeys(("ArchiveMetrics", "archive_metrics", "make_archive"), "evorobogami.evolution.archive"),
+    "build_report": "evorobogami.evolution.analysis.report",
+}
+
+
+__getattr__ = lazy_getattr(__name__, _PUBLIC)
+
+
+__all__ = [
+    "ArchiveMetrics",
+    "CampaignConfig",
+    "CampaignSummary",
+    "Condition",
+    "HumanDesign",
+    "RunConfig",
+    "RunResult",
+    "archive_metrics",
+    "build_report",
+    "load_campaign",
+    "load_designs",
+    "make_archive",
+    "read_run_config",
+    "run_campaign",
+    "run_map_elites",
+    "select_humans",
+]

@@ -69,7 +69,7 @@ def evaluate_genome(genome: Sequence[float] | np.ndarray, env: str, duration_s: 
     """Decode, measure the two features and simulate one genome (runs in a worker)."""
     from evorobogami.sim.design import design_from_genome
     from evorobogami.sim.morphology import build_morphology, features
-    from evorobogami.sim.simulate import simulate
+    from evorobogami.sim.simulation import simulate
 
     wall_start, cpu_start = time.perf_counter(), time.process_time()
     design = design_from_genome(np.asarray(genome, dtype=float))
@@ -151,7 +151,7 @@ class ProcessPoolEvaluator(_ClosingContext):
         self.schedule = schedule
         self.description = f"process pool of {workers} worker{'s' if workers > 1 else ''}"
         self._executor = start_worker_pool(
-            workers, preload=("evorobogami.sim.simulate", "evorobogami.evolution.evaluation")
+            workers, preload=("evorobogami.sim.simulation", "evorobogami.evolution.evaluation")
         )
 
     def evaluate(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:

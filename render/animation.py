@@ -35,7 +35,7 @@ from evorobogami.render.files import write_output
 from evorobogami.render.stills import resolve_environment, resolve_morphology
 from evorobogami.sim.design import Design
 from evorobogami.sim.environments import Environment
-from evorobogami.sim.simulate import Result, fitness_of
+from evorobogami.sim.simulation import Result, fitness_of
 
 if TYPE_CHECKING:
     from evorobogami.render.scene import RobotScene

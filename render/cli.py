@@ -90,7 +90,7 @@ def run_render(args: argparse.Namespace) -> int:
 def _render_walk(args: argparse.Namespace, design: Design, out: Path) -> int:
     from evorobogami.render.animation import DEFAULT_FPS, DEFAULT_SPEEDUP, check_frame_count, save_animation
     from evorobogami.render.errors import RenderError
-    from evorobogami.sim.simulate import DURATION_S, simulate
+    from evorobogami.sim.simulation import DURATION_S, simulate
 
     duration = DURATION_S if args.duration is None else args.duration
     if not 0 < duration <= 600:

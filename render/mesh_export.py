@@ -23,7 +23,7 @@ MESH_SUFFIXES = (".glb", ".stl")
 
 def robot_scene(design: Design | Morphology) -> trimesh.Scene:
     """A trimesh scene with one named, coloured box per rigid part, posed at the start (body at the origin)."""
-    from evorobogami.sim.simulate import rest_pose_transforms
+    from evorobogami.sim.simulation import rest_pose_transforms
 
     morphology = resolve_morphology(design)
     scene = trimesh.Scene()

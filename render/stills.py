@@ -71,7 +71,7 @@ def preview_scene(
     """
     from evorobogami.render.robot_mesh import box_corners
     from evorobogami.render.scene import SUPERSAMPLE, RobotScene, fit_camera, unoccluded_elevation
-    from evorobogami.sim.simulate import rest_pose_transforms
+    from evorobogami.sim.simulation import rest_pose_transforms
 
     morphology = resolve_morphology(design)
     environment = resolve_environment(env)

@@ -23,7 +23,7 @@ _PUBLIC = {
     **dict.fromkeys(("ENVIRONMENT_NAMES", "Environment", "load_environment"), "evorobogami.sim.environments"),
     **dict.fromkeys(("DesignError", "SimulationError", "UnknownEnvironmentError"), "evorobogami.sim.errors"),
     **dict.fromkeys(("Morphology", "build_morphology", "features"), "evorobogami.sim.morphology"),
-    **dict.fromkeys(("Result", "simulate"), "evorobogami.sim.simulate"),
+    **dict.fromkeys(("Result", "simulate"), "evorobogami.sim.simulation"),
     "ResultSummary": "evorobogami.sim.summary",
 }
 

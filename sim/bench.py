@@ -29,7 +29,7 @@ import numpy as np
 from evorobogami.sim.design import GENOME_LENGTH, Design, design_from_genome, neutral_design
 from evorobogami.sim.environments import ENVIRONMENT_NAMES, TASK_ENVIRONMENTS, Environment, load_environment
 from evorobogami.sim.morphology import build_morphology
-from evorobogami.sim.simulate import DURATION_S, REASON_COMPLETED, SAMPLE_EVERY_STEPS, TIME_STEP_S, Walk
+from evorobogami.sim.simulation import DURATION_S, REASON_COMPLETED, SAMPLE_EVERY_STEPS, TIME_STEP_S, Walk
 from evorobogami.sim.world import COLLISION_DETECTORS
 
 WORKLOAD_SEED = 1

@@ -35,7 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run_simulate(args: argparse.Namespace) -> int:
     from evorobogami.sim.design import load_design
     from evorobogami.sim.errors import SimError
-    from evorobogami.sim.simulate import DURATION_S, simulate
+    from evorobogami.sim.simulation import DURATION_S, simulate
 
     design = load_design(args.design)
     duration = DURATION_S if args.duration is None else args.duration

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 from evorobogami.files import nan_to_none
 
 if TYPE_CHECKING:
-    from evorobogami.sim.simulate import Result
+    from evorobogami.sim.simulation import Result
 
 _NUMBERS = ("fitness", "dx", "dy")
 

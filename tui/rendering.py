@@ -69,7 +69,7 @@ from textual.strip import Strip
 
 from evorobogami.sim.design import Design
 from evorobogami.sim.errors import DesignError
-from evorobogami.sim.simulate import Result
+from evorobogami.sim.simulation import Result
 
 if TYPE_CHECKING:
     from evorobogami.sim.morphology import Morphology
@@ -157,7 +157,7 @@ class TerminalWalk:
     arrive one by one while they are drawn (``drawn`` of ``len(walk)``; ``complete`` once the last is in).
 
     ``PreviewRenderer.animation`` hands it over with its first frame, so it can play while the rest are drawn.
-    (``sim.simulate.Walk`` is the simulation itself; this is its pictures.)
+    (``sim.simulation.Walk`` is the simulation itself; this is its pictures.)
     """
 
     result: Result

@@ -18,13 +18,13 @@ from concurrent.futures.process import BrokenProcessPool
 
 from evorobogami.sim.design import Design
 from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
-from evorobogami.sim.simulate import Result, simulate
+from evorobogami.sim.simulation import Result, simulate
 from evorobogami.sim.world import build_terrain
 from evorobogami.study.errors import StudyError
 from evorobogami.workers import start_worker_pool
 
 # The fork server imports the simulator once, so a replacement worker starts warm.
-PRELOAD = ("evorobogami.sim.simulate",)
+PRELOAD = ("evorobogami.sim.simulation",)
 
 
 def _warm_up() -> bool:

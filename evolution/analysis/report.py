@@ -279,7 +279,7 @@ class _EnvironmentSection:
     def _gif(self, condition: str, record: RunRecord, elite: dict[str, Any]) -> str:
         from evorobogami.render.errors import RenderError
         from evorobogami.sim.design import design_from_dict
-        from evorobogami.sim.simulate import simulate
+        from evorobogami.sim.simulation import simulate
 
         design = design_from_dict(elite["design"])
         result = simulate(design, self.env, duration_s=record.config.duration_s)

@@ -91,7 +91,7 @@ def replay_config(script: ReplayScript, config: StudyConfig) -> StudyConfig:
 
 def simulate_summary(design: Design, environment: str, duration_s: float) -> ResultSummary:
     """The real simulator, as a SimulateFn: ``sim.simulate(...).summary()``."""
-    from evorobogami.sim.simulate import simulate
+    from evorobogami.sim.simulation import simulate
 
     return simulate(design, environment, duration_s=duration_s).summary()
 

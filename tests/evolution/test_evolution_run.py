@@ -81,7 +81,7 @@ def test_metrics_file_and_final_archive(reference: Path):
 
 
 def test_an_elite_simulates_again_to_its_archived_fitness(reference: Path):
-    from evorobogami.sim.simulate import simulate
+    from evorobogami.sim.simulation import simulate
 
     elite = max(json.loads((reference / ARCHIVE_FILE).read_text())["elites"], key=lambda e: e["fitness"])
     result = simulate(design_from_dict(elite["design"]), "ground", duration_s=0.5)

@@ -23,7 +23,7 @@ from evorobogami.render.stills import preview_scene
 from evorobogami.sim.design import GENOME_LENGTH, design_from_genome, load_design, neutral_design, set_allele
 from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
 from evorobogami.sim.morphology import build_morphology
-from evorobogami.sim.simulate import rest_pose_transforms, simulate
+from evorobogami.sim.simulation import rest_pose_transforms, simulate
 from evorobogami.tui.rendering import QUADRANT, TERMINAL_SUPERSAMPLE, picture_pixels, to_glyph_grid
 
 REPO = Path(__file__).resolve().parents[2]

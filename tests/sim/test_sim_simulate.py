@@ -13,7 +13,7 @@ import pytest
 from evorobogami.sim.design import neutral_design
 from evorobogami.sim.environments import load_environment
 from evorobogami.sim.morphology import build_morphology
-from evorobogami.sim.simulate import (
+from evorobogami.sim.simulation import (
     REASON_COMPLETED,
     REASON_FELL_OFF,
     REASON_UNSTABLE,

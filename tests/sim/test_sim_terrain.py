@@ -12,7 +12,7 @@ from evorobogami.sim import world
 from evorobogami.sim.design import neutral_design
 from evorobogami.sim.environments import ENVIRONMENT_NAMES, VARIANT_NAMES, load_environment
 from evorobogami.sim.errors import SimError, SimulationError
-from evorobogami.sim.simulate import simulate
+from evorobogami.sim.simulation import simulate
 
 
 def _surface_from_above(mesh, xs, ys):

@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 
 from evorobogami.sim.design import design_from_dict, design_to_genome, neutral_design, set_allele
-from evorobogami.sim.simulate import simulate
+from evorobogami.sim.simulation import simulate
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import StudyError
 from evorobogami.study.export import collect_dataset, export_dataset, write_dataset

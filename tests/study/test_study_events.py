@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from evorobogami.sim.design import neutral_design, set_allele
-from evorobogami.sim.simulate import simulate
+from evorobogami.sim.simulation import simulate
 from evorobogami.sim.summary import ResultSummary
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import LogFormatError, StudyError

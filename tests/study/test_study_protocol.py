@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from evorobogami.sim.design import design_from_dict, load_design, neutral_design, set_allele
-from evorobogami.sim.simulate import simulate
+from evorobogami.sim.simulation import simulate
 from evorobogami.study.errors import ProtocolError, SessionLockedError, StudyCompleteError, StudyError
 from evorobogami.study.log import read_events, utc_now_iso
 from evorobogami.study.order import balanced_latin_square, random_order

@@ -25,7 +25,7 @@ from evorobogami import data_file
 from evorobogami.render.stills import preview_scene
 from evorobogami.sim.design import Design, load_design, neutral_design, set_allele
 from evorobogami.sim.morphology import build_morphology
-from evorobogami.sim.simulate import simulate
+from evorobogami.sim.simulation import simulate
 from evorobogami.study.protocol import StudySession
 from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import (

@@ -24,7 +24,7 @@ from textual.widgets import Button, Footer, Header, Select
 from textual.worker import Worker, WorkerCancelled, WorkerFailed
 
 from evorobogami.sim.design import Design
-from evorobogami.sim.simulate import Result
+from evorobogami.sim.simulation import Result
 from evorobogami.tui.messages import LoadRequested, SimulateRequested, StageFinished
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.screens.notices import ReplacingNotice

@@ -26,7 +26,7 @@ from textual.message import Message
 from textual.timer import Timer
 
 from evorobogami.sim.design import Design, DesignError, set_allele
-from evorobogami.sim.simulate import Result
+from evorobogami.sim.simulation import Result
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.widgets.allele_controls import AlleleControls
 from evorobogami.tui.widgets.environment_panel import EnvironmentPanel

@@ -41,7 +41,7 @@ from textual.widgets import Static
 from evorobogami.render.errors import RenderError
 from evorobogami.sim.design import Design
 from evorobogami.sim.morphology import build_morphology
-from evorobogami.sim.simulate import Result
+from evorobogami.sim.simulation import Result
 from evorobogami.tui.rendering import ANIMATION_FPS, Picture, PreviewRenderer, TerminalWalk, View
 
 PREVIEW_DEBOUNCE_S = 0.25
