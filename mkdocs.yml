@@ -2,7 +2,8 @@ site_name: EvoRobogami
 site_description: Human-in-the-loop evolutionary robotics after the GECCO 2022 paper "EvoRobogami"
 docs_dir: docs
 site_dir: site
-# Offline build: no web fonts, no plugin that fetches anything; the search index is built locally.
+# Offline build and offline reading: no web fonts, no plugin that fetches anything; the search index is built
+# locally and, with the offline plugin, embedded so that search works from site/index.html opened as a file.
 theme:
   name: material
   font: false
@@ -17,6 +18,21 @@ theme:
       toggle: {icon: material/brightness-4, name: Light mode}
 plugins:
   - search
+  - offline
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [build/api-source]  # the package as it installs, laid out by docs/hooks/reference.py
+          options:
+            docstring_style: sphinx
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: false
+            show_signature_annotations: true
+            separate_signature: true
+            heading_level: 3
+            members_order: source
 hooks:
   - docs/hooks/reference.py
 exclude_docs: |
@@ -39,6 +55,7 @@ markdown_extensions:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - "Tutorial: from a study to a report": tutorial.md
   - Running a study:
       - Set up and run: study/running.md
       - What a participant sees: study/participant.md
@@ -56,4 +73,6 @@ nav:
   - Reference:
       - CLI: reference/cli.md
       - File formats: reference/formats.md
+      - Python API: reference/api.md
+  - FAQ and troubleshooting: faq.md
   - Changelog: changelog.md

@@ -6,4 +6,6 @@ set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
 cd "$ROOT"
 export NO_MKDOCS_2_WARNING=1  # the theme's notice about its successor, printed on every build
-exec mkdocs build --quiet --site-dir "$ROOT/site" "$@"
+# Not --quiet: it hides the warnings from the counter that --strict fails on (a broken anchor built "cleanly").
+# The INFO lines (one per page and plugin step) are left out here instead; warnings and errors still show.
+mkdocs build --site-dir "$ROOT/site" "$@" 2>&1 | { grep -v '^INFO ' || true; }

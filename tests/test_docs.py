@@ -2,8 +2,14 @@
 
 - Every ``evorobogami ...`` line in a shell block of README.md or docs/ is
   parsed by the CLI's real argparse parser (nothing is run).
-- Blocks marked ``<!-- runnable -->`` (the line before the fence) are run with
-  bash in a temporary folder that sees the repository's ``data/``.
+- Blocks marked ``<!-- runnable -->`` (the line before the fence) run the way a
+  user runs them: a page's runnable blocks one after another in one bash
+  session, in a temporary folder laid out as a fresh clone (the tracked files
+  and the set-up's ``.venv``), with nothing on PATH that the page does not put
+  there (a block must ``source .venv/bin/activate`` or use
+  ``bash scripts/run.sh``). A ``python`` block runs as ``python`` in that
+  session; a ``text`` block after ``<!-- output -->`` is what the block before
+  it prints, exactly.
 - The generated reference (docs/hooks/reference.py) lists every subcommand with
   every option, every study config key and every capture-log event kind.
 - The front page is at most 200 lines and its links and pictures exist; no page
@@ -15,6 +21,7 @@ from __future__ import annotations
 import argparse
 import importlib.metadata
 import importlib.util
+import itertools
 import os
 import re
 import shlex
@@ -145,18 +152,71 @@ def test_the_parse_check_rejects_a_wrong_command(capsys: pytest.CaptureFixture[s
 
 def test_some_blocks_are_runnable() -> None:
     assert len(RUNNABLE) >= 2
-    assert all(block.lang in SHELL_LANGUAGES for block in RUNNABLE)
+    assert all(block.lang in SHELL_LANGUAGES | {"python"} for block in RUNNABLE)
+
+
+OUTPUT_MARKER = "<!-- output -->"
+
+
+def expected_outputs(path: Path) -> dict[int, str]:
+    """Runnable block's line -> the ``text`` block marked ``<!-- output -->`` right after it on the page."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    blocks = code_blocks(path)
+    found = {}
+    for before, after in itertools.pairwise(blocks):
+        between = [line.strip() for line in lines[before.line + before.text.count("\n") + 1:after.line - 1]]
+        if before.runnable and after.lang == "text" and OUTPUT_MARKER in between:
+            found[before.line] = after.text
+    return found
+
+
+def clone_view(folder: Path) -> Path:
+    """``folder`` laid out as a fresh clone after the set-up: links to every tracked top-level entry, and .venv."""
+    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    for name in {line.split("/", 1)[0] for line in tracked.splitlines()} | {".venv"}:
+        if (ROOT / name).exists():
+            (folder / name).symlink_to(ROOT / name)
+    return folder
+
+
+def user_environment() -> dict[str, str]:
+    """This process's environment as a user's shell has it before any set-up: without the venv (which
+    scripts/test.sh activates for pytest) on PATH, and without what the set-up exports."""
+    venv_bin = str(Path(sys.executable).parent)
+    env = {key: value for key, value in os.environ.items() if key not in ("VIRTUAL_ENV", "PYOPENGL_PLATFORM")}
+    env["PATH"] = os.pathsep.join(entry for entry in env.get("PATH", "").split(os.pathsep) if entry != venv_bin)
+    return env
+
+
+def page_session(blocks: list[Block]) -> str:
+    """The page's runnable blocks as one bash script; each block's output starts after a line of its own."""
+    parts = []
+    for block in blocks:
+        parts.append(f"echo '@@block {block.line}@@'")
+        python = f"python - <<'EVOROBOGAMI_PY'\n{block.text}\nEVOROBOGAMI_PY"
+        parts.append(python if block.lang == "python" else block.text)
+    return "\n".join(parts) + "\n"
+
+
+RUNNABLE_PAGES = sorted({block.path for block in RUNNABLE})
+
+
+def test_the_user_environment_has_no_evorobogami_command(tmp_path: Path) -> None:
+    result = subprocess.run(["bash", "-c", "command -v evorobogami"], cwd=clone_view(tmp_path),
+                            env=user_environment(), capture_output=True, text=True, check=False)
+    assert result.returncode == 1, f"evorobogami is on PATH before any set-up: {result.stdout}"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("block", RUNNABLE, ids=[f"{b.path.relative_to(ROOT)}:{b.line}" for b in RUNNABLE])
-def test_runnable_blocks_run(block: Block, tmp_path: Path) -> None:
-    (tmp_path / "data").symlink_to(ROOT / "data")
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
-           "PYOPENGL_PLATFORM": "osmesa"}
-    result = subprocess.run(["bash", "-euo", "pipefail", "-c", block.text], cwd=tmp_path, env=env,
-                            capture_output=True, text=True, timeout=300, check=False)
-    assert result.returncode == 0, f"{block.path.name}:{block.line} failed:\n{result.stdout}\n{result.stderr}"
+@pytest.mark.parametrize("page", RUNNABLE_PAGES, ids=[str(p.relative_to(ROOT)) for p in RUNNABLE_PAGES])
+def test_runnable_blocks_run(page: Path, tmp_path: Path) -> None:
+    blocks = [block for block in RUNNABLE if block.path == page]
+    result = subprocess.run(["bash", "-euo", "pipefail", "-c", page_session(blocks)], cwd=clone_view(tmp_path),
+                            env=user_environment(), capture_output=True, text=True, timeout=600, check=False)
+    assert result.returncode == 0, f"{page.name} failed:\n{result.stdout}\n{result.stderr}"
+    printed = dict(re.findall(r"^@@block (\d+)@@\n(.*?)(?=^@@block |\Z)", result.stdout, flags=re.MULTILINE | re.S))
+    for line, expected in expected_outputs(page).items():
+        assert printed[str(line)].rstrip("\n") == expected.rstrip("\n"), f"{page.name}:{line} printed otherwise"
 
 
 # ---------------------------------------------------------------- the generated reference
@@ -232,13 +292,22 @@ def test_the_events_reference_has_every_kind_and_field() -> None:
 def test_the_capture_log_example_is_read_by_the_log_parser() -> None:
     import json
 
-    from evorobogami.study.events import EVENT_TYPES, SessionStart, format_version_problem, parse_event
+    from evorobogami.study.events import (
+        EVENT_TYPES,
+        FORMAT_VERSION,
+        Consent,
+        SessionStart,
+        format_version_problem,
+        parse_event,
+    )
 
     lines = (DOCS / "reference" / "formats.md").read_text(encoding="utf-8").splitlines()
     start = lines.index("<!-- capture-log-example -->")
     (block,) = [b for b in code_blocks(DOCS / "reference" / "formats.md") if b.line == start + 2]
     events = [parse_event(json.loads(line)) for line in block.text.splitlines()]
-    assert isinstance(events[0], SessionStart) and format_version_problem(events[0]) is None
+    assert isinstance(events[0], Consent), "a log of the current format starts with the consent"
+    start = next(event for event in events if isinstance(event, SessionStart))
+    assert start.format_version == FORMAT_VERSION and format_version_problem(start) is None
     assert {event.KIND for event in events} <= set(EVENT_TYPES)
     assert [event.to_json() for event in events] == [json.loads(line) for line in block.text.splitlines()]
 
@@ -264,6 +333,29 @@ def test_every_marker_expands_and_an_unknown_one_fails() -> None:
         assert "<!-- generated:" not in expanded, path
     with pytest.raises(reference.GeneratorError, match="unknown marker"):
         reference.expand("<!-- generated: nothing-like-this -->")
+
+
+def test_every_fact_in_the_docs_is_what_the_shipped_files_say() -> None:
+    """A fact's value in the page's source (what GitHub shows) is the one the build computes from the files."""
+    seen = 0
+    for path in doc_files():
+        for name, written in reference.facts_in(path.read_text(encoding="utf-8")):
+            assert written == reference.fact(name), f"{path.relative_to(ROOT)}: {name} is {reference.fact(name)}"
+            seen += 1
+    assert seen >= 5
+    assert reference.expand("<!-- fact: dataset-participants -->0<!-- /fact --> people") == (
+        f"{reference.fact('dataset-participants')} people")
+    with pytest.raises(reference.GeneratorError, match="unknown fact"):
+        reference.expand("<!-- fact: no-such-fact -->1<!-- /fact -->")
+
+
+def test_the_dataset_facts_count_the_dataset() -> None:
+    import json
+
+    dataset = json.loads((ROOT / "data" / "experiments" / "synthetic-designs.json").read_text(encoding="utf-8"))
+    ground = dataset["environments"]["ground"]
+    assert reference.fact("dataset-participants") == str(len({record["participant"] for record in ground}))
+    assert reference.fact("dataset-unique-designs").split(" / ")[0] == str(len(ground))
 
 
 def test_docstrings_become_markdown() -> None:

@@ -8,6 +8,12 @@ event dataclasses and the formats' module docstrings. The reference therefore
 cannot drift from the code: a new subcommand, config key or event kind appears
 by itself, and one the generator cannot describe fails the build.
 
+It also lays out the installed package's source for the Python API page
+(``api_source``): the product's folders install under one package through
+``package-dir`` (sim/ -> evorobogami.sim), a layout that mkdocstrings' static
+reader cannot follow, so ``build/api-source/evorobogami`` mirrors it with
+symbolic links and mkdocs.yml points mkdocstrings there.
+
 mkdocs.yml names this file under ``hooks:``; tests/test_docs.py imports it.
 """
 
@@ -25,12 +31,41 @@ from pathlib import Path
 from typing import Any
 
 MARKER = re.compile(r"^<!-- generated: ([a-z-]+) -->$", re.MULTILINE)
+# A fact inline: <!-- fact: NAME -->VALUE<!-- /fact -->. The page's source keeps VALUE (so it reads right on GitHub
+# too); the build puts in the value computed from the shipped files, and tests/test_docs.py fails when they differ.
+FACT = re.compile(r"<!-- fact: ([a-z-]+) -->(.*?)<!-- /fact -->")
 USAGE_WIDTH = 88
 ROOT = Path(__file__).resolve().parents[2]
 
 
 class GeneratorError(Exception):
     """A marker or a piece of code the generator cannot turn into Markdown (fails the build)."""
+
+
+# ---------------------------------------------------------------- the source tree the API page reads
+
+API_SOURCE = ROOT / "build" / "api-source"
+
+
+def api_source(root: Path = ROOT, target: Path = API_SOURCE) -> Path:
+    """``target/evorobogami`` laid out as the package installs (pyproject's ``package-dir``), in symbolic links."""
+    pyproject = tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))
+    folders = pyproject["tool"]["setuptools"]["package-dir"]
+    package = target / "evorobogami"
+    package.mkdir(parents=True, exist_ok=True)
+    wanted = {path.name: path for path in (root / "evorobogami").glob("*.py")}
+    wanted |= {name.removeprefix("evorobogami."): root / folder for name, folder in folders.items()}
+    for stale in package.iterdir():
+        if stale.name not in wanted or not stale.is_symlink() or stale.resolve() != wanted[stale.name].resolve():
+            stale.unlink()
+    for name, source in wanted.items():
+        link = package / name
+        if not link.is_symlink():
+            link.symlink_to(source)
+    return target
+
+
+api_source()  # at import: before mkdocstrings first reads the code
 
 
 # ---------------------------------------------------------------- docstrings (reST-ish) to Markdown
@@ -328,6 +363,79 @@ def campaign_module() -> str:
     return module_doc(campaign) + "\n" + "\n".join(rows) + "\n"
 
 
+# ---------------------------------------------------------------- facts about the shipped files
+
+
+def _synthetic_dataset() -> dict[str, Any]:
+    import json
+
+    from evorobogami import data_file
+
+    return json.loads(data_file("experiments", "synthetic-designs.json").read_text(encoding="utf-8"))
+
+
+def _same_in_every_environment(key: str) -> str:
+    values = {summary[key] for summary in _synthetic_dataset()["summary"].values()}
+    if len(values) != 1:
+        raise GeneratorError(f"synthetic-designs.json: '{key}' differs between environments ({sorted(values)})")
+    return str(values.pop())
+
+
+def _per_environment(key: str) -> str:
+    from evorobogami.sim.environments import TASK_ENVIRONMENTS
+
+    summary = _synthetic_dataset()["summary"]
+    return " / ".join(str(summary[env][key]) for env in TASK_ENVIRONMENTS)
+
+
+def _synthetic_scripts() -> list[dict[str, Any]]:
+    import json
+
+    from evorobogami import data_file
+
+    folder = data_file("replays")
+    return [json.loads(path.read_text(encoding="utf-8")) for path in sorted(folder.glob("synthetic-*.json"))]
+
+
+def _script_simulations() -> str:
+    """Task simulations per environment in all the synthetic replay scripts together."""
+    from evorobogami.sim.environments import TASK_ENVIRONMENTS
+
+    scripts = _synthetic_scripts()
+    counts = {sum(1 for script in scripts for step in script["environments"][env] if step.get("simulate"))
+              for env in TASK_ENVIRONMENTS}
+    if len(counts) != 1:
+        raise GeneratorError(f"the synthetic replay scripts simulate {sorted(counts)} times per environment")
+    return str(counts.pop())
+
+
+def _task_environments() -> str:
+    from evorobogami.sim.environments import TASK_ENVIRONMENTS
+
+    return " / ".join(name.capitalize() for name in TASK_ENVIRONMENTS)
+
+
+FACTS: dict[str, Callable[[], str]] = {
+    "dataset-participants": lambda: _same_in_every_environment("participants"),
+    "dataset-simulations": lambda: _same_in_every_environment("simulations"),
+    "dataset-unique-designs": lambda: _per_environment("unique_designs"),
+    "task-environments": _task_environments,
+    "synthetic-scripts": lambda: str(len(_synthetic_scripts())),
+    "synthetic-scripts-simulations": _script_simulations,
+}
+
+
+def fact(name: str) -> str:
+    if name not in FACTS:
+        raise GeneratorError(f"unknown fact '{name}' (known: {', '.join(FACTS)})")
+    return FACTS[name]()
+
+
+def facts_in(markdown: str) -> list[tuple[str, str]]:
+    """Every fact of a page as (name, the value its source says)."""
+    return FACT.findall(markdown)
+
+
 GENERATORS: dict[str, Callable[[], str]] = {
     "cli": cli_reference,
     "study-config": config_reference,
@@ -349,7 +457,7 @@ def expand(markdown: str) -> str:
             raise GeneratorError(f"unknown marker 'generated: {name}' (known: {', '.join(GENERATORS)})")
         return GENERATORS[name]().rstrip("\n")
 
-    return MARKER.sub(replace, markdown)
+    return FACT.sub(lambda match: fact(match.group(1)), MARKER.sub(replace, markdown))
 
 
 def on_page_markdown(markdown: str, **_: Any) -> str:

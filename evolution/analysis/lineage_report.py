@@ -148,6 +148,9 @@ def _plot(env: str, curves: dict[str, list[np.ndarray]], trees: dict[str, list[t
     axis.legend(fontsize="small")
     cmap = plt.get_cmap("coolwarm")
     for axis, (condition, tree) in zip(axes[0][1:], trees.items(), strict=True):
+        if len(tree) == 1:  # the best elite is an initial design: no ancestors, nothing to draw but one point
+            _say_no_ancestors(axis, condition, tree[0][0])
+            continue
         by_id = {r.id: r for r, _d in tree}
         for record, _depth in tree:
             for parent in record.parents:
@@ -174,6 +177,17 @@ def _plot(env: str, curves: dict[str, list[np.ndarray]], trees: dict[str, list[t
     figure.suptitle(f"{env.title()}: human genetic material in the archive (*: human seed, square: random)")
     save_figure(figure, path, dpi=110)
     plt.close(figure)
+
+
+def _say_no_ancestors(axis: Any, condition: str, elite: LineageRecord) -> None:
+    """The panel of a best elite that is an initial design, in words instead of one point on an empty axis."""
+    what = f"a human seed ({elite.origin})" if elite.operator == "human" else f"an initial {elite.operator} design"
+    axis.text(0.5, 0.5, f"The best elite ({elite.fitness:+.3f} m) is\n{what}\nfrom iteration {elite.iteration}:\n"
+              "it has no ancestors to draw.\nEvolution found nothing fitter.", ha="center", va="center",
+              transform=axis.transAxes, fontsize="small", wrap=True)
+    axis.set_title(f"{condition}: best elite's ancestors (0)", fontsize="small")
+    axis.set_xticks([])
+    axis.set_yticks([])
 
 
 def lineage_section(groups: dict[str, list[Any]], env: str, runs_dir: Path, out: Path, files: list[Path],

@@ -196,8 +196,16 @@ def plot_coverage_against_paper(
             iterations = [it for it in reached.values()]
             axes.plot(iterations, [level * 100 for level in reached], "o", color=colour, markerfacecolor="none",
                       label=f"{condition} (paper, mean of {paper.settings.repeats} runs)")
-    paper_last = max(it for c in paper_conditions for it in paper.milestones["coverage"][env][c].values())
-    axes.set_xlim(0, max(longest - 1, paper_last) * 1.05)
+    # The axis ends where the measured data ends; the paper's milestones beyond it are listed in words, so a short
+    # run's curve is not squeezed into the left edge of a 2000-iteration axis.
+    last = max(longest - 1, 1)
+    axes.set_xlim(0, last * 1.05)
+    beyond = [f"{condition} {round(level * 100)}% at {it:g}" for condition in paper_conditions
+              for level, it in paper.milestones["coverage"][env][condition].items() if it > last * 1.05]
+    if beyond:
+        axes.text(0.01, 0.98, "the paper, after the last measured iteration:\n" + "\n".join(
+            ", ".join(beyond[k:k + 3]) for k in range(0, len(beyond), 3)), transform=axes.transAxes, fontsize=6.5,
+            va="top", ha="left", color="0.25")
     axes.set_ylim(0, 100)
     axes.set_xlabel("iteration")
     axes.set_ylabel("coverage (%)")

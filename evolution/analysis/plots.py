@@ -27,6 +27,7 @@ BOXES = (
     ("precision", "precision"),
 )
 DPI = 110
+FEW_RUNS = 5  # below this many runs a condition's box plot is drawn as its runs' dots
 
 
 def _colours(conditions: Sequence[str]) -> dict[str, tuple[float, ...]]:
@@ -62,10 +63,22 @@ def plot_boxes(values: dict[str, dict[str, list[float]]], conditions: Sequence[s
     figure, axes = plt.subplots(1, len(BOXES), figsize=(4 * len(BOXES), 4), constrained_layout=True)
     for axis, (measure, label) in zip(axes, BOXES, strict=True):
         data = [[v for v in values[measure][c] if np.isfinite(v)] for c in conditions]
-        axis.boxplot(data, tick_labels=list(conditions), medianprops={"color": "red"}, sym="+")
+        labels = [f"{c}\nn={len(d)}" for c, d in zip(conditions, data, strict=True)]
+        if min(len(d) for d in data) >= FEW_RUNS:
+            axis.boxplot(data, tick_labels=labels, medianprops={"color": "red"}, sym="+")
+        else:  # a box and a median of 2 or 3 runs say less than the runs themselves: draw each run, and the mean
+            for k, d in enumerate(data, 1):
+                axis.scatter([k] * len(d), d, color="black", s=16, zorder=2)
+                if d:
+                    axis.hlines(np.mean(d), k - 0.25, k + 0.25, color="red", zorder=3)
+            axis.set_xticks(range(1, len(data) + 1), labels)
+            axis.set_xlim(0.5, len(data) + 0.5)
         axis.set_title(label)
         axis.grid(alpha=0.3, axis="y")
-    figure.suptitle(f"{env.title()}: final archives")
+    fewest = min((len([v for v in values[m][c] if np.isfinite(v)]) for m, _ in BOXES for c in conditions), default=0)
+    how = ("box: quartiles, red: median" if fewest >= FEW_RUNS else
+           "a dot per run, red: their mean (too few runs for a box)")
+    figure.suptitle(f"{env.title()}: final archives ({how}; n runs per condition)")
     save_figure(figure, path, dpi=DPI)
     plt.close(figure)
 

@@ -140,7 +140,8 @@ class _EnvironmentSection:
         plots.plot_boxes(values, self.conditions, self.env, path)
         self.lines += ["### Final archives", ""]
         self._figure(path, f"{self.env.title()}: final QD-score, global performance, reliability and precision "
-                           "per condition (red: median, +: outliers).")
+                           "per condition, n runs under each (red: median, +: outliers; under 5 runs a dot "
+                           "per run, red their mean).")
 
     def _summary(self, values: dict[str, dict[str, list[float]]]) -> None:
         rows, table = [], []
@@ -249,7 +250,8 @@ class _EnvironmentSection:
             scores = np.array(values["qd_score"][condition])
             median_run = records[int(np.argsort(scores)[(len(scores) - 1) // 2])]
             grids[condition] = median_run.grid
-            titles[condition] = f"{condition} (seed {median_run.config.seed}, median QD-score)"
+            rank = "median" if len(scores) % 2 else f"{(len(scores) - 1) // 2 + 1}. lowest"
+            titles[condition] = f"{condition} (seed {median_run.config.seed}, {rank} QD-score of n={len(scores)})"
         grids["best of all runs"] = self.best
         titles["best of all runs"] = "best per cell, all runs"
         path = figures / f"{self.env}-archives.png"
