@@ -16,6 +16,10 @@ theme:
       toggle: {icon: material/brightness-7, name: Dark mode}
     - scheme: slate
       toggle: {icon: material/brightness-4, name: Light mode}
+extra:
+  # The offline plugin's web-worker shim for file://, a local copy (it would otherwise be loaded from unpkg.com).
+  polyfills:
+    - assets/vendor/iframe-worker/shim.js
 plugins:
   - search
   - offline

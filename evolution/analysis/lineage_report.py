@@ -144,6 +144,7 @@ def _plot(env: str, curves: dict[str, list[np.ndarray]], trees: dict[str, list[t
     axis.set_xlabel("iteration")
     axis.set_ylabel("archive's mean human-ancestry share")
     axis.set_ylim(-0.02, 1.02)
+    axis.xaxis.get_major_locator().set_params(integer=True)  # iterations are whole numbers
     axis.grid(alpha=0.3)
     axis.legend(fontsize="small")
     cmap = plt.get_cmap("coolwarm")

@@ -200,6 +200,7 @@ def plot_coverage_against_paper(
     # run's curve is not squeezed into the left edge of a 2000-iteration axis.
     last = max(longest - 1, 1)
     axes.set_xlim(0, last * 1.05)
+    axes.xaxis.get_major_locator().set_params(integer=True)  # iterations are whole numbers
     beyond = [f"{condition} {round(level * 100)}% at {it:g}" for condition in paper_conditions
               for level, it in paper.milestones["coverage"][env][condition].items() if it > last * 1.05]
     if beyond:
