@@ -75,6 +75,17 @@ class Trajectory:
 
 @dataclass
 class Result:
+    """One walk's outcome.
+
+    ``fitness`` (m) is ``dx - 0.5 * abs(dy)``, the body centre's forward and
+    sideways displacement (m); NaN when ``failed`` (the state stopped being
+    finite or exploded). ``fell_off``: the body fell off an edge and the run
+    ended there. ``reason`` is ``"completed"``, ``"fell_off"`` or
+    ``"unstable"``. ``sim_seconds`` of simulated time took ``wall_seconds``.
+    ``trajectory`` holds the poses of every part (only the first and last
+    with ``record_trajectory=False``).
+    """
+
     env: str
     fitness: float
     dx: float

@@ -312,7 +312,8 @@ def test_the_capture_log_example_is_read_by_the_log_parser() -> None:
     assert [event.to_json() for event in events] == [json.loads(line) for line in block.text.splitlines()]
 
 
-@pytest.mark.parametrize(("page", "kind"), [("study/config.md", "study"), ("analysis.md", "campaign")])
+@pytest.mark.parametrize(("page", "kind"), [("study/config.md", "study"), ("analysis.md", "campaign"),
+                                            ("tutorial.md", "campaign")])
 def test_the_toml_examples_load(page: str, kind: str, tmp_path: Path) -> None:
     from evorobogami.evolution.campaign import load_campaign
     from evorobogami.study.config import load_config
@@ -431,6 +432,11 @@ def test_the_site_config_names_every_page_and_builds_offline() -> None:
             return [page for value in nav.values() for page in pages(value)]
         return []
 
+    plugins = [next(iter(p)) if isinstance(p, dict) else p for p in config["plugins"]]
+    assert "offline" in plugins, "search from site/index.html opened as a file needs the offline plugin"
+    # The offline plugin loads a web-worker shim from unpkg.com unless a polyfill names one: ours is a local copy.
+    shims = [path for path in config["extra"]["polyfills"] if "iframe-worker" in path]
+    assert shims and all(not re.match(r"[a-z]+:", path) and (DOCS / path).is_file() for path in shims)
     named = set(pages(config["nav"]))
     on_disk = {str(path.relative_to(DOCS)) for path in DOCS.rglob("*.md")}
     assert named == on_disk
