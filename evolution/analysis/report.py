@@ -250,7 +250,7 @@ class _EnvironmentSection:
             scores = np.array(values["qd_score"][condition])
             median_run = records[int(np.argsort(scores)[(len(scores) - 1) // 2])]
             grids[condition] = median_run.grid
-            rank = "median" if len(scores) % 2 else f"{(len(scores) - 1) // 2 + 1}. lowest"
+            rank = "median" if len(scores) % 2 else "lower" if len(scores) == 2 else "lower-middle"
             titles[condition] = f"{condition} (seed {median_run.config.seed}, {rank} QD-score of n={len(scores)})"
         grids["best of all runs"] = self.best
         titles["best of all runs"] = "best per cell, all runs"
