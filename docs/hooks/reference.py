@@ -31,8 +31,9 @@ from pathlib import Path
 from typing import Any
 
 MARKER = re.compile(r"^<!-- generated: ([a-z-]+) -->$", re.MULTILINE)
-# A fact inline: <!-- fact: NAME -->VALUE<!-- /fact -->. The page's source keeps VALUE (so it reads right on GitHub
-# too); the build puts in the value computed from the shipped files, and tests/test_docs.py fails when they differ.
+# A fact inline: <!-- fact: NAME -->VALUE<!-- /fact --> (VALUE may be a `code span`, the comments outside it). The
+# page's source keeps VALUE (so it reads right on GitHub too); the build puts in the value computed from the shipped
+# files, and tests/test_docs.py fails when they differ.
 FACT = re.compile(r"<!-- fact: ([a-z-]+) -->(.*?)<!-- /fact -->")
 USAGE_WIDTH = 88
 ROOT = Path(__file__).resolve().parents[2]
@@ -415,7 +416,20 @@ def _task_environments() -> str:
     return " / ".join(name.capitalize() for name in TASK_ENVIRONMENTS)
 
 
+def _script_path(script: str, pattern: str) -> str:
+    """A path a script under scripts/ writes, as ``$ROOT/...`` in its text, relative to the repository."""
+    text = (ROOT / "scripts" / script).read_text(encoding="utf-8")
+    match = re.search(pattern, text, flags=re.MULTILINE)
+    if not match:
+        raise GeneratorError(f"scripts/{script} no longer matches {pattern!r}: update docs/hooks/reference.py")
+    return match.group(1)
+
+
 FACTS: dict[str, Callable[[], str]] = {
+    "venv": lambda: _script_path("bootstrap.sh", r'^VENV="\$ROOT/([^"]+)"$'),
+    "install-log": lambda: _script_path("bootstrap.sh", r'^VENV="\$ROOT/([^"]+)"$') + "/" + _script_path(
+        "bootstrap.sh", r'> "\$VENV/([\w.-]+)" 2>&1'),
+    "site-dir": lambda: _script_path("docs.sh", r'--site-dir "\$ROOT/([^"]+)"') + "/",
     "dataset-participants": lambda: _same_in_every_environment("participants"),
     "dataset-simulations": lambda: _same_in_every_environment("simulations"),
     "dataset-unique-designs": lambda: _per_environment("unique_designs"),
@@ -433,7 +447,7 @@ def fact(name: str) -> str:
 
 def facts_in(markdown: str) -> list[tuple[str, str]]:
     """Every fact of a page as (name, the value its source says)."""
-    return FACT.findall(markdown)
+    return [(name, written.strip("`")) for name, written in FACT.findall(markdown)]
 
 
 GENERATORS: dict[str, Callable[[], str]] = {
@@ -457,7 +471,11 @@ def expand(markdown: str) -> str:
             raise GeneratorError(f"unknown marker 'generated: {name}' (known: {', '.join(GENERATORS)})")
         return GENERATORS[name]().rstrip("\n")
 
-    return FACT.sub(lambda match: fact(match.group(1)), MARKER.sub(replace, markdown))
+    def put_fact(match: re.Match[str]) -> str:
+        quoted = match.group(2).startswith("`") and match.group(2).endswith("`")  # a path in a code span
+        return f"`{fact(match.group(1))}`" if quoted else fact(match.group(1))
+
+    return FACT.sub(put_fact, MARKER.sub(replace, markdown))
 
 
 def on_page_markdown(markdown: str, **_: Any) -> str:
