@@ -30,6 +30,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from mkdocs.plugins import event_priority
+
 MARKER = re.compile(r"^<!-- generated: ([a-z-]+) -->$", re.MULTILINE)
 # A fact inline: <!-- fact: NAME -->VALUE<!-- /fact --> (VALUE may be a `code span`, the comments outside it). The
 # page's source keeps VALUE (so it reads right on GitHub too); the build puts in the value computed from the shipped
@@ -66,7 +68,12 @@ def api_source(root: Path = ROOT, target: Path = API_SOURCE) -> Path:
     return target
 
 
-api_source()  # at import: before mkdocstrings first reads the code
+@event_priority(100)  # before mkdocstrings' on_config, which drops a search path that does not exist yet
+def on_config(config: Any, **_: Any) -> Any:
+    """mkdocs hook: lay out the API page's source tree before mkdocstrings first reads the code (at build time only,
+    so importing this module, as tests/test_docs.py does, writes nothing)."""
+    api_source()
+    return config
 
 
 # ---------------------------------------------------------------- docstrings (reST-ish) to Markdown
