@@ -359,6 +359,17 @@ def test_the_dataset_facts_count_the_dataset() -> None:
     assert reference.fact("dataset-unique-designs").split(" / ")[0] == str(len(ground))
 
 
+def test_the_api_source_tree_is_the_package_as_it_installs(tmp_path: Path) -> None:
+    import evorobogami.sim.design
+
+    tree = reference.api_source(ROOT, tmp_path) / "evorobogami"
+    assert (tree / "sim" / "design.py").resolve() == Path(evorobogami.sim.design.__file__).resolve()
+    assert (tree / "__init__.py").resolve() == (ROOT / "evorobogami" / "__init__.py").resolve()
+    (tree / "gone.py").symlink_to(ROOT / "README.md")  # a link the package no longer has is taken away
+    reference.api_source(ROOT, tmp_path)
+    assert not (tree / "gone.py").exists()
+
+
 def test_docstrings_become_markdown() -> None:
     text = reference.rst_to_markdown("Keys::\n\n    a = 1\n    b = 2\n\nUse ``a``.\n")
     assert text == "Keys:\n\n```text\na = 1\nb = 2\n```\n\nUse `a`.\n"
