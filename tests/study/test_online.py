@@ -8,7 +8,7 @@ from urllib.parse import parse_qsl, urlsplit
 
 import pytest
 
-from evorobogami.sim.simulate import simulate
+from evorobogami.sim.simulation import simulate
 from evorobogami.study.config import load_config
 from evorobogami.study.errors import ConfigError, StudyError
 from evorobogami.study.log import utc_now_iso

@@ -11,7 +11,7 @@ import pytest
 from textual.widgets import Button, Static
 from textual.widgets._footer import FooterKey
 
-from evorobogami.sim.simulate import simulate
+from evorobogami.sim.simulation import simulate
 from evorobogami.study.log import utc_now_iso
 from evorobogami.study.protocol import StudySession
 from evorobogami.tui.app import StudyApp

@@ -25,7 +25,7 @@ import aiohttp
 import pytest
 from processes import ROOT, describe, end_within, free_port, kill_all
 
-from evorobogami.sim.simulate import simulate
+from evorobogami.sim.simulation import simulate
 from evorobogami.study.config import load_config
 from evorobogami.study.log import utc_now_iso
 from evorobogami.study.protocol import StudySession
