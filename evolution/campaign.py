@@ -45,7 +45,7 @@ from evorobogami.evolution.errors import CampaignConfigError, EvolutionError, Ru
 from evorobogami.evolution.evaluation import MAX_WORKERS, Evaluator, make_evaluator
 from evorobogami.evolution.operators import VariationParams
 from evorobogami.evolution.run import MAX_DURATION_S, RunConfig, run_map_elites
-from evorobogami.evolution.run_folder import CAMPAIGN_FILE, RunFolder
+from evorobogami.evolution.run_folder import CAMPAIGN_FILE, RunFolder, holding_campaign_lock
 from evorobogami.files import MIB, atomic_write_text, read_user_toml, refuse_links
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
@@ -271,6 +271,7 @@ class CampaignSummary:
     started: int
 
 
+@holding_campaign_lock  # one writer of a runs folder at once (evolution.run_folder.campaign_folder_lock)
 def run_campaign(
     config: CampaignConfig,
     out_dir: str | Path,

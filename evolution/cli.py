@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -63,6 +63,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="with --resume: read a checkpoint of version 1 or 2 (a pickle, which can run any code "
                         "when read; only for a run folder you trust)")
     evolve.add_argument("--no-progress", action="store_true", help="no progress bar")
+    evolve.add_argument("--force", action="store_true",
+                        help="make the run folder even inside a study's data folder or a participant's folder")
     evolve.set_defaults(handler=run_evolve)
 
     experiment = subparsers.add_parser("experiment", help="run a campaign: conditions x repeats x environments")
@@ -75,6 +77,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             help="resume interrupted runs from checkpoints of version 1 or 2 (pickles, which can "
                             "run any code when read; only for run folders you trust)")
     experiment.add_argument("--no-progress", action="store_true", help="no progress bars")
+    experiment.add_argument("--force", action="store_true",
+                            help="make the runs folder even inside a study's data folder or a participant's folder")
     experiment.set_defaults(handler=run_experiment)
 
     analyze = subparsers.add_parser("analyze", help="report on a folder of runs: curves, box plots, tests, maps")
@@ -146,11 +150,56 @@ def _check_workers(args: argparse.Namespace) -> None:
         raise EvolutionError(f"--workers must be in [1, {MAX_WORKERS}], got {args.workers}")
 
 
+def _check_run_options(args: argparse.Namespace) -> None:
+    """The numeric options' ranges, before pyribs and the simulator are imported (seconds): one line at once.
+
+    The same limits and words as ``RunConfig`` (``evolution.run_folder`` holds the limits), which checks again.
+    """
+    from evorobogami.evolution.errors import EvolutionError
+    from evorobogami.evolution.run_folder import MAX_BATCH, MAX_DURATION_S, MAX_ITERATIONS
+
+    duration = args.duration
+    if duration is not None and not 0 < duration <= MAX_DURATION_S:
+        raise EvolutionError(f"--duration must be in (0, {MAX_DURATION_S:g}] seconds, got {duration!r}")
+    for option, value, low, high in (("--seed", args.seed, 0, None), ("--iterations", args.iterations, 0,
+                                     MAX_ITERATIONS), ("--batch", args.batch, 1, MAX_BATCH),
+                                     ("--initial-population", args.initial_population, 1, MAX_BATCH),
+                                     ("--humans", args.humans, 0, None),
+                                     ("--max-per-participant", args.max_per_participant, 1, None)):
+        if value is None:
+            continue
+        if value < low:
+            raise EvolutionError(f"{option} must be a whole number of at least {low}, got {value!r}")
+        if high is not None and value > high:
+            raise EvolutionError(f"{option} must be a whole number of at most {high}, got {value!r}")
+
+
 def run_evolve(args: argparse.Namespace) -> int:
+    from evorobogami.evolution.errors import RunDirectoryError
     from evorobogami.evolution.run_folder import RunFolder
+    from evorobogami.files import refuse_special_output
 
     _check_workers(args)
-    RunFolder(args.out).check_can_hold_a_run()  # before the seconds it takes to import pyribs and the simulator
+    _check_run_options(args)
+    refuse_special_output(args.out, option="--out", error=RunDirectoryError, folder=True)
+    folder = RunFolder(args.out)
+    folder.check_can_hold_a_run()  # before the seconds it takes to import pyribs and the simulator
+    _refuse_run_over_records(args)
+    with ExitStack() as held:
+        if folder.path.is_dir():  # a second writer is refused before pyribs loads and workers start
+            held.enter_context(folder.lock())
+        return _evolve(args)
+
+
+def _refuse_run_over_records(args: argparse.Namespace) -> None:
+    """A run folder inside a study's data folder (or a participant's) would be data of record written there."""
+    from evorobogami.evolution.errors import RunDirectoryError
+    from evorobogami.records import refuse_run_inside_study
+
+    refuse_run_inside_study(args.out, force=getattr(args, "force", False), error=RunDirectoryError)
+
+
+def _evolve(args: argparse.Namespace) -> int:
     from evorobogami.evolution.evaluation import make_evaluator
     from evorobogami.evolution.run import check_run_folder, run_map_elites
     from evorobogami.evolution.run_folder import ARCHIVE_FILE
@@ -174,18 +223,34 @@ def run_evolve(args: argparse.Namespace) -> int:
 
 
 def run_experiment(args: argparse.Namespace) -> int:
+    from evorobogami.evolution.errors import CampaignConfigError, RunDirectoryError
+    from evorobogami.evolution.run_folder import campaign_folder_lock
+    from evorobogami.files import MIB, read_user_toml, refuse_special_output
+
+    _check_workers(args)
+    # The file's kind, encoding and syntax (UTF-16, not TOML, a FIFO) before pyribs loads; load_campaign reads
+    # it again for its keys.
+    read_user_toml(args.config, what="campaign config", max_bytes=MIB, error=CampaignConfigError)
+    if args.out is not None:
+        refuse_special_output(args.out, option="--out", error=RunDirectoryError, folder=True)
+        _refuse_run_over_records(args)
     from evorobogami.evolution.campaign import load_campaign, run_campaign
     from evorobogami.evolution.evaluation import make_evaluator
 
-    _check_workers(args)
     config = load_campaign(args.config)
     out = Path(args.out or config.out or Path("runs") / config.name)
+    if args.out is None:
+        refuse_special_output(out, option="the config's out", error=RunDirectoryError, folder=True)
+        from evorobogami.records import refuse_run_inside_study
+
+        refuse_run_inside_study(out, force=args.force, error=RunDirectoryError, option="the config's out")
     if args.workers is not None or args.dask:
         workers, dask = args.workers, args.dask
     else:
         workers, dask = config.workers, config.dask
     runs = len(config.environments) * len(config.conditions) * config.repeats
-    with make_evaluator(workers=workers, dask_address=dask) as evaluator:
+    # Held before workers start (run_campaign holds it too, nested): a second writer of the folder is refused.
+    with campaign_folder_lock(out), make_evaluator(workers=workers, dask_address=dask) as evaluator:
         print(f"experiment {config.name}: {runs} runs ({len(config.environments)} environments x "
               f"{len(config.conditions)} conditions x {config.repeats} repeats) into {out}, "
               f"evaluations on {evaluator.description}")
@@ -201,47 +266,58 @@ def _report_folder(args: argparse.Namespace) -> None:
     from evorobogami.evolution.errors import AnalysisError
     from evorobogami.records import refuse_output_over_records
 
-    refuse_output_over_records(args.out, force=args.force, error=AnalysisError)
+    refuse_output_over_records(args.out, force=args.force, error=AnalysisError, folder=True)
 
 
 @contextmanager
-def _writing_report(out: str) -> Iterator[None]:
-    """A failed write while the report is made (a full disk, a read-only folder): one line naming the file."""
+def _writing_report(out: str) -> Iterator[Path]:
+    """The folder to build the report in (a staging folder that becomes ``out`` once the report is whole,
+    ``evorobogami.files.staged_folder``); a failed write (a full disk, a read-only folder) is one line naming
+    the file, and leaves ``out`` as it was."""
     from evorobogami.evolution.errors import AnalysisError
+    from evorobogami.files import staged_folder
 
     try:
-        yield
+        with staged_folder(out, what="report folder", error=AnalysisError) as staging:
+            yield staging
     except OSError as exc:
         raise AnalysisError(f"cannot write the report in {out}: {exc.filename or ''}{': ' if exc.filename else ''}"
                             f"{exc.strerror or exc}") from exc
 
 
+def _moved(path: Path, staging: Path, out: str) -> Path:
+    """Where a file built in the staging folder is once the report is in place."""
+    return Path(out) / path.relative_to(staging)
+
+
 def run_analyze(args: argparse.Namespace) -> int:
-    from evorobogami.evolution.analysis.report import build_report
     from evorobogami.evolution.errors import AnalysisError
-    from evorobogami.evolution.run import MAX_ITERATIONS
+    from evorobogami.evolution.run_folder import MAX_ITERATIONS
 
     if args.skip_iterations is not None and not 0 <= args.skip_iterations <= MAX_ITERATIONS:
         raise AnalysisError(f"--skip-iterations must be in [0, {MAX_ITERATIONS}], got {args.skip_iterations}")
     _report_folder(args)
-    with _writing_report(args.out):
-        report = build_report(args.runs, args.out, skip_iterations=args.skip_iterations, gifs=not args.no_gifs,
+    from evorobogami.evolution.analysis.report import build_report
+
+    with _writing_report(args.out) as staging:
+        report = build_report(args.runs, staging, skip_iterations=args.skip_iterations, gifs=not args.no_gifs,
                               study_dir=args.data)
-    print(f"analyze: {report.runs} runs, {len(report.files)} files; report in {report.report_path}")
+    files = [_moved(path, staging, args.out) for path in report.files]
+    print(f"analyze: {report.runs} runs, {len(files)} files; report in {_moved(report.report_path, staging, args.out)}")
     for note in report.notes:
         print(f"note: {note}")
     return 0
 
 
 def run_analyze_study(args: argparse.Namespace) -> int:
+    _report_folder(args)
     from evorobogami.evolution.analysis.study_report import build_study_report
 
-    _report_folder(args)
-    with _writing_report(args.out):
-        report = build_study_report(args.data, args.out, runs_dir=args.runs,
+    with _writing_report(args.out) as staging:
+        report = build_study_report(args.data, staging, runs_dir=args.runs,
                                     exclude_synthetic=args.exclude_synthetic)
     print(f"analyze-study: {report.participants} participants, {len(report.files)} files; report in "
-          f"{report.report_path}")
+          f"{_moved(report.report_path, staging, args.out)}")
     for note in report.notes:
         print(f"note: {note}")
     return 0

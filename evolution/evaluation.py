@@ -18,7 +18,9 @@ same whatever the back-end or the number of workers.
   it ends.
 - ``DaskEvaluator``: an existing ``dask.distributed`` scheduler
   (``tcp://HOST:8786``); one task per genome, gathered in submission order.
-  Its workers need this project installed (``pip install -e .``).
+  Its workers need this project installed (``pip install -e .``). A worker
+  lost mid-batch costs only its tasks in flight: the scheduler runs them
+  again on another worker, and the batch's results are the same.
 """
 
 from __future__ import annotations
@@ -210,7 +212,12 @@ class DaskEvaluator(_ClosingContext):
             return []
         from distributed.scheduler import KilledWorker
 
-        futures = self._client.map(evaluate_genome, rows, env=env, duration_s=duration_s, pure=False)
+        # A worker lost mid-task (preempted, rebooted) is the scheduler's to handle: it gives the task to another
+        # worker (up to its ``allowed-failures``, 3 by default, before KilledWorker). ``retries`` also re-runs a
+        # task that raised on its worker (a lost connection, a full disk there); evaluations are deterministic,
+        # so a task run twice gives the same result and the archive stays the same.
+        futures = self._client.map(evaluate_genome, rows, env=env, duration_s=duration_s, pure=False,
+                                   retries=DASK_RETRIES)
         try:
             return list(self._client.gather(futures))
         except (KilledWorker, OSError) as exc:
@@ -222,6 +229,8 @@ class DaskEvaluator(_ClosingContext):
         if self._owns_client:
             self._client.close()
 
+
+DASK_RETRIES = 3
 
 # Far above any machine's cores; a process pool asked for more fails deep in the OS (a semaphore overflows).
 MAX_WORKERS = 4096

@@ -42,15 +42,17 @@ from evorobogami.evolution.errors import EvolutionError, RunConfigError, RunDire
 from evorobogami.evolution.evaluation import Evaluator, SerialEvaluator
 from evorobogami.evolution.lineage import Batch, Lineage, read_lineage_rows
 from evorobogami.evolution.operators import VariationParams, VariationTrace, make_children
-from evorobogami.evolution.run_folder import RUN_FILE, Checkpoint, RunFolder, RunState
+from evorobogami.evolution.run_folder import (  # the limits live there so the CLI checks them before pyribs loads
+    MAX_BATCH,
+    MAX_DURATION_S,
+    MAX_ITERATIONS,
+    RUN_FILE,
+    Checkpoint,
+    RunFolder,
+    RunState,
+)
 from evorobogami.evolution.seeding import HumanDesign, default_cap, initial_population, load_designs, select_humans
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
-
-MAX_DURATION_S = 600.0
-# Far above the paper's 2000 x 30 (and any cluster's batch), low enough that a typo is refused at once
-# instead of allocating a billion genomes.
-MAX_ITERATIONS = 1_000_000
-MAX_BATCH = 100_000
 
 
 @dataclass(frozen=True)
@@ -356,6 +358,23 @@ def run_map_elites(
     """
     folder = RunFolder(out_dir)
     how = check_run_folder(config, folder.path, resume=resume, restart=restart)
+    humans = []
+    if how != "resume" and config.humans:  # a bad dataset fails before the run folder is made or changed
+        humans = select_humans(
+            load_designs(config.designs),  # type: ignore[arg-type]
+            config.env, config.humans, config.cap, exclude_synthetic=config.exclude_synthetic,
+        )
+    folder.create()
+    with folder.lock():  # one writer at a time: a second one is refused here, before it reads or writes anything
+        # Again under the lock: another writer may have started or advanced the run since the first check.
+        how = check_run_folder(config, folder.path, resume=resume, restart=restart)
+        return _run_locked(config, folder, how, humans, evaluator=evaluator, progress=progress, notify=notify,
+                           trust_pickle=trust_pickle)
+
+
+def _run_locked(config: RunConfig, folder: RunFolder, how: FolderAction, humans: list[HumanDesign], *,
+                evaluator: Evaluator | None, progress: bool, notify: Callable[[str], None] | None,
+                trust_pickle: bool) -> RunResult:
     checkpoint = folder.load_checkpoint(trust_pickle=trust_pickle) if how == "resume" else None
     if checkpoint is not None:
         _check_checkpoint_settings(folder, config, checkpoint)
@@ -363,8 +382,7 @@ def run_map_elites(
     for note in notes:
         if notify is not None:
             notify(note)
-    humans = []
-    if checkpoint is None and config.humans:  # a bad dataset fails before the run folder is made or changed
+    if checkpoint is None and config.humans and not humans:
         humans = select_humans(
             load_designs(config.designs),  # type: ignore[arg-type]
             config.env, config.humans, config.cap, exclude_synthetic=config.exclude_synthetic,

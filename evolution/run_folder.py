@@ -47,17 +47,18 @@ never a traceback.
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
 import io
 import json
 import os
 import pickle
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import numpy as np
 
@@ -66,6 +67,7 @@ from evorobogami.files import (
     MIB,
     atomic_write_bytes,
     decode_user_text,
+    folder_lock,
     nan_to_none,
     open_in_folder,
     parse_user_json,
@@ -92,6 +94,17 @@ CHECKPOINT_FILES = (CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE, PICKLE_CHECKPOINT
 RUN_FILES = (RUN_FILE, SEEDS_FILE, METRICS_FILE, *CHECKPOINT_FILES, ARCHIVE_FILE, LINEAGE_FILE)
 
 CAMPAIGN_FILE = "campaign.json"  # in a campaign's runs folder: its settings, for the analysis
+# The writer's lock: an flock held by the one process writing the folder (``evolve``, ``experiment``), emptied
+# of its holder record when it ends. Not a run file: a run is never judged by it, nor removed with one.
+RUN_LOCK = "run.lock"
+CAMPAIGN_LOCK = "campaign.lock"
+
+# A run's limits (``evolution.run.RunConfig`` checks them), here so that the CLI refuses a value out of range
+# before it imports pyribs and the simulator. Iterations and batch: far above the paper's 2000 x 30 (and any
+# cluster's batch), low enough that a typo is refused at once instead of allocating a billion genomes.
+MAX_DURATION_S = 600.0
+MAX_ITERATIONS = 1_000_000
+MAX_BATCH = 100_000
 
 RUN_FORMAT = "evorobogami-run"
 ARCHIVE_FORMAT = "evorobogami-archive"  # archive.json (``evolution.archive.archive_to_json``)
@@ -228,6 +241,17 @@ class RunFolder:
             self.path.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise RunDirectoryError(f"cannot make run folder {self.path}: {exc.strerror or exc}") from exc
+
+    @contextmanager
+    def lock(self) -> Iterator[None]:
+        """Hold the folder's writer lock (``run.lock``) for the ``with`` block; the folder must exist.
+
+        A second writer (another ``evolve --resume`` on the same folder, an ``experiment`` reaching it) gets a
+        ``RunDirectoryError`` at once, naming the holder: two writers would interleave their metrics rows.
+        Nested in the same process (the CLI takes it before it starts workers), it is held once.
+        """
+        with folder_lock(self.path, RUN_LOCK, what="run folder", error=RunDirectoryError):
+            yield
 
     def remove_run(self) -> None:
         """Delete the run's files (only those this module names), for an explicit restart.
@@ -441,6 +465,35 @@ class RunFolder:
             atomic_write_bytes(self.file(name), data, root=self.path, what="a run file", error=RunDirectoryError)
 
 
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+@contextmanager
+def campaign_folder_lock(out_dir: str | Path) -> Iterator[None]:
+    """Hold a campaign's runs folder (``campaign.lock``), made if absent, for the ``with`` block; see ``lock``."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise RunDirectoryError(f"runs folder {out} is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunDirectoryError(f"cannot make runs folder {out}: {exc.strerror or exc}") from exc
+    with folder_lock(out, CAMPAIGN_LOCK, what="campaign's runs folder", error=RunDirectoryError):
+        yield
+
+
+def holding_campaign_lock(run_campaign: Callable[P, R]) -> Callable[P, R]:
+    """``run_campaign(config, out_dir, ...)`` run while it holds ``out_dir``'s campaign lock: one writer at once."""
+    @functools.wraps(run_campaign)
+    def locked(*args: P.args, **kwargs: P.kwargs) -> R:
+        out_dir = kwargs["out_dir"] if "out_dir" in kwargs else args[1]
+        with campaign_folder_lock(out_dir):  # type: ignore[arg-type]
+            return run_campaign(*args, **kwargs)
+
+    return locked
+
+
 def read_csv_rows(text: str, *, path: Path, columns: tuple[str, ...]) -> list[tuple[int, list[str]]]:
     """The rows after a header that must be ``columns``, with their line numbers; every problem names its line.
 
@@ -533,7 +586,8 @@ def _read_data_checkpoint(path: Path, payload: bytes) -> tuple[RunState, dict[st
         lineage = document.get("lineage")
         lineage_state = None if lineage is None else LineageState.from_data(lineage, arrays)
         return _run_state(document, archive, lineage_state), _config_of(document)
-    except (ArchiveStateError, KeyError, TypeError, ValueError, AttributeError) as exc:
+    except (ArchiveStateError, KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
+        # OverflowError: a generator state edited to a number numpy's uint64 words cannot hold
         raise RunDirectoryError(f"{path}: damaged checkpoint (bad field {exc})") from exc
 
 
@@ -547,7 +601,7 @@ def _read_pickle_checkpoint(path: Path, payload: bytes) -> tuple[RunState, dict[
         raise RunDirectoryError(f"{path}: not an evolution checkpoint")
     try:
         return _run_state(document, document["archive"], document.get("lineage")), _config_of(document)
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
         raise RunDirectoryError(f"{path}: damaged checkpoint (bad field {exc})") from exc
 
 

@@ -21,13 +21,16 @@ folder, or make one participant's log be read as another's.
 from __future__ import annotations
 
 import errno
+import fcntl
 import json
 import math
 import os
 import secrets
+import socket
 import stat
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +60,11 @@ def _size_text(size: int) -> str:
     if size >= KIB:
         return f"{size / KIB:.0f} KB"
     return f"{size} bytes"
+
+
+def file_kind(mode: int) -> str:
+    """A file's kind in words ("a folder", "a FIFO (named pipe)", "a device", ...), for a message."""
+    return _file_kind(mode)
 
 
 def _file_kind(mode: int) -> str:
@@ -222,6 +230,128 @@ def open_in_folder(path: str | Path, flags: int, *, root: str | Path | None, wha
         raise
 
 
+# ---------------------------------------------------------------- outputs: a regular file, a folder, or nothing
+
+
+def refuse_special_output(path: str | Path, *, option: str, error: ErrorFactory, folder: bool = False) -> None:
+    """``error(one line)`` unless ``path`` is absent or a regular file (``folder``: a folder, or a file the
+    caller refuses in its own words).
+
+    A device (``/dev/full``, ``/dev/null``), a FIFO or a socket in an output's place is never replaced by a
+    file (``os.replace`` would swap out the device node, as root) nor written into. A link is judged by what it
+    points at; ``atomic_write_bytes`` refuses a link in a file's place on its own.
+    """
+    path = Path(path)
+    try:
+        info = os.stat(path)
+    except (OSError, ValueError):  # absent, under a file, a NUL byte: the caller's own checks word it
+        return
+    if folder and (stat.S_ISDIR(info.st_mode) or stat.S_ISREG(info.st_mode)):
+        return  # a file where a folder belongs: the caller's checks say so in their words
+    if not folder and stat.S_ISREG(info.st_mode):
+        return
+    wanted = "a folder" if folder else "a regular file"
+    raise error(f"{option} {path} is {_file_kind(info.st_mode)}, not {wanted}; choose a path that is absent or "
+                f"{wanted}")
+
+
+# ---------------------------------------------------------------- locks: an flock on a regular file
+
+
+def open_lock_file(path: str | Path, *, root: str | Path | None, what: str, error: ErrorFactory,
+                   create: bool = True) -> int:
+    """A descriptor on a lock file, which must be a regular file: a FIFO, a device or a folder in its place is
+    refused (``error``), never waited on or used as a lock; inside ``root`` no link is followed.
+
+    Opened with ``O_NONBLOCK`` so a FIFO swapped in is not waited on either. Other open failures: ``error`` too.
+    """
+    path = Path(path)
+    flags = (os.O_RDWR | os.O_CREAT) if create else os.O_RDONLY
+    try:
+        fd = open_in_folder(path, flags | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0), root=root, what=what,
+                            error=error)
+    except IsADirectoryError as exc:
+        raise error(f"lock file {path} is a folder, not a file (remove it)") from exc
+    except OSError as exc:
+        raise error(f"cannot open lock file {path}: {exc.strerror or exc}") from exc
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        raise error(f"lock file {path} is {_file_kind(mode)}, not a file (remove it)")
+    return fd
+
+
+def try_flock(fd: int) -> bool:
+    """Take the exclusive flock on ``fd`` without waiting; False if another open file holds it."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    return True
+
+
+def holder_record() -> bytes:
+    """The line a lock's holder writes into its lock file: who (pid, host) and since when."""
+    from datetime import datetime
+
+    since = datetime.now().astimezone().isoformat(timespec="seconds")
+    return json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": since}).encode() + b"\n"
+
+
+def _holder_text(fd: int) -> str:
+    try:
+        record = json.loads(os.pread(fd, 4096, 0).decode("utf-8"))
+        return f" (pid {int(record['pid'])} on {record['host']}, since {record['since']})"
+    except (OSError, ValueError, KeyError, TypeError):
+        return ""
+
+
+@contextmanager
+def folder_lock(folder: str | Path, name: str, *, what: str, error: ErrorFactory) -> Iterator[None]:
+    """Hold the exclusive flock on ``folder/name`` (a regular file, made if absent) for the ``with`` block.
+
+    One writer at a time: a second process gets ``error`` at once, naming the holder (its pid, host and start,
+    written into the file while held and emptied on release), never a wait. The flock goes with its process,
+    however it ends. ``folder`` must exist; no link inside it is followed.
+    """
+    folder = Path(folder)
+    path = folder / name
+    fd = open_lock_file(path, root=folder, what="a lock file", error=error)
+    key = _file_key(fd)
+    if key in _HELD:  # this process holds it already (the CLI took it before starting workers): nested, not a rival
+        _HELD[key] += 1
+        try:
+            yield
+        finally:
+            _HELD[key] -= 1
+            os.close(fd)  # an flock belongs to the first descriptor's open file: closing this one keeps it
+        return
+    try:
+        if not try_flock(fd):
+            raise error(f"{what} {folder} is in use by another writer{_holder_text(fd)}; wait for it to end "
+                        "(two writers would interleave their rows)")
+        with suppress(OSError):  # who holds it is only for messages; the flock is what counts
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, holder_record(), 0)
+        _HELD[key] = 1
+        try:
+            yield
+        finally:
+            del _HELD[key]
+            with suppress(OSError):
+                os.ftruncate(fd, 0)
+    finally:
+        os.close(fd)
+
+
+_HELD: dict[tuple[int, int], int] = {}  # (device, inode) of each lock file this process holds -> nesting depth
+
+
+def _file_key(fd: int) -> tuple[int, int]:
+    info = os.fstat(fd)
+    return info.st_dev, info.st_ino
+
+
 # ---------------------------------------------------------------- writing
 
 
@@ -249,6 +379,13 @@ def atomic_write_bytes(path: str | Path, data: bytes, *, root: str | Path | None
         refuse_links(path, root=root, what=what, error=error)
     elif path.is_symlink():
         raise error(_link_message(what, path))
+    try:
+        info = os.lstat(path)
+    except OSError:
+        info = None
+    if info is not None and not stat.S_ISREG(info.st_mode) and not stat.S_ISLNK(info.st_mode):
+        # os.replace would swap a device node or a FIFO out for a regular file (as root, /dev/full included)
+        raise error(f"cannot write {what} {path}: it is {_file_kind(info.st_mode)}, not a file")
     temporary = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
     try:
         # O_EXCL: never opens an existing file or a link; the umask applies, as for open().
@@ -274,6 +411,56 @@ def atomic_write_text(path: str | Path, text: str, *, root: str | Path | None = 
                       error: ErrorFactory = FileRefusedError) -> None:
     """``atomic_write_bytes`` of UTF-8 text."""
     atomic_write_bytes(path, text.encode("utf-8"), root=root, what=what, error=error)
+
+
+@contextmanager
+def staged_folder(target: str | Path, *, what: str, error: ErrorFactory) -> Iterator[Path]:
+    """A fresh folder beside ``target`` (in its parent) to build an output in; on success it becomes ``target``.
+
+    Written whole or not at all: if the ``with`` block fails, the staging folder is removed and ``target`` is as
+    it was. On success an absent ``target`` is the staging folder renamed (one atomic rename); an existing one
+    (a report folder written before) gets each new file by one rename, and keeps files it had that the new
+    output does not make. No link inside ``target`` is followed (a ``figures/`` made a link to another place is
+    refused before anything is built: the files would land there), and ``target`` itself must be a folder.
+    """
+    import shutil
+
+    target = Path(target)
+    refuse_special_output(target, option=what, error=error, folder=True)
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.is_dir():
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise error(f"cannot make {what} {target}: {exc.strerror or exc}") from exc
+    if target.is_dir():
+        for path in sorted(Path(target).rglob("*")):
+            if path.is_symlink():
+                raise error(_link_message(what, path))
+    staging = parent / f".{target.name}.{secrets.token_hex(4)}.tmp"
+    try:
+        staging.mkdir()
+    except OSError as exc:
+        raise error(f"cannot make {what} {target}: {exc.strerror or exc}") from exc
+    try:
+        yield staging
+        if not os.path.lexists(target):
+            os.rename(staging, target)
+            fsync_dir(parent)
+            return
+        for path in sorted(staging.rglob("*")):
+            destination = target / path.relative_to(staging)
+            if path.is_dir():
+                refuse_links(destination, root=target, what=what, error=error)
+                destination.mkdir(exist_ok=True)
+            else:
+                refuse_links(destination, root=target, what=what, error=error)
+                if os.path.lexists(destination) and not os.path.isfile(destination):
+                    raise error(f"cannot write {destination}: it is {_file_kind(os.lstat(destination).st_mode)}")
+                os.replace(path, destination)
+        fsync_dir(target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def nan_to_none(value: Any) -> Any:

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from evorobogami.sim.design import Design
 
+MIN_GIF_FPS = 0.01
 OUTPUT_KINDS = {".png": "preview", ".gif": "walk animation", ".glb": "mesh", ".stl": "mesh"}
 
 
@@ -97,6 +98,9 @@ def _render_walk(args: argparse.Namespace, design: Design, out: Path) -> int:
         raise RenderError(f"--duration must be in (0, 600] seconds, got {duration}")
     speedup = DEFAULT_SPEEDUP if args.speedup is None else args.speedup
     fps = DEFAULT_FPS if args.fps is None else args.fps
+    if fps < MIN_GIF_FPS:  # a GIF stores a frame's duration in 1/100 s in 16 bits: at most 655.35 s a frame
+        raise RenderError(f"--fps must be at least {MIN_GIF_FPS:g} (a GIF shows a frame for at most 655 s), "
+                          f"got {fps:g}")
     check_frame_count(duration, speedup, fps)  # before the simulation, and before any frame array is made
     result = simulate(design, args.env, duration_s=duration)
     save_animation(result, design, args.env, out, width=args.width, height=args.height, speedup=speedup, fps=fps)

@@ -30,7 +30,7 @@ from evorobogami.files import atomic_write_text
 from evorobogami.sim.design import design_to_dict
 from evorobogami.study.errors import StudyError
 from evorobogami.study.events import PRACTICE_ENVIRONMENT, Event, SessionStart, SimulationRecord
-from evorobogami.study.log import read_log
+from evorobogami.study.log import iter_log
 from evorobogami.study.registry import events_path, list_participants, participants_dir
 
 DATASET_FORMAT = "evorobogami-designs"
@@ -78,13 +78,17 @@ def collect_dataset(data_dir: str | Path) -> tuple[Dataset, list[str]]:
     raw_counts: dict[str, int] = dict.fromkeys(TASK_ENVIRONMENTS, 0)
     people: dict[str, set[str]] = {env: set() for env in TASK_ENVIRONMENTS}
     for participant in participants:
-        contents = read_log(events_path(data_dir, participant), root=data_dir)
-        warnings += contents.warnings
-        events = [event for _line, event in contents.events]
-        synthetic = _is_synthetic(events)
+        # One event at a time (a block of the log at a time): a long log is never held whole in memory; only
+        # the task simulations and the first session start are kept.
+        kept: list[Event] = []
+        for _line, event in iter_log(events_path(data_dir, participant), root=data_dir, warnings=warnings):
+            if isinstance(event, SessionStart) or (
+                    isinstance(event, SimulationRecord) and event.environment != PRACTICE_ENVIRONMENT):
+                kept.append(event)
+        synthetic = _is_synthetic(kept)
         seen: dict[str, set[str]] = {}
-        for event in events:
-            if not isinstance(event, SimulationRecord) or event.environment == PRACTICE_ENVIRONMENT:
+        for event in kept:
+            if not isinstance(event, SimulationRecord):
                 continue
             record = _dataset_record(participant, event, synthetic)
             env = event.environment

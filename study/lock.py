@@ -17,13 +17,13 @@ import fcntl
 import json
 import os
 import socket
-import stat
 import time
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
-from evorobogami.files import open_in_folder, read_user_bytes
+from evorobogami.files import open_lock_file as _open_lock_file
+from evorobogami.files import read_user_bytes
 from evorobogami.study.errors import StudyError
 
 # A probe holds the flock (shared) for microseconds; an opener retries for this long before saying "locked".
@@ -59,20 +59,13 @@ class LockHolder:
 
 
 def open_lock_file(path: Path, flags: int, *, root: Path | None) -> int:
-    """A descriptor on a lock file: inside ``root`` no link is followed; a folder in its place is refused.
+    """A descriptor on a lock file: inside ``root`` no link is followed; a folder, a FIFO or a device in its place
+    is refused (``evorobogami.files.open_lock_file``), never waited on nor used as a lock. ``flags`` with
+    ``O_CREAT``: made if absent (read-write), else opened read-only.
 
     Shared by the session lock and the registry lock (``study.registry``).
     """
-    try:
-        fd = open_in_folder(path, flags, root=root, what="a lock file", error=StudyError)
-    except IsADirectoryError as exc:
-        raise StudyError(f"lock file {path} is a folder, not a file (remove it)") from exc
-    except OSError as exc:
-        raise StudyError(f"cannot open lock file {path}: {exc.strerror or exc}") from exc
-    if stat.S_ISDIR(os.fstat(fd).st_mode):  # opened read-only, a folder does not fail: refuse it all the same
-        os.close(fd)
-        raise StudyError(f"lock file {path} is a folder, not a file (remove it)")
-    return fd
+    return _open_lock_file(path, root=root, what="a lock file", error=StudyError, create=bool(flags & os.O_CREAT))
 
 
 def acquire(path: Path, *, root: Path | None = None) -> int | None:

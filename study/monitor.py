@@ -53,7 +53,15 @@ from evorobogami.study.events import (
     Stage,
 )
 from evorobogami.study.lock import recorded_holder
-from evorobogami.study.log import MAX_LOG_BYTES, iso_to_epoch, read_log
+from evorobogami.study.log import (
+    MAX_LOG_BYTES,
+    LogFollower,
+    iso_to_epoch,
+    numbered_lines,
+    read_log,
+    truncated_warning,
+    typed_events,
+)
 from evorobogami.study.registry import (
     ERRORS_LOG,
     REGISTRY_FILE,
@@ -316,6 +324,19 @@ def _errors_warnings(entries: list[ErrorEntry], participant: str) -> list[str]:
     return [f"{len(mine)} errors in {ERRORS_LOG}, the last at {last.time}: {last.last_line}"]
 
 
+@dataclass
+class _Followed:
+    """One participant's log as the monitor follows it: where it stopped, and the progress folded so far."""
+
+    follower: LogFollower
+    progress: _Progress = field(default_factory=_Progress)
+    damaged: list[str] = field(default_factory=list)
+    failed: bool = False
+
+    def reset(self) -> None:
+        self.progress, self.damaged, self.failed = _Progress(), [], False
+
+
 class StudyMonitor:
     """Polls a data folder (read-only); call ``poll()`` as often as you like (about once a second)."""
 
@@ -323,34 +344,41 @@ class StudyMonitor:
         self.data_dir = Path(data_dir)
         if not self.data_dir.is_dir():
             raise StudyError(f"data folder {self.data_dir} does not exist (or is not a folder)")
-        self._cache: dict[str, tuple[tuple[int, int], _Progress, list[str]]] = {}
+        self._followed: dict[str, _Followed] = {}
         self.unattributed_errors = 0  # errors.log entries from before a participant ID was known
         self.free_bytes: int | None = None  # space left on the data folder's disk at the last poll
 
     def _progress(self, participant: str) -> tuple[_Progress, list[str]]:
+        """The participant's progress, folded from the lines appended since the last poll only (a log of
+        100,000 events is read once, a block at a time; each poll after that reads what was added)."""
         path = events_path(self.data_dir, participant)
-        try:
-            info = path.lstat()
-        except FileNotFoundError:
+        if not os.path.lexists(path):
+            self._followed.pop(participant, None)
             return _Progress(), []
-        key = (info.st_size, info.st_mtime_ns)
-        cached = self._cache.get(participant)
-        if cached is not None and cached[0] == key:
-            return cached[1], cached[2]
+        followed = self._followed.get(participant)
+        if followed is None:
+            followed = self._followed[participant] = _Followed(LogFollower(path, root=self.data_dir))
         try:
-            contents = read_log(path, root=self.data_dir)
+            lines = followed.follower.read_new()
+            if followed.follower.restarted or followed.failed:  # replaced or cut shorter: fold it again
+                followed.reset()
+            for _line, event in typed_events(numbered_lines(lines, path, followed.damaged), path=path,
+                                             what="capture log", warnings=followed.damaged):
+                _apply(followed.progress, event)
         except StudyError as exc:  # a newer log format (or an unreadable file): say so, read nothing
-            progress = _Progress(warnings=[str(exc).replace(str(path), path.name)])
-            self._cache[participant] = (key, progress, [])
-            return progress, []
-        progress = fold_events([event for _line, event in contents.events])
-        damaged = [line.replace(str(path), path.name) for line in contents.warnings]
-        self._cache[participant] = (key, progress, damaged)
-        return progress, damaged
+            followed.follower = LogFollower(path, root=self.data_dir)
+            followed.reset()
+            followed.failed = True
+            return _Progress(warnings=[str(exc).replace(str(path), path.name)]), []
+        truncated = truncated_warning(followed.follower)
+        damaged = [line.replace(str(path), path.name) for line in followed.damaged]
+        if truncated is not None:
+            damaged.append(truncated.replace(str(path), path.name))
+        return followed.progress, damaged
 
     def _registry_numbers(self) -> dict[str, int]:
         try:
-            contents = read_log(self.data_dir / REGISTRY_FILE, root=self.data_dir)
+            contents = read_log(self.data_dir / REGISTRY_FILE, root=self.data_dir, what="registry")
         except StudyError:
             return {}
         return {e.participant: e.number for _line, e in contents.events if isinstance(e, Registered)}

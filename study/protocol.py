@@ -66,6 +66,12 @@ __all__ = ["PRACTICE_ENVIRONMENT", "LockHolder", "SimulationRecord", "Stage", "S
 TUTORIAL_DESIGN_PATH = data_file("designs", "tutorial.json")
 
 
+_STAGE_RANK = {stage: rank for rank, stage in enumerate(
+    (Stage.WELCOME, Stage.TUTORIAL, Stage.PRACTICE, Stage.TASK, Stage.FINISHED))}
+# A clock stepped back (NTP) dates an event a little before the one before it; more than this is a reordered log.
+_CLOCK_SLACK_S = 300.0
+
+
 @dataclass
 class _State:
     stage: Stage = Stage.WELCOME
@@ -168,11 +174,40 @@ class StudySession:
         self._apply(event)
 
     def _check_fits(self, event: Event) -> None:
-        order = self._state.environment_order
+        state = self._state
+        order = state.environment_order
         if isinstance(event, EnvironmentStart) and order is not None and (
             event.index >= len(order) or order[event.index] != event.environment
         ):
             raise ValueError(f"environment {event.environment!r} is not number {event.index} of the order")
+        # Out of order (lines swapped or reversed by hand): an event that would take the session back a stage.
+        rank = _STAGE_RANK[state.stage]
+        if isinstance(event, Consent) and rank > _STAGE_RANK[Stage.WELCOME]:
+            raise ValueError("consent after the tutorial had begun: the log is out of order")
+        if isinstance(event, PracticeStart) and rank > _STAGE_RANK[Stage.PRACTICE]:
+            raise ValueError("practice after the task had begun: the log is out of order")
+        if isinstance(event, EnvironmentStart) and (
+            rank < _STAGE_RANK[Stage.TUTORIAL] or rank > _STAGE_RANK[Stage.TASK]
+            or (state.stage is Stage.TASK and event.index <= state.environment_index)
+        ):
+            raise ValueError(f"environment {event.index} starts out of order (the session is at "
+                             f"{state.stage.value}, environment {state.environment_index})")
+        if isinstance(event, SessionEnd) and state.stage is not Stage.TASK:
+            raise ValueError(f"the session ends at stage {state.stage.value}: the log is out of order")
+        if isinstance(event, SimulationRecord):
+            in_practice = event.environment == PRACTICE_ENVIRONMENT
+            expected_stage = Stage.PRACTICE if in_practice else Stage.TASK
+            if state.stage is not expected_stage or state.current_environment != event.environment:
+                raise ValueError(f"a simulation in {event.environment} while the session is at "
+                                 f"{state.stage.value}: the log is out of order")
+            earlier = state.history.get(event.environment, [])
+            if any(record.version == event.version for record in earlier):
+                # A duplicated line would otherwise spend one more simulation of the participant's budget.
+                raise ValueError(f"a second record of version {event.version} in {event.environment} (a duplicated "
+                                 "line?), not counted again")
+        if state.last_event_epoch is not None and event.epoch < state.last_event_epoch - _CLOCK_SLACK_S:
+            raise ValueError(f"dated {state.last_event_epoch - event.epoch:.0f} s before the event before it: the "
+                             "log is out of order")
 
     def _first_session_start(self) -> SessionStart:
         """The session's first start: the participant's number (registered now) and environment order."""

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import stat
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -87,8 +88,26 @@ def check_data_folder(data_dir: Path, participant_id: str) -> None:
     for path in paths:
         refuse_links(path, root=data_dir, what="the data folder's content", error=StudyError)
     for lock in (data_dir / REGISTRY_LOCK, folder / SESSION_LOCK):
-        if lock.is_dir():
-            raise StudyError(f"lock file {lock} is a folder, not a file (remove it)")
+        _refuse_not_a_file(lock, "lock file")
+    # A folder, FIFO or device where a log belongs: refused here, before a session opens (a FIFO would be
+    # waited on, and a replay would wait for a screen that never comes).
+    for path, what in ((data_dir / REGISTRY_FILE, "registry"), (data_dir / ERRORS_LOG, "errors log"),
+                       (folder / EVENTS_FILE, "capture log")):
+        _refuse_not_a_file(path, what)
+
+
+def _refuse_not_a_file(path: Path, what: str) -> None:
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise StudyError(f"cannot read {what} {path}: {exc.strerror or exc}") from exc
+    if stat.S_ISDIR(mode):
+        raise StudyError(f"{what} {path} is a folder, not a file (remove it)")
+    if not stat.S_ISREG(mode):
+        kind = "a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "not a regular file"
+        raise StudyError(f"{what} {path} is {kind}, not a file (remove it)")
 
 
 def register_participant(data_dir: Path, participant_id: str) -> int:
@@ -105,7 +124,7 @@ def register_participant(data_dir: Path, participant_id: str) -> int:
     lock_fd = open_lock_file(data_dir / REGISTRY_LOCK, os.O_RDWR | os.O_CREAT, root=data_dir)
     try:
         fcntl.flock(lock_fd, fcntl.LOCK_EX)
-        contents = read_log(registry, root=data_dir)
+        contents = read_log(registry, root=data_dir, what="registry")
         numbers: dict[str, int] = {}
         for _line, event in contents.events:
             if isinstance(event, Registered):
@@ -162,6 +181,8 @@ def list_participants(data_dir: Path) -> list[str]:
     """
     folder = participants_dir(data_dir)
     refuse_links(folder, root=data_dir, what="the data folder's content", error=StudyError)
-    if not folder.is_dir():
-        return []
+    if not os.path.lexists(folder):
+        return []  # a study nobody has joined yet
+    if not folder.is_dir():  # a file in its place would read as "no participants": say what it is
+        raise StudyError(f"{folder} is a file, not the participants' folder (move it away)")
     return sorted(p.name for p in folder.iterdir() if os.path.lexists(p / EVENTS_FILE))

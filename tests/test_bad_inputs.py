@@ -14,10 +14,13 @@ process; a few go through a real subprocess, as a user's shell would.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
+import stat
 import subprocess
 import sys
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -298,7 +301,7 @@ def test_study_with_a_config_that_is_not_utf8_in_a_real_process(inputs: Path, da
 @pytest.mark.parametrize(
     ("case", "message"),
     [
-        ("out is a folder", "cannot write"),
+        ("out is a folder", "is a folder, not a regular file"),
         ("out's folder is missing", "does not exist"),
         ("data is a file", "is not a folder"),
         ("data is missing", "does not exist"),
@@ -901,8 +904,9 @@ def test_outputs_on_a_full_disk_are_one_line_and_leave_no_partial_file(command: 
     }[command]
     _fill(small_disk)
     assert_one_line_exit_2(in_process(capsys, args), "No space left on device", data, run_dir.parent)
-    left = [p for p in out.rglob("*") if p.is_file()]
-    assert all(p.stat().st_size > 0 for p in left), left  # no 0-byte outputs
+    # no 0-byte outputs (a writer's lock file, campaign.lock, is empty once its holder has gone: not an output)
+    left = [p for p in out.rglob("*") if p.is_file() and p.suffix != ".lock"]
+    assert all(p.stat().st_size > 0 for p in left), left
     if command in ("export", "render"):
         assert left == []
 
@@ -968,3 +972,269 @@ def test_a_version_3_checkpoint_holding_an_object_array_is_never_unpickled(run_d
     args = ["evolve", "--out", run_dir, "--resume", "--iterations", "2", "--workers", "1", "--no-progress"]
     assert_one_line_exit_2(in_process(capsys, args), "damaged checkpoint", run_dir.parent, outside)
     assert not marker.exists()
+
+
+# ---------------------------------------------------------------- special files as outputs and locks
+#
+# A device or a FIFO where an output belongs is never replaced by a file nor written into (`export --out
+# /dev/full` as root used to leave a JSON file where the device had been), --force or not; a lock file that is
+# not a regular file is never used as a lock (a FIFO opened to take it could wait for ever).
+
+
+def _special(kind: str, inputs: Path, name: str) -> Path:
+    """A FIFO named ``name`` in ``inputs``, or a link named ``name`` to the device /dev/null."""
+    path = inputs / name
+    if kind == "FIFO":
+        os.mkfifo(path)
+    else:
+        path.symlink_to("/dev/null")
+    return path
+
+
+@pytest.mark.parametrize("kind", ["FIFO", "device"])
+@pytest.mark.parametrize("command", ["export", "export --force", "render", "evolve", "experiment", "analyze",
+                                     "analyze-study"])
+def test_an_output_that_is_a_device_or_a_fifo_is_refused(command: str, kind: str, data: Path, run_dir: Path,
+                                                         inputs: Path, capsys) -> None:
+    (inputs / "campaign.toml").write_text(CAMPAIGN)
+    out = _special(kind, inputs, "out.png" if command == "render" else "out")
+    args = {
+        "export": ["export", "--data", data, "--out", out],
+        "export --force": ["export", "--data", data, "--out", out, "--force"],
+        "render": ["render", data_file("designs", "neutral.json"), "--out", out],
+        "evolve": [*EVOLVE, "--out", out],
+        "experiment": ["experiment", inputs / "campaign.toml", "--out", out, "--no-progress"],
+        "analyze": ["analyze", run_dir.parent, "--out", out, "--no-gifs"],
+        "analyze-study": ["analyze-study", "--data", data, "--out", out],
+    }[command]
+    message = "is a FIFO" if kind == "FIFO" else "is a device"
+    assert_one_line_exit_2(in_process(capsys, args), message, data, run_dir.parent, inputs)
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    assert stat.S_ISFIFO(os.lstat(out).st_mode) if kind == "FIFO" else out.is_symlink()
+
+
+def test_export_to_dev_full_itself_is_refused_and_the_device_stays(data: Path, capsys) -> None:
+    if not os.path.exists("/dev/full"):
+        pytest.skip("no /dev/full here")
+    args = ["export", "--data", data, "--out", "/dev/full", "--force"]
+    assert_one_line_exit_2(in_process(capsys, args), "is a device", data)
+    assert stat.S_ISCHR(os.lstat("/dev/full").st_mode)
+
+
+@pytest.mark.parametrize("where", ["run.lock", "campaign.lock"])
+def test_a_writer_lock_that_is_a_fifo_is_refused(where: str, run_dir: Path, inputs: Path, tmp_path: Path,
+                                                 capsys) -> None:
+    if where == "run.lock":
+        (run_dir / where).unlink(missing_ok=True)
+        os.mkfifo(run_dir / where)
+        args = ["evolve", "--out", run_dir, "--resume", "--iterations", "2", "--workers", "1", "--no-progress"]
+        watched = run_dir.parent
+    else:
+        (inputs / "campaign.toml").write_text(CAMPAIGN)
+        runs = tmp_path / "campaign"
+        runs.mkdir()
+        os.mkfifo(runs / where)
+        args = ["experiment", inputs / "campaign.toml", "--out", runs, "--no-progress"]
+        watched = runs
+    assert_one_line_exit_2(in_process(capsys, args), "is a FIFO (named pipe), not a file", watched)
+
+
+@pytest.mark.parametrize("where", [f"{PARTICIPANTS_DIR}/demo/{SESSION_LOCK}", REGISTRY_LOCK])
+def test_a_study_lock_that_is_a_fifo_is_never_used_as_a_lock(where: str, data: Path, capsys) -> None:
+    (data / where).parent.mkdir(parents=True, exist_ok=True)
+    (data / where).unlink(missing_ok=True)
+    os.mkfifo(data / where)
+    args = ["replay", DEMO_SCRIPT, "--data", data, "--no-preview"]
+    assert_one_line_exit_2(in_process(capsys, args), "is a FIFO (named pipe), not a file", data)
+
+
+@pytest.mark.parametrize("kind", ["a folder", "a FIFO"])
+def test_replay_with_a_registry_that_is_not_a_file_is_one_line_at_once(kind: str, data: Path, capsys) -> None:
+    """It used to hang past 300 s (the app waited for a screen), and its message said "capture log"."""
+    (data / REGISTRY_FILE).unlink()
+    if kind == "a folder":
+        (data / REGISTRY_FILE).mkdir()
+    else:
+        os.mkfifo(data / REGISTRY_FILE)
+    started = time.monotonic()
+    line = assert_one_line_exit_2(in_process(capsys, ["replay", DEMO_SCRIPT, "--data", data, "--no-preview"]),
+                                  f"registry {data / REGISTRY_FILE} is {kind}", data)
+    assert "capture log" not in line
+    assert time.monotonic() - started < 60
+
+
+def test_monitor_with_participants_a_file_says_so(data: Path, capsys) -> None:
+    shutil.rmtree(data / PARTICIPANTS_DIR)
+    (data / PARTICIPANTS_DIR).write_text("not a folder\n")
+    assert_one_line_exit_2(in_process(capsys, ["monitor", "--data", data, "--once"]),
+                           "is a file, not the participants' folder", data)
+
+
+# ---------------------------------------------------------------- saved data never overwritten
+
+
+def _long_first_line_log(path: Path) -> Path:
+    """A capture log whose first line (a session start with a long consent text) is far past 4 KB."""
+    first = {"event": "session_start", "time": "2026-01-01T00:00:00+00:00", "consent_text": "I agree. " * 2000}
+    second = {"event": "consent", "time": "2026-01-01T00:00:01+00:00"}
+    path.write_text(json.dumps(first) + "\n" + json.dumps(second) + "\n")
+    assert path.read_bytes().index(b"\n") > 4096
+    return path
+
+
+@pytest.mark.parametrize("saved", ["a capture log with a 17 KB first line", METRICS_FILE, SEEDS_FILE, LINEAGE_FILE])
+@pytest.mark.parametrize("command", ["export", "render"])
+def test_saved_data_under_another_name_is_not_overwritten(saved: str, command: str, data: Path, run_dir: Path,
+                                                          inputs: Path, capsys) -> None:
+    copy = inputs / ("kept.png" if command == "render" else "kept.json")
+    if saved in (METRICS_FILE, SEEDS_FILE, LINEAGE_FILE):
+        shutil.copy(run_dir / saved, copy)
+    else:
+        _long_first_line_log(copy)
+    args = (["export", "--data", data, "--out", copy] if command == "export"
+            else ["render", data_file("designs", "neutral.json"), "--out", copy])
+    assert_one_line_exit_2(in_process(capsys, args), "holds data this tool saved", data, run_dir.parent, inputs)
+
+
+@pytest.mark.parametrize(
+    ("command", "out", "message"),
+    [
+        ("evolve", "DATA/runs/r1", "inside the study data folder"),
+        ("evolve", f"DATA/{PARTICIPANTS_DIR}/P01/run", "inside the participant's folder"),
+        ("evolve", "COPY/run", "inside the participant's folder"),  # a participant's folder copied elsewhere
+        ("evolve", "LINK/run", "inside the study data folder"),  # through a link to the data folder
+        ("experiment", "DATA/campaign", "inside the study data folder"),
+        ("experiment", f"DATA/{PARTICIPANTS_DIR}/P01", "inside the participant's folder"),
+        ("export", "LINK/designs.json", "inside the study data folder"),
+        ("export", f"LINK/{PARTICIPANTS_DIR}/P01/x.json", "inside the participant's folder"),
+        ("analyze-study", "LINK/report", "inside the study data folder"),
+    ],
+)
+def test_outputs_never_land_in_a_study_folder_without_force(command: str, out: str, message: str, data: Path,
+                                                            run_dir: Path, inputs: Path, capsys) -> None:
+    copy = inputs / "copied-participant"
+    copy.mkdir()
+    shutil.copy(events_path(data, "P01"), copy / "events.jsonl")
+    (inputs / "link").symlink_to(data)
+    (inputs / "campaign.toml").write_text(CAMPAIGN)
+    target = out.replace("DATA", str(data)).replace("COPY", str(copy)).replace("LINK", str(inputs / "link"))
+    args = {
+        "evolve": [*EVOLVE, "--out", target],
+        "experiment": ["experiment", inputs / "campaign.toml", "--out", target, "--no-progress"],
+        "export": ["export", "--data", data, "--out", target],
+        "analyze-study": ["analyze-study", "--data", data, "--out", target],
+    }[command]
+    line = assert_one_line_exit_2(in_process(capsys, args), message, data, inputs)
+    assert "--force" in line
+
+
+@pytest.mark.parametrize("inside", ["figures", "tables"])
+@pytest.mark.parametrize("command", ["analyze", "analyze-study"])
+def test_a_report_is_never_written_through_a_link_inside_its_folder(command: str, inside: str, data: Path,
+                                                                    run_dir: Path, inputs: Path, outside: Path,
+                                                                    capsys) -> None:
+    report = inputs / "report"
+    report.mkdir()
+    (report / inside).symlink_to(outside / "sub")
+    args = (["analyze", run_dir.parent, "--out", report, "--no-gifs"] if command == "analyze"
+            else ["analyze-study", "--data", data, "--out", report])
+    assert_one_line_exit_2(in_process(capsys, args), "is a symbolic link", data, run_dir.parent, outside, inputs)
+
+
+# ---------------------------------------------------------------- tracebacks and hangs left
+
+
+def _edit_checkpoint(path: Path, change: Callable[[dict], None]) -> None:
+    """Rewrite a version-3 checkpoint with ``change`` applied to its document, the checksum recomputed."""
+    import io
+
+    import numpy as np
+
+    data = path.read_bytes()
+    _header, _, payload = data.partition(b"\n")
+    with np.load(io.BytesIO(payload), allow_pickle=False) as npz:
+        arrays = {name: npz[name] for name in npz.files}
+    document = json.loads(arrays["document"].tobytes())
+    change(document)
+    arrays["document"] = np.frombuffer(json.dumps(document).encode(), dtype=np.uint8)
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    payload = buffer.getvalue()
+    path.write_bytes(f"evorobogami-checkpoint 3 {len(payload)} {hashlib.sha256(payload).hexdigest()}\n".encode()
+                     + payload)
+
+
+def _huge_generator_state(document: dict) -> None:
+    document["rng_state"]["state"]["state"] = 2**200  # numpy: OverflowError, not a ValueError
+
+
+def test_an_edited_generator_state_in_both_checkpoints_is_one_line(run_dir: Path, capsys) -> None:
+    for name in (CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE):
+        _edit_checkpoint(run_dir / name, _huge_generator_state)
+    args = ["evolve", "--out", run_dir, "--resume", "--iterations", "2", "--workers", "1", "--no-progress"]
+    assert_one_line_exit_2(in_process(capsys, args), "damaged checkpoint (bad field", run_dir.parent)
+
+
+def test_an_edited_generator_state_in_the_last_checkpoint_falls_back_to_the_previous(run_dir: Path,
+                                                                                    finished_run: Path,
+                                                                                    tmp_path: Path, capsys) -> None:
+    _edit_checkpoint(run_dir / CHECKPOINT_FILE, _huge_generator_state)
+    args = ["evolve", "--out", run_dir, "--resume", "--iterations", "2", "--workers", "1", "--no-progress"]
+    assert main([str(a) for a in args]) == 0
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "resuming from checkpoint.previous.ckpt instead" in err
+    untouched = tmp_path / "untouched"
+    shutil.copytree(finished_run, untouched)
+    assert main(["evolve", "--out", str(untouched), "--resume", "--iterations", "2", "--workers", "1",
+                 "--no-progress"]) == 0
+    assert (run_dir / ARCHIVE_FILE).read_bytes() == (untouched / ARCHIVE_FILE).read_bytes()  # redone bit for bit
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["render", "NEUTRAL", "--out", "INPUTS/x.gif", "--fps", "0.001"], "--fps must be at least 0.01"),
+        (["replay", DEMO_SCRIPT, "--data", "DATA", "--step-timeout", "1e-300"], "--step-timeout must be at least 1"),
+        (["replay", DEMO_SCRIPT, "--data", "DATA", "--step-timeout", "0.5"], "--step-timeout must be at least 1"),
+    ],
+)
+def test_tiny_rates_and_timeouts_are_one_line(args: list[str], message: str, data: Path, inputs: Path,
+                                              capsys) -> None:
+    replace = {"NEUTRAL": str(data_file("designs", "neutral.json")), "DATA": str(data)}
+    args = [replace.get(a, a).replace("INPUTS", str(inputs)) for a in map(str, args)]
+    before = sorted(p.name for p in data.iterdir())
+    assert_one_line_exit_2(in_process(capsys, args), message, data, inputs)
+    assert sorted(p.name for p in data.iterdir()) == before  # no errors.log either
+    assert sorted(inputs.iterdir()) == []
+
+
+# ---------------------------------------------------------------- refused before the heavy imports
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        ([*EVOLVE, "--duration", "0", "--out", "RUNS/new"], "--duration must be in (0, 600]"),
+        ([*EVOLVE, "--seed", "-1", "--out", "RUNS/new"], "--seed must be a whole number of at least 0"),
+        (["experiment", "UTF16", "--out", "RUNS/c"], "UTF-16 text, not UTF-8"),
+        (["analyze", "RUNS", "--out", "RUNS/../report", "--skip-iterations", "-1"], "--skip-iterations must be in"),
+    ],
+)
+def test_refusals_come_before_pyribs_scikit_learn_and_dart_are_imported(args: list[str], message: str,
+                                                                       inputs: Path, tmp_path: Path) -> None:
+    """In a real process: the refusal's line, and none of the heavy modules in sys.modules when it is printed."""
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    (inputs / "campaign.toml").write_bytes(CAMPAIGN.encode("utf-16"))
+    args = [a.replace("RUNS", str(runs)).replace("UTF16", str(inputs / "campaign.toml")) for a in map(str, args)]
+    code = (
+        "import sys\n"
+        "from evorobogami.cli import main\n"
+        f"status = main({args!r})\n"
+        "heavy = sorted(m for m in ('ribs', 'sklearn', 'dartpy', 'numba', 'matplotlib') if m in sys.modules)\n"
+        "print(status, heavy)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.stdout.strip() == "2 []", (done.stdout, done.stderr)
+    lines = done.stderr.strip().split("\n")
+    assert len(lines) == 1 and message in lines[0], done.stderr

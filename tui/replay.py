@@ -58,6 +58,9 @@ from evorobogami.tui.widgets.tutorial_guide import TutorialGuide
 REPLAY_TERMINAL_SIZE = (120, 40)
 # How often a wait looks at the app again.
 POLL_S = 0.02
+# Below this a step cannot even see the app's first screen: every step would time out (and Textual's own waits,
+# handed a timeout of 1e-300 s, warn and fail into errors.log). Refused before the app starts.
+MIN_STEP_TIMEOUT_S = 1.0
 
 
 def default_step_timeout_s(simulation_duration_s: float) -> float:
@@ -295,6 +298,9 @@ async def replay_in_app(
 
     ``step_timeout_s``: the guard against a hang (default ``default_step_timeout_s`` of the walk's duration).
     """
+    if step_timeout_s is not None and not step_timeout_s >= MIN_STEP_TIMEOUT_S:
+        raise StudyError(f"--step-timeout must be at least {MIN_STEP_TIMEOUT_S:g} s (the time a step may wait for "
+                         f"the app), got {step_timeout_s:g}")
     config = replay_config(script, config)
     timeout = default_step_timeout_s(config.simulation_duration_s) if step_timeout_s is None else step_timeout_s
     app = StudyApp(config, runner=runner, renderer=renderer, synthetic=script.synthetic)

@@ -46,6 +46,12 @@ class StudyData:
     warnings: list[str] = field(default_factory=list)
     durations_s: set[float] = field(default_factory=set)  # the study's simulation_duration_s, from session_start
     excluded: list[str] = field(default_factory=list)
+    unfinished: set[str] = field(default_factory=set)  # included participants with no session_end in their log
+
+    @property
+    def simulated_environments(self) -> list[str]:
+        """The environments with at least one task simulation so far (a study in progress may have none)."""
+        return [env for env in self.environments if any(s.env == env for s in self.simulations)]
 
     @property
     def environments(self) -> list[str]:
@@ -79,11 +85,12 @@ def load_study(data_dir: str | Path, *, exclude_synthetic: bool = False) -> Stud
         PRACTICE_ENVIRONMENT,
         EnvironmentEnd,
         EnvironmentStart,
+        SessionEnd,
         SessionStart,
         SimulationRecord,
     )
     from evorobogami.study.export import collect_dataset
-    from evorobogami.study.log import read_log
+    from evorobogami.study.log import iter_log
     from evorobogami.study.registry import events_path, list_participants
 
     data_dir = Path(data_dir)
@@ -94,7 +101,10 @@ def load_study(data_dir: str | Path, *, exclude_synthetic: bool = False) -> Stud
     study = StudyData(data_dir=data_dir, simulations=[], synthetic={}, environment_seconds={}, unique={},
                       warnings=list(warnings))
     for participant in list_participants(data_dir):
-        events = [event for _line, event in read_log(events_path(data_dir, participant), root=data_dir).events]
+        # Only the events the report uses are kept (a long log's design edits are read and dropped).
+        used = SessionStart | EnvironmentStart | EnvironmentEnd | SessionEnd | SimulationRecord
+        events = [event for _line, event in iter_log(events_path(data_dir, participant), root=data_dir, warnings=[])
+                  if isinstance(event, used)]
         first = next((e for e in events if isinstance(e, SessionStart) and e.environment_order is not None), None)
         synthetic = bool(first is not None and first.synthetic)
         duration = (first.config or {}).get("simulation_duration_s") if first is not None else None
@@ -104,6 +114,8 @@ def load_study(data_dir: str | Path, *, exclude_synthetic: bool = False) -> Stud
             study.excluded.append(participant)
             continue
         study.synthetic[participant] = synthetic
+        if not any(isinstance(e, SessionEnd) for e in events):
+            study.unfinished.add(participant)
         starts: dict[str, float] = {}
         for event in events:
             if isinstance(event, EnvironmentStart):
@@ -119,7 +131,6 @@ def load_study(data_dir: str | Path, *, exclude_synthetic: bool = False) -> Stud
     excluded = set(study.excluded)
     study.unique = {env: [r for r in records if r["participant"] not in excluded]
                     for env, records in dataset["environments"].items()}
-    if not study.simulations:
-        raise AnalysisError(f"{data_dir}: no task simulations" + (" (all participants are synthetic and were "
-                                                                  "excluded)" if excluded else ""))
+    if not study.synthetic:
+        raise AnalysisError(f"{data_dir}: every participant is synthetic and was excluded (--exclude-synthetic)")
     return study

@@ -16,8 +16,10 @@ ENV_COLOURS = {"ground": "tab:green", "sine": "tab:blue", "valley": "tab:red"}
 
 
 def plot_progression(study: StudyData, env: str, path: Path) -> None:
-    plt = pyplot()
     series = progressions(study, env)
+    if not series:
+        raise ValueError(f"no task simulation in {env} yet: nothing to plot")  # the report leaves the figure out
+    plt = pyplot()
     figure, axis = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
     palette = plt.get_cmap("tab20")
     for k, (participant, values) in enumerate(series.items()):

@@ -45,7 +45,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from evorobogami.evolution.analysis.study_data import load_study
+from evorobogami.evolution.analysis.study_data import StudyData, load_study
 from evorobogami.evolution.analysis.study_measures import (
     alleles_changed,
     change_summary,
@@ -70,6 +70,25 @@ class StudyReport:
 
 
 
+def _in_progress(study: StudyData, simulated: list[str]) -> list[str]:
+    """What a study in progress does not have yet, as a section (nothing for a study every participant finished)."""
+    missing = []
+    if not study.simulations:
+        missing.append("no participant has made a task simulation yet: the tables are empty and there are no "
+                       "figures")
+    for env in study.environments:
+        if env not in simulated and study.simulations:
+            missing.append(f"no task simulation in {env} yet")
+    unfinished = sorted(study.unfinished)
+    if unfinished:
+        missing.append(f"{len(unfinished)} of {len(study.synthetic)} participants have not finished the study "
+                       f"({', '.join(unfinished)}): the figures and tables show what they did so far")
+    if not missing:
+        return []
+    return ["## Not there yet", "", "This study is in progress (or some participants stopped early):", "",
+            *[f"- {item}" for item in missing], ""]
+
+
 def build_study_report(
     data_dir: str | Path, out_dir: str | Path, *, runs_dir: str | Path | None = None, exclude_synthetic: bool = False
 ) -> StudyReport:
@@ -89,6 +108,8 @@ def build_study_report(
 
     changes = design_changes(study)
     environments = study.environments
+    simulated = study.simulated_environments
+    lines += _in_progress(study, simulated)
     table = environment_table(study, changes)
     write_csv(out / "tables" / "environments.csv", table, report.files)
     lines += ["## Designs per environment", "", markdown_table(
@@ -110,6 +131,9 @@ def build_study_report(
     write_csv(out / "tables" / "progression.csv", progression_rows, report.files)
     lines += ["## Fitness over the design iterations", ""]
     for env in environments:
+        if env not in simulated:
+            lines += [f"*{env.title()}: no task simulation yet, so no figure.*", ""]
+            continue
         path = out / "figures" / f"{env}-progression.png"
         plot_progression(study, env, path)
         report.files.append(path)
@@ -121,10 +145,15 @@ def build_study_report(
     write_csv(out / "tables" / "design-change.csv", changes, report.files)
     write_csv(out / "tables" / "design-change-summary.csv", summary, report.files)
     path = out / "figures" / "design-change.png"
-    plot_design_change(summary, environments, path)
-    report.files.append(path)
     updates = sorted({r.update for r in summary})
-    lines += ["## How much each update changed the design", "", f"![design change](figures/{path.name})", "",
+    if updates:
+        plot_design_change(summary, environments, path)
+        report.files.append(path)
+    if not updates:
+        lines += ["## How much each update changed the design", "", "*No update yet (no participant has simulated "
+                  "a second design in an environment), so no figure.*", ""]
+    lines += [] if not updates else ["## How much each update changed the design", "",
+              f"![design change](figures/{path.name})", "",
               markdown_table(["update", *[f"{env} alleles / L1" for env in environments]],
                      [[str(u), *[next((f"{r.mean_alleles_changed:.1f} / {r.mean_genome_l1:.2f}"
                                        for r in summary if r.env == env and r.update == u), "n/a")
@@ -133,9 +162,13 @@ def build_study_report(
               "and of the L1 distance between the two 53-gene genomes, per update (version k-1 -> k).", ""]
 
     path = out / "figures" / "human-archives.png"
-    plot_human_archives(study, path)
-    report.files.append(path)
-    lines += ["## Archive maps of the human designs", "", f"![human archives](figures/{path.name})", "",
+    if not simulated:
+        lines += ["## Archive maps of the human designs", "", "*No task simulation yet, so no map.*", ""]
+    else:
+        plot_human_archives(study, path)
+        report.files.append(path)
+    lines += [] if not simulated else ["## Archive maps of the human designs", "",
+              f"![human archives](figures/{path.name})", "",
               "*The unique human designs of each environment on the evolution archive's 20x20 features (body length, "
               "leg-length std), coloured by the best fitness per cell; last panel: the number of designs per cell "
               "(every simulation), one colour per environment.*", ""]

@@ -26,6 +26,7 @@ from evorobogami.evolution.run_folder import (
     PREVIOUS_CHECKPOINT_FILE,
     PREVIOUS_PICKLE_CHECKPOINT_FILE,
     RUN_FILE,
+    RUN_LOCK,
     SEEDS_FILE,
     PickleCheckpointError,
     RunFolder,
@@ -208,7 +209,7 @@ def test_a_run_killed_during_its_initial_population_starts_again_on_resume(refer
     out = tmp_path / "killed-at-zero"
     with pytest.raises(KeyboardInterrupt):
         run_map_elites(_config(iterations=6), out, evaluator=_Interrupting(0))
-    assert sorted(p.name for p in out.iterdir()) == [METRICS_FILE, RUN_FILE, SEEDS_FILE]
+    assert sorted(p.name for p in out.iterdir()) == [METRICS_FILE, RUN_FILE, RUN_LOCK, SEEDS_FILE]
     run_map_elites(_config(iterations=6), out, resume=True)  # nothing was computed, so nothing is lost
     _assert_same_run(reference, out)
 

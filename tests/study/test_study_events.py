@@ -303,7 +303,6 @@ def test_a_damaged_registry_line_never_gives_its_number_again(tmp_path: Path, ma
 
 def test_an_unreadable_registry_is_one_clear_error(tmp_path: Path, make_config) -> None:
     (tmp_path / REGISTRY_FILE).mkdir(parents=True)
-    session = StudySession.open(make_config(tmp_path), "P01")  # nothing is registered before the consent
-    with pytest.raises(StudyError, match=r"registry\.jsonl"):
-        session.accept_consent()
-    session.close()
+    # Refused when the session opens (a replay used to wait for a screen that never came), not at the consent.
+    with pytest.raises(StudyError, match=r"registry .*registry\.jsonl is a folder, not a file"):
+        StudySession.open(make_config(tmp_path), "P01")

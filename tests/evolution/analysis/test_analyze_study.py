@@ -232,3 +232,68 @@ def test_where_humans_and_evolution_go_matches_a_hand_count(study: Path, tiny_ca
     assert _csv(from_dataset / "tables" / "design-space.csv") == _csv(out / "tables" / "design-space.csv")
     assert "an unrecorded time" in (from_dataset / "design-space.md").read_text(encoding="utf-8")
     assert main(["analyze", str(tiny_campaign), "--out", str(tmp_path / "r"), "--data", str(tmp_path / "no")]) == 2
+
+
+# ---------------------------------------------------------------- a study in progress
+
+
+def _prefix_points(lines: list[bytes]) -> list[int]:
+    """Line counts at which the study moved on (a new kind of event, or a new environment): a study in progress."""
+    points, last = [], None
+    for number, raw in enumerate(lines, start=1):
+        event = json.loads(raw)
+        key = (event["event"], event.get("environment"))
+        if key != last:
+            points.append(number)
+        last = key
+    return points
+
+
+@pytest.mark.slow
+def test_every_prefix_of_a_study_gives_a_report_that_says_what_is_not_there_yet(study: Path,
+                                                                                tmp_path: Path) -> None:
+    """A participant still in the first environment used to fail with `max() arg is an empty sequence` and leave
+    half a report; every prefix of a valid log (and one cut in mid-line) now gives a whole report."""
+    log = events_path(study, "P01").read_bytes()
+    lines = log.splitlines(keepends=True)
+    points = _prefix_points(lines)
+    assert len(points) >= 8  # consent, tutorial, practice, each environment, the end
+    cuts = [sum(len(line) for line in lines[:n]) for n in points]
+    cuts.append(cuts[len(cuts) // 2] + 40)  # a crash in the middle of a line
+    for k, cut in enumerate(cuts):
+        data = tmp_path / f"data-{k}"
+        (data / "participants" / "P01").mkdir(parents=True)
+        (data / "participants" / "P01" / "events.jsonl").write_bytes(log[:cut])
+        out = tmp_path / f"report-{k}"
+        assert main(["analyze-study", "--data", str(data), "--out", str(out)]) == 0, f"prefix of {cut} bytes"
+        report = (out / "report.md").read_text(encoding="utf-8")
+        finished = b'"event": "session_end"' in log[:cut]
+        assert ("## Not there yet" in report) == (not finished), cut
+        whole = [json.loads(line) for line in log[:cut].splitlines(keepends=True) if line.endswith(b"\n")]
+        simulated = {e["environment"] for e in whole if e["event"] == "simulation"} - {"practice"}
+        for env in ("ground", "sine", "valley"):
+            assert (out / "figures" / f"{env}-progression.png").exists() == (env in simulated), (cut, env)
+            if env not in simulated:
+                assert f"no task simulation in {env} yet" in report or "no participant has made a task" in report
+        assert (out / "figures" / "human-archives.png").exists() == bool(simulated)
+        assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging folder left
+
+
+def test_a_failed_report_leaves_no_report_and_an_old_one_as_it_was(study: Path, tmp_path: Path) -> None:
+    """Written whole or not at all: the analysis fails after its figures are drawn (--runs holds no run)."""
+    empty_runs = tmp_path / "runs"
+    empty_runs.mkdir()
+    out = tmp_path / "report"
+    assert main(["analyze-study", "--data", str(study), "--out", str(out), "--runs", str(empty_runs)]) == 2
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]  # no staging folder either
+    out.mkdir()
+    (out / "report.md").write_text("the report of yesterday\n")
+    (out / "notes.txt").write_text("mine\n")
+    assert main(["analyze-study", "--data", str(study), "--out", str(out), "--runs", str(empty_runs)]) == 2
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "report.md"]
+    assert (out / "report.md").read_text() == "the report of yesterday\n"
+    assert main(["analyze-study", "--data", str(study), "--out", str(out)]) == 0
+    assert (out / "notes.txt").read_text() == "mine\n"  # a file the report does not make is kept
+    assert "# EvoRobogami human-study report" in (out / "report.md").read_text()
+    assert (out / "tables" / "environments.csv").is_file()
