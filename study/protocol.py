@@ -66,6 +66,10 @@ __all__ = ["PRACTICE_ENVIRONMENT", "LockHolder", "SimulationRecord", "Stage", "S
 TUTORIAL_DESIGN_PATH = data_file("designs", "tutorial.json")
 
 
+class _OutOfOrderError(ValueError):
+    """A logged event that cannot follow the ones before it (lines moved or reversed)."""
+
+
 _STAGE_RANK = {stage: rank for rank, stage in enumerate(
     (Stage.WELCOME, Stage.TUTORIAL, Stage.PRACTICE, Stage.TASK, Stage.FINISHED))}
 # A clock stepped back (NTP) dates an event a little before the one before it; more than this is a reordered log.
@@ -168,6 +172,11 @@ class StudySession:
         """Apply one event read back from the log; one that does not fit the state so far is reported and skipped."""
         try:
             self._check_fits(event)
+        except _OutOfOrderError as exc:
+            # Lines moved or reversed by hand: going on would append to a history that never happened (and open
+            # the session at the wrong stage). Refused, for the experimenter to restore the log.
+            raise StudyError(f"capture log {self.log_path} line {line} ({event.KIND} event): {exc}; restore the "
+                             "log from a backup (or move it away) before this participant goes on") from exc
         except ValueError as exc:
             self.warnings.append(f"{self.log_path} line {line} ({event.KIND} event): {exc}, skipped")
             return
@@ -180,34 +189,37 @@ class StudySession:
             event.index >= len(order) or order[event.index] != event.environment
         ):
             raise ValueError(f"environment {event.environment!r} is not number {event.index} of the order")
-        # Out of order (lines swapped or reversed by hand): an event that would take the session back a stage.
+        # Out of order (lines swapped or reversed by hand): an event that takes the session back, or comes
+        # before the session began. Refused (``_OutOfOrderError``), not skipped: see ``_apply_logged``.
+        if order is None and not isinstance(event, SessionStart | Consent):  # a log begins: consent, session_start
+            raise _OutOfOrderError("an event before the session's first start: the log is out of order")
         rank = _STAGE_RANK[state.stage]
         if isinstance(event, Consent) and rank > _STAGE_RANK[Stage.WELCOME]:
-            raise ValueError("consent after the tutorial had begun: the log is out of order")
+            raise _OutOfOrderError("consent after the tutorial had begun: the log is out of order")
         if isinstance(event, PracticeStart) and rank > _STAGE_RANK[Stage.PRACTICE]:
-            raise ValueError("practice after the task had begun: the log is out of order")
-        if isinstance(event, EnvironmentStart) and (
-            rank < _STAGE_RANK[Stage.TUTORIAL] or rank > _STAGE_RANK[Stage.TASK]
-            or (state.stage is Stage.TASK and event.index <= state.environment_index)
-        ):
-            raise ValueError(f"environment {event.index} starts out of order (the session is at "
-                             f"{state.stage.value}, environment {state.environment_index})")
+            raise _OutOfOrderError("practice after the task had begun: the log is out of order")
+        if isinstance(event, EnvironmentStart) and state.stage is Stage.TASK and event.index <= state.environment_index:
+            raise _OutOfOrderError(f"environment {event.index} starts after environment {state.environment_index}: "
+                                   "the log is out of order")
+        if state.last_event_epoch is not None and event.epoch < state.last_event_epoch - _CLOCK_SLACK_S:
+            raise _OutOfOrderError(f"dated {state.last_event_epoch - event.epoch:.0f} s before the event before it: "
+                                   "the log is out of order")
+        # An event that does not fit where the session is (a line before it lost or damaged): skipped.
+        if isinstance(event, EnvironmentStart) and not _STAGE_RANK[Stage.TUTORIAL] <= rank <= _STAGE_RANK[Stage.TASK]:
+            raise ValueError(f"environment {event.index} starts at stage {state.stage.value}")
         if isinstance(event, SessionEnd) and state.stage is not Stage.TASK:
-            raise ValueError(f"the session ends at stage {state.stage.value}: the log is out of order")
+            raise ValueError(f"the session ends at stage {state.stage.value}")
         if isinstance(event, SimulationRecord):
             in_practice = event.environment == PRACTICE_ENVIRONMENT
             expected_stage = Stage.PRACTICE if in_practice else Stage.TASK
             if state.stage is not expected_stage or state.current_environment != event.environment:
-                raise ValueError(f"a simulation in {event.environment} while the session is at "
-                                 f"{state.stage.value}: the log is out of order")
+                raise ValueError(f"a simulation in {event.environment} while the session is at {state.stage.value}"
+                                 + (f" in {state.current_environment}" if state.current_environment else ""))
             earlier = state.history.get(event.environment, [])
             if any(record.version == event.version for record in earlier):
                 # A duplicated line would otherwise spend one more simulation of the participant's budget.
                 raise ValueError(f"a second record of version {event.version} in {event.environment} (a duplicated "
                                  "line?), not counted again")
-        if state.last_event_epoch is not None and event.epoch < state.last_event_epoch - _CLOCK_SLACK_S:
-            raise ValueError(f"dated {state.last_event_epoch - event.epoch:.0f} s before the event before it: the "
-                             "log is out of order")
 
     def _first_session_start(self) -> SessionStart:
         """The session's first start: the participant's number (registered now) and environment order."""

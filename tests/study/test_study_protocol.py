@@ -310,3 +310,54 @@ def test_corrupted_and_truncated_lines_are_reported_and_skipped(tmp_path: Path, 
     events, warnings = read_events(path)
     assert len(warnings) == 2  # the broken-simulation line is valid JSON: only the replay skips it
     assert [e["event"] for e in events][-3:] == ["session_start", "simulation", "session_close"]
+
+
+def _in_task_with_one_simulation(tmp_path: Path, make_config, participant: str):
+    config = make_config(tmp_path)
+    with StudySession.open(config, participant) as session:
+        session.accept_consent()
+        session.finish_tutorial()
+        session.finish_practice()
+        simulate_now(session)
+        remaining = session.remaining_simulations
+        return config, session.log_path, remaining
+
+
+def test_a_duplicated_simulation_line_does_not_spend_the_budget_twice(tmp_path: Path, make_config) -> None:
+    config, path, remaining = _in_task_with_one_simulation(tmp_path, make_config, "P30")
+    lines = path.read_text().splitlines(keepends=True)
+    at = max(k for k, line in enumerate(lines) if json.loads(line)["event"] == "simulation")
+    lines.insert(at + 1, lines[at])  # the same line twice (a copy-paste, a restore merged twice)
+    path.write_text("".join(lines))
+    with StudySession.open(config, "P30") as session:
+        assert session.remaining_simulations == remaining  # before: one simulation of the budget spent silently
+        assert len(session.history(session.current_environment)) == 1
+        assert [w for w in session.warnings if "a second record of version 0" in w and f"line {at + 2}" in w]
+
+
+@pytest.mark.parametrize("change", ["reversed", "consent moved to the end", "an environment start moved back",
+                                    "dated an hour before the line before"])
+def test_a_log_out_of_order_is_refused_not_resumed_at_the_wrong_stage(change: str, tmp_path: Path,
+                                                                      make_config) -> None:
+    config, path, _remaining = _in_task_with_one_simulation(tmp_path, make_config, "P31")
+    lines = path.read_text().splitlines(keepends=True)
+    kinds = [json.loads(line)["event"] for line in lines]
+    if change == "reversed":
+        lines.reverse()
+    elif change == "consent moved to the end":
+        lines.append(lines.pop(kinds.index("consent")))
+    elif change == "an environment start moved back":
+        lines.append(lines[kinds.index("environment_start")])
+    else:
+        at = kinds.index("simulation")
+        event = json.loads(lines[at])
+        event["time"] = datetime.fromtimestamp(datetime.fromisoformat(event["time"]).timestamp() - 3600,
+                                               tz=datetime.fromisoformat(event["time"]).tzinfo).isoformat()
+        lines[at] = json.dumps(event) + "\n"
+    path.write_text("".join(lines))
+    kept = path.read_bytes()
+    with pytest.raises(StudyError, match="the log is out of order; restore the log"):
+        StudySession.open(config, "P31")
+    assert path.read_bytes() == kept  # nothing appended to a history that never happened
+    with StudySession.open(config, "P32") as other:  # the lock was released: other participants go on
+        assert other.stage is Stage.WELCOME
