@@ -29,6 +29,15 @@ A run lives in one folder:
   cut back (to the checkpoint's ``lineage.file_offset``) by
   ``evolution.lineage``; its state is in the checkpoint.
 
+- ``run.lock``: the writer's lock. The one process writing the folder
+  (``evolve``, ``evolve --resume``, ``experiment`` reaching this run) holds an
+  ``flock`` on it, with its pid, host and start time written inside (emptied
+  when it ends); a second writer is refused at once with one line naming the
+  holder, exit 2, so two writers never interleave their rows. A campaign's
+  runs folder has ``campaign.lock``, the same for ``experiment``. Not a run
+  file: it is never read as data, and a FIFO, a device or a folder in its
+  place is refused, never used as a lock.
+
 Checkpoint versions 1 (a bare pickle) and 2 (the header, then a pickle) were
 ``checkpoint.pkl`` and ``checkpoint.previous.pkl``. Unpickling runs whatever
 code the file names, and run folders are handed from one researcher to

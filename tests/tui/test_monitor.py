@@ -241,3 +241,38 @@ async def test_app_shows_and_refreshes_the_table(data_dir: Path, size: tuple[int
     changed = {n for n in before if before[n] != after.get(n)}
     # Only what the session wrote: its log and its lock file's holder record.
     assert changed == {"participants/synthetic-03/events.jsonl", "participants/synthetic-03/session.lock"}
+
+
+def test_the_monitor_follows_only_the_lines_appended_since_its_last_poll(data_dir: Path) -> None:
+    """A long log is read once; each poll after that parses what was added (a line half-written is held back
+    until it ends); a log replaced by a shorter one is read again from its start."""
+    from evorobogami.study.log import LogFollower
+
+    path = events_path(data_dir, "synthetic-03")
+    follower = LogFollower(path, root=data_dir)
+    first = [number for number, _raw in follower.read_new()]
+    assert first == list(range(1, len(path.read_bytes().splitlines()) + 1))
+    assert list(follower.read_new()) == []  # nothing new: nothing parsed
+    monitor = StudyMonitor(data_dir)
+    before = {s.participant: s for s in monitor.poll()}["synthetic-03"]
+    events, _warnings = read_events(path)
+    last_sim = next(e for e in reversed(events) if e["event"] == "simulation")
+    again = dict(last_sim, version=last_sim["version"] + 1, time=utc_now_iso())
+    line = (json.dumps(again) + "\n").encode()
+    with open(path, "ab") as handle:
+        handle.write(line[:40])  # a write in progress
+    assert list(follower.read_new()) == [] and follower.pending == line[:40]
+    middle = {s.participant: s for s in monitor.poll()}["synthetic-03"]
+    assert middle.simulations == before.simulations
+    with open(path, "ab") as handle:
+        handle.write(line[40:])
+    assert [number for number, _raw in follower.read_new()] == [len(first) + 1]
+    after = {s.participant: s for s in monitor.poll()}["synthetic-03"]
+    assert after.simulations == before.simulations + 1
+    fresh = {s.participant: s for s in StudyMonitor(data_dir).poll()}["synthetic-03"]
+    # the same as a monitor that read it all (but for the clock)
+    assert (after.simulations, after.last_fitness, after.stage, after.warnings) == (
+        fresh.simulations, fresh.last_fitness, fresh.stage, fresh.warnings)
+    path.write_bytes(b"".join(path.read_bytes().splitlines(keepends=True)[:3]))  # replaced by a shorter log
+    shorter = {s.participant: s for s in monitor.poll()}["synthetic-03"]
+    assert shorter.simulations == 0 and shorter.stage is not MonitorStage.TASK
