@@ -117,8 +117,9 @@ def test_a_corrupted_log_line_is_reported_and_the_rest_exported(tmp_path: Path, 
     dataset, warnings = collect_dataset(folder)
     assert dataset["summary"]["ground"] == {"participants": 1, "simulations": 1, "unique_designs": 1}
     assert len(warnings) == 2
-    assert "line 20: not valid JSON" in warnings[0]
-    assert "line 19 (simulation event): design field 'body_scale': missing, skipped" in warnings[1]
+    # in line order (the log is read a block at a time, each line's problem met as it is read)
+    assert "line 19 (simulation event): design field 'body_scale': missing, skipped" in warnings[0]
+    assert "line 20: not valid JSON" in warnings[1]
 
 
 def test_export_errors(tmp_path: Path) -> None:
