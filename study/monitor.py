@@ -5,8 +5,10 @@ participant log in the data folder. It only reads: the capture logs (typed event
 ``registry.jsonl``, the data folder's ``errors.log`` if there is one (entries
 attributed by their ``--- TIME participant ID`` header), the session lock
 files' holder records and ``/proc/locks``. It takes no lock and writes nothing, so a
-participant's process is never blocked or changed by it; a log whose size and
-modification time did not change since the last poll is not read again.
+participant's process is never blocked or changed by it. Each log is followed
+(``study.log.LogFollower``): a poll parses only the lines appended since the
+last one, a block at a time, so a log of 100,000 events is read once and in
+bounded memory; a log replaced or cut shorter is read again from its start.
 
 Connected: a session process holds an exclusive ``flock`` on the participant's
 ``session.lock`` for as long as it has them open, and writes its pid, host and
