@@ -298,10 +298,13 @@ fi
 
 # The server's configuration as sshd will read it with the new block: the main config with each Include that
 # reads the block path naming the new block's file instead (sshd reads an Include's files in sorted order).
+# Then every line sshd reads before the new block, Includes followed: a Match there that may select the account
+# (anything but "Match User OTHER") must not set what the block sets, whatever client it names (sshd -T below
+# can only try a few clients, and sshd takes the first value it reads): exit 4 with where it is.
 candidate_main() {  # candidate_main NEW_BLOCK OUT: exit 3 when no Include of the main config reads the block
-  py - "$SSHD_MAIN" "$SSHD_BLOCK" "$1" "$2" <<'PY'
+  py - "$SSHD_MAIN" "$SSHD_BLOCK" "$1" "$2" "$ACCOUNT" <<'PY'
 import fnmatch, glob, os, re, shlex, sys
-main, block, new, out = sys.argv[1:]
+main, block, new, out, account = sys.argv[1:]
 include = re.compile(r"^\s*include(?:\s*=\s*|\s+)(.*)$", re.IGNORECASE)
 found, lines = 0, []
 for line in open(main, encoding="utf-8"):
@@ -320,7 +323,49 @@ for line in open(main, encoding="utf-8"):
         line = "Include " + " ".join(f'"{path}"' for path in paths) + "\n" if paths else "\n"
     lines.append(line)
 open(out, "w", encoding="utf-8").writelines(lines)
-sys.exit(0 if found else 3)
+if not found:
+    sys.exit(3)
+GUARDED = {"forcecommand", "authorizedkeysfile", "authorizedkeyscommand", "authorizedkeyscommanduser",
+           "authorizedprincipalsfile", "authorizedprincipalscommand", "authorizedprincipalscommanduser",
+           "trustedusercakeys", "authenticationmethods", "pubkeyauthentication", "passwordauthentication",
+           "kbdinteractiveauthentication", "hostbasedauthentication", "permitemptypasswords", "disableforwarding",
+           "allowtcpforwarding", "allowstreamlocalforwarding", "allowagentforwarding", "x11forwarding",
+           "permittunnel", "permitopen", "permitlisten", "gatewayports", "permituserrc", "chrootdirectory",
+           "permittty", "acceptenv", "setenv", "clientaliveinterval", "clientalivecountmax"}
+shadow = None  # (file, line number, the Match line) of the Match whose block sshd is reading, if it may select us
+
+
+def reaches_new(path, depth):
+    global shadow
+    if depth > 16:
+        return False
+    for number, line in enumerate(open(path, encoding="utf-8", errors="replace"), 1):
+        try:
+            words = shlex.split(line, comments=True)
+        except ValueError:
+            words = line.split()
+        if not words:
+            continue
+        key, _, value = words[0].partition("=")
+        key, values = key.lower(), ([value] if value else []) + words[1:]
+        if key == "include":
+            for pattern in values:
+                pattern = pattern if pattern.startswith("/") else os.path.join("/etc/ssh", pattern)
+                for name in sorted(glob.glob(pattern)):
+                    if name == new or reaches_new(name, depth + 1):
+                        return True
+        elif key == "match":
+            other = any(criterion.lower() == "user" and name != account and not set(name) & set("*?!,")
+                        for criterion, name in zip(values[::2], values[1::2]))  # all of a Match's criteria apply
+            shadow = None if other else (path, number, line.strip())
+        elif shadow and key in GUARDED:
+            print(f"{shadow[0]} line {shadow[1]} ('{shadow[2]}') may select the account and sets {words[0]} "
+                  f"({path} line {number}) before the block: sshd would take its value", file=sys.stderr)
+            sys.exit(4)
+    return False
+
+
+reaches_new(out, 0)
 PY
 }
 # --- the new keys file, built here first: lines are keyed by the key itself, so that a rerun replaces a key's
@@ -360,6 +405,8 @@ BLOCK_NEW="$TMP/block"
   cat <<EOF
     AuthorizedKeysFile $KEYS_FILE
     AuthenticationMethods publickey
+    AuthorizedKeysCommand none
+    TrustedUserCAKeys none
     PermitTTY yes
     DisableForwarding yes
     PermitTunnel no
@@ -371,9 +418,10 @@ EOF
 } > "$BLOCK_NEW"
 
 # --- the check: the whole configuration with the new block, then what it gives the account.
-status=0; candidate_main "$BLOCK_NEW" "$TMP/sshd_config" || status=$?
+status=0; earlier="$(candidate_main "$BLOCK_NEW" "$TMP/sshd_config" 2>&1)" || status=$?
 [ "$status" -ne 3 ] || die "--sshd-main $SSHD_MAIN has no Include that reads $SSHD_BLOCK: sshd would never read the block"
-[ "$status" -eq 0 ] || die "cannot read --sshd-main $SSHD_MAIN"
+SHADOWED=""; [ "$status" -ne 4 ] || SHADOWED="$(echo "$earlier" | tail -n 1)"  # refused after sshd -T's own checks
+[ "$status" -eq 0 ] || [ "$status" -eq 4 ] || die "cannot read --sshd-main $SSHD_MAIN: $(echo "$earlier" | tail -n 1)"
 checked="$("$SSHD" -t -f "$TMP/sshd_config" 2>&1)" ||
   die "sshd -t refuses the configuration with the new block (the previous block and keys are kept): $(echo "$checked" | tail -n 1)"
 if [ "$MODE" = participant ]; then FORCED=none; else FORCED="$COMMAND"; fi
@@ -382,6 +430,7 @@ for connection in "host=localhost,addr=127.0.0.1" "host=client.example.org,addr=
   effective="$("$SSHD" -T -f "$TMP/sshd_config" -C "user=$ACCOUNT,$connection" 2>&1)" ||
     die "sshd -T refuses the configuration with the new block: $(echo "$effective" | tail -n 1)"
   for wanted in "forcecommand $FORCED" "authorizedkeysfile $KEYS_FILE" "authenticationmethods publickey" \
+                "authorizedkeyscommand none" "trustedusercakeys none" \
                 "disableforwarding yes" "permittunnel no" "permituserrc no" "permituserenvironment no" \
                 "permittty yes" "acceptenv COLORTERM" "clientaliveinterval 5" "clientalivecountmax 2"; do
     grep -qxF -- "$wanted" <<<"$effective" || die "for $ACCOUNT ($connection) sshd would not apply '$wanted' \
@@ -452,6 +501,8 @@ for path in "${NEEDED[@]}"; do
     grant r "$path"
   fi
 done
+[ -z "$SHADOWED" ] ||
+  die "$SHADOWED; put the block before it (a file name that sorts first) or narrow that Match; the previous block and keys are kept"
 
 # --- the data folder: the account writes it, nobody else reads it (the experimenter does as root).
 if [ -e "$DATA" ]; then

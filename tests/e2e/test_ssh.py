@@ -294,7 +294,8 @@ def test_set_up_writes_a_checked_block_and_keys_only_root_can_change(server: Ser
         f"Match User {shared.account}",
         f"    ForceCommand {command}",
         f"    AuthorizedKeysFile {shared.keys_file}",
-        "    AuthenticationMethods publickey", "    PermitTTY yes", "    DisableForwarding yes",
+        "    AuthenticationMethods publickey", "    AuthorizedKeysCommand none", "    TrustedUserCAKeys none",
+        "    PermitTTY yes", "    DisableForwarding yes",
         "    PermitTunnel no", "    PermitUserRC no", "    AcceptEnv COLORTERM",
         "    ClientAliveInterval 5", "    ClientAliveCountMax 2",
     ]
@@ -467,12 +468,22 @@ def test_a_failed_rerun_keeps_the_block_and_keys_and_never_opens_a_shell(server:
     for earlier, refused in (("Match all\n    ForceCommand /bin/sh\n", "forcecommand"),
                              (f"Match User {server.prefix}*\n    PermitTTY no\n", "permittty yes"),
                              ("Match all\n    AuthorizedKeysFile .ssh/authorized_keys\n", "authorizedkeysfile"),
+                             # a client sshd -T does not try: found in the text, wherever it is read from
+                             ("Match Address 10.0.0.0/8\n    DisableForwarding no\n", "may select the account"),
+                             (f"Match LocalPort {server.port}\n    ForceCommand none\n", "lport"),
                              ("NoSuchOption yes\n", "sshd -t refuses")):
         shadow.write_text(earlier)
         try:
             assert refused in failing_rerun(server, shared)
         finally:
             shadow.unlink()
+    shadow.write_text(f"Match User {server.prefix}-other\n    ForceCommand /bin/sh\n")  # another account's only
+    try:
+        before = shared.block.read_bytes()
+        other = setup_script(server, *shared.options, "--no-reload")
+        assert other.returncode == 0 and shared.block.read_bytes() == before, other.stderr
+    finally:
+        shadow.unlink()
     include, rest = server.main.read_text().split("\n", 1)
     elsewhere = server.work / "sshd_config_without_include"
     elsewhere.write_text(rest)
