@@ -438,6 +438,8 @@ for connection in "host=localhost,addr=127.0.0.1" "host=client.example.org,addr=
 configuration comes first; the previous block and keys are kept"
   done
 done
+[ -z "$SHADOWED" ] ||
+  die "$SHADOWED; put the block before it (a file name that sorts first) or narrow that Match; the previous block and keys are kept"
 
 # ------------------------------------------------------------------ changes
 mkdir -p "$KEYS"; chown root:root "$KEYS"; chmod 0755 "$KEYS"
@@ -501,8 +503,6 @@ for path in "${NEEDED[@]}"; do
     grant r "$path"
   fi
 done
-[ -z "$SHADOWED" ] ||
-  die "$SHADOWED; put the block before it (a file name that sorts first) or narrow that Match; the previous block and keys are kept"
 
 # --- the data folder: the account writes it, nobody else reads it (the experimenter does as root).
 if [ -e "$DATA" ]; then
