@@ -112,6 +112,10 @@ for tool in useradd usermod userdel runuser getent ssh-keygen pkill; do
   command -v "$tool" >/dev/null || die "'$tool' is missing (Debian: apt-get install passwd util-linux openssh-client procps)"
 done
 [ -x "$SSHD" ] || die "no sshd on this server (Debian: apt-get install openssh-server)"
+# A symbolic link as given is refused rather than resolved: the script would write, chown and chmod its target.
+for path in "$DATA" "$CONFIG" "$KEYS" "$SSHD_BLOCK"; do
+  [ ! -L "$path" ] || die "'$path' is a symbolic link: give the path itself"
+done
 INSTALL="$(realpath -m "$INSTALL")"; DATA="$(realpath -m "$DATA")"; CONFIG="$(realpath -m "$CONFIG")"
 KEYS="$(realpath -m "$KEYS")"; SSHD_BLOCK="$(realpath -m "$SSHD_BLOCK")"; SSHD_MAIN="$(realpath -m "$SSHD_MAIN")"
 KEYS_FILE="$KEYS/$ACCOUNT"
@@ -235,6 +239,19 @@ fi
 [ -x "$APP" ] && [ -x "$PY" ] ||
   die "--install $INSTALL: no $APP (make it first: python3 -m venv $INSTALL && $INSTALL/bin/pip install -c $ROOT/requirements/constraints.txt $ROOT)"
 home="$(getent passwd "$ACCOUNT" | cut -d: -f6)" || home="/home/$ACCOUNT"  # useradd's default for a new one
+home="$(realpath -m "$home")"
+case "$CONFIG/" in "$DATA"/*) die "--config $CONFIG is inside --data $DATA, which the account owns: it could change the study protocol" ;; esac
+# An existing account is taken over (its password and shell set): never root under another name, a system account
+# or an administrator.
+if getent passwd "$ACCOUNT" >/dev/null; then
+  uid="$(id -u "$ACCOUNT")"
+  uid_min="$(awk '$1 == "UID_MIN" {print $2}' /etc/login.defs 2>/dev/null)"; uid_min="${uid_min:-1000}"
+  [ "$uid" -ge "$uid_min" ] ||
+    die "--account $ACCOUNT is a system account (uid $uid, below UID_MIN $uid_min): use a dedicated account for participants"
+  for group in $(id -nG "$ACCOUNT"); do
+    case "$group" in root|sudo|wheel|admin|adm) die "--account $ACCOUNT is in the group $group: use a dedicated account for participants" ;; esac
+  done
+fi
 for path in "$DATA" "$CONFIG"; do  # userdel --remove would take them with the home
   case "$path/" in "$home"/*) die "'$path' is inside $ACCOUNT's home $home: choose a folder outside it" ;; esac
 done
@@ -252,6 +269,8 @@ key_line() {  # key_line FILE OPTION: the file's first key, checked alone with s
   [ -f "$file" ] && [ -r "$file" ] || die "$2 $file: cannot read the public key file"
   [ -s "$file" ] || die "$2 $file: the file is empty"
   ! grep -q 'PRIVATE KEY' "$file" || die "$2 $file: this is a private key; give the public one (.pub)"
+  [ "$(grep -c -v -e '^#' -e '^[[:space:]]*$' "$file")" -le 1 ] ||
+    die "$2 $file: the file holds several lines; give one key per file (one $2 each)"
   line="$(grep -v -e '^#' -e '^[[:space:]]*$' "$file" | head -n 1 | tr -d '\r')"
   [[ "$line" =~ ^(ssh-|ecdsa-|sk-)[A-Za-z0-9@._-]+\ [A-Za-z0-9+/]+=*(\ [[:print:]]*)?$ ]] ||
     die "$2 $file: not an SSH public key (a line 'ssh-ed25519 AAAA... comment')"

@@ -509,6 +509,14 @@ def test_a_bad_key_or_argument_stops_before_anything_changes(server: Server, sha
         if content is not None:
             (bad / name).write_bytes(content)
     private = shared.key  # the private half, given by mistake
+    public = shared.key.with_suffix(".pub").read_bytes()
+    other = new_key(bad / "other", "other").with_suffix(".pub").read_bytes()
+    for name, content in (("options.pub", b'command="/bin/sh" ' + public), ("from.pub", b'from="*" ' + public),
+                          ("two.pub", public + other)):
+        (bad / name).write_bytes(content)
+    (bad / "folder").mkdir()
+    (bad / "folder-link").symlink_to(bad / "folder")  # a link planted where the data folder or config goes
+    (bad / "config-link").symlink_to(shared.config)
     newcomer = server.prefix + "n"
     new_data = server.work / "n" / "data"
     options = ["--account", newcomer, "--install", str(INSTALL), "--data", str(new_data), "--config",
@@ -521,6 +529,9 @@ def test_a_bad_key_or_argument_stops_before_anything_changes(server: Server, sha
                                                      f"P01={shared.key}.pub"],
         ["--no-such-option"], ["--install", str(server.work), "--key", f"{shared.key}.pub"],
         ["--keys", str(server.work.parent.parent / "tmp" / "keys"), "--key", f"{shared.key}.pub"],
+        *(["--key", str(bad / name)] for name in ("options.pub", "from.pub", "two.pub")),
+        ["--data", str(bad / "folder-link")], ["--config", str(bad / "config-link")],
+        ["--keys", str(bad / "folder-link")], ["--data", str(bad / "folder"), "--config", str(bad / "folder" / "x")],
     ]
     for attempt in attempts:
         done = setup_script(server, *options, *attempt)
@@ -528,6 +539,20 @@ def test_a_bad_key_or_argument_stops_before_anything_changes(server: Server, sha
         assert len(done.stderr.splitlines()) == 1 and done.stderr.startswith("setup-ssh-study: "), done.stderr
         assert not account_exists(newcomer) and not new_data.parent.exists(), attempt
         assert (snapshot(server.blocks), snapshot(server.keys)) == before, attempt
+    # An existing system account is never taken over (its password and shell stay).
+    system = server.prefix + "y"
+    subprocess.run(["useradd", "--system", "--no-create-home", "--shell", "/usr/sbin/nologin", system], check=True)
+    try:
+        entries = [subprocess.run(["getent", db, system], capture_output=True, text=True).stdout
+                   for db in ("passwd", "shadow")]
+        done = setup_script(server, *options, "--account", system, "--sshd-config",
+                            str(server.blocks / f"{system}.conf"), "--key", f"{shared.key}.pub")
+        assert done.returncode == 2 and "is a system account" in done.stderr, done.stderr
+        assert [subprocess.run(["getent", db, system], capture_output=True, text=True).stdout
+                for db in ("passwd", "shadow")] == entries
+        assert (snapshot(server.blocks), snapshot(server.keys)) == before
+    finally:
+        subprocess.run(["userdel", system], check=True)
     # A mistyped key on a rerun keeps every key there.
     assert "cannot read the public key file" in failing_rerun(server, shared, "--key", str(bad / "missing.pub"))
 
