@@ -108,7 +108,7 @@ fi
 [ -z "$BASE" ] || [ "$ACCOUNT_GIVEN" -eq 1 ] || die "EVOROBOGAMI_SETUP_ROOT is set: give --account"
 [[ "$ACCOUNT" =~ ^[a-z_][a-z0-9_-]{0,31}$ ]] || die "--account '$ACCOUNT' is not a valid account name"
 [ "$ACCOUNT" != root ] || die "--account root: use a dedicated account for participants"
-for tool in useradd usermod userdel runuser getent ssh-keygen pkill; do
+for tool in useradd usermod userdel runuser getent ssh-keygen pkill flock; do
   command -v "$tool" >/dev/null || die "'$tool' is missing (Debian: apt-get install passwd util-linux openssh-client procps)"
 done
 [ -x "$SSHD" ] || die "no sshd on this server (Debian: apt-get install openssh-server)"
@@ -127,6 +127,10 @@ for path in "$INSTALL" "$DATA" "$CONFIG" "$KEYS" "$SSHD_BLOCK"; do  # they go in
     die "'$path': choose a path without spaces, quotes, commas, backslashes, % or #"
 done
 [ -f "$SSHD_MAIN" ] || die "--sshd-main $SSHD_MAIN: no such file (the server's main sshd config)"
+# One set-up or removal at a time per sshd configuration: two at once would each build from the same old keys
+# file and the second rename would drop the first one's keys.
+exec 9<"$(dirname "$SSHD_MAIN")"
+flock -w 300 9 || die "another set-up of $(dirname "$SSHD_MAIN") is running: try again when it ends"
 case "$(basename "$SSHD_BLOCK")" in .*) die "--sshd-config $SSHD_BLOCK: a hidden file is never included" ;; esac
 
 # The keys folder and every folder above it: root's, and writable by nobody else (else another user, the account
@@ -186,7 +190,9 @@ if [ "$REMOVE" -eq 1 ]; then
   # 1. The account's ACL grants back; then the account (so that nobody logs in as it while the block goes).
   {
     [ ! -f "$RECORD" ] || sed -n 's/^grant //p' "$RECORD"
-    [ -z "$home" ] || [ ! -f "$home/$LEGACY_GRANTS" ] || sed 's/^\(.\):/\1 /' "$home/$LEGACY_GRANTS"
+    # (only root's own file: the account owns its home and could write one of its own)
+    [ -z "$home" ] || [ ! -f "$home/$LEGACY_GRANTS" ] || [ -L "$home/$LEGACY_GRANTS" ] ||
+      [ "$(stat -c %u "$home/$LEGACY_GRANTS")" -ne 0 ] || sed 's/^\(.\):/\1 /' "$home/$LEGACY_GRANTS"
   } | while read -r kind path; do
     [ -e "$path" ] || continue
     if [ "$kind" = x ]; then setfacl -x "u:$ACCOUNT" "$path" 2>/dev/null || true
@@ -196,8 +202,13 @@ if [ "$REMOVE" -eq 1 ]; then
   if [ "$exists" -eq 1 ]; then
     if [ ! -e "$RECORD" ] || grep -qx 'account made' "$RECORD"; then  # no record: a set-up from before records
       pkill -KILL -u "$ACCOUNT" 2>/dev/null || true  # its sessions' processes, if any are left
-      userdel --remove "$ACCOUNT" 2>/dev/null || userdel "$ACCOUNT"
-      say "removed the account $ACCOUNT and its home"
+      if userdel --remove "$ACCOUNT" 2>/dev/null; then
+        say "removed the account $ACCOUNT and its home"
+      else  # userdel leaves a home that is not the account's (a link to elsewhere, say) and may still remove it
+        ! getent passwd "$ACCOUNT" >/dev/null || userdel "$ACCOUNT"
+        say "removed the account $ACCOUNT"
+        [ ! -e "$home" ] || kept+=("$home (userdel did not remove it: not a folder of the account's)")
+      fi
     else
       kept+=("the account $ACCOUNT (it was there before the set-up)")
     fi
@@ -216,12 +227,16 @@ if [ "$REMOVE" -eq 1 ]; then
   handed=()
   if [ -f "$RECORD" ]; then
     while read -r kind path; do
-      [ -e "$path" ] || continue
+      [ -e "$path" ] || [ -L "$path" ] || continue
+      # Never through a link: a path the record names that is now a link, or lies under one, is left as it is.
+      if [ -L "$path" ] || [ "$(realpath -m "$path")" != "$path" ]; then
+        kept+=("$path (now a symbolic link or under one: not followed, left as it is)"); continue
+      fi
       case "$kind" in
-        data) chown -R "$KEEPER:$KEEPER_GROUP" "$path"; handed+=("$path") ;;
-        config) chown "$KEEPER:$KEEPER_GROUP" "$path"; handed+=("$path") ;;
+        data) chown -R -P "$KEEPER:$KEEPER_GROUP" "$path"; handed+=("$path") ;;
+        config) chown -h "$KEEPER:$KEEPER_GROUP" "$path"; handed+=("$path") ;;
         kept-data) kept+=("$path (there before the set-up: left as it is, its files still the removed account's uid)") ;;
-        kept-config) chgrp root "$path"; kept+=("$path (there before the set-up: left as it is, its group now root)") ;;
+        kept-config) chgrp -h root "$path"; kept+=("$path (there before the set-up: left as it is, its group now root)") ;;
       esac
     done < "$RECORD"
     rm -f "$RECORD"
@@ -466,9 +481,10 @@ touch "$RECORD"; chown root:root "$RECORD"; chmod 0600 "$RECORD"
 record() { grep -qxF -- "$*" "$RECORD" || echo "$*" >> "$RECORD"; }
 
 # --- the account: a login shell (sshd runs ForceCommand through it), no password.
+# Each change is recorded before it is made: a run killed in between leaves nothing --remove does not know of.
 if ! getent passwd "$ACCOUNT" >/dev/null; then
-  useradd --create-home --user-group --shell /bin/sh --comment "EvoRobogami study participants" "$ACCOUNT"
   record account made
+  useradd --create-home --user-group --shell /bin/sh --comment "EvoRobogami study participants" "$ACCOUNT"
   say "created account $ACCOUNT"
 fi
 # '*' (no password can match) rather than useradd's '!' (locked): sshd refuses public-key logins to a locked account.
@@ -499,6 +515,7 @@ PY
 grant() {  # grant x|r PATH: traverse on a folder, or read on a tree, for the account only
   command -v setfacl >/dev/null ||
     die "$ACCOUNT cannot read $2; install the acl package (apt-get install acl) so this script can grant it, or install EvoRobogami where every user can read it (for example under /opt with a system Python)"
+  record grant "$1" "$2"
   if [ "$1" = x ]; then
     setfacl -m "u:$ACCOUNT:x" "$2" || die "cannot grant $ACCOUNT traverse on $2 (no ACL support here?)"
     say "granted $ACCOUNT traverse (x, no listing) on $2"
@@ -506,7 +523,6 @@ grant() {  # grant x|r PATH: traverse on a folder, or read on a tree, for the ac
     setfacl -R -m "u:$ACCOUNT:rX" "$2" || die "cannot grant $ACCOUNT read on $2 (no ACL support here?)"
     say "granted $ACCOUNT read on $2"
   fi
-  record grant "$1" "$2"
 }
 # First the folders above (traverse only), then what is inside (read): rX includes x, so read is granted last.
 mapfile -t ABOVE < <(for path in "${NEEDED[@]}"; do
@@ -528,8 +544,8 @@ if [ -e "$DATA" ]; then
   [ -d "$DATA" ] && [ ! -L "$DATA" ] || die "--data $DATA: not a folder"
   grep -qxF "data $DATA" "$RECORD" || record kept-data "$DATA"
 else
-  mkdir -p "$DATA"
   record data "$DATA"
+  mkdir -p "$DATA"
 fi
 chown "$ACCOUNT:$GROUP" "$DATA"
 chmod 0700 "$DATA"
@@ -540,6 +556,7 @@ runuser -u "$ACCOUNT" -- test -w "$DATA" -a -x "$DATA" ||
 # able to change the protocol). An existing file is kept as it is.
 mkdir -p "$(dirname "$CONFIG")"
 if [ ! -e "$CONFIG" ]; then
+  record config "$CONFIG"
   cat > "$CONFIG" <<EOF
 # EvoRobogami study config for participants over SSH (made by scripts/setup-ssh-study.sh).
 # Only the keys set here change the embedded defaults (docs/study/config.md), for example:
@@ -548,7 +565,6 @@ if [ ! -e "$CONFIG" ]; then
 # seed = 2022
 # The data folder is the --data of the sshd ForceCommand: $DATA
 EOF
-  record config "$CONFIG"
   say "wrote $CONFIG"
 else
   grep -qxF "config $CONFIG" "$RECORD" || record kept-config "$CONFIG"

@@ -195,15 +195,18 @@ def server() -> Iterator[Server]:
         wait_for_sshd(state)
         yield state
     finally:
-        try:
-            for account in made:
+        try:  # every account of the prefix, also one a faulty script made where it should have refused
+            failed = []
+            for account in dict.fromkeys([*made, *(p.pw_name for p in pwd.getpwall() if p.pw_name.startswith(prefix))]):
                 if account_exists(account):
                     removed = setup_script(state, "--account", account, *server_options(state), "--remove",
                                            "--sshd-config", str(blocks / f"{account}.conf"))
                     if account_exists(account):  # the script failed: the account must not outlive the test
                         subprocess.run(["pkill", "-KILL", "-u", account])
                         subprocess.run(["userdel", "--remove", account], capture_output=True)
-                    assert removed.returncode == 0, removed.stderr
+                    if removed.returncode != 0:
+                        failed.append(f"{account}: {removed.stderr}")
+            assert not failed, failed
         finally:
             sshd.terminate()
             sshd.wait(timeout=10)
@@ -222,14 +225,18 @@ def server_options(server: Server) -> list[str]:
     return ["--keys", str(server.keys), "--sshd-main", str(server.main)]
 
 
-def setup_script(server: Server, *args: str, sudo_user: str | None = None) -> subprocess.CompletedProcess[str]:
-    """The script as the docs run it: from the checkout (cwd), as root, never with a default reaching a live path."""
+def script_env(server: Server, sudo_user: str | None = None) -> dict[str, str]:
     env = {**os.environ, "EVOROBOGAMI_SETUP_ROOT": str(server.live)}
     env.pop("SUDO_USER", None)
     if sudo_user is not None:
         env["SUDO_USER"] = sudo_user
+    return env
+
+
+def setup_script(server: Server, *args: str, sudo_user: str | None = None) -> subprocess.CompletedProcess[str]:
+    """The script as the docs run it: from the checkout (cwd), as root, never with a default reaching a live path."""
     done = subprocess.run(["bash", str(SETUP), *args], capture_output=True, text=True, timeout=180, cwd=ROOT,
-                          env=env)
+                          env=script_env(server, sudo_user))
     if any(line.startswith("Match ") for line in done.stdout.splitlines()):
         raise AssertionError(f"the block was printed, not written:\n{done.stdout}")
     return done
@@ -582,6 +589,50 @@ def test_participant_keys_fix_the_id_and_remove_keeps_a_data_folder_it_did_not_m
     assert (data / "notes.txt").read_text() == "made before the set-up\n"
     assert f"kept {study.config} (there before the set-up" in removed.stderr and study.config.owner() == "root"
     assert not account_exists(study.account) and not study.block.exists() and not study.keys_file.exists()
+
+
+def test_set_ups_at_once_keep_every_key_and_remove_never_follows_a_link(server: Server) -> None:
+    """Two set-ups of one account at once (one waits for the other); then its data folder and home are replaced by
+    links to folders of root's, and --remove changes neither."""
+    account = server.prefix + "r"
+    keys = [new_key(server.work / f"r{n}_key", f"r{n}") for n in (1, 2)]
+    (server.work / "r").mkdir()
+    config = server.work / "r" / "study.toml"
+    config.write_text(STUDY_CONFIG)
+    data, block = server.work / "r" / "data", server.blocks / f"{account}.conf"
+    options = ["--account", account, "--install", str(INSTALL), "--data", str(data), "--config", str(config),
+               "--sshd-config", str(block), *server_options(server), "--no-reload"]
+    server.made.append(account)
+    runs = [subprocess.Popen(["bash", str(SETUP), *options, "--key", f"{key}.pub"], cwd=ROOT,
+                             env=script_env(server), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for key in keys]
+    results = [(run.wait(timeout=300), run.stderr.read()) for run in runs]
+    for run in runs:
+        run.stdout.close()
+        run.stderr.close()
+    assert [code for code, _ in results] == [0, 0], results
+    lines = sorted((server.keys / account).read_text().splitlines())
+    assert lines == sorted(f"restrict,pty {key.with_suffix('.pub').read_text().strip()}" for key in keys)
+    elsewhere = server.work / "r" / "roots"  # root's, with a file: what a link-following chown would hand over
+    elsewhere.mkdir()
+    (elsewhere / "file").write_text("root's\n")
+    home = Path(pwd.getpwnam(account).pw_dir)
+    data.rename(data.with_name("data.moved"))
+    data.symlink_to(elsewhere)
+    moved_home = home.with_name(f"{home.name}.moved")  # beside it: /home may be another file system
+    home.rename(moved_home)
+    home.symlink_to(elsewhere)
+    try:
+        removed = setup_script(server, "--account", account, "--sshd-config", str(block), *server_options(server),
+                               "--remove", "--no-reload", sudo_user=KEEPER)
+        assert removed.returncode == 0, removed.stderr
+        assert f"kept {data} (now a symbolic link" in removed.stderr
+        assert not account_exists(account) and not block.exists()
+        assert [(path.stat().st_uid, path.read_bytes() if path.is_file() else None)
+                for path in (elsewhere, elsewhere / "file")] == [(0, None), (0, b"root's\n")]
+    finally:
+        home.unlink()
+        shutil.rmtree(moved_home)
 
 
 def test_setup_refuses_without_root(server: Server, shared: Study) -> None:
