@@ -347,6 +347,42 @@ def test_a_login_gets_the_app_and_never_a_shell(server: Server, shared: Study) -
     forwarded = subprocess.run(ssh(server, shared.account, shared.key, options=("-W", f"127.0.0.1:{server.port}")),
                                capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
     assert forwarded.returncode != 0 and "SSH-2.0" not in forwarded.stdout  # no forwarding of any kind
+    remote = subprocess.run(ssh(server, shared.account, shared.key, options=(
+        "-N", "-o", "ExitOnForwardFailure=yes", "-R", f"{free_port()}:127.0.0.1:{server.port}")),
+        capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+    assert remote.returncode == 255 and "remote port forwarding failed" in remote.stderr, remote
+    local = free_port()
+    tunnel = subprocess.Popen(ssh(server, shared.account, shared.key, options=(
+        "-N", "-L", f"{local}:127.0.0.1:{server.port}")), stdin=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        answers: list[bytes] = []
+
+        def through_the_tunnel() -> bool:  # False until ssh listens on the local port
+            with socket.socket() as sock:
+                if sock.connect_ex(("127.0.0.1", local)) != 0:
+                    return False
+                sock.settimeout(20)
+                try:
+                    answers.append(sock.recv(64))
+                except ConnectionResetError:
+                    answers.append(b"")
+                return True
+
+        wait_until(through_the_tunnel, 30, "ssh -L to listen")
+        assert answers == [b""], answers  # the forward was refused: closed before sshd's banner came through
+    finally:
+        tunnel.kill()
+        tunnel.wait(timeout=10)
+        tunnel.stderr.close()
+    # File transfer: sftp's subsystem and scp's remote command are both replaced by the ForceCommand.
+    fetched = server.work / "fetched"
+    target = f"{shared.account}@127.0.0.1:{shared.config}"
+    options = ["-i", str(shared.key), "-P", str(server.port), "-o", "BatchMode=yes", "-o", "IdentitiesOnly=yes",
+               "-o", "StrictHostKeyChecking=no", "-o", f"UserKnownHostsFile={os.devnull}"]
+    for command in (["sftp", "-b", "-", *options, target, str(fetched)], ["scp", *options, target, str(fetched)],
+                    ["scp", "-O", *options, target, str(fetched)]):
+        done = subprocess.run(command, capture_output=True, text=True, timeout=60, input="")
+        assert done.returncode != 0 and not fetched.exists(), (command, done)
 
 
 def test_the_account_cannot_change_who_logs_in(server: Server, shared: Study) -> None:
