@@ -585,6 +585,8 @@ except Exception as exc:
 # --- in place: each copied beside its file (a hidden name, which no Include pattern reads), then renamed over it;
 # the keys first (the block then names a complete file).
 PLACING=("$KEYS/.$ACCOUNT.new.$$" "$(dirname "$SSHD_BLOCK")/.$(basename "$SSHD_BLOCK").new.$$")
+# What a run killed here left (no other run is under way: the lock), then the new ones.
+rm -f "$KEYS/.$ACCOUNT.new."* "$(dirname "$SSHD_BLOCK")/.$(basename "$SSHD_BLOCK").new."*
 mkdir -p "$(dirname "$SSHD_BLOCK")"
 install -o root -g root -m 0644 "$KEYS_NEW" "${PLACING[0]}"
 install -o root -g root -m 0644 "$BLOCK_NEW" "${PLACING[1]}"

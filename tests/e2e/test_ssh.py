@@ -487,6 +487,30 @@ def test_a_rerun_changes_nothing_and_adds_keys(server: Server, shared: Study) ->
     login_gets_only_the_app(server, shared, second)
 
 
+def test_a_rerun_killed_between_its_renames_keeps_the_block_and_the_next_run_finishes(server: Server,
+                                                                                     shared: Study) -> None:
+    """SIGKILL after the keys' rename, before the block's (an ``mv`` on PATH that kills its caller the second
+    time): the old block with the new keys, still only the app; a rerun then finishes and clears the leftover."""
+    shim = server.work / "shim"
+    shim.mkdir()
+    (shim / "mv").write_text(f'#!/bin/sh\nif [ -e {shim}/once ]; then kill -KILL $PPID; exit 1; fi\n'
+                             f'touch {shim}/once\nexec /bin/mv "$@"\n')
+    (shim / "mv").chmod(0o755)
+    block = shared.block.read_bytes()
+    late = new_key(server.work / "late_key", "late")
+    env = {**script_env(server), "PATH": f"{shim}:{os.environ['PATH']}"}
+    killed = subprocess.run(["bash", str(SETUP), *shared.options, "--key", f"{late}.pub", "--no-reload"], cwd=ROOT,
+                            env=env, capture_output=True, text=True, timeout=180)
+    assert killed.returncode == -9, killed.stderr
+    assert shared.block.read_bytes() == block and late.with_suffix(".pub").read_text().strip() in \
+        shared.keys_file.read_text()
+    assert [path.name.split(".new.")[0] for path in server.blocks.glob(".*")] == [f".{shared.block.name}"]
+    login_gets_only_the_app(server, shared)
+    again = setup_script(server, *shared.options, "--no-reload")
+    assert again.returncode == 0 and shared.block.read_bytes() == block, again.stderr
+    assert not list(server.blocks.glob(".*")) and not list(server.keys.glob(".*"))
+
+
 def failing_rerun(server: Server, study: Study, *extra: str) -> str:
     """A rerun that must fail: exit 2, one line, the block and keys as they were, sshd not reloaded."""
     files = (study.block, study.keys_file, server.keys / f"{study.account}.setup")
