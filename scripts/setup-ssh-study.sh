@@ -267,9 +267,15 @@ if getent passwd "$ACCOUNT" >/dev/null; then
     case "$group" in root|sudo|wheel|admin|adm) die "--account $ACCOUNT is in the group $group: use a dedicated account for participants" ;; esac
   done
 fi
-for path in "$DATA" "$CONFIG"; do  # userdel --remove would take them with the home
+for path in "$DATA" "$CONFIG" "$INSTALL"; do  # userdel --remove would take them with the home (and the account owns it)
   case "$path/" in "$home"/*) die "'$path' is inside $ACCOUNT's home $home: choose a folder outside it" ;; esac
 done
+# The install runs as root here (the checks below) and as the account over SSH: a file of the account's in it
+# would let the account run its own code as root.
+if getent passwd "$ACCOUNT" >/dev/null; then
+  owned="$(find "$INSTALL" -user "$ACCOUNT" -print -quit 2>/dev/null)"
+  [ -z "$owned" ] || die "--install $INSTALL: $owned belongs to $ACCOUNT, which could change what root runs here"
+fi
 
 # Python: isolated (-I: no current folder, no PYTHON* variables, no user site) and from /, so that a checkout's
 # own evorobogami/ folder is never found first.

@@ -551,6 +551,13 @@ def test_a_failed_rerun_keeps_the_block_and_keys_and_never_opens_a_shell(server:
         assert other.returncode == 0 and shared.block.read_bytes() == before, other.stderr
     finally:
         shadow.unlink()
+    # A file of the account's in the install: root runs that install's Python during the set-up.
+    planted = shared.install / "bin" / "evorobogami"
+    os.chown(planted, pwd.getpwnam(shared.account).pw_uid, -1)
+    try:
+        assert "belongs to" in failing_rerun(server, shared)
+    finally:
+        os.chown(planted, 0, -1)
     include, rest = server.main.read_text().split("\n", 1)
     elsewhere = server.work / "sshd_config_without_include"
     elsewhere.write_text(rest)
