@@ -256,6 +256,23 @@ fi
 home="$(getent passwd "$ACCOUNT" | cut -d: -f6)" || home="/home/$ACCOUNT"  # useradd's default for a new one
 home="$(realpath -m "$home")"
 case "$CONFIG/" in "$DATA"/*) die "--config $CONFIG is inside --data $DATA, which the account owns: it could change the study protocol" ;; esac
+# The data folder becomes the account's (chown, chmod 0700): never one above the server's own files (a mistyped
+# --data /etc or /srv), nor someone else's folder.
+for path in "$KEYS" "$SSHD_BLOCK" "$SSHD_MAIN" "$INSTALL"; do
+  case "$path/" in "$DATA"/*) die "--data $DATA holds $path: give the study's own folder" ;; esac
+done
+if [ -d "$DATA" ]; then
+  owner="$(stat -c %U "$DATA")"
+  [ "$owner" = root ] || [ "$owner" = "$ACCOUNT" ] ||
+    die "--data $DATA belongs to $owner: give a new folder, or one of root's or $ACCOUNT's"
+  if [ "$owner" = root ]; then  # an existing folder of root's: the study's own, deep enough to be nothing else's
+    case "$DATA/" in
+      /*/*/*/) case "$DATA/" in /usr/*|/var/*|/etc/*|/boot/*|/opt/*|/lib*|/bin/*|/sbin/*|/proc/*|/sys/*|/dev/*|/root/*)
+                 die "--data $DATA is a folder of the system's: give a new folder (the script makes it)" ;; esac ;;
+      *) die "--data $DATA is an existing folder near / (fewer than three levels down): give a new folder (the script makes it)" ;;
+    esac
+  fi
+fi
 # An existing account is taken over (its password and shell set): never root under another name, a system account
 # or an administrator.
 if getent passwd "$ACCOUNT" >/dev/null; then

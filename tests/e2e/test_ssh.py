@@ -591,6 +591,8 @@ def test_a_bad_key_or_argument_stops_before_anything_changes(server: Server, sha
     (bad / "folder").mkdir()
     (bad / "folder-link").symlink_to(bad / "folder")  # a link planted where the data folder or config goes
     (bad / "config-link").symlink_to(shared.config)
+    (bad / "someones-folder").mkdir()
+    shutil.chown(bad / "someones-folder", KEEPER)
     newcomer = server.prefix + "n"
     new_data = server.work / "n" / "data"
     options = ["--account", newcomer, "--install", str(INSTALL), "--data", str(new_data), "--config",
@@ -606,6 +608,7 @@ def test_a_bad_key_or_argument_stops_before_anything_changes(server: Server, sha
         *(["--key", str(bad / name)] for name in ("options.pub", "from.pub", "two.pub")),
         ["--data", str(bad / "folder-link")], ["--config", str(bad / "config-link")],
         ["--keys", str(bad / "folder-link")], ["--data", str(bad / "folder"), "--config", str(bad / "folder" / "x")],
+        ["--data", str(server.work)], ["--data", str(bad / "someones-folder")],  # above the keys; another user's
     ]
     for attempt in attempts:
         done = setup_script(server, *options, *attempt)
@@ -613,6 +616,11 @@ def test_a_bad_key_or_argument_stops_before_anything_changes(server: Server, sha
         assert len(done.stderr.splitlines()) == 1 and done.stderr.startswith("setup-ssh-study: "), done.stderr
         assert not account_exists(newcomer) and not new_data.parent.exists(), attempt
         assert (snapshot(server.blocks), snapshot(server.keys)) == before, attempt
+    # A mistyped --data of the system's: refused by name (the missing key stops the run anyway, before any change,
+    # should that refusal ever go: this test must never touch /etc).
+    for system_folder, refused in (("/etc", "near /"), ("/usr/local/lib", "a folder of the system's")):
+        done = setup_script(server, *options, "--data", system_folder, "--key", str(bad / "missing.pub"))
+        assert done.returncode == 2 and refused in done.stderr, done.stderr
     # An existing system account is never taken over (its password and shell stay).
     system = server.prefix + "y"
     subprocess.run(["useradd", "--system", "--no-create-home", "--shell", "/usr/sbin/nologin", system], check=True)
