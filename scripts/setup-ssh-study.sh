@@ -277,7 +277,7 @@ fi
 # or an administrator.
 if getent passwd "$ACCOUNT" >/dev/null; then
   uid="$(id -u "$ACCOUNT")"
-  uid_min="$(awk '$1 == "UID_MIN" {print $2}' /etc/login.defs 2>/dev/null)"; uid_min="${uid_min:-1000}"
+  uid_min="$(awk '$1 == "UID_MIN" {print $2}' /etc/login.defs 2>/dev/null || true)"; uid_min="${uid_min:-1000}"
   [ "$uid" -ge "$uid_min" ] ||
     die "--account $ACCOUNT is a system account (uid $uid, below UID_MIN $uid_min): use a dedicated account for participants"
   for group in $(id -nG "$ACCOUNT"); do
@@ -290,7 +290,7 @@ done
 # The install runs as root here (the checks below) and as the account over SSH: a file of the account's in it
 # would let the account run its own code as root.
 if getent passwd "$ACCOUNT" >/dev/null; then
-  owned="$(find "$INSTALL" -user "$ACCOUNT" -print -quit 2>/dev/null)"
+  owned="$(find "$INSTALL" -user "$ACCOUNT" -print -quit 2>/dev/null || true)"
   [ -z "$owned" ] || die "--install $INSTALL: $owned belongs to $ACCOUNT, which could change what root runs here"
 fi
 
