@@ -108,10 +108,14 @@ fi
 [ -z "$BASE" ] || [ "$ACCOUNT_GIVEN" -eq 1 ] || die "EVOROBOGAMI_SETUP_ROOT is set: give --account"
 [[ "$ACCOUNT" =~ ^[a-z_][a-z0-9_-]{0,31}$ ]] || die "--account '$ACCOUNT' is not a valid account name"
 [ "$ACCOUNT" != root ] || die "--account root: use a dedicated account for participants"
-for tool in useradd usermod userdel runuser getent ssh-keygen pkill; do
+for tool in useradd usermod userdel runuser getent ssh-keygen pkill flock; do
   command -v "$tool" >/dev/null || die "'$tool' is missing (Debian: apt-get install passwd util-linux openssh-client procps)"
 done
 [ -x "$SSHD" ] || die "no sshd on this server (Debian: apt-get install openssh-server)"
+# A symbolic link as given is refused rather than resolved: the script would write, chown and chmod its target.
+for path in "$DATA" "$CONFIG" "$KEYS" "$SSHD_BLOCK"; do
+  [ ! -L "$path" ] || die "'$path' is a symbolic link: give the path itself"
+done
 INSTALL="$(realpath -m "$INSTALL")"; DATA="$(realpath -m "$DATA")"; CONFIG="$(realpath -m "$CONFIG")"
 KEYS="$(realpath -m "$KEYS")"; SSHD_BLOCK="$(realpath -m "$SSHD_BLOCK")"; SSHD_MAIN="$(realpath -m "$SSHD_MAIN")"
 KEYS_FILE="$KEYS/$ACCOUNT"
@@ -123,6 +127,10 @@ for path in "$INSTALL" "$DATA" "$CONFIG" "$KEYS" "$SSHD_BLOCK"; do  # they go in
     die "'$path': choose a path without spaces, quotes, commas, backslashes, % or #"
 done
 [ -f "$SSHD_MAIN" ] || die "--sshd-main $SSHD_MAIN: no such file (the server's main sshd config)"
+# One set-up or removal at a time per sshd configuration: two at once would each build from the same old keys
+# file and the second rename would drop the first one's keys.
+exec 9<"$(dirname "$SSHD_MAIN")"
+flock -w 300 9 || die "another set-up of $(dirname "$SSHD_MAIN") is running: try again when it ends"
 case "$(basename "$SSHD_BLOCK")" in .*) die "--sshd-config $SSHD_BLOCK: a hidden file is never included" ;; esac
 
 # The keys folder and every folder above it: root's, and writable by nobody else (else another user, the account
@@ -182,7 +190,9 @@ if [ "$REMOVE" -eq 1 ]; then
   # 1. The account's ACL grants back; then the account (so that nobody logs in as it while the block goes).
   {
     [ ! -f "$RECORD" ] || sed -n 's/^grant //p' "$RECORD"
-    [ -z "$home" ] || [ ! -f "$home/$LEGACY_GRANTS" ] || sed 's/^\(.\):/\1 /' "$home/$LEGACY_GRANTS"
+    # (only root's own file: the account owns its home and could write one of its own)
+    [ -z "$home" ] || [ ! -f "$home/$LEGACY_GRANTS" ] || [ -L "$home/$LEGACY_GRANTS" ] ||
+      [ "$(stat -c %u "$home/$LEGACY_GRANTS")" -ne 0 ] || sed 's/^\(.\):/\1 /' "$home/$LEGACY_GRANTS"
   } | while read -r kind path; do
     [ -e "$path" ] || continue
     if [ "$kind" = x ]; then setfacl -x "u:$ACCOUNT" "$path" 2>/dev/null || true
@@ -192,8 +202,13 @@ if [ "$REMOVE" -eq 1 ]; then
   if [ "$exists" -eq 1 ]; then
     if [ ! -e "$RECORD" ] || grep -qx 'account made' "$RECORD"; then  # no record: a set-up from before records
       pkill -KILL -u "$ACCOUNT" 2>/dev/null || true  # its sessions' processes, if any are left
-      userdel --remove "$ACCOUNT" 2>/dev/null || userdel "$ACCOUNT"
-      say "removed the account $ACCOUNT and its home"
+      if userdel --remove "$ACCOUNT" 2>/dev/null; then
+        say "removed the account $ACCOUNT and its home"
+      else  # userdel leaves a home that is not the account's (a link to elsewhere, say) and may still remove it
+        ! getent passwd "$ACCOUNT" >/dev/null || userdel "$ACCOUNT"
+        say "removed the account $ACCOUNT"
+        [ ! -e "$home" ] || kept+=("$home (userdel did not remove it: not a folder of the account's)")
+      fi
     else
       kept+=("the account $ACCOUNT (it was there before the set-up)")
     fi
@@ -212,12 +227,16 @@ if [ "$REMOVE" -eq 1 ]; then
   handed=()
   if [ -f "$RECORD" ]; then
     while read -r kind path; do
-      [ -e "$path" ] || continue
+      [ -e "$path" ] || [ -L "$path" ] || continue
+      # Never through a link: a path the record names that is now a link, or lies under one, is left as it is.
+      if [ -L "$path" ] || [ "$(realpath -m "$path")" != "$path" ]; then
+        kept+=("$path (now a symbolic link or under one: not followed, left as it is)"); continue
+      fi
       case "$kind" in
-        data) chown -R "$KEEPER:$KEEPER_GROUP" "$path"; handed+=("$path") ;;
-        config) chown "$KEEPER:$KEEPER_GROUP" "$path"; handed+=("$path") ;;
+        data) chown -R -P "$KEEPER:$KEEPER_GROUP" "$path"; handed+=("$path") ;;
+        config) chown -h "$KEEPER:$KEEPER_GROUP" "$path"; handed+=("$path") ;;
         kept-data) kept+=("$path (there before the set-up: left as it is, its files still the removed account's uid)") ;;
-        kept-config) chgrp root "$path"; kept+=("$path (there before the set-up: left as it is, its group now root)") ;;
+        kept-config) chgrp -h root "$path"; kept+=("$path (there before the set-up: left as it is, its group now root)") ;;
       esac
     done < "$RECORD"
     rm -f "$RECORD"
@@ -235,9 +254,45 @@ fi
 [ -x "$APP" ] && [ -x "$PY" ] ||
   die "--install $INSTALL: no $APP (make it first: python3 -m venv $INSTALL && $INSTALL/bin/pip install -c $ROOT/requirements/constraints.txt $ROOT)"
 home="$(getent passwd "$ACCOUNT" | cut -d: -f6)" || home="/home/$ACCOUNT"  # useradd's default for a new one
-for path in "$DATA" "$CONFIG"; do  # userdel --remove would take them with the home
+home="$(realpath -m "$home")"
+case "$CONFIG/" in "$DATA"/*) die "--config $CONFIG is inside --data $DATA, which the account owns: it could change the study protocol" ;; esac
+# The data folder becomes the account's (chown, chmod 0700): never one above the server's own files (a mistyped
+# --data /etc or /srv), nor someone else's folder.
+for path in "$KEYS" "$SSHD_BLOCK" "$SSHD_MAIN" "$INSTALL"; do
+  case "$path/" in "$DATA"/*) die "--data $DATA holds $path: give the study's own folder" ;; esac
+done
+if [ -d "$DATA" ]; then
+  owner="$(stat -c %U "$DATA")"
+  [ "$owner" = root ] || [ "$owner" = "$ACCOUNT" ] ||
+    die "--data $DATA belongs to $owner: give a new folder, or one of root's or $ACCOUNT's"
+  if [ "$owner" = root ]; then  # an existing folder of root's: the study's own, deep enough to be nothing else's
+    case "$DATA/" in
+      /*/*/*/) case "$DATA/" in /usr/*|/var/*|/etc/*|/boot/*|/opt/*|/lib*|/bin/*|/sbin/*|/proc/*|/sys/*|/dev/*|/root/*)
+                 die "--data $DATA is a folder of the system's: give a new folder (the script makes it)" ;; esac ;;
+      *) die "--data $DATA is an existing folder near / (fewer than three levels down): give a new folder (the script makes it)" ;;
+    esac
+  fi
+fi
+# An existing account is taken over (its password and shell set): never root under another name, a system account
+# or an administrator.
+if getent passwd "$ACCOUNT" >/dev/null; then
+  uid="$(id -u "$ACCOUNT")"
+  uid_min="$(awk '$1 == "UID_MIN" {print $2}' /etc/login.defs 2>/dev/null || true)"; uid_min="${uid_min:-1000}"
+  [ "$uid" -ge "$uid_min" ] ||
+    die "--account $ACCOUNT is a system account (uid $uid, below UID_MIN $uid_min): use a dedicated account for participants"
+  for group in $(id -nG "$ACCOUNT"); do
+    case "$group" in root|sudo|wheel|admin|adm) die "--account $ACCOUNT is in the group $group: use a dedicated account for participants" ;; esac
+  done
+fi
+for path in "$DATA" "$CONFIG" "$INSTALL"; do  # userdel --remove would take them with the home (and the account owns it)
   case "$path/" in "$home"/*) die "'$path' is inside $ACCOUNT's home $home: choose a folder outside it" ;; esac
 done
+# The install runs as root here (the checks below) and as the account over SSH: a file of the account's in it
+# would let the account run its own code as root.
+if getent passwd "$ACCOUNT" >/dev/null; then
+  owned="$(find "$INSTALL" -user "$ACCOUNT" -print -quit 2>/dev/null || true)"
+  [ -z "$owned" ] || die "--install $INSTALL: $owned belongs to $ACCOUNT, which could change what root runs here"
+fi
 
 # Python: isolated (-I: no current folder, no PYTHON* variables, no user site) and from /, so that a checkout's
 # own evorobogami/ folder is never found first.
@@ -252,6 +307,8 @@ key_line() {  # key_line FILE OPTION: the file's first key, checked alone with s
   [ -f "$file" ] && [ -r "$file" ] || die "$2 $file: cannot read the public key file"
   [ -s "$file" ] || die "$2 $file: the file is empty"
   ! grep -q 'PRIVATE KEY' "$file" || die "$2 $file: this is a private key; give the public one (.pub)"
+  [ "$(grep -c -v -e '^#' -e '^[[:space:]]*$' "$file")" -le 1 ] ||
+    die "$2 $file: the file holds several lines; give one key per file (one $2 each)"
   line="$(grep -v -e '^#' -e '^[[:space:]]*$' "$file" | head -n 1 | tr -d '\r')"
   [[ "$line" =~ ^(ssh-|ecdsa-|sk-)[A-Za-z0-9@._-]+\ [A-Za-z0-9+/]+=*(\ [[:print:]]*)?$ ]] ||
     die "$2 $file: not an SSH public key (a line 'ssh-ed25519 AAAA... comment')"
@@ -298,10 +355,13 @@ fi
 
 # The server's configuration as sshd will read it with the new block: the main config with each Include that
 # reads the block path naming the new block's file instead (sshd reads an Include's files in sorted order).
+# Then every line sshd reads before the new block, Includes followed: a Match there that may select the account
+# (anything but "Match User OTHER") must not set what the block sets, whatever client it names (sshd -T below
+# can only try a few clients, and sshd takes the first value it reads): exit 4 with where it is.
 candidate_main() {  # candidate_main NEW_BLOCK OUT: exit 3 when no Include of the main config reads the block
-  py - "$SSHD_MAIN" "$SSHD_BLOCK" "$1" "$2" <<'PY'
+  py - "$SSHD_MAIN" "$SSHD_BLOCK" "$1" "$2" "$ACCOUNT" <<'PY'
 import fnmatch, glob, os, re, shlex, sys
-main, block, new, out = sys.argv[1:]
+main, block, new, out, account = sys.argv[1:]
 include = re.compile(r"^\s*include(?:\s*=\s*|\s+)(.*)$", re.IGNORECASE)
 found, lines = 0, []
 for line in open(main, encoding="utf-8"):
@@ -320,7 +380,49 @@ for line in open(main, encoding="utf-8"):
         line = "Include " + " ".join(f'"{path}"' for path in paths) + "\n" if paths else "\n"
     lines.append(line)
 open(out, "w", encoding="utf-8").writelines(lines)
-sys.exit(0 if found else 3)
+if not found:
+    sys.exit(3)
+GUARDED = {"forcecommand", "authorizedkeysfile", "authorizedkeyscommand", "authorizedkeyscommanduser",
+           "authorizedprincipalsfile", "authorizedprincipalscommand", "authorizedprincipalscommanduser",
+           "trustedusercakeys", "authenticationmethods", "pubkeyauthentication", "passwordauthentication",
+           "kbdinteractiveauthentication", "hostbasedauthentication", "permitemptypasswords", "disableforwarding",
+           "allowtcpforwarding", "allowstreamlocalforwarding", "allowagentforwarding", "x11forwarding",
+           "permittunnel", "permitopen", "permitlisten", "gatewayports", "permituserrc", "chrootdirectory",
+           "permittty", "acceptenv", "setenv", "clientaliveinterval", "clientalivecountmax"}
+shadow = None  # (file, line number, the Match line) of the Match whose block sshd is reading, if it may select us
+
+
+def reaches_new(path, depth):
+    global shadow
+    if depth > 16:
+        return False
+    for number, line in enumerate(open(path, encoding="utf-8", errors="replace"), 1):
+        try:
+            words = shlex.split(line, comments=True)
+        except ValueError:
+            words = line.split()
+        if not words:
+            continue
+        key, _, value = words[0].partition("=")
+        key, values = key.lower(), ([value] if value else []) + words[1:]
+        if key == "include":
+            for pattern in values:
+                pattern = pattern if pattern.startswith("/") else os.path.join("/etc/ssh", pattern)
+                for name in sorted(glob.glob(pattern)):
+                    if name == new or reaches_new(name, depth + 1):
+                        return True
+        elif key == "match":
+            other = any(criterion.lower() == "user" and name != account and not set(name) & set("*?!,")
+                        for criterion, name in zip(values[::2], values[1::2]))  # all of a Match's criteria apply
+            shadow = None if other else (path, number, line.strip())
+        elif shadow and key in GUARDED:
+            print(f"{shadow[0]} line {shadow[1]} ('{shadow[2]}') may select the account and sets {words[0]} "
+                  f"({path} line {number}) before the block: sshd would take its value", file=sys.stderr)
+            sys.exit(4)
+    return False
+
+
+reaches_new(out, 0)
 PY
 }
 # --- the new keys file, built here first: lines are keyed by the key itself, so that a rerun replaces a key's
@@ -360,6 +462,8 @@ BLOCK_NEW="$TMP/block"
   cat <<EOF
     AuthorizedKeysFile $KEYS_FILE
     AuthenticationMethods publickey
+    AuthorizedKeysCommand none
+    TrustedUserCAKeys none
     PermitTTY yes
     DisableForwarding yes
     PermitTunnel no
@@ -371,9 +475,10 @@ EOF
 } > "$BLOCK_NEW"
 
 # --- the check: the whole configuration with the new block, then what it gives the account.
-status=0; candidate_main "$BLOCK_NEW" "$TMP/sshd_config" || status=$?
+status=0; earlier="$(candidate_main "$BLOCK_NEW" "$TMP/sshd_config" 2>&1)" || status=$?
 [ "$status" -ne 3 ] || die "--sshd-main $SSHD_MAIN has no Include that reads $SSHD_BLOCK: sshd would never read the block"
-[ "$status" -eq 0 ] || die "cannot read --sshd-main $SSHD_MAIN"
+SHADOWED=""; [ "$status" -ne 4 ] || SHADOWED="$(echo "$earlier" | tail -n 1)"  # refused after sshd -T's own checks
+[ "$status" -eq 0 ] || [ "$status" -eq 4 ] || die "cannot read --sshd-main $SSHD_MAIN: $(echo "$earlier" | tail -n 1)"
 checked="$("$SSHD" -t -f "$TMP/sshd_config" 2>&1)" ||
   die "sshd -t refuses the configuration with the new block (the previous block and keys are kept): $(echo "$checked" | tail -n 1)"
 if [ "$MODE" = participant ]; then FORCED=none; else FORCED="$COMMAND"; fi
@@ -382,6 +487,7 @@ for connection in "host=localhost,addr=127.0.0.1" "host=client.example.org,addr=
   effective="$("$SSHD" -T -f "$TMP/sshd_config" -C "user=$ACCOUNT,$connection" 2>&1)" ||
     die "sshd -T refuses the configuration with the new block: $(echo "$effective" | tail -n 1)"
   for wanted in "forcecommand $FORCED" "authorizedkeysfile $KEYS_FILE" "authenticationmethods publickey" \
+                "authorizedkeyscommand none" "trustedusercakeys none" \
                 "disableforwarding yes" "permittunnel no" "permituserrc no" "permituserenvironment no" \
                 "permittty yes" "acceptenv COLORTERM" "clientaliveinterval 5" "clientalivecountmax 2"; do
     grep -qxF -- "$wanted" <<<"$effective" || die "for $ACCOUNT ($connection) sshd would not apply '$wanted' \
@@ -389,6 +495,8 @@ for connection in "host=localhost,addr=127.0.0.1" "host=client.example.org,addr=
 configuration comes first; the previous block and keys are kept"
   done
 done
+[ -z "$SHADOWED" ] ||
+  die "$SHADOWED; put the block before it (a file name that sorts first) or narrow that Match; the previous block and keys are kept"
 
 # ------------------------------------------------------------------ changes
 mkdir -p "$KEYS"; chown root:root "$KEYS"; chmod 0755 "$KEYS"
@@ -396,9 +504,10 @@ touch "$RECORD"; chown root:root "$RECORD"; chmod 0600 "$RECORD"
 record() { grep -qxF -- "$*" "$RECORD" || echo "$*" >> "$RECORD"; }
 
 # --- the account: a login shell (sshd runs ForceCommand through it), no password.
+# Each change is recorded before it is made: a run killed in between leaves nothing --remove does not know of.
 if ! getent passwd "$ACCOUNT" >/dev/null; then
-  useradd --create-home --user-group --shell /bin/sh --comment "EvoRobogami study participants" "$ACCOUNT"
   record account made
+  useradd --create-home --user-group --shell /bin/sh --comment "EvoRobogami study participants" "$ACCOUNT"
   say "created account $ACCOUNT"
 fi
 # '*' (no password can match) rather than useradd's '!' (locked): sshd refuses public-key logins to a locked account.
@@ -429,6 +538,7 @@ PY
 grant() {  # grant x|r PATH: traverse on a folder, or read on a tree, for the account only
   command -v setfacl >/dev/null ||
     die "$ACCOUNT cannot read $2; install the acl package (apt-get install acl) so this script can grant it, or install EvoRobogami where every user can read it (for example under /opt with a system Python)"
+  record grant "$1" "$2"
   if [ "$1" = x ]; then
     setfacl -m "u:$ACCOUNT:x" "$2" || die "cannot grant $ACCOUNT traverse on $2 (no ACL support here?)"
     say "granted $ACCOUNT traverse (x, no listing) on $2"
@@ -436,7 +546,6 @@ grant() {  # grant x|r PATH: traverse on a folder, or read on a tree, for the ac
     setfacl -R -m "u:$ACCOUNT:rX" "$2" || die "cannot grant $ACCOUNT read on $2 (no ACL support here?)"
     say "granted $ACCOUNT read on $2"
   fi
-  record grant "$1" "$2"
 }
 # First the folders above (traverse only), then what is inside (read): rX includes x, so read is granted last.
 mapfile -t ABOVE < <(for path in "${NEEDED[@]}"; do
@@ -458,8 +567,8 @@ if [ -e "$DATA" ]; then
   [ -d "$DATA" ] && [ ! -L "$DATA" ] || die "--data $DATA: not a folder"
   grep -qxF "data $DATA" "$RECORD" || record kept-data "$DATA"
 else
-  mkdir -p "$DATA"
   record data "$DATA"
+  mkdir -p "$DATA"
 fi
 chown "$ACCOUNT:$GROUP" "$DATA"
 chmod 0700 "$DATA"
@@ -470,6 +579,7 @@ runuser -u "$ACCOUNT" -- test -w "$DATA" -a -x "$DATA" ||
 # able to change the protocol). An existing file is kept as it is.
 mkdir -p "$(dirname "$CONFIG")"
 if [ ! -e "$CONFIG" ]; then
+  record config "$CONFIG"
   cat > "$CONFIG" <<EOF
 # EvoRobogami study config for participants over SSH (made by scripts/setup-ssh-study.sh).
 # Only the keys set here change the embedded defaults (docs/study/config.md), for example:
@@ -478,7 +588,6 @@ if [ ! -e "$CONFIG" ]; then
 # seed = 2022
 # The data folder is the --data of the sshd ForceCommand: $DATA
 EOF
-  record config "$CONFIG"
   say "wrote $CONFIG"
 else
   grep -qxF "config $CONFIG" "$RECORD" || record kept-config "$CONFIG"
@@ -499,6 +608,8 @@ except Exception as exc:
 # --- in place: each copied beside its file (a hidden name, which no Include pattern reads), then renamed over it;
 # the keys first (the block then names a complete file).
 PLACING=("$KEYS/.$ACCOUNT.new.$$" "$(dirname "$SSHD_BLOCK")/.$(basename "$SSHD_BLOCK").new.$$")
+# What a run killed here left (no other run is under way: the lock), then the new ones.
+rm -f "$KEYS/.$ACCOUNT.new."* "$(dirname "$SSHD_BLOCK")/.$(basename "$SSHD_BLOCK").new."*
 mkdir -p "$(dirname "$SSHD_BLOCK")"
 install -o root -g root -m 0644 "$KEYS_NEW" "${PLACING[0]}"
 install -o root -g root -m 0644 "$BLOCK_NEW" "${PLACING[1]}"

@@ -195,15 +195,18 @@ def server() -> Iterator[Server]:
         wait_for_sshd(state)
         yield state
     finally:
-        try:
-            for account in made:
+        try:  # every account of the prefix, also one a faulty script made where it should have refused
+            failed = []
+            for account in dict.fromkeys([*made, *(p.pw_name for p in pwd.getpwall() if p.pw_name.startswith(prefix))]):
                 if account_exists(account):
                     removed = setup_script(state, "--account", account, *server_options(state), "--remove",
                                            "--sshd-config", str(blocks / f"{account}.conf"))
                     if account_exists(account):  # the script failed: the account must not outlive the test
                         subprocess.run(["pkill", "-KILL", "-u", account])
                         subprocess.run(["userdel", "--remove", account], capture_output=True)
-                    assert removed.returncode == 0, removed.stderr
+                    if removed.returncode != 0:
+                        failed.append(f"{account}: {removed.stderr}")
+            assert not failed, failed
         finally:
             sshd.terminate()
             sshd.wait(timeout=10)
@@ -222,14 +225,18 @@ def server_options(server: Server) -> list[str]:
     return ["--keys", str(server.keys), "--sshd-main", str(server.main)]
 
 
-def setup_script(server: Server, *args: str, sudo_user: str | None = None) -> subprocess.CompletedProcess[str]:
-    """The script as the docs run it: from the checkout (cwd), as root, never with a default reaching a live path."""
+def script_env(server: Server, sudo_user: str | None = None) -> dict[str, str]:
     env = {**os.environ, "EVOROBOGAMI_SETUP_ROOT": str(server.live)}
     env.pop("SUDO_USER", None)
     if sudo_user is not None:
         env["SUDO_USER"] = sudo_user
+    return env
+
+
+def setup_script(server: Server, *args: str, sudo_user: str | None = None) -> subprocess.CompletedProcess[str]:
+    """The script as the docs run it: from the checkout (cwd), as root, never with a default reaching a live path."""
     done = subprocess.run(["bash", str(SETUP), *args], capture_output=True, text=True, timeout=180, cwd=ROOT,
-                          env=env)
+                          env=script_env(server, sudo_user))
     if any(line.startswith("Match ") for line in done.stdout.splitlines()):
         raise AssertionError(f"the block was printed, not written:\n{done.stdout}")
     return done
@@ -294,7 +301,8 @@ def test_set_up_writes_a_checked_block_and_keys_only_root_can_change(server: Ser
         f"Match User {shared.account}",
         f"    ForceCommand {command}",
         f"    AuthorizedKeysFile {shared.keys_file}",
-        "    AuthenticationMethods publickey", "    PermitTTY yes", "    DisableForwarding yes",
+        "    AuthenticationMethods publickey", "    AuthorizedKeysCommand none", "    TrustedUserCAKeys none",
+        "    PermitTTY yes", "    DisableForwarding yes",
         "    PermitTunnel no", "    PermitUserRC no", "    AcceptEnv COLORTERM",
         "    ClientAliveInterval 5", "    ClientAliveCountMax 2",
     ]
@@ -339,6 +347,42 @@ def test_a_login_gets_the_app_and_never_a_shell(server: Server, shared: Study) -
     forwarded = subprocess.run(ssh(server, shared.account, shared.key, options=("-W", f"127.0.0.1:{server.port}")),
                                capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
     assert forwarded.returncode != 0 and "SSH-2.0" not in forwarded.stdout  # no forwarding of any kind
+    remote = subprocess.run(ssh(server, shared.account, shared.key, options=(
+        "-N", "-o", "ExitOnForwardFailure=yes", "-R", f"{free_port()}:127.0.0.1:{server.port}")),
+        capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+    assert remote.returncode == 255 and "remote port forwarding failed" in remote.stderr, remote
+    local = free_port()
+    tunnel = subprocess.Popen(ssh(server, shared.account, shared.key, options=(
+        "-N", "-L", f"{local}:127.0.0.1:{server.port}")), stdin=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        answers: list[bytes] = []
+
+        def through_the_tunnel() -> bool:  # False until ssh listens on the local port
+            with socket.socket() as sock:
+                if sock.connect_ex(("127.0.0.1", local)) != 0:
+                    return False
+                sock.settimeout(20)
+                try:
+                    answers.append(sock.recv(64))
+                except ConnectionResetError:
+                    answers.append(b"")
+                return True
+
+        wait_until(through_the_tunnel, 30, "ssh -L to listen")
+        assert answers == [b""], answers  # the forward was refused: closed before sshd's banner came through
+    finally:
+        tunnel.kill()
+        tunnel.wait(timeout=10)
+        tunnel.stderr.close()
+    # File transfer: sftp's subsystem and scp's remote command are both replaced by the ForceCommand.
+    fetched = server.work / "fetched"
+    target = f"{shared.account}@127.0.0.1:{shared.config}"
+    options = ["-i", str(shared.key), "-P", str(server.port), "-o", "BatchMode=yes", "-o", "IdentitiesOnly=yes",
+               "-o", "StrictHostKeyChecking=no", "-o", f"UserKnownHostsFile={os.devnull}"]
+    for command in (["sftp", "-b", "-", *options, target, str(fetched)], ["scp", *options, target, str(fetched)],
+                    ["scp", "-O", *options, target, str(fetched)]):
+        done = subprocess.run(command, capture_output=True, text=True, timeout=60, input="")
+        assert done.returncode != 0 and not fetched.exists(), (command, done)
 
 
 def test_the_account_cannot_change_who_logs_in(server: Server, shared: Study) -> None:
@@ -443,6 +487,30 @@ def test_a_rerun_changes_nothing_and_adds_keys(server: Server, shared: Study) ->
     login_gets_only_the_app(server, shared, second)
 
 
+def test_a_rerun_killed_between_its_renames_keeps_the_block_and_the_next_run_finishes(server: Server,
+                                                                                     shared: Study) -> None:
+    """SIGKILL after the keys' rename, before the block's (an ``mv`` on PATH that kills its caller the second
+    time): the old block with the new keys, still only the app; a rerun then finishes and clears the leftover."""
+    shim = server.work / "shim"
+    shim.mkdir()
+    (shim / "mv").write_text(f'#!/bin/sh\nif [ -e {shim}/once ]; then kill -KILL $PPID; exit 1; fi\n'
+                             f'touch {shim}/once\nexec /bin/mv "$@"\n')
+    (shim / "mv").chmod(0o755)
+    block = shared.block.read_bytes()
+    late = new_key(server.work / "late_key", "late")
+    env = {**script_env(server), "PATH": f"{shim}:{os.environ['PATH']}"}
+    killed = subprocess.run(["bash", str(SETUP), *shared.options, "--key", f"{late}.pub", "--no-reload"], cwd=ROOT,
+                            env=env, capture_output=True, text=True, timeout=180)
+    assert killed.returncode == -9, killed.stderr
+    assert shared.block.read_bytes() == block and late.with_suffix(".pub").read_text().strip() in \
+        shared.keys_file.read_text()
+    assert [path.name.split(".new.")[0] for path in server.blocks.glob(".*")] == [f".{shared.block.name}"]
+    login_gets_only_the_app(server, shared)
+    again = setup_script(server, *shared.options, "--no-reload")
+    assert again.returncode == 0 and shared.block.read_bytes() == block, again.stderr
+    assert not list(server.blocks.glob(".*")) and not list(server.keys.glob(".*"))
+
+
 def failing_rerun(server: Server, study: Study, *extra: str) -> str:
     """A rerun that must fail: exit 2, one line, the block and keys as they were, sshd not reloaded."""
     files = (study.block, study.keys_file, server.keys / f"{study.account}.setup")
@@ -467,12 +535,29 @@ def test_a_failed_rerun_keeps_the_block_and_keys_and_never_opens_a_shell(server:
     for earlier, refused in (("Match all\n    ForceCommand /bin/sh\n", "forcecommand"),
                              (f"Match User {server.prefix}*\n    PermitTTY no\n", "permittty yes"),
                              ("Match all\n    AuthorizedKeysFile .ssh/authorized_keys\n", "authorizedkeysfile"),
+                             # a client sshd -T does not try: found in the text, wherever it is read from
+                             ("Match Address 10.0.0.0/8\n    DisableForwarding no\n", "may select the account"),
+                             (f"Match LocalPort {server.port}\n    ForceCommand none\n", "lport"),
                              ("NoSuchOption yes\n", "sshd -t refuses")):
         shadow.write_text(earlier)
         try:
             assert refused in failing_rerun(server, shared)
         finally:
             shadow.unlink()
+    shadow.write_text(f"Match User {server.prefix}-other\n    ForceCommand /bin/sh\n")  # another account's only
+    try:
+        before = shared.block.read_bytes()
+        other = setup_script(server, *shared.options, "--no-reload")
+        assert other.returncode == 0 and shared.block.read_bytes() == before, other.stderr
+    finally:
+        shadow.unlink()
+    # A file of the account's in the install: root runs that install's Python during the set-up.
+    planted = shared.install / "bin" / "evorobogami"
+    os.chown(planted, pwd.getpwnam(shared.account).pw_uid, -1)
+    try:
+        assert "belongs to" in failing_rerun(server, shared)
+    finally:
+        os.chown(planted, 0, -1)
     include, rest = server.main.read_text().split("\n", 1)
     elsewhere = server.work / "sshd_config_without_include"
     elsewhere.write_text(rest)
@@ -498,6 +583,16 @@ def test_a_bad_key_or_argument_stops_before_anything_changes(server: Server, sha
         if content is not None:
             (bad / name).write_bytes(content)
     private = shared.key  # the private half, given by mistake
+    public = shared.key.with_suffix(".pub").read_bytes()
+    other = new_key(bad / "other", "other").with_suffix(".pub").read_bytes()
+    for name, content in (("options.pub", b'command="/bin/sh" ' + public), ("from.pub", b'from="*" ' + public),
+                          ("two.pub", public + other)):
+        (bad / name).write_bytes(content)
+    (bad / "folder").mkdir()
+    (bad / "folder-link").symlink_to(bad / "folder")  # a link planted where the data folder or config goes
+    (bad / "config-link").symlink_to(shared.config)
+    (bad / "someones-folder").mkdir()
+    shutil.chown(bad / "someones-folder", KEEPER)
     newcomer = server.prefix + "n"
     new_data = server.work / "n" / "data"
     options = ["--account", newcomer, "--install", str(INSTALL), "--data", str(new_data), "--config",
@@ -510,6 +605,10 @@ def test_a_bad_key_or_argument_stops_before_anything_changes(server: Server, sha
                                                      f"P01={shared.key}.pub"],
         ["--no-such-option"], ["--install", str(server.work), "--key", f"{shared.key}.pub"],
         ["--keys", str(server.work.parent.parent / "tmp" / "keys"), "--key", f"{shared.key}.pub"],
+        *(["--key", str(bad / name)] for name in ("options.pub", "from.pub", "two.pub")),
+        ["--data", str(bad / "folder-link")], ["--config", str(bad / "config-link")],
+        ["--keys", str(bad / "folder-link")], ["--data", str(bad / "folder"), "--config", str(bad / "folder" / "x")],
+        ["--data", str(server.work)], ["--data", str(bad / "someones-folder")],  # above the keys; another user's
     ]
     for attempt in attempts:
         done = setup_script(server, *options, *attempt)
@@ -517,6 +616,25 @@ def test_a_bad_key_or_argument_stops_before_anything_changes(server: Server, sha
         assert len(done.stderr.splitlines()) == 1 and done.stderr.startswith("setup-ssh-study: "), done.stderr
         assert not account_exists(newcomer) and not new_data.parent.exists(), attempt
         assert (snapshot(server.blocks), snapshot(server.keys)) == before, attempt
+    # A mistyped --data of the system's: refused by name (the missing key stops the run anyway, before any change,
+    # should that refusal ever go: this test must never touch /etc).
+    for system_folder, refused in (("/etc", "near /"), ("/usr/local/lib", "a folder of the system's")):
+        done = setup_script(server, *options, "--data", system_folder, "--key", str(bad / "missing.pub"))
+        assert done.returncode == 2 and refused in done.stderr, done.stderr
+    # An existing system account is never taken over (its password and shell stay).
+    system = server.prefix + "y"
+    subprocess.run(["useradd", "--system", "--no-create-home", "--shell", "/usr/sbin/nologin", system], check=True)
+    try:
+        entries = [subprocess.run(["getent", db, system], capture_output=True, text=True).stdout
+                   for db in ("passwd", "shadow")]
+        done = setup_script(server, *options, "--account", system, "--sshd-config",
+                            str(server.blocks / f"{system}.conf"), "--key", f"{shared.key}.pub")
+        assert done.returncode == 2 and "is a system account" in done.stderr, done.stderr
+        assert [subprocess.run(["getent", db, system], capture_output=True, text=True).stdout
+                for db in ("passwd", "shadow")] == entries
+        assert (snapshot(server.blocks), snapshot(server.keys)) == before
+    finally:
+        subprocess.run(["userdel", system], check=True)
     # A mistyped key on a rerun keeps every key there.
     assert "cannot read the public key file" in failing_rerun(server, shared, "--key", str(bad / "missing.pub"))
 
@@ -546,6 +664,50 @@ def test_participant_keys_fix_the_id_and_remove_keeps_a_data_folder_it_did_not_m
     assert (data / "notes.txt").read_text() == "made before the set-up\n"
     assert f"kept {study.config} (there before the set-up" in removed.stderr and study.config.owner() == "root"
     assert not account_exists(study.account) and not study.block.exists() and not study.keys_file.exists()
+
+
+def test_set_ups_at_once_keep_every_key_and_remove_never_follows_a_link(server: Server) -> None:
+    """Two set-ups of one account at once (one waits for the other); then its data folder and home are replaced by
+    links to folders of root's, and --remove changes neither."""
+    account = server.prefix + "r"
+    keys = [new_key(server.work / f"r{n}_key", f"r{n}") for n in (1, 2)]
+    (server.work / "r").mkdir()
+    config = server.work / "r" / "study.toml"
+    config.write_text(STUDY_CONFIG)
+    data, block = server.work / "r" / "data", server.blocks / f"{account}.conf"
+    options = ["--account", account, "--install", str(INSTALL), "--data", str(data), "--config", str(config),
+               "--sshd-config", str(block), *server_options(server), "--no-reload"]
+    server.made.append(account)
+    runs = [subprocess.Popen(["bash", str(SETUP), *options, "--key", f"{key}.pub"], cwd=ROOT,
+                             env=script_env(server), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for key in keys]
+    results = [(run.wait(timeout=300), run.stderr.read()) for run in runs]
+    for run in runs:
+        run.stdout.close()
+        run.stderr.close()
+    assert [code for code, _ in results] == [0, 0], results
+    lines = sorted((server.keys / account).read_text().splitlines())
+    assert lines == sorted(f"restrict,pty {key.with_suffix('.pub').read_text().strip()}" for key in keys)
+    elsewhere = server.work / "r" / "roots"  # root's, with a file: what a link-following chown would hand over
+    elsewhere.mkdir()
+    (elsewhere / "file").write_text("root's\n")
+    home = Path(pwd.getpwnam(account).pw_dir)
+    data.rename(data.with_name("data.moved"))
+    data.symlink_to(elsewhere)
+    moved_home = home.with_name(f"{home.name}.moved")  # beside it: /home may be another file system
+    home.rename(moved_home)
+    home.symlink_to(elsewhere)
+    try:
+        removed = setup_script(server, "--account", account, "--sshd-config", str(block), *server_options(server),
+                               "--remove", "--no-reload", sudo_user=KEEPER)
+        assert removed.returncode == 0, removed.stderr
+        assert f"kept {data} (now a symbolic link" in removed.stderr
+        assert not account_exists(account) and not block.exists()
+        assert [(path.stat().st_uid, path.read_bytes() if path.is_file() else None)
+                for path in (elsewhere, elsewhere / "file")] == [(0, None), (0, b"root's\n")]
+    finally:
+        home.unlink()
+        shutil.rmtree(moved_home)
 
 
 def test_setup_refuses_without_root(server: Server, shared: Study) -> None:
