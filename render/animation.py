@@ -5,8 +5,8 @@ nearest to it), from 0 up to the end of the run, and the last frame shows the
 end itself, so a 30 s run at 3x and 10 fps has ``frame_count(30, 3, 10) == 101``
 frames, 100 ms each, with the last frame held for ``FINAL_HOLD_MS`` so the
 final fitness can be read. The scene is built once per animation and only its
-poses change per frame. The camera looks from a fixed direction (the robot's
-left, a little ahead, unless the caller turns it; raised where the terrain
+poses change per frame. The camera looks from a fixed direction (behind the robot and
+a little to its left, as the preview does, unless the caller turns it; raised where the terrain
 would hide a part, as in the Valley) and follows the body's path smoothed over
 ``CAMERA_SMOOTHING_S`` so the gait's bounce does not shake the picture; it is
 framed so that the robot at the start and at the end spans at most
@@ -43,8 +43,10 @@ if TYPE_CHECKING:
 DEFAULT_SPEEDUP = 3.0
 DEFAULT_FPS = 10.0
 FINAL_HOLD_MS = 1500
-CAMERA_AZIMUTH_DEG = 65.0
-CAMERA_ELEVATION_DEG = 24.0
+# As the preview's (render.stills.PREVIEW_AZIMUTH_DEG): from behind the robot and a little to its left, its left
+# legs on the picture's left; it walks away up the picture, along the chevrons on the ground.
+CAMERA_AZIMUTH_DEG = 150.0
+CAMERA_ELEVATION_DEG = 30.0
 CAMERA_FILL = 0.85  # the robot at the start spans this share of the view: room for its steps and sway
 CAMERA_SMOOTHING_S = 1.0
 MAX_FRAMES = 2000

@@ -3,7 +3,9 @@
 The terrain is ``Environment.mesh()``, the very solid the simulator collides
 with, drawn dark with a faint checker texture (``CHECKER_SQUARE_M`` squares) so
 motion over it is visible while the light robot stands out from it even at a
-terminal's few pixels (the sky is dark too, for the same reason). Part poses come from sim (``rest_pose_transforms`` or
+terminal's few pixels (the sky is dark too, for the same reason). A row of
+pale green chevrons on the line the robot starts on points along +x, the
+walking direction (``marking_triangles``). Part poses come from sim (``rest_pose_transforms`` or
 ``Trajectory.transforms``); the camera looks at a target from a fixed
 direction (azimuth from +x towards +y, elevation above the horizon).
 
@@ -50,6 +52,20 @@ SIGHT_CLEARANCE_M = 0.005
 ELEVATION_STEP_DEG = 4.0
 MAX_ELEVATION_DEG = 80.0
 _CHECKER_TEXTURE_PX = 64
+# The walking direction (+x) marked on the ground: a row of chevrons (">" pointing along +x) on the line the
+# robot starts on, so that forward can be read in any view, however the picture is cut and however it is turned.
+MARKING_SRGB = (118, 168, 128)
+MARKING_SPACING_M = 0.08
+MARKING_HALF_WIDTH_M = 0.025  # each arm of a chevron reaches this far either side of the line
+MARKING_DEPTH_M = 0.025  # from the arms' ends to the point, along +x
+MARKING_THICKNESS_M = 0.008
+MARKING_LIFT_M = 0.002  # above the surface: drawn over it, never into it
+# Which part a pixel shows: a robot's parts are 0..P-1; these name the rest when asked for (render_part_ids).
+NO_PART_ID = -1
+GROUND_ID = -2
+MARKING_ID = -3
+# The id picture's red channel holds id + 1; the terrain and the marking take the top two values.
+_GROUND_RED, _MARKING_RED = 254, 255
 
 
 def shade(normals: np.ndarray) -> np.ndarray:
@@ -174,12 +190,51 @@ def _environment_mesh(env: Environment, pid: int) -> pyrender.Mesh:
 
 @functools.cache
 def _environment_silhouette(env: Environment, pid: int) -> pyrender.Mesh:
-    """The terrain in black (part id 0): it hides what it hides in the picture, and names no part."""
+    """The terrain in its id colour (``GROUND_ID``): it hides what it hides in the picture, and names no part."""
     positions = env.mesh().vertices[env.mesh().faces].reshape(-1, 3)
-    primitive = pyrender.Primitive(
-        positions=positions, color_0=_with_alpha(np.zeros((len(positions), 3))), material=_unlit_material()
+    return _flat_mesh(positions, _GROUND_RED, f"silhouette:{env.name}")
+
+
+def _flat_mesh(positions: np.ndarray, red: int, name: str) -> pyrender.Mesh:
+    colours = np.zeros((len(positions), 3))
+    colours[:, 0] = red / 255.0
+    return pyrender.Mesh(
+        primitives=[pyrender.Primitive(positions=positions, color_0=_with_alpha(colours), material=_unlit_material())],
+        name=name,
     )
-    return pyrender.Mesh(primitives=[primitive], name=f"silhouette:{env.name}")
+
+
+def marking_triangles(env: Environment) -> np.ndarray:
+    """(T*3, 3) m: the chevrons that mark +x on ``env``'s surface, along the line the robot starts on
+    (``MARKING_SPACING_M`` apart over the terrain's length), as triangles lifted just above the surface."""
+    bounds = env.mesh().bounds
+    start_y = env.start_xy_m[1]
+    tips = np.arange(bounds[0, 0] + MARKING_DEPTH_M, bounds[1, 0], MARKING_SPACING_M)
+    triangles = []
+    for tip in tips:
+        for side in (-1.0, 1.0):  # the two arms: from the outer end (behind the tip, to one side) to the tip
+            end = np.array([tip - MARKING_DEPTH_M, start_y + side * MARKING_HALF_WIDTH_M])
+            point = np.array([tip, start_y])
+            along = (point - end) / np.linalg.norm(point - end)
+            across = np.array([-along[1], along[0]]) * MARKING_THICKNESS_M / 2
+            a, b, c, d = end - across, end + across, point + across, point - across
+            triangles += [a, b, c, a, c, d, a, c, b, a, d, c]  # both windings: seen from either side
+    xy = np.asarray(triangles)
+    z = env.height_at(xy[:, 0], xy[:, 1]) + MARKING_LIFT_M
+    return np.column_stack([xy, z])
+
+
+@functools.cache
+def _marking_mesh(env: Environment, pid: int) -> pyrender.Mesh:
+    positions = marking_triangles(env)
+    colours = np.tile(np.asarray(MARKING_SRGB, dtype=float) / 255.0, (len(positions), 1))
+    primitive = pyrender.Primitive(positions=positions, color_0=_with_alpha(colours), material=_unlit_material())
+    return pyrender.Mesh(primitives=[primitive], name=f"marking:{env.name}")
+
+
+@functools.cache
+def _marking_silhouette(env: Environment, pid: int) -> pyrender.Mesh:
+    return _flat_mesh(marking_triangles(env), _MARKING_RED, f"marking-ids:{env.name}")
 
 
 class RobotScene:
@@ -203,6 +258,7 @@ class RobotScene:
         self.supersample = supersample
         self.scene = pyrender.Scene(bg_color=(*(np.asarray(SKY_SRGB) / 255.0), 1.0))
         self.scene.add(environment_mesh(env))
+        self.scene.add(_marking_mesh(env, os.getpid()))
         boxes = part_boxes(morphology)
         # Unshared vertices, three per triangle, so every face keeps its own normal and shade.
         self._local_positions = np.stack([box.vertices[box.faces].reshape(-1, 3) for box in boxes])
@@ -218,6 +274,7 @@ class RobotScene:
         # Which part each pixel shows (for a click on the picture): the same geometry, flat, a colour per part.
         self._id_scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 1.0))
         self._id_scene.add(_environment_silhouette(env, os.getpid()))
+        self._id_scene.add(_marking_silhouette(env, os.getpid()))
         self._id_camera_node = self._id_scene.add(camera)
         ids = (np.arange(len(morphology.parts)) + 1) / 255.0  # red channel = part index + 1; 0 is no part
         self._id_colors = np.repeat(np.column_stack([ids, np.zeros((len(ids), 2))]), self._vertices_per_part, axis=0)
@@ -281,11 +338,14 @@ class RobotScene:
         # Pillow's box reduction: the exact rounded mean of each block, several times faster than numpy here.
         return np.asarray(Image.fromarray(big).reduce(factor))
 
-    def render_part_ids(self, width: int | None = None, height: int | None = None) -> np.ndarray:
+    def render_part_ids(
+        self, width: int | None = None, height: int | None = None, *, ground: bool = False
+    ) -> np.ndarray:
         """(height, width) int: the index into ``morphology.parts`` that each pixel shows, -1 for none.
 
         Drawn at one sample a pixel (default: this scene's size; the aspect ratio
         should be this scene's), flat, one exact colour per part, so nothing blends.
+        ``ground``: the terrain is ``GROUND_ID`` and the marking of +x ``MARKING_ID`` (else both are -1, as the sky).
         """
         if self._world_positions is None:
             raise RenderError("place the parts (set_part_transforms) before asking which part a pixel shows")
@@ -296,7 +356,12 @@ class RobotScene:
             self._id_node = self._id_scene.add(pyrender.Mesh(primitives=[primitive], name="robot-ids"))
         width, height = width or self.width, height or self.height
         image = offscreen_context().render(self._id_scene, width, height, int(RenderFlags.FLAT), before=self._upload)
-        return image[..., 0].astype(int) - 1
+        red = image[..., 0].astype(int)
+        ids = red - 1
+        ids[red == _GROUND_RED] = GROUND_ID if ground else NO_PART_ID
+        ids[red == _MARKING_RED] = MARKING_ID if ground else NO_PART_ID
+        ids[red == 0] = NO_PART_ID
+        return ids
 
     def _upload(self) -> None:
         """With the context current: send the moved robot's vertices to the buffers it already has there."""

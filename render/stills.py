@@ -1,9 +1,14 @@
 """Still pictures: a preview of a design standing at its start pose.
 
-The camera looks from the robot's front, turned 20 degrees to its left (where
-the red leg is), from above, at the elevation among ``PREVIEW_ELEVATIONS_DEG``
-from which the design's least visible leg (or the highlighted part, if it
-shows less) shows most (raised further where the terrain would hide a part). A leg can hide behind the body: from the
+The camera looks from behind the robot, a little to its left (where a
+person would stand to watch it walk away: its left legs on the left of the
+picture),
+at the lowest elevation among ``PREVIEW_ELEVATIONS_DEG`` from which the
+design's least visible leg shows nearly as much as it can (raised further
+where the terrain would hide a part). The frame reaches a little ahead of
+the robot, where the chevrons on the ground point the way it walks (+x). The highlight never moves the camera: the
+picture of a design stays put while the participant moves from control to
+control. A leg can hide behind the body: from the
 three-quarter view used before (45 degrees round, 35 up) one of the neutral
 robot's 4 legs and two of a 6-leg robot's 6 were hidden, while the tutorial's
 long thin legs need a low camera and the neutral robot's short wide ones a
@@ -31,9 +36,19 @@ from evorobogami.sim.morphology import Morphology, build_morphology
 if TYPE_CHECKING:
     from evorobogami.render.scene import RobotScene
 
-PREVIEW_AZIMUTH_DEG = 20.0
-# Tried in this order; the first of those that show the least visible leg best wins (so a tie goes high).
-PREVIEW_ELEVATIONS_DEG = (55.0, 65.0, 45.0, 35.0, 25.0)
+# From behind the robot and 30 degrees to its left, as a person would stand to watch it walk away: its left legs
+# on the picture's left, its right legs on the right (a view from the front would swap them), +x up the picture and
+# a little to the left. (Straight from behind, a side's legs stood one behind the other; from 45 degrees to the
+# side, the neutral robot's far front leg hid behind its body, one of its links wholly.)
+PREVIEW_AZIMUTH_DEG = 150.0
+# From low to high; the lowest that shows every link, and every leg well enough (``LEG_VISIBILITY_SHARE``), wins:
+# a person's eye height where it shows everything, higher only where a leg would hide behind the body.
+PREVIEW_ELEVATIONS_DEG = (30.0, 35.0, 40.0, 45.0, 50.0, 55.0, 65.0)
+# An elevation is good enough when the least visible leg shows at least this share of what it shows at the best.
+LEG_VISIBILITY_SHARE = 0.9
+# The preview's frame reaches this far ahead of the robot (along +x) on the ground, so the chevrons that mark the
+# walking direction (render.scene.marking_triangles) are in the picture.
+MARKING_AHEAD_M = 0.09
 # The width in pixels of the pictures of part ids the elevation is chosen with (a few ms each).
 CHOICE_WIDTH_PX = 48
 TOP_VIEW_ELEVATION_DEG = 89.0  # straight down the camera's up vector is undefined: just short of it
@@ -81,28 +96,38 @@ def preview_scene(
     transforms = rest_pose_transforms(morphology, environment)
     scene.set_part_transforms(transforms)
     corners = box_corners(morphology, transforms)
+    ahead_xy = (corners[:, 0].max() + MARKING_AHEAD_M, environment.start_xy_m[1])
+    ahead = np.array([[*ahead_xy, float(environment.height_at(*ahead_xy))]])
+    framed = np.concatenate([corners, ahead])
     aspect = width / height
 
     def aim(elevation_deg: float) -> None:
-        target, distance = fit_camera(corners, azimuth_deg, elevation_deg, aspect, PREVIEW_FILL)
+        target, distance = fit_camera(framed, azimuth_deg, elevation_deg, aspect, PREVIEW_FILL)
         elevation = unoccluded_elevation(environment, corners, distance, azimuth_deg, elevation_deg)
         if elevation != elevation_deg:
-            target, distance = fit_camera(corners, azimuth_deg, elevation, aspect, PREVIEW_FILL)
+            target, distance = fit_camera(framed, azimuth_deg, elevation, aspect, PREVIEW_FILL)
         scene.aim_camera(target, distance, azimuth_deg, elevation)
 
     if elevation_deg is None:
         small = (CHOICE_WIDTH_PX, max(1, round(CHOICE_WIDTH_PX / aspect)))
-        # Every leg, and the highlighted part (a link can hide under the one above it when seen from high up).
-        groups = [morphology.joint_parts(leg) for leg in range(morphology.design.num_legs)]
-        if highlight:
-            groups.append(list(highlight))
+        # Every leg, and every link of it (one can hide under the one above it when seen from high up); never the
+        # highlighted part: the camera would jump as the focus moves from link to link.
+        legs = [morphology.joint_parts(leg) for leg in range(morphology.design.num_legs)]
 
-        def least_visible(elevation_deg: float) -> int:
+        def shown(elevation_deg: float) -> tuple[int, int]:
+            """(links in view, pixels of the least visible leg) from this elevation."""
             aim(elevation_deg)
             ids = scene.render_part_ids(*small)
-            return min(int(np.isin(ids, parts).sum()) for parts in groups)
+            counts = np.bincount(ids[ids >= 0], minlength=len(morphology.parts))
+            return int(sum(counts[part] > 0 for parts in legs for part in parts)), min(
+                int(counts[parts].sum()) for parts in legs
+            )
 
-        elevation_deg = max(PREVIEW_ELEVATIONS_DEG, key=least_visible)
+        seen = {elevation: shown(elevation) for elevation in PREVIEW_ELEVATIONS_DEG}
+        most_links = max(links for links, _ in seen.values())
+        eligible = [elevation for elevation in PREVIEW_ELEVATIONS_DEG if seen[elevation][0] == most_links]
+        best = max(seen[elevation][1] for elevation in eligible)
+        elevation_deg = next(e for e in eligible if seen[e][1] >= LEG_VISIBILITY_SHARE * best)
     aim(elevation_deg)
     return scene
 

@@ -47,7 +47,7 @@ from evorobogami.tui.messages import (
     SimulateRequested,
     StageFinished,
 )
-from evorobogami.tui.rendering import PreviewRenderer
+from evorobogami.tui.rendering import PreviewRenderer, View
 from evorobogami.tui.screens.confirm import ConfirmScreen
 from evorobogami.tui.screens.consent import ConsentScreen
 from evorobogami.tui.screens.designer import DesignerScreen
@@ -65,6 +65,8 @@ from evorobogami.tui.widgets.tutorial_guide import guide_pages
 TAKE_OVER_TIMEOUT_S = 15.0
 STUDY_TITLE = "EvoRobogami robot design study"
 QUIT_HINT = "To quit, press ctrl+q: your designs are saved, and the same ID continues where you left off."
+# Before the participant agreed nothing is stored: quitting then must not say that designs were saved.
+QUIT_HINT_BEFORE_CONSENT = "To quit, press ctrl+q: nothing about you is stored until you agree."
 
 
 def take_over_question(error: SessionLockedError, participant_id: str) -> str:
@@ -118,6 +120,8 @@ class StudyApp(App[None]):
         self.failed = False  # an unexpected error was logged to errors.log
         self._size_checked = False
         self._quit_notice = ReplacingNotice()
+        # How the participant last turned the robot: every robot view starts from it (RobotView.REMEMBERED_VIEW).
+        self.remembered_view = View()
 
     # ------------------------------------------------------------ stages
 
@@ -125,6 +129,10 @@ class StudyApp(App[None]):
         # Textual's, DART's and the libraries' objects live as long as the app: leave them out of
         # the collector's full scans (see tui.rendering.long_lived_objects).
         self.call_after_refresh(gc.freeze)
+        # A terminal of 16 colours (Rich's "standard"): the stylesheet's rules for it (App.-colors16) replace the
+        # colours that come out wrong there (the accent turned the front-left leg's red, dimmed labels vanished).
+        # (Not headless: a test's console says "standard" too, and the snapshots show the app as most terminals do.)
+        self.set_class(self.console.color_system == "standard" and not self.is_headless, "-colors16")
         if self.handle_signals:
             loop = asyncio.get_running_loop()
             for signum in (signal.SIGTERM, signal.SIGHUP):
@@ -137,6 +145,8 @@ class StudyApp(App[None]):
                 self.post_message(ParticipantEntered(self.participant_id))
         # After the first screen is up, so the notice stands in front of it.
         self.call_after_refresh(self._start_size_checks)
+        # The renderer's import and context, once the first screen is drawn (they would hold the GIL before it).
+        self.call_after_refresh(self.renderer.start_warm_up)
 
     def _start_size_checks(self) -> None:
         self._size_checked = True
@@ -216,7 +226,7 @@ class StudyApp(App[None]):
 
     def _ask_to_take_over(self, error: SessionLockedError, participant_id: str) -> None:
         self.push_screen(
-            ConfirmScreen(take_over_question(error, participant_id), yes="Take over", no="No"),
+            ConfirmScreen(take_over_question(error, participant_id), yes="Take over", no="Cancel"),
             lambda yes: self._take_over_answered(participant_id, bool(yes)),
         )
 
@@ -369,8 +379,13 @@ class StudyApp(App[None]):
 
     # ------------------------------------------------------------ quitting and failing
 
+    @property
+    def anything_stored(self) -> bool:
+        """Whether the participant agreed, so that their designs are kept (before that nothing is written)."""
+        return self.session is not None and self.session.stage is not Stage.WELCOME
+
     def action_help_quit(self) -> None:
-        self._quit_notice.show(self, QUIT_HINT, timeout_s=6)
+        self._quit_notice.show(self, QUIT_HINT if self.anything_stored else QUIT_HINT_BEFORE_CONSENT, timeout_s=6)
 
     def action_save_and_quit(self) -> None:
         self._save_pending_edit()

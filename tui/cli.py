@@ -69,7 +69,16 @@ def _load_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     return load_config(args.config, overrides=overrides)
 
 
+STARTING_TEXT = "Starting the EvoRobogami study…"
+
+
 def run_study(args: argparse.Namespace) -> int:
+    # textual-serve runs the app over pipes with its web driver (it sets TEXTUAL_DRIVER); anything else needs a tty.
+    web = bool(os.environ.get("TEXTUAL_DRIVER"))
+    if not web and sys.stdout.isatty():
+        # The first words on the terminal, a second or more before the first screen (the imports, the simulator's
+        # process): the login is not a blank screen meanwhile. The app's screen replaces the line.
+        print(STARTING_TEXT, flush=True)
     from evorobogami.study.errors import SessionLockedError, StudyError
     from evorobogami.study.participant import validate_participant_id
     from evorobogami.study.protocol import Stage, StudySession
@@ -77,8 +86,6 @@ def run_study(args: argparse.Namespace) -> int:
     config = _load_config(args)
     if args.participant is not None:
         validate_participant_id(args.participant)
-    # textual-serve runs the app over pipes with its web driver (it sets TEXTUAL_DRIVER); anything else needs a tty.
-    web = bool(os.environ.get("TEXTUAL_DRIVER"))
     if not web and not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise StudyError("the study app needs a terminal (over SSH, connect with ssh -t)")
     if not web and 0 in _terminal_size():
@@ -111,7 +118,9 @@ def run_study(args: argparse.Namespace) -> int:
 
         print(SOMETHING_WENT_WRONG, file=sys.stderr)
         return 1
-    if app.session is not None:
+    if app.session is not None and not app.anything_stored:
+        print("Nothing about you was stored (you did not agree to take part). Thank you for your time.")
+    elif app.session is not None:
         if app.session.stage is Stage.FINISHED:
             print("Thank you: the study is complete and your designs are saved.")
         else:
@@ -145,7 +154,7 @@ def _run_app(config, args: argparse.Namespace, session):  # type: ignore[no-unty
     from evorobogami.tui.rendering import PreviewRenderer
     from evorobogami.tui.simulation import SimulationRunner
 
-    renderer = PreviewRenderer(enabled=not args.no_preview)
+    renderer = PreviewRenderer(enabled=not args.no_preview, warm_up=False)  # the app warms it after its first screen
     app: StudyApp | None = None
     try:
         with SimulationRunner() as runner:

@@ -42,10 +42,11 @@ In a terminal of 16 colours (``TERM=screen``, ``xterm`` without 256color)
 Rich would match every shaded colour to the nearest of the 16: the body came
 out white on a light-grey floor. There the picture is drawn from which part
 each pixel shows (``RobotScene.render_part_ids``), one of the 16 colours a part
-(``ANSI16_COLORS``: floor and sky black, body bright white, legs bright blue
-and bright cyan by link, the front-left leg bright red and bright magenta, the
-highlight bright yellow), in the very colours Rich matches against, so they
-reach the terminal as those numbers.
+(``ANSI16_COLORS``: sky black, terrain grey (bright black), the marking of +x
+green, body bright white, legs bright blue and bright cyan by link, the
+front-left leg bright red and bright magenta, the highlight bright yellow),
+in the very colours Rich matches against, so they reach the terminal as
+those numbers.
 """
 
 from __future__ import annotations
@@ -69,10 +70,12 @@ from textual.strip import Strip
 
 from evorobogami.sim.design import Design
 from evorobogami.sim.errors import DesignError
-from evorobogami.sim.simulate import Result
 
 if TYPE_CHECKING:
+    # Only named in annotations: the simulator (DART, scipy) is imported by the worker and by a walk's drawing,
+    # not by the app's first screen (bench/bench_startup.py).
     from evorobogami.sim.morphology import Morphology
+    from evorobogami.sim.simulate import Result
 
 # One press of a turn key turns the view this far about the vertical.
 TURN_STEP_DEG = 45.0
@@ -106,7 +109,7 @@ DEFAULT_GLYPHS = QUADRANT
 
 # The 16-colour picture: ANSI colour numbers per role (links alternate between the pair, hip first).
 ANSI16_COLORS: dict[str, int | tuple[int, int]] = {
-    "none": 0, "body": 15, "leg": (12, 14), "front_left": (9, 13), "highlight": 11,
+    "none": 0, "ground": 8, "marking": 2, "body": 15, "leg": (12, 14), "front_left": (9, 13), "highlight": 11,
 }
 
 # Quadrant blocks indexed by which of the cell's pixels take the foreground: bit 0 top-left, 1 top-right,
@@ -422,7 +425,8 @@ def ansi16_picture(part_ids: np.ndarray, morphology: Morphology, highlight: tupl
     for index, (part, role) in enumerate(zip(morphology.parts, morphology.part_colors(), strict=True)):
         choice = ANSI16_COLORS["highlight" if index in highlight else role]
         numbers.append(choice[part.link % 2] if isinstance(choice, tuple) else choice)
-    numbers.append(ANSI16_COLORS["none"])  # index -1: no part
+    # Indices -3, -2 and -1 (render.scene's MARKING_ID, GROUND_ID, none): the marking of +x, the terrain, the sky.
+    numbers += [ANSI16_COLORS["marking"], ANSI16_COLORS["ground"], ANSI16_COLORS["none"]]
     return ansi16_palette()[np.asarray(numbers)][part_ids]
 
 
@@ -474,11 +478,17 @@ def _protocol_pixels(cells: tuple[int, int]) -> tuple[int, int]:
 class PreviewRenderer:
     """Draws design previews and walks as terminal pictures on one worker thread.
 
-    ``glyphs``: ``half`` or ``quadrant`` cells; ``graphics_protocol``: draw PIL images for textual-image instead.
+    ``glyphs``: ``half`` or ``quadrant`` cells; ``graphics_protocol``: draw PIL images for textual-image instead;
+    ``warm_up``: start ``start_warm_up`` now (else the caller does, when it suits it).
     """
 
     def __init__(
-        self, *, enabled: bool = True, glyphs: str = DEFAULT_GLYPHS, graphics_protocol: bool | None = None
+        self,
+        *,
+        enabled: bool = True,
+        glyphs: str = DEFAULT_GLYPHS,
+        graphics_protocol: bool | None = None,
+        warm_up: bool = True,
     ) -> None:
         if glyphs not in GLYPH_PIXELS:
             raise ValueError(f"glyphs must be one of {sorted(GLYPH_PIXELS)}, got {glyphs!r}")
@@ -488,8 +498,15 @@ class PreviewRenderer:
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="render") if enabled else None
         # Walks are drawn on a thread of their own, paced (``WALK_DRAW_FPS``): a preview is not queued behind a walk.
         self._walk_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="walk") if enabled else None
-        if self._executor is not None:
-            # The context and its shaders take about 0.5 s: make them while the participant reads the welcome.
+        self._warming = False
+        if warm_up:
+            self.start_warm_up()
+
+    def start_warm_up(self) -> None:
+        """Import the renderer and make its context and shaders (about 0.5 s, more on a busy machine) on the render
+        thread, once: the app asks for it once its first screen is drawn, so that screen is not kept waiting."""
+        if self._executor is not None and not self._warming:
+            self._warming = True
             self._executor.submit(_warm_up)
 
     async def preview(
@@ -582,7 +599,7 @@ class PreviewRenderer:
         scene = preview_scene(morphology, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options)
         ids = scene.render_part_ids()
         if colors16:
-            grid_ids = scene.render_part_ids(*_glyph_grid_pixels(cells, self.glyphs))
+            grid_ids = scene.render_part_ids(*_glyph_grid_pixels(cells, self.glyphs), ground=True)
             lines = ansi16_lines(ansi16_picture(grid_ids, morphology, highlight), self.glyphs)
         else:
             lines = terminal_lines(scene.render(), self.glyphs)
@@ -656,7 +673,7 @@ class PreviewRenderer:
             grid = _glyph_grid_pixels(cells, self.glyphs)
             ids = render.iter_animation_frames(
                 result, design, env, width=width, height=height, supersample=1,
-                draw=lambda scene: scene.render_part_ids(*grid), **options,
+                draw=lambda scene: scene.render_part_ids(*grid, ground=True), **options,
             )
             pictures = (
                 Picture(cells, lines=ansi16_lines(ansi16_picture(frame, morphology, ()), self.glyphs, styles))

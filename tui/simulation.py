@@ -14,14 +14,18 @@ dropped SSH connection leaves no fork server, worker or resource tracker behind)
 from __future__ import annotations
 
 import asyncio
+import multiprocessing.forkserver
+import threading
 from concurrent.futures.process import BrokenProcessPool
+from typing import TYPE_CHECKING
 
 from evorobogami.sim.design import Design
 from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
-from evorobogami.sim.simulate import Result, simulate
-from evorobogami.sim.world import build_terrain
 from evorobogami.study.errors import StudyError
 from evorobogami.workers import start_worker_pool
+
+if TYPE_CHECKING:
+    from evorobogami.sim.simulate import Result
 
 # The fork server imports the simulator once, so a replacement worker starts warm.
 PRELOAD = ("evorobogami.sim.simulate",)
@@ -34,11 +38,15 @@ def _warm_up() -> bool:
 def _load_terrains() -> None:
     """Every environment's terrain built once in the worker: a mesh takes about 0.5 s to load into DART,
     which the participant's first simulation there would otherwise wait for."""
+    from evorobogami.sim.world import build_terrain
+
     for name in ENVIRONMENT_NAMES:
         build_terrain(load_environment(name))
 
 
 def _simulate_in_worker(design: Design, env: str, duration_s: float) -> Result:
+    from evorobogami.sim.simulate import simulate
+
     return simulate(design, env, duration_s=duration_s, record_trajectory=True)
 
 
@@ -48,8 +56,22 @@ class SimulationRunner:
     def __init__(self) -> None:
         # As with spawn, a worker imports the __main__ module: a script that uses this needs a main guard.
         self._executor = start_worker_pool(1, preload=PRELOAD)
-        self._executor.submit(_warm_up).result()  # fork server and worker up before the app takes the terminal
-        self._executor.submit(_load_terrains)  # not waited for: the app starts meanwhile, a simulation queues behind it
+        # The fork server is started here, before the app takes the terminal (a start inside it would fail, see
+        # above); it imports the simulator on its own, and the worker it forks starts meanwhile, off this thread:
+        # the first screen is not kept waiting for DART (bench/bench_startup.py). A simulation asked for before
+        # the worker is up queues behind it.
+        multiprocessing.forkserver.ensure_running()
+        self._started = threading.Thread(target=self._start_worker, name="simulator-start", daemon=True)
+        self._started.start()
+
+    def _start_worker(self) -> None:
+        self._executor.submit(_warm_up)
+        self._executor.submit(_load_terrains)
+
+    def wait_until_ready(self) -> None:
+        """Block until the worker process is up and warm (a benchmark's or a test's starting line)."""
+        self._started.join()
+        self._executor.submit(_warm_up).result()
 
     async def simulate(self, design: Design, env: str, *, duration_s: float) -> Result:
         """Simulate in the worker; a crashed worker is replaced and reported as a StudyError."""
@@ -62,6 +84,7 @@ class SimulationRunner:
             raise StudyError("the simulator process stopped unexpectedly; nothing was recorded, try again") from exc
 
     def close(self) -> None:
+        self._started.join()  # its submissions go to this executor: not after it is shut down
         self._executor.shutdown(wait=True, cancel_futures=True)
 
     def __enter__(self) -> SimulationRunner:

@@ -380,8 +380,10 @@ def terminal_preview(design, **options) -> np.ndarray:
 
 @pytest.mark.parametrize(
     ("design", "fewest"),
-    [(neutral_design(), 40), (SIX_LEGS, 40), (load_design(TUTORIAL_JSON), 20)]
-    + [(design_from_genome(np.random.default_rng(seed).random(GENOME_LENGTH)), 8) for seed in range(3)],
+    # Seen from behind (a person's view, lower than the front view before it), the far front leg shows less: the
+    # neutral robot's 38 of these pixels, the tutorial's long thin legs 14, a random design's smallest leg 3.
+    [(neutral_design(), 30), (SIX_LEGS, 30), (load_design(TUTORIAL_JSON), 12)]
+    + [(design_from_genome(np.random.default_rng(seed).random(GENOME_LENGTH)), 3) for seed in range(3)],
     ids=["neutral", "six-legs", "tutorial", "random-0", "random-1", "random-2"],
 )
 def test_every_leg_highlighted_alone_shows_from_the_default_view(design, fewest):
@@ -444,7 +446,8 @@ def test_cli_highlights_a_part_and_refuses_a_bad_path(tmp_path, capsys):
 
 
 def test_every_link_of_the_neutral_robot_highlighted_alone_shows():
-    # From high up a link can hide under the one above it: the elevation is chosen with the highlight in view.
+    # From high up a link can hide under the one above it: the elevation is chosen with every link in view (never
+    # with the highlight, which would move the camera as the focus moves).
     morphology = build_morphology(neutral_design())
     paths = [f"legs[{leg}].links[{link}]" for leg in range(4) for link in range(3)]
     counts = [int(yellow_mask(terminal_preview(morphology, highlight=morphology.parts_at(p))).sum()) for p in paths]
@@ -462,3 +465,55 @@ def test_the_resting_frame_holds_the_whole_robot_of_a_walk_that_ends_upside_down
     last = frames[-1]
     edges = np.concatenate([last[0], last[-1], last[:, 0], last[:, -1]])
     assert (last >= 0).sum() > 200 and not (edges >= 0).any(), "the robot is cut at the view's edge"
+
+
+# ---------------------------------------------------------------- the view a participant sees first
+
+
+@pytest.mark.parametrize("name", sorted(DESIGNS))
+def test_the_highlight_never_moves_the_camera(name):
+    """Focus moving from control to control changes only which part is yellow: the picture does not jump."""
+    morphology = build_morphology(DESIGNS[name])
+    plain = preview_scene(morphology, width=64, height=48, supersample=1)
+    pose = plain.scene.get_pose(plain.camera_node)
+    for leg in range(morphology.design.num_legs):
+        for part in (*morphology.joint_parts(leg), morphology.parts_at(f"legs[{leg}]")):
+            parts = part if isinstance(part, tuple) else (part,)
+            lit = preview_scene(morphology, width=64, height=48, supersample=1, highlight=parts)
+            assert np.array_equal(lit.scene.get_pose(lit.camera_node), pose), f"camera moved for {parts}"
+
+
+@pytest.mark.parametrize("name", sorted(DESIGNS))
+def test_the_default_view_is_from_behind_with_left_legs_on_the_left_and_forward_marked(name):
+    """As a person standing behind the robot sees it: its left legs left of its right ones, nothing mirrored;
+    the chevrons that mark +x on the ground are in the picture."""
+    from evorobogami.render.scene import MARKING_ID
+
+    morphology = build_morphology(DESIGNS[name])
+    scene = preview_scene(morphology, env="practice", width=160, height=120, supersample=1)
+    ids = scene.render_part_ids(ground=True)
+    columns = np.arange(ids.shape[1])[None, :].repeat(ids.shape[0], axis=0)
+
+    def mean_column(side: str) -> float:
+        legs = [leg for leg in range(morphology.design.num_legs) if side in morphology.leg_position(leg)]
+        shown = np.isin(ids, [p for leg in legs for p in morphology.joint_parts(leg)])
+        assert shown.sum() > 20, f"the {side} legs are hidden"
+        return float(columns[shown].mean())
+
+    assert mean_column("left") < mean_column("right")
+    assert (ids == MARKING_ID).sum() > 20, "no chevron marks the walking direction"
+
+
+def test_the_chevrons_point_along_plus_x_on_the_start_line():
+    from evorobogami.render.scene import MARKING_SPACING_M, marking_triangles
+
+    for name in ENVIRONMENT_NAMES:
+        env = load_environment(name)
+        corners = marking_triangles(env).reshape(-1, 24, 3)  # one chevron: two arms, 4 triangles each
+        assert len(corners) > 2 / MARKING_SPACING_M
+        for chevron in corners:
+            tip = chevron[np.argmax(chevron[:, 0])]
+            assert abs(tip[1] - env.start_xy_m[1]) < 0.01  # the point is on the line the robot starts on
+            assert (chevron[:, 1].max() > env.start_xy_m[1]) and (chevron[:, 1].min() < env.start_xy_m[1])
+        lift = corners[..., 2] - env.height_at(corners[..., 0], corners[..., 1])
+        assert np.allclose(lift, lift.flat[0])  # on the surface, just above it, wherever the terrain goes

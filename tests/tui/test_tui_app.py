@@ -29,6 +29,7 @@ from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.replay import replay_in_app
 from evorobogami.tui.screens.confirm import ConfirmScreen
 from evorobogami.tui.screens.consent import ConsentScreen
+from evorobogami.tui.screens.designer import NOT_SIMULATED_TEXT
 from evorobogami.tui.screens.finish import FinishScreen
 from evorobogami.tui.screens.practice import PracticeScreen
 from evorobogami.tui.screens.task import TaskScreen
@@ -303,8 +304,9 @@ async def test_resume_same_environment_budget_and_design(tmp_path, runner, small
         assert isinstance(screen, TaskScreen) and screen.env == first_env
         assert "2 of 4 left" in str(screen.query_one("#budget", Static).render())
         assert screen.design == edited and get_allele(screen.design, "num_legs") == 6
-        last = str(screen.query_one("#last-result", Static).render())
-        assert last.startswith("Simulation 2") and "f = " in last  # the last result is still shown after a reconnect
+        # The design on screen was edited after Simulation 2: no fitness beside it (Simulation 2's is in the list).
+        assert str(screen.query_one("#last-result", Static).render()) == NOT_SIMULATED_TEXT
+        assert any(str(prompt).startswith("Sim 2: f = ") for prompt, _ in screen.query_one("#load", Select)._options)
         assert ("w", "Walk again") not in footer_keys(screen)  # the walk's frames are not kept over a reconnect
         assert app.resumed
         await pilot.press("ctrl+q")
@@ -362,6 +364,7 @@ async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner, small_
             first = image.picture
             await wait_for(pilot, lambda: image.picture is not first, timeout_s=5)  # frames are swapped
             await wait_for(pilot, lambda: ("w", "Walk again") in footer_keys(app.screen))
+            await wait_for(pilot, lambda: not view.playing)  # while it plays the running fitness is the only one
             assert "f = " in str(app.screen.query_one("#last-result", Static).render())
     finally:
         renderer.close()
@@ -617,7 +620,7 @@ async def test_leaving_an_environment_early_asks_with_no_focused_and_says_the_ke
         dialog = app.screen
         assert "cannot come back" in str(dialog.query_one("#confirm-question", Static).render())
         assert dialog.focused is dialog.query_one("#confirm-no", Button)
-        assert "y Yes · n or Esc No" in str(dialog.query_one("#confirm-keys", Static).render())
+        assert "y: yes · n or Esc: no" in str(dialog.query_one("#confirm-keys", Static).render())
         await pilot.press("enter")  # Enter out of habit: No, still here
         await wait_for_screen(pilot, TaskScreen)
         assert session.current_environment == first_env

@@ -418,8 +418,10 @@ def test_a_16_colour_terminal_gets_a_palette_chosen_for_the_robot(renderer):
     numbers = ansi16_numbers(asyncio.run(draw(True)))
     black, body, highlight = ANSI16_COLORS["none"], ANSI16_COLORS["body"], ANSI16_COLORS["highlight"]
     legs, front_left = set(ANSI16_COLORS["leg"]), set(ANSI16_COLORS["front_left"])
-    assert numbers <= {black, body, highlight} | legs | front_left
-    assert {black, body, highlight} <= numbers and numbers & legs and numbers & front_left
+    ground, marking = ANSI16_COLORS["ground"], ANSI16_COLORS["marking"]
+    assert numbers <= {black, ground, marking, body, highlight} | legs | front_left
+    assert {ground, marking} <= numbers  # the terrain shows, and the chevrons that point forward
+    assert {body, highlight} <= numbers and numbers & legs and numbers & front_left  # (the sky: out of the frame)
 
 
 @pytest.mark.slow

@@ -21,7 +21,7 @@ from textual.widgets import Input, Static
 
 from evorobogami.study.log import read_events
 from evorobogami.study.protocol import StudySession
-from evorobogami.tui.app import ERRORS_LOG, QUIT_HINT, STUDY_TITLE, StudyApp
+from evorobogami.tui.app import ERRORS_LOG, QUIT_HINT, QUIT_HINT_BEFORE_CONSENT, STUDY_TITLE, StudyApp
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.screens.confirm import ConfirmScreen
 from evorobogami.tui.screens.consent import ConsentScreen
@@ -151,8 +151,9 @@ async def test_ctrl_c_z_and_backslash_say_how_to_quit(tmp_path, small_config):
             await pilot.pause()
             assert app.is_running
         hints = [n.message for n in app._notifications]
-        assert hints == [QUIT_HINT]  # one notice, however many keys
-    assert "ctrl+q" in QUIT_HINT
+        # One notice, however many keys; before consent it says nothing is stored, not that designs are saved.
+        assert hints == [QUIT_HINT_BEFORE_CONSENT]
+    assert "ctrl+q" in QUIT_HINT and "ctrl+q" in QUIT_HINT_BEFORE_CONSENT and "saved" not in QUIT_HINT_BEFORE_CONSENT
 
 
 def test_a_terminal_with_no_window_size_gets_one_line_and_no_traceback(tmp_path):

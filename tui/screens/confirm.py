@@ -17,13 +17,16 @@ from textual.widgets import Button, Footer, Static
 
 
 def key_hint(yes: str, no: str) -> str:
-    return f"y {yes} · n or Esc {no} · Enter the highlighted one"
+    """The keys in words: 'y: take over · n or Esc: cancel · Enter: the highlighted button'."""
+    return f"y: {yes.lower()} · n or Esc: {no.lower()} · Enter: the highlighted button"
 
 
 class ConfirmScreen(ModalScreen[bool]):
+    # Out of the footer: the line under the buttons says the keys with the buttons' own words (a footer's
+    # "y Yes n No" beside buttons named "Take over" and "Cancel" said two different things).
     BINDINGS: ClassVar[list[BindingType]] = [
-        Binding("y", "answer(True)", "Yes"),
-        Binding("n", "answer(False)", "No"),
+        Binding("y", "answer(True)", "Yes", show=False),
+        Binding("n", "answer(False)", "No", show=False),
         Binding("escape", "answer(False)", "No", show=False),
         Binding("left,right", "app.focus_next", show=False),  # the two buttons side by side: the arrows switch
     ]

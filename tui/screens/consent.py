@@ -1,7 +1,8 @@
 """Consent: the consent text and "I agree"; shown once, until the participant agrees.
 
 Enter agrees wherever the focus is (it starts in the text, so that the arrow
-keys scroll it), and the footer says so. For a new participant the agreement
+keys scroll it), and the footer says so; "I do not agree" (d) leaves, after
+a question, with nothing stored. For a new participant the agreement
 is the moment their folder, number and log are created.
 
 The text scrolls in its box; a line under it says whether there is more
@@ -15,7 +16,7 @@ from typing import ClassVar
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
-from textual.containers import Vertical, VerticalScroll
+from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import Screen
 from textual.widgets import Button, Footer, Header, Static
 
@@ -31,8 +32,14 @@ def reflow(text: str) -> str:
     return "\n\n".join(paragraphs)
 
 
+DECLINE_QUESTION = "Leave without taking part? Nothing about you is stored."
+
+
 class ConsentScreen(Screen[None]):
-    BINDINGS: ClassVar[list[BindingType]] = [Binding("enter", "accept", "I agree: start")]
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("enter", "accept", "I agree: start"),
+        Binding("d", "decline", "I do not agree"),
+    ]
 
     def __init__(self, *, consent_text: str, participant_id: str) -> None:
         super().__init__()
@@ -45,7 +52,9 @@ class ConsentScreen(Screen[None]):
             with VerticalScroll(id="consent"):
                 yield Static(reflow(self.consent_text), id="consent-text")
             yield Static(MORE_BELOW, id="consent-more")
-            yield Button("I agree: start", id="accept", variant="primary", compact=True)
+            with Horizontal(id="consent-buttons"):
+                yield Button("I agree: start", id="accept", variant="primary", compact=True)
+                yield Button("I do not agree: leave", id="decline", compact=True)
         yield Footer(compact=True)
 
     def on_mount(self) -> None:
@@ -70,3 +79,17 @@ class ConsentScreen(Screen[None]):
 
     def action_accept(self) -> None:
         self.post_message(ConsentGiven())
+
+    @on(Button.Pressed, "#decline")
+    def _decline_pressed(self, event: Button.Pressed) -> None:
+        event.stop()
+        self.action_decline()
+
+    def action_decline(self) -> None:
+        """Leave without agreeing (asked first): the app ends, having stored nothing about the participant."""
+        from evorobogami.tui.screens.confirm import ConfirmScreen
+
+        self.app.push_screen(
+            ConfirmScreen(DECLINE_QUESTION, yes="Leave", no="Back to the text", default_yes=False),
+            lambda leave: self.app.exit() if leave else None,
+        )

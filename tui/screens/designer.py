@@ -12,6 +12,7 @@ the app calls back ``simulation_finished`` / ``simulation_failed`` /
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 from typing import TYPE_CHECKING, ClassVar
 
@@ -24,15 +25,15 @@ from textual.widgets import Button, Footer, Header, Select
 from textual.worker import Worker, WorkerCancelled, WorkerFailed
 
 from evorobogami.sim.design import Design
-from evorobogami.sim.simulate import Result
 from evorobogami.tui.messages import LoadRequested, SimulateRequested, StageFinished
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.screens.notices import ReplacingNotice
 from evorobogami.tui.widgets.designer import Designer
 from evorobogami.tui.widgets.environment_panel import fitness_text
-from evorobogami.tui.widgets.robot_view import RobotView
+from evorobogami.tui.widgets.robot_view import TURN_BINDINGS, RobotView
 
 if TYPE_CHECKING:
+    from evorobogami.sim.simulate import Result
     from evorobogami.study.protocol import SimulationRecord, StudySession
 
 STATUS_TICK_S = 0.5
@@ -58,6 +59,25 @@ def last_result_text(record: SimulationRecord) -> str:
     if record.result.dx is not None and record.result.dy is not None:
         lines.append(f"dx {record.result.dx:+.2f} dy {record.result.dy:+.2f}")
     return "\n".join(lines)
+
+
+# The panel while a walk plays: its final fitness would stand beside the running one under the walk.
+WALK_PLAYING_TEXT = "its walk is playing"
+# The panel beside a design that no simulation here has had (edited since, or never simulated).
+NOT_SIMULATED_TEXT = "This design:\nnot simulated yet"
+SIMULATING_TEXT = "Simulating…"
+
+
+def shown_result_text(records: list[SimulationRecord], design: Design, *, walk_playing: bool) -> str:
+    """What the panel says about the design on screen: the fitness of the latest simulation of exactly this
+    design, never one of another design (after an edit the fitness shown before belongs to a design that is
+    no longer on screen). While its walk plays, the running fitness under the walk is the only one shown."""
+    record = next((r for r in reversed(records) if r.design == design), None)
+    if record is None:
+        return NOT_SIMULATED_TEXT if records else ""
+    if walk_playing:
+        return f"{simulation_name(record.version)}\n{WALK_PLAYING_TEXT}"
+    return last_result_text(record)
 
 
 def clock_text(seconds: float) -> str:
@@ -101,8 +121,23 @@ class ViewKeys:
     def on_designer_edit_settled(self, _event: Designer.EditSettled) -> None:
         self.refresh_bindings()  # type: ignore[attr-defined]  # an edit puts the preview back: no walk to watch
 
+    def on_designer_design_shown(self, _event: Designer.DesignShown) -> None:
+        self.refresh_result()
+
+    def on_robot_view_walk_playing(self, _event: RobotView.WalkPlaying) -> None:
+        self.refresh_result()
+
+    def refresh_result(self) -> None:
+        """Say again what the design on screen scored (a screen without a result panel has nothing to do)."""
+
     def action_full_view(self) -> None:
         self.query_one(RobotView).toggle_full_view()  # type: ignore[attr-defined]
+
+    def action_turn(self, steps: int) -> None:
+        self.query_one(RobotView).turn(steps)  # type: ignore[attr-defined]
+
+    def action_from_above(self) -> None:
+        self.query_one(RobotView).toggle_from_above()  # type: ignore[attr-defined]
 
     def action_watch_again(self) -> None:
         self.query_one(RobotView).watch_again()  # type: ignore[attr-defined]
@@ -112,6 +147,9 @@ VIEW_BINDINGS: list[BindingType] = [
     Binding("f", "full_view", "Full view"),
     Binding("w", "watch_again", "Walk again"),
 ]
+# The turn keys, on every screen with a robot view (the tutorial's first page teaches them with the focus on its
+# guide). Out of the footer, which is full at 80 columns: the picture's frame names them (RobotView.TURN_HINT).
+HIDDEN_TURN_BINDINGS: list[BindingType] = [dataclasses.replace(binding, show=False) for binding in TURN_BINDINGS]
 
 
 class DesignerScreen(ViewKeys, Screen[None]):
@@ -121,6 +159,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
         Binding("s", "simulate", "Simulate"),
         Binding("l", "load", "Load"),
         *VIEW_BINDINGS,
+        *HIDDEN_TURN_BINDINGS,
     ]
     NEXT_LABEL = "Move on"
 
@@ -160,9 +199,6 @@ class DesignerScreen(ViewKeys, Screen[None]):
     def on_mount(self) -> None:
         self.title = self.app.title
         self.sub_title = self.subtitle()
-        records = self.session.history(self.env)
-        # Back after a reconnect: the last result is still shown.
-        self._last_result = last_result_text(records[-1]) if records else ""
         self.refresh_history()
         self.refresh_status()
         if self.needs_clock():
@@ -192,9 +228,15 @@ class DesignerScreen(ViewKeys, Screen[None]):
     def refresh_status(self) -> None:
         can_simulate = self.session.can_simulate
         wait = self.session.seconds_until_next_simulation() if can_simulate else 0.0
+        waiting = f"next in {math.ceil(wait)} s" if wait > 0 else ""
+        countdown = SIMULATING_TEXT if self.running else waiting
+        # Back after a reconnect the last result is still shown (the design on screen is the one simulated).
+        last_result = shown_result_text(
+            self.session.history(self.env), self.design, walk_playing=self.designer.robot_view.playing
+        )
         status = (
-            self.running, self.budget_text(), f"next in {math.ceil(wait)} s" if wait > 0 and not self.running else "",
-            self._last_result, self.running or not can_simulate or wait > 0, can_simulate,
+            self.running, self.budget_text(), countdown,
+            last_result, self.running or not can_simulate or wait > 0, can_simulate,
         )
         if status == self._shown_status:  # the clock ticks twice a second; most ticks change nothing
             return
@@ -271,13 +313,15 @@ class DesignerScreen(ViewKeys, Screen[None]):
     def simulation_finished(self, record: SimulationRecord, result: Result) -> None:
         """Called by the app once the record is on disk: show the fitness, then the walk."""
         self.running = False
-        self._last_result = last_result_text(record)
         if self._status_timer is not None:
             self._status_timer.resume()  # the wait until the next simulation starts now
         self.refresh_status()
         self.refresh_history()
         self.designer.show_walk(result, record.design, label=short_simulation_name(record.version))
         self.follow_walk_key()
+
+    def refresh_result(self) -> None:
+        self.refresh_status()
 
     def simulation_failed(self, message: str) -> None:
         self.running = False

@@ -20,7 +20,7 @@ from textual.widgets import Button, Footer, Header
 from evorobogami.sim.design import Design
 from evorobogami.tui.messages import StageFinished
 from evorobogami.tui.rendering import PreviewRenderer
-from evorobogami.tui.screens.designer import VIEW_BINDINGS, ViewKeys
+from evorobogami.tui.screens.designer import HIDDEN_TURN_BINDINGS, VIEW_BINDINGS, ViewKeys
 from evorobogami.tui.widgets.designer import Designer
 from evorobogami.tui.widgets.tutorial_guide import GuidePage, TutorialGuide
 
@@ -40,6 +40,7 @@ class TutorialScreen(ViewKeys, Screen[None]):
         Binding("left_square_bracket,pageup", "guide_back", "Back"),
         Binding("n", "finish", "Start practice"),
         VIEW_BINDINGS[0],
+        *HIDDEN_TURN_BINDINGS,
     ]
 
     def __init__(self, *, design: Design, pages: tuple[GuidePage, ...], renderer: PreviewRenderer) -> None:
@@ -78,6 +79,7 @@ class TutorialScreen(ViewKeys, Screen[None]):
         for selector in event.page.highlight:
             for widget in self.query_one(Designer).query(selector):
                 highlight_target(widget).add_class(HIGHLIGHT_CLASS)
+        self.query_one(Designer).robot_view.show_leg_numbers(event.page.leg_numbers)
 
     @on(TutorialGuide.Finished)
     def _guide_finished(self, event: TutorialGuide.Finished) -> None:

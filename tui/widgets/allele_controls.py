@@ -114,6 +114,10 @@ class AlleleSlider(Slider):
 class AlleleControls(VerticalScroll):
     """Every allele of ``design`` as a control; structure changes rebuild the leg groups."""
 
+    # A scrolling container takes a Tab stop of its own (Textual's default), which showed nothing: an invisible
+    # stop between the left panel's last button and 'shape'. Focusing a control scrolls it into view anyway.
+    can_focus = False
+
     class Changed(Message):
         """A control moved: set the allele at ``path`` to ``value``."""
 
@@ -245,6 +249,10 @@ class AlleleControls(VerticalScroll):
     def _leg_opened(self, event: Collapsible.Expanded) -> None:
         leg = _leg_index(event.collapsible)
         if leg is not None:
+            # One leg row open at a time: rows opened by clicks on the picture made the panel grow without end.
+            for other in self.query(Collapsible):
+                if other is not event.collapsible and _leg_index(other) is not None and not other.collapsed:
+                    other.collapsed = True
             self._open_legs = [*(other for other in self._open_legs if other != leg), leg]
             self._post_editing(self.screen.focused)
 

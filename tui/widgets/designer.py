@@ -9,28 +9,29 @@ it for resume; ``take_pending_edit`` hands over an edit not yet posted
 (before a simulation, moving on or quitting). What the panel says (budget,
 countdown, last result) is the screen's business: it calls ``panel``.
 The part the controls are working on is highlighted in the picture; a click
-on a leg in the picture opens that leg's controls; ``TURN_BINDINGS`` turn the
-robot (while the focus is anywhere in the designer).
+on a leg in the picture opens that leg's controls. The keys that turn the
+robot are the screen's (``tui.screens.designer.ViewKeys``), so they work
+wherever the focus is, the tutorial's guide included.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from typing import ClassVar
+from typing import TYPE_CHECKING
 
 from textual import on
 from textual.app import ComposeResult
-from textual.binding import BindingType
 from textual.containers import Horizontal
 from textual.message import Message
 from textual.timer import Timer
 
 from evorobogami.sim.design import Design, DesignError, set_allele
-from evorobogami.sim.simulate import Result
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.widgets.allele_controls import AlleleControls
 from evorobogami.tui.widgets.environment_panel import EnvironmentPanel
-from evorobogami.tui.widgets.robot_view import TURN_BINDINGS, RobotView
+from evorobogami.tui.widgets.robot_view import RobotView
+
+if TYPE_CHECKING:
+    from evorobogami.sim.simulate import Result
 
 # Edits are logged (for resume) once the participant pauses, not on every slider tick.
 DESIGN_LOG_DEBOUNCE_S = 0.5
@@ -39,8 +40,8 @@ DESIGN_LOG_DEBOUNCE_S = 0.5
 class Designer(Horizontal):
     """Edit ``design`` on ``env``; ``next_label`` names the panel's move-on button."""
 
-    # Out of the footer, which is full at 80 columns: the picture's frame names the keys (RobotView.TURN_HINT).
-    BINDINGS: ClassVar[list[BindingType]] = [dataclasses.replace(binding, show=False) for binding in TURN_BINDINGS]
+    class DesignShown(Message):
+        """Another design is on screen (an edit, a loaded design): what is said about it must be said again."""
 
     class EditSettled(Message):
         """The participant changed the design and paused; the app logs it so a resume restores it."""
@@ -104,6 +105,7 @@ class Designer(Horizontal):
         self.design = design
         await self.query_one(AlleleControls).show_design(design)
         self.robot_view.show_design(design)
+        self.post_message(self.DesignShown())
 
     async def show_loaded_design(self, design: Design) -> None:
         """An earlier design the session made current (and logged): any pending edit is superseded."""
@@ -141,12 +143,6 @@ class Designer(Horizontal):
             controls.query_one("#allele-body_shape").focus()
         else:
             controls.open_leg(int(event.part.removeprefix("legs[").removesuffix("]")))
-
-    def action_turn(self, steps: int) -> None:
-        self.robot_view.turn(steps)
-
-    def action_from_above(self) -> None:
-        self.robot_view.toggle_from_above()
 
     # ------------------------------------------------------------ the walk
 

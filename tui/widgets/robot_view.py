@@ -26,7 +26,11 @@ which version the last fitness belongs to.
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
+import numpy as np
+from rich.segment import Segment
+from rich.style import Style
 from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -40,9 +44,11 @@ from textual.widgets import Static
 
 from evorobogami.render.errors import RenderError
 from evorobogami.sim.design import Design
-from evorobogami.sim.morphology import build_morphology
-from evorobogami.sim.simulate import Result
+from evorobogami.sim.morphology import Morphology, build_morphology
 from evorobogami.tui.rendering import ANIMATION_FPS, Picture, PreviewRenderer, TerminalWalk, View
+
+if TYPE_CHECKING:
+    from evorobogami.sim.simulate import Result
 
 PREVIEW_DEBOUNCE_S = 0.25
 # The walk is played this many times after a simulation, then rests on its last frame.
@@ -60,6 +66,11 @@ TURN_BINDINGS: list[Binding] = [
     Binding("t", "from_above", "Top view"),
 ]
 FELL_OVER = "the robot fell over"
+DRAWING_TEXT = "drawing the robot…"
+# The legs' numbers written over the picture (the tutorial's "Which leg is which"): black on white, as the rows say.
+LABEL_STYLE = Style(color="black", bgcolor="bright_white", bold=True)
+# The app's attribute that keeps how the participant last turned the robot (a ``View`` without highlight).
+REMEMBERED_VIEW = "remembered_view"
 STATUS_LINES = 2
 
 
@@ -69,6 +80,25 @@ def design_summary(design: Design) -> str:
     legs = ", ".join(str(leg.num_links) for leg in design.legs)
     mass = morphology.total_mass_kg
     return f"body {x:.1f}×{y:.1f}×{z:.1f} cm · {design.num_legs} legs (links {legs}) · {mass:.2f} kg"
+
+
+def leg_label_cells(picture: Picture, morphology: Morphology) -> dict[int, list[tuple[int, str]]]:
+    """Where to write each leg's number in ``picture``: on the cell of the leg's pixel nearest to its middle
+    (so the number sits on the leg, not beside it); row -> [(column, "1"), ...]. Legs out of view get none."""
+    labels: dict[int, list[tuple[int, str]]] = {}
+    ids = picture.part_ids
+    if ids is None:
+        return labels
+    columns, rows = picture.cells
+    for leg in range(morphology.design.num_legs):
+        ys, xs = np.nonzero(np.isin(ids, morphology.joint_parts(leg)))
+        if not len(xs):
+            continue
+        nearest = int(np.argmin((xs - xs.mean()) ** 2 + (ys - ys.mean()) ** 2))
+        row = int(ys[nearest] * rows // ids.shape[0])
+        column = int(xs[nearest] * columns // ids.shape[1])
+        labels.setdefault(row, []).append((column, str(leg + 1)))
+    return labels
 
 
 class PictureResized(Message):
@@ -88,10 +118,17 @@ class CellPicture(Widget):
     def __init__(self, *, id: str | None = None) -> None:
         super().__init__(id=id)
         self.picture: Picture | None = None
+        self.labels: dict[int, list[tuple[int, str]]] = {}  # row -> (column, text) written over the picture
+        self.placeholder = ""  # said in the middle until the first picture arrives
 
     def show(self, picture: Picture) -> None:
         self.picture = picture
         self.refresh()
+
+    def set_labels(self, labels: dict[int, list[tuple[int, str]]]) -> None:
+        if labels != self.labels:
+            self.labels = labels
+            self.refresh()
 
     def on_resize(self, _event: Resize) -> None:
         self.post_message(PictureResized())
@@ -100,11 +137,17 @@ class CellPicture(Widget):
         width = self.size.width
         lines = self.picture.lines if self.picture is not None else ()
         if y >= len(lines):
+            if self.picture is None and self.placeholder and y == self.size.height // 2:  # still being drawn
+                return Strip([Segment(self.placeholder.center(width)[:width], self.rich_style)], width)
             return Strip.blank(width, self.rich_style)
         line = lines[y]
-        if line.cell_length == width:
-            return line
-        return line.crop_extend(0, width, self.rich_style)
+        if line.cell_length != width:
+            line = line.crop_extend(0, width, self.rich_style)
+        for column, text in self.labels.get(y, ()):
+            if 0 <= column <= width - len(text):
+                label = Strip([Segment(text, LABEL_STYLE)], len(text))
+                line = Strip.join([line.crop(0, column), label, line.crop(column + len(text), width)])
+        return line
 
 
 class _ProtocolPicture(Widget):
@@ -115,6 +158,7 @@ class _ProtocolPicture(Widget):
     def __init__(self, *, id: str | None = None) -> None:
         super().__init__(id=id)
         self.picture: Picture | None = None
+        self.placeholder = ""
 
     def compose(self) -> ComposeResult:
         from textual_image.widget import Image as TerminalImage
@@ -135,6 +179,9 @@ class _ProtocolPicture(Widget):
 class RobotView(Vertical):
     """Shows ``design`` on ``env``; ``play`` shows a walk until the next design."""
 
+    class WalkPlaying(Message):
+        """A walk started or stopped playing (``RobotView.playing``): one fitness is shown while it plays."""
+
     class PartClicked(Message):
         """The participant clicked ``part`` (a ``Morphology.parts_at`` path: 'legs[2]' or 'body') in the picture."""
 
@@ -148,6 +195,7 @@ class RobotView(Vertical):
         super().__init__(id=id)
         self.renderer = renderer
         self.env = env
+        self._view_given = view is not None
         self.view = view or View()
         self._design: Design | None = None
         self._debounce: Timer | None = None
@@ -163,10 +211,21 @@ class RobotView(Vertical):
         self._set_aside: TerminalWalk | None = None  # the design's walk, put aside for its preview while a part is lit
         self._last_walk_text = ""  # what the last walk's fitness was, and of which version, once edited away
         self._drawing: TerminalWalk | None = None  # the walk whose frames are being drawn now
+        self._leg_numbers = False
+
+    def on_mount(self) -> None:
+        # The participant's turn of the view outlasts the screen: the next page, environment or stage shows the
+        # robot from the same side (the app keeps it, ``REMEMBERED_VIEW``).
+        remembered = getattr(self.app, REMEMBERED_VIEW, None)
+        if not self._view_given and isinstance(remembered, View):
+            self.view = dataclasses.replace(self.view, turns=remembered.turns, from_above=remembered.from_above)
 
     def compose(self) -> ComposeResult:
         picture_class = _ProtocolPicture if self.renderer.graphics_protocol else CellPicture
         self._picture = picture_class(id="robot-image")
+        if self.renderer.enabled:
+            # Not an empty panel while the renderer starts (seconds on a busy server): it says what is coming.
+            self._picture.placeholder = DRAWING_TEXT
         yield self._picture
         status = Static(self._preview_status(), id="robot-placeholder")
         if self.renderer.enabled:
@@ -222,6 +281,8 @@ class RobotView(Vertical):
         turned = (view.turns, view.from_above) != (self.view.turns, self.view.from_above)
         lit = view.highlight is not None and view.highlight != self.view.highlight
         self.view = view
+        if turned and hasattr(self.app, REMEMBERED_VIEW):
+            setattr(self.app, REMEMBERED_VIEW, View(turns=view.turns, from_above=view.from_above))
         if self._walk is not None:
             if lit and not self.playing:
                 # The participant went to a part's controls: show the design with that part lit (w plays the
@@ -244,6 +305,19 @@ class RobotView(Vertical):
 
     def toggle_from_above(self) -> None:
         self.set_view(dataclasses.replace(self.view, from_above=not self.view.from_above))
+
+    def show_leg_numbers(self, shown: bool) -> None:
+        """Write each leg's number (as its row names it: 'Leg 1 · front left') on the leg in the preview."""
+        self._leg_numbers = shown
+        self._show_leg_numbers()
+
+    def _show_leg_numbers(self) -> None:
+        picture = self._picture.picture if isinstance(self._picture, CellPicture) else None
+        if not self._leg_numbers or picture is None or self._design is None or self._walk is not None:
+            if isinstance(self._picture, CellPicture):
+                self._picture.set_labels({})
+            return
+        self._picture.set_labels(leg_label_cells(picture, build_morphology(self._design)))
 
     def set_highlight(self, part: str | None) -> None:
         self.set_view(dataclasses.replace(self.view, highlight=part))
@@ -287,6 +361,7 @@ class RobotView(Vertical):
         if picture is not None and design is self._design and view == self.view and self._walk is None:
             self._preview_cells = (width, height)
             self._picture.show(picture)
+            self._show_leg_numbers()
             if self.picture_cells() != (width, height):  # the layout settled to another size meanwhile
                 self._request_preview_soon()
 
@@ -409,7 +484,10 @@ class RobotView(Vertical):
         self._frame_index = 0
         self._held_ticks = 0
         self._show_frame(0)
+        was_playing = self.playing
         self._player = self.set_interval(1.0 / ANIMATION_FPS, self._next_frame)
+        if not was_playing:
+            self.post_message(self.WalkPlaying())
 
     def _show_frame_picture(self, index: int) -> None:
         assert self._walk is not None
@@ -471,6 +549,7 @@ class RobotView(Vertical):
         if self._player is not None:
             self._player.stop()
             self._player = None
+            self.post_message(self.WalkPlaying())
 
     # ------------------------------------------------------------ full view
 

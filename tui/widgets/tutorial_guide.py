@@ -23,6 +23,7 @@ class GuidePage:
     title: str
     text: str
     highlight: tuple[str, ...] = ()
+    leg_numbers: bool = False  # the legs' numbers written on them in the picture
 
 
 def guide_pages(
@@ -34,9 +35,9 @@ def guide_pages(
     return (
         GuidePage(
             "The robot designer",
-            "You will design walking robots. This is a sample design. The middle shows the robot from the "
-            "front, redrawn after each change: the body grey, the legs blue with their links in alternating "
-            "shades, the front-left leg red, so you can tell forward (+x). ',' and '.' turn it, 't' from above.",
+            "You will design walking robots. This is a sample design. The middle shows it from behind, as you "
+            "would watch it walk away, redrawn after each change: body grey, legs blue, the front-left leg red; "
+            "the green chevrons on the ground point forward (+x). ',' and '.' turn it, 't' from above.",
             ("#robot-view",),
         ),
         GuidePage(
@@ -61,9 +62,10 @@ def guide_pages(
         GuidePage(
             "Which leg is which",
             "Each leg's row says where the leg sits: 'Leg 1 · front left', then down the left side and back up "
-            "the right (4 legs: front left, rear left, rear right, front right). The part you are editing is "
-            "drawn in yellow in the picture; a click on a leg in the picture opens its controls.",
+            "the right (4 legs: front left, rear left, rear right, front right); the picture shows each leg's "
+            "number. The part you edit is yellow in the picture; a click on a leg opens its controls.",
             ("#robot-view", "Collapsible"),
+            leg_numbers=True,
         ),
         GuidePage(
             "Simulate",
@@ -74,9 +76,9 @@ def guide_pages(
         ),
         GuidePage(
             "Fitness",
-            "Fitness f = dx - 0.5 |dy|, in metres: how far the robot walks forward (dx, along +x) minus half "
-            "of how far it drifts sideways (dy). Higher is better. A robot that falls off the edge keeps the "
-            "fitness it had when it fell.",
+            "Fitness (f) is how far the robot walks forward (dx, along +x, in metres) minus half of how far "
+            "it drifts sideways (dy, to either side). Higher is better. A robot that falls off the edge keeps "
+            "the fitness it had when it fell.",
             ("#last-result",),
         ),
         GuidePage(
