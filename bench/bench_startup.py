@@ -52,6 +52,9 @@ def one_run(env: dict[str, str], data_dir: str) -> tuple[float, float]:
     command = [sys.executable, "-m", "evorobogami.cli", "study", "--data", data_dir]
     pid, fd = pty.fork()
     if pid == 0:  # the child: the app, on the pty as its terminal
+        # Out of the repository: `python -m` puts the working folder first on the path, and this one's evorobogami/
+        # would take the place of the tree asked for.
+        os.chdir(data_dir)
         os.execvpe(command[0], command, env)
     import fcntl
     import struct
