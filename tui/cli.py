@@ -221,6 +221,7 @@ def run_replay(args: argparse.Namespace) -> int:
     mismatched = 0
     try:
         with SimulationRunner() as runner:
+            runner.wait_until_ready()  # a replay's step timeout is not spent on the worker's start
             for script in scripts:
                 report = asyncio.run(replay_in_app(script, config, runner=runner, renderer=renderer,
                                                    step_timeout_s=args.step_timeout))

@@ -16,6 +16,7 @@ from evorobogami.tui.simulation import SimulationRunner
 @pytest.fixture(scope="module")
 def runner() -> Iterator[SimulationRunner]:
     with SimulationRunner() as pool:
+        pool.wait_until_ready()  # as before the app: the tests' timings do not include the worker's start
         yield pool
 
 

@@ -68,6 +68,7 @@ def test_the_guard_says_what_the_app_was_doing(tmp_path: Path) -> None:
     # A walk far longer than the guard: the guard fires while the simulation runs (every step before it is quick).
     config = load_config(overrides={"data_dir": tmp_path, "simulation_duration_s": 600.0})
     with SimulationRunner() as runner:
+        runner.wait_until_ready()  # every step before the simulation is quick: the worker's start is not one of them
         try:
             with pytest.raises(ReplayStalledError) as caught:
                 asyncio.run(replay_in_app(script, config, runner=runner, renderer=PreviewRenderer(enabled=False),
