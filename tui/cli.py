@@ -119,7 +119,7 @@ def run_study(args: argparse.Namespace) -> int:
         print(SOMETHING_WENT_WRONG, file=sys.stderr)
         return 1
     if app.session is not None and not app.anything_stored:
-        print("Nothing about you was stored (you did not agree to take part). Thank you for your time.")
+        print("Nothing about you was stored: you did not agree to take part. Thank you.")
     elif app.session is not None:
         if app.session.stage is Stage.FINISHED:
             print("Thank you: the study is complete and your designs are saved.")
