@@ -499,6 +499,7 @@ class PreviewRenderer:
         # Walks are drawn on a thread of their own, paced (``WALK_DRAW_FPS``): a preview is not queued behind a walk.
         self._walk_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="walk") if enabled else None
         self._warming = False
+        self._latest: dict[object, int] = {}  # per lane, the number of the newest preview asked for
         if warm_up:
             self.start_warm_up()
 
@@ -518,17 +519,31 @@ class PreviewRenderer:
         height: int,
         view: View | None = None,
         colors16: bool = False,
+        lane: object = None,
     ) -> Picture | None:
         """The design on ``env`` as a picture ``width`` x ``height`` cells (None when drawing is off).
 
-        ``colors16``: for a terminal of 16 colours (``ANSI16_COLORS``).
+        ``colors16``: for a terminal of 16 colours (``ANSI16_COLORS``). ``lane``: the caller's (a view's) own
+        queue: a preview still waiting for the render thread when a newer one of its lane is asked for is not drawn
+        (None), so a quick run of focus changes on a busy machine shows the last one's highlight, not each in turn.
         """
         if self._executor is None:
             return None
+        number = self._latest.get(lane, 0) + 1
+        self._latest[lane] = number
         loop = asyncio.get_running_loop()
         return await loop.run_in_executor(
-            self._executor, self._draw_preview, design, env, (width, height), view or View(), colors16
+            self._executor, self._draw_preview_if_newest, lane, number, design, env, (width, height),
+            view or View(), colors16,
         )
+
+    def _draw_preview_if_newest(
+        self, lane: object, number: int, design: Design, env: str, cells: tuple[int, int], view: View,
+        colors16: bool,
+    ) -> Picture | None:
+        if self._latest.get(lane) != number:
+            return None  # superseded while it waited: the newer one follows in the queue
+        return self._draw_preview(design, env, cells, view, colors16)
 
     async def animation(
         self,

@@ -435,3 +435,20 @@ async def test_the_first_preview_is_drawn_for_the_cells_it_ends_up_in(config, ru
         await picture_for(pilot, view, lambda picture: picture.cells == view.picture_cells())
         await pilot.pause(1.0)
         assert view.query_one("#robot-image").picture.cells == view.picture_cells()
+
+
+def test_a_preview_superseded_while_it_waits_is_not_drawn(renderer):
+    """A run of focus changes on a busy machine: only the newest preview of a view is drawn, not each in turn."""
+    import time
+
+    async def two_previews():
+        renderer._executor.submit(time.sleep, 0.5)  # the render thread is busy meanwhile
+        older = renderer.preview(neutral_design(), "practice", width=20, height=10, lane="view")
+        newer = renderer.preview(neutral_design(), "practice", width=20, height=10, lane="view",
+                                 view=View(highlight="legs[1]"))
+        return await asyncio.gather(older, newer)
+
+    from evorobogami.tui.rendering import View
+
+    older, newer = asyncio.run(two_previews())
+    assert older is None and newer is not None and newer.cells == (20, 10)

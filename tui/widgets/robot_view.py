@@ -352,7 +352,7 @@ class RobotView(Vertical):
         view = self.view
         try:
             picture = await self.renderer.preview(
-                design, self.env, width=width, height=height, view=view, colors16=self.colors16
+                design, self.env, width=width, height=height, view=view, colors16=self.colors16, lane=id(self)
             )
         except RenderError as exc:
             self.show_render_problem(f"(no picture: {exc})")
