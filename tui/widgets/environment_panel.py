@@ -15,6 +15,8 @@ from evorobogami.sim.environments import load_environment
 from evorobogami.sim.summary import ResultSummary
 
 LOAD_PROMPT = "Earlier designs…"
+OVERLAY_MAX_ROWS = 8  # the earlier designs' list shows this many at once (study.tcss: max-height 10 with its border)
+FOOTER_ROWS = 1
 
 
 def fitness_text(result: ResultSummary) -> str:
@@ -70,8 +72,14 @@ class EnvironmentPanel(Vertical):
         """Open the earlier designs with the first of them highlighted (not the prompt row above them)."""
         load = self.query_one("#load", Select)
         load.focus()
-        load.expanded = True
         overlay = load.query_one(SelectOverlay)
+        # Above the list's line where the rows below it, down to the footer, cannot hold it (at 80x24 it covered
+        # the footer): the overlay is placed under the line, so it is moved up by its own height and the line's.
+        height = min(overlay.option_count, OVERLAY_MAX_ROWS) + 2  # and its border
+        below = self.screen.size.height - FOOTER_ROWS - load.region.bottom
+        above = load.region.y - 1  # under the header
+        overlay.styles.offset = (0, -(height + load.region.height)) if height > below and above >= height else (0, 0)
+        load.expanded = True
         if overlay.option_count > 1:
             overlay.highlighted = 1
 
