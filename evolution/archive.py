@@ -46,13 +46,6 @@ FEATURE_RANGES_CM = (BODY_LENGTH_RANGE_CM, LEG_LENGTH_STD_RANGE_CM)
 QD_SCORE_OFFSET_M = -2.0
 ELITE_FRACTION = 0.1
 
-_EXTRA_FIELDS = {
-    "dx": ((), np.float64),
-    "dy": ((), np.float64),
-    "fell_off": ((), np.bool_),
-    "iteration": ((), np.int32),
-}
-
 
 def make_archive() -> GridArchive:
     return GridArchive(
@@ -61,7 +54,12 @@ def make_archive() -> GridArchive:
         ranges=FEATURE_RANGES,
         qd_score_offset=QD_SCORE_OFFSET_M,
         seed=0,
-        extra_fields=_EXTRA_FIELDS,
+        extra_fields={
+            "dx": ((), np.float64),
+            "dy": ((), np.float64),
+            "fell_off": ((), np.bool_),
+            "iteration": ((), np.int32),
+        },
     )
 
 
@@ -142,8 +140,8 @@ def archive_metrics(archive: GridArchive) -> ArchiveMetrics:
         num_elites=int(stats.num_elites),
         coverage=float(stats.coverage),
         qd_score=float(stats.qd_score),
-        mean_fitness=math.nan if empty else float(stats.obj_mean),
-        best_fitness=math.nan if empty else float(stats.obj_max),
+        mean_fitness=math.nan if empty or stats.obj_mean is None else float(stats.obj_mean),
+        best_fitness=math.nan if empty or stats.obj_max is None else float(stats.obj_max),
         elite_mean_fitness=elite_mean(np.asarray(objectives)),
     )
 
@@ -260,7 +258,8 @@ def archive_state(archive: GridArchive) -> tuple[dict[str, Any], dict[str, np.nd
     stats = archive.stats
     fields = {
         "elites": len(archive),
-        "objective_sum": float(archive._objective_sum),  # pyribs keeps it incrementally; no public accessor
+        # pyribs keeps it incrementally, with no public accessor (and types it None, its value before any add).
+        "objective_sum": float(archive._objective_sum),  # type: ignore[arg-type]
         "obj_max": None if stats.obj_max is None else float(stats.obj_max),
         "qd_score": float(stats.qd_score),
         "rng_state": archive._rng.bit_generator.state,
@@ -298,7 +297,8 @@ def restore_archive(fields: dict[str, Any], arrays: dict[str, np.ndarray]) -> Gr
         objective_sum = float(fields["objective_sum"])
         if count:
             best = int(index[int(np.argmax(columns["objective"]))])
-            archive._stats_update(np.asarray(objective_sum, dtype=expected["objective"]), best)
+            # A 0-d array of the archive's dtype, as pyribs' own add passes it (its hint says a scalar).
+            archive._stats_update(np.asarray(objective_sum, dtype=expected["objective"]), best)  # type: ignore[arg-type]
         archive._rng.bit_generator.state = fields["rng_state"]
     except (KeyError, TypeError, ValueError) as exc:
         raise ArchiveStateError(f"bad field {exc}") from exc

@@ -28,7 +28,7 @@ _RUN_OPTIONS = {
 _OPTION_OF = {field: "--" + opt.replace("_", "-") for opt, field in _RUN_OPTIONS.items()}
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
     evolve = subparsers.add_parser(

@@ -62,7 +62,8 @@ class Evaluation:
     busy_seconds: float = 0.0  # wall time of the whole evaluation in the worker (decoding, building, simulating)
 
     def to_dict(self) -> dict[str, Any]:
-        return nan_to_none(asdict(self))  # features as a list, NaN fitness/dx/dy as null
+        row: dict[str, Any] = nan_to_none(asdict(self))  # features as a list, NaN fitness/dx/dy as null
+        return row
 
 
 def evaluate_genome(genome: Sequence[float] | np.ndarray, env: str, duration_s: float) -> Evaluation:

@@ -174,7 +174,8 @@ class Lineage:
         count = len(children)
         rows = trace.parent_rows
         parent_ids = [self.state.cell_elite[int(cells[row])] for row in rows]
-        parents, operators = [], []
+        parents: list[tuple[int, ...]] = []
+        operators: list[str] = []
         shares = np.empty_like(children, dtype=float)
         ancestor = np.zeros(count, dtype=bool)
         for k in range(count):
@@ -227,11 +228,11 @@ class Lineage:
                 entered[k] = True
                 taken.add(cell)
         state = self.state
-        for k in np.flatnonzero(entered):
-            cell, new_id = int(cells[k]), int(batch.ids[k])
+        for j in np.flatnonzero(entered):
+            cell, new_id = int(cells[j]), int(batch.ids[j])
             state.cell_elite[cell] = new_id
-            state.shares[new_id] = batch.shares[k]
-            state.human_ancestor[new_id] = bool(batch.human_ancestor[k])
+            state.shares[new_id] = batch.shares[j]
+            state.human_ancestor[new_id] = bool(batch.human_ancestor[j])
         alive = set(state.cell_elite.values())
         for table in (state.shares, state.human_ancestor):
             for dead in [i for i in table if i not in alive]:

@@ -132,7 +132,8 @@ def vary(
 
 def select_parents(solutions: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
     """``count`` rows drawn uniformly at random, with replacement, from ``solutions`` (the archive's elites)."""
-    return solutions[parent_rows(len(solutions), count, rng)]
+    parents: np.ndarray = solutions[parent_rows(len(solutions), count, rng)]
+    return parents
 
 
 def parent_rows(available: int, count: int, rng: np.random.Generator) -> np.ndarray:

@@ -21,6 +21,7 @@ run's results but no usable checkpoint is refused, not started again.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -251,10 +252,12 @@ class _Run:
                 parents = elites_by_index(state.archive)["solution"]
                 trace = VariationTrace() if self.lineage is not None else None
                 children = make_children(parents, config.batch_size, state.rng, config.variation, trace=trace)
-                batch = self.lineage.children(state.archive, trace, children) if trace is not None else None
+                batch = (self.lineage.children(state.archive, trace, children)
+                         if self.lineage is not None and trace is not None else None)
                 self.step(state, children, state.iteration + 1, lineage=batch)
                 metrics = state.archive.stats
-                bar.set_postfix(coverage=f"{float(metrics.coverage):.0%}", best=f"{float(metrics.obj_max):.3f}")
+                best = math.nan if metrics.obj_max is None else float(metrics.obj_max)
+                bar.set_postfix(coverage=f"{float(metrics.coverage):.0%}", best=f"{best:.3f}")
                 bar.update(1)
 
     def finish(self, state: RunState, notes: tuple[str, ...]) -> RunResult:

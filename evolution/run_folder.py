@@ -335,7 +335,8 @@ class RunFolder:
         }
         text = json.dumps(document, allow_nan=False).encode("utf-8")
         buffer = io.BytesIO()
-        np.savez(buffer, **arrays, **{_DOCUMENT_ARRAY: np.frombuffer(text, dtype=np.uint8)})
+        members: dict[str, Any] = {**arrays, _DOCUMENT_ARRAY: np.frombuffer(text, dtype=np.uint8)}
+        np.savez(buffer, **members)
         payload = buffer.getvalue()
         digest = hashlib.sha256(payload).hexdigest()
         header = CHECKPOINT_MAGIC + f"{CHECKPOINT_VERSION} {len(payload)} {digest}\n".encode()
@@ -371,8 +372,8 @@ class RunFolder:
         from evorobogami.evolution.archive import archive_json_problem
 
         path = self.file(ARCHIVE_FILE)
-        document = read_user_json(path, what="final archive", max_bytes=MAX_LARGE_FILE_BYTES,
-                                  error=RunDirectoryError, root=self.path)
+        document: dict[str, Any] = read_user_json(path, what="final archive", max_bytes=MAX_LARGE_FILE_BYTES,
+                                                  error=RunDirectoryError, root=self.path)
         problem = archive_json_problem(document)
         if problem is not None:
             raise RunDirectoryError(f"{path}: not a final archive ({problem})")

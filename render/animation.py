@@ -77,7 +77,8 @@ def frame_sample_indices(times: np.ndarray, speedup: float, fps: float) -> np.nd
     after = np.clip(np.searchsorted(times, frame_times), 1, len(times) - 1)
     before = after - 1
     nearer_before = (frame_times - times[before]) <= (times[after] - frame_times)
-    return np.where(nearer_before, before, after)
+    indices: np.ndarray = np.where(nearer_before, before, after)
+    return indices
 
 
 def _check_rates(speedup: float, fps: float) -> None:

@@ -16,7 +16,7 @@ if TYPE_CHECKING:
 OUTPUT_KINDS = {".png": "preview", ".gif": "walk animation", ".glb": "mesh", ".stl": "mesh"}
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
     render = subparsers.add_parser(

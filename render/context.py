@@ -86,7 +86,7 @@ def _single_context_program_cache() -> Any:
     """
     from pyrender.shader_program import ShaderProgramCache
 
-    class SingleContextProgramCache(ShaderProgramCache):
+    class SingleContextProgramCache(ShaderProgramCache):  # type: ignore[misc]  # pyrender has no type hints
         def __init__(self) -> None:
             super().__init__()
             self._by_shaders: dict[tuple[Any, ...], Any] = {}
@@ -116,7 +116,7 @@ def _resizable_osmesa_platform(width: int, height: int) -> Any:
     """pyrender's OSMesa platform with an in-place resize and a real release of the context."""
     from pyrender.platforms.osmesa import OSMesaPlatform
 
-    class ResizableOSMesaPlatform(OSMesaPlatform):
+    class ResizableOSMesaPlatform(OSMesaPlatform):  # type: ignore[misc]  # pyrender has no type hints
         def resize(self, new_width: int, new_height: int) -> None:
             # OSMesa renders into client memory; binding a buffer of the new size resizes the framebuffer.
             from OpenGL import arrays

@@ -30,6 +30,7 @@ def robot_scene(design: Design | Morphology) -> trimesh.Scene:
     transforms = rest_pose_transforms(morphology)
     parts = zip(morphology.parts, part_boxes(morphology), part_colors_srgb(morphology), transforms, strict=True)
     for part, box, color, transform in parts:
+        assert isinstance(box.visual, trimesh.visual.ColorVisuals)  # a new box's colours are per face
         box.visual.face_colors = (*color, 255)
         scene.add_geometry(box, node_name=part.name, geom_name=part.name, transform=transform)
     return scene

@@ -54,7 +54,8 @@ _CHECKER_TEXTURE_PX = 64
 
 def shade(normals: np.ndarray) -> np.ndarray:
     """(N,) brightness in [0, 1] of faces with unit ``normals`` (N, 3) under the sun and ambient light."""
-    return np.clip(AMBIENT + DIFFUSE * np.clip(normals @ TO_SUN, 0.0, None), 0.0, 1.0)
+    brightness: np.ndarray = np.clip(AMBIENT + DIFFUSE * np.clip(normals @ TO_SUN, 0.0, None), 0.0, 1.0)
+    return brightness
 
 
 def look_at_pose(eye: np.ndarray, target: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ import json
 MAX_BENCH_REPEATS = 1000  # evaluations per environment: a thousand is an hour or more already
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from evorobogami.sim.environments import ENVIRONMENT_NAMES, TASK_ENVIRONMENTS, VARIANT_NAMES
 
     simulate = subparsers.add_parser("simulate", help="simulate a design and print its fitness")

@@ -138,12 +138,12 @@ def _scale(value: Any, field: str) -> float:
     lo, hi = SCALE_RANGE
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise _fail(field, f"expected a number in [{lo}, {hi}], got {json.dumps(value)}")
-    value = float(value)
-    if math.isnan(value):
+    number = float(value)
+    if math.isnan(number):
         raise _fail(field, f"NaN is not allowed (allowed: a number in [{lo}, {hi}])")
-    if not lo <= value <= hi:
-        raise _fail(field, f"{value} is out of range (allowed: [{lo}, {hi}])")
-    return value
+    if not lo <= number <= hi:
+        raise _fail(field, f"{number} is out of range (allowed: [{lo}, {hi}])")
+    return number
 
 
 def _describe(allowed: Sequence[int]) -> str:

@@ -205,11 +205,13 @@ def _platform_mesh(env: Environment) -> trimesh.Trimesh:
 
     boxes = env.boxes()
     if boxes is not None:
-        return trimesh.util.concatenate(
+        solid = trimesh.util.concatenate(
             [trimesh.creation.box(extents=b.size_m, transform=b.transform) for b in boxes]
         )
+        assert isinstance(solid, trimesh.Trimesh)  # concatenating meshes gives a mesh (typed as any geometry)
+        return solid
     xs, ys, heights = env._surface_grid()
-    nx, ny = heights.shape
+    nx, ny = int(heights.shape[0]), int(heights.shape[1])
     bottom = float(env.surface["bottom_m"]) if "bottom_m" in env.surface else float(heights.min()) - BLOCK_DEPTH_M
     grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
     top = np.column_stack([grid_x.ravel(), grid_y.ravel(), heights.ravel()])

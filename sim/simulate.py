@@ -105,7 +105,7 @@ def _pose_matrices(positions: np.ndarray, quaternions: np.ndarray) -> np.ndarray
 
 def _quaternions_from_matrices(rotations: np.ndarray) -> np.ndarray:
     """(..., 4) unit quaternions (w, x, y, z), w >= 0, of (..., 3, 3) rotation matrices."""
-    flat = Rotation.from_matrix(rotations.reshape(-1, 3, 3)).as_quat(canonical=True, scalar_first=True)
+    flat: np.ndarray = Rotation.from_matrix(rotations.reshape(-1, 3, 3)).as_quat(canonical=True, scalar_first=True)
     return flat.reshape((*rotations.shape[:-2], 4))
 
 

@@ -119,6 +119,7 @@ def _terrain_mesh_shape(env: Environment) -> dart.dynamics.Shape:
     path that another user could have written, and nothing is left behind.
     """
     data = env.mesh().export(file_type="stl")
+    assert isinstance(data, bytes)  # binary STL (trimesh types any export as bytes, str or dict)
     with tempfile.TemporaryDirectory(prefix="evorobogami-terrain-") as folder:
         mesh_path = Path(folder) / f"{env.name}.stl"
         with open(mesh_path, "xb") as stream:

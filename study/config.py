@@ -144,7 +144,7 @@ def _consent_version(value: Any) -> str:
 
 
 def _order_mode(value: Any) -> str:
-    if value not in ORDER_MODES:
+    if not isinstance(value, str) or value not in ORDER_MODES:
         raise _BadValueError(f"must be one of {', '.join(ORDER_MODES)}, got {_show(value)}")
     return value
 

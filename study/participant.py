@@ -10,7 +10,7 @@ MAX_ID_LENGTH = 64
 _ID_PATTERN = re.compile(rf"[A-Za-z0-9_-]{{1,{MAX_ID_LENGTH}}}")
 
 
-def validate_participant_id(text: str) -> str:
+def validate_participant_id(text: object) -> str:
     """Return the ID unchanged if it is 1-64 ASCII letters, digits, '-' or '_'; else ParticipantError."""
     if not isinstance(text, str):
         raise ParticipantError(f"participant ID must be text, got {type(text).__name__}")

@@ -147,8 +147,8 @@ class StudySession:
             if self._state.environment_order is None:
                 return
             self._log = CaptureLog.open(self.log_path, root=self.config.data_dir)
-            common = {"participant": self.participant_id, "pid": os.getpid(), "host": socket.gethostname()}
-            self._record([SessionStart(resumed=True, stage=self._state.stage, **common)])
+            self._record([SessionStart(participant=self.participant_id, pid=os.getpid(), host=socket.gethostname(),
+                                       resumed=True, stage=self._state.stage)])
             if self._state.stage is Stage.TASK and not self._state.environment_open:
                 # The previous process ended an environment but stopped before starting the next.
                 self._record(self._after_environment_events())

@@ -10,7 +10,7 @@ from pathlib import Path
 MAX_PORT = 65535
 MAX_STEP_TIMEOUT_S = 7 * 24 * 3600.0  # a week: past that a step is not slow, it hangs
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     study = subparsers.add_parser(
         "study",
         help="run the study app for one participant (in this terminal, e.g. over SSH)",

@@ -235,8 +235,8 @@ def design_space_section(
     write_csv(out / "tables" / "design-space-cells.csv",
               [row for space in spaces for c in space.evolution for row in space.cells(c)], files)
     path = out / "figures" / FIGURE_FILE
-    plots.plot_regions({space.env: {c: {cell: space.kind(c, cell) for cell in set(space.human)
-                                        | set(space.evolution[c])} for c in space.evolution}
+    plots.plot_regions({space.env: {c: {cell: kind for cell in set(space.human) | set(space.evolution[c])
+                                        if (kind := space.kind(c, cell)) is not None} for c in space.evolution}
                         for space in spaces}, path)
     files.append(path)
     durations = sorted({r.config.duration_s for r in runset.records})

@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 
 from evorobogami.evolution.analysis.tables import markdown_table, pyplot, save_figure, write_csv
-from evorobogami.evolution.lineage import LINEAGE_FILE, read_lineage_rows
+from evorobogami.evolution.lineage import read_lineage_rows
+from evorobogami.evolution.run_folder import LINEAGE_FILE
 
 
 @dataclass(frozen=True)
@@ -204,10 +205,10 @@ def lineage_section(groups: dict[str, list[Any]], env: str, runs_dir: Path, out:
         best = best_run.summary()
         tree = ancestors(best_run.records, best.best_id)
         trees[condition] = tree
-        rows = [{"id": r.id, "generations_back": d, "iteration": r.iteration, "operator": r.operator,
+        ancestor_rows = [{"id": r.id, "generations_back": d, "iteration": r.iteration, "operator": r.operator,
                  "origin": r.origin, "parents": ";".join(map(str, r.parents)), "fitness": r.fitness,
                  "human_share": r.human_share} for r, d in tree]
-        write_csv(out / "tables" / f"{env}-{condition}-best-ancestors.csv", rows, files)
+        write_csv(out / "tables" / f"{env}-{condition}-best-ancestors.csv", ancestor_rows, files)
         table.append([
             condition, str(len(lineages)), _mean_std([s.mean_human_share for s in mine]),
             _mean_std([s.fraction_with_human_ancestor for s in mine]),

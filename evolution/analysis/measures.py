@@ -51,7 +51,8 @@ def best_per_cell(grids: Iterable[np.ndarray]) -> np.ndarray:
 def _ratios(grid: np.ndarray, best: np.ndarray, offset: float) -> np.ndarray:
     cells = ~np.isnan(best)
     values = np.where(np.isnan(grid[cells]), 0.0, grid[cells] - offset)
-    return values / (best[cells] - offset)
+    ratios: np.ndarray = values / (best[cells] - offset)
+    return ratios
 
 
 def reliability(grid: np.ndarray, best: np.ndarray, offset: float = QD_SCORE_OFFSET_M) -> float:

@@ -87,7 +87,7 @@ def parse_paper(data: Mapping[str, Any], source: str = "paper figures") -> Paper
                 }
                 for env, by_condition in section.items() if env != "levels"
             }
-        table3 = {}
+        table3: dict[str, dict[str, dict[str, float]]] = {}
         for env, rows in data["table3"].items():
             table3[env] = {}
             for row, columns in rows.items():

@@ -173,11 +173,11 @@ class _EnvironmentSection:
         for level in MILESTONE_LEVELS:
             cells = []
             for condition in self.conditions:
-                reached = [m[level] for m in per_run[condition] if math.isfinite(m[level])]
+                at = [m[level] for m in per_run[condition] if math.isfinite(m[level])]
                 total = len(per_run[condition])
-                measured = float(np.mean(reached)) if reached else math.nan
+                measured = float(np.mean(at)) if at else math.nan
                 text = paper.beside(measured, paper.load_paper().milestone(kind, self.env, condition, level))
-                cells.append(text if len(reached) == total else f"{text} ({len(reached)}/{total})")
+                cells.append(text if len(at) == total else f"{text} ({len(at)}/{total})")
             table.append([f"{round(level * 100)}%", *cells])
         self.lines += [markdown_table(header, table), "", note, ""]
 
@@ -187,7 +187,7 @@ class _EnvironmentSection:
         self._milestone_table("coverage", self.coverage_reached,
                               "Mean iteration at which the archive's coverage first reached the level; (k/n): only "
                               "k of the n runs reached it.")
-        fitness_reached = {}
+        fitness_reached: dict[str, list[dict[float, float]]] = {}
         skips = set()
         for condition, records in self.groups.items():
             fitness_reached[condition] = []
@@ -332,7 +332,7 @@ def build_report(
     lines += _effects_overview(effects) + sections
     if humans is not None:
         lines += _design_space(runset, humans, out, report)
-    lengths = {(r.env, r.condition): set() for r in runset.records}
+    lengths: dict[tuple[str, str], set[int]] = {(r.env, r.condition): set() for r in runset.records}
     for r in runset.records:
         lengths[(r.env, r.condition)].add(len(r.metrics["iteration"]))
     uneven = [f"{env} {cond}" for (env, cond), sizes in lengths.items() if len(sizes) > 1]

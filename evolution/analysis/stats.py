@@ -12,7 +12,7 @@ milestones the cell is the difference in mean iterations, column minus row.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,7 +46,7 @@ def direction(row_mean: float, column_mean: float, tolerance: float = SAME_TOLER
     return "+" if column_mean > row_mean else "-"
 
 
-def compare(values: dict[str, Sequence[float]], conditions: Sequence[str], alpha: float = ALPHA) -> list[Comparison]:
+def compare(values: Mapping[str, Sequence[float]], conditions: Sequence[str], alpha: float = ALPHA) -> list[Comparison]:
     """Every pair (i < j) of ``conditions`` that has values; NaN values (e.g. never reached) are dropped."""
     cleaned = {name: np.asarray([v for v in values.get(name, []) if math.isfinite(v)], dtype=float)
                for name in conditions}

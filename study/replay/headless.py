@@ -120,6 +120,7 @@ def _run_without_loop(coroutine: Coroutine[Any, Any, ReplayReport]) -> ReplayRep
     try:
         coroutine.send(None)
     except StopIteration as done:
-        return done.value
+        report: ReplayReport = done.value
+        return report
     coroutine.close()
     raise RuntimeError("the headless replay waited on something; SessionActions must not await")

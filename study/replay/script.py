@@ -146,7 +146,7 @@ def replay_script_from_dict(data: Any) -> ReplayScript:
 def _parse_steps(steps: Any, where: str) -> tuple[ReplayStep, ...]:
     if not isinstance(steps, list):
         raise ReplayScriptError(f"{where}: expected a list of steps, got {type(steps).__name__}")
-    parsed = []
+    parsed: list[ReplayStep] = []
     for number, step in enumerate(steps, start=1):
         at = f"{where} step {number}"
         if not isinstance(step, dict) or len(step) != 1 or next(iter(step)) not in STEP_KINDS:
