@@ -18,7 +18,9 @@ same whatever the back-end or the number of workers.
   it ends.
 - ``DaskEvaluator``: an existing ``dask.distributed`` scheduler
   (``tcp://HOST:8786``); one task per genome, gathered in submission order.
-  Its workers need this project installed (``pip install -e .``).
+  Its workers need this project installed (``pip install -e .``). A worker
+  lost mid-batch costs only its tasks in flight: the scheduler runs them
+  again on another worker, and the batch's results are the same.
 """
 
 from __future__ import annotations
@@ -70,7 +72,7 @@ def evaluate_genome(genome: Sequence[float] | np.ndarray, env: str, duration_s: 
     """Decode, measure the two features and simulate one genome (runs in a worker)."""
     from evorobogami.sim.design import design_from_genome
     from evorobogami.sim.morphology import build_morphology, features
-    from evorobogami.sim.simulate import simulate
+    from evorobogami.sim.simulation import simulate
 
     wall_start, cpu_start = time.perf_counter(), time.process_time()
     design = design_from_genome(np.asarray(genome, dtype=float))
@@ -152,7 +154,7 @@ class ProcessPoolEvaluator(_ClosingContext):
         self.schedule = schedule
         self.description = f"process pool of {workers} worker{'s' if workers > 1 else ''}"
         self._executor = start_worker_pool(
-            workers, preload=("evorobogami.sim.simulate", "evorobogami.evolution.evaluation")
+            workers, preload=("evorobogami.sim.simulation", "evorobogami.evolution.evaluation")
         )
 
     def evaluate(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
@@ -211,7 +213,12 @@ class DaskEvaluator(_ClosingContext):
             return []
         from distributed.scheduler import KilledWorker
 
-        futures = self._client.map(evaluate_genome, rows, env=env, duration_s=duration_s, pure=False)
+        # A worker lost mid-task (preempted, rebooted) is the scheduler's to handle: it gives the task to another
+        # worker (up to its ``allowed-failures``, 3 by default, before KilledWorker). ``retries`` also re-runs a
+        # task that raised on its worker (a lost connection, a full disk there); evaluations are deterministic,
+        # so a task run twice gives the same result and the archive stays the same.
+        futures = self._client.map(evaluate_genome, rows, env=env, duration_s=duration_s, pure=False,
+                                   retries=DASK_RETRIES)
         try:
             return list(self._client.gather(futures))
         except (KilledWorker, OSError) as exc:
@@ -223,6 +230,8 @@ class DaskEvaluator(_ClosingContext):
         if self._owns_client:
             self._client.close()
 
+
+DASK_RETRIES = 3
 
 # Far above any machine's cores; a process pool asked for more fails deep in the OS (a semaphore overflows).
 MAX_WORKERS = 4096

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from evorobogami.sim.design import Design
 
+MIN_GIF_FPS = 0.01
 OUTPUT_KINDS = {".png": "preview", ".gif": "walk animation", ".glb": "mesh", ".stl": "mesh"}
 
 
@@ -90,13 +91,16 @@ def run_render(args: argparse.Namespace) -> int:
 def _render_walk(args: argparse.Namespace, design: Design, out: Path) -> int:
     from evorobogami.render.animation import DEFAULT_FPS, DEFAULT_SPEEDUP, check_frame_count, save_animation
     from evorobogami.render.errors import RenderError
-    from evorobogami.sim.simulate import DURATION_S, simulate
+    from evorobogami.sim.simulation import DURATION_S, simulate
 
     duration = DURATION_S if args.duration is None else args.duration
     if not 0 < duration <= 600:
         raise RenderError(f"--duration must be in (0, 600] seconds, got {duration}")
     speedup = DEFAULT_SPEEDUP if args.speedup is None else args.speedup
     fps = DEFAULT_FPS if args.fps is None else args.fps
+    if fps < MIN_GIF_FPS:  # a GIF stores a frame's duration in 1/100 s in 16 bits: at most 655.35 s a frame
+        raise RenderError(f"--fps must be at least {MIN_GIF_FPS:g} (a GIF shows a frame for at most 655 s), "
+                          f"got {fps:g}")
     check_frame_count(duration, speedup, fps)  # before the simulation, and before any frame array is made
     result = simulate(design, args.env, duration_s=duration)
     save_animation(result, design, args.env, out, width=args.width, height=args.height, speedup=speedup, fps=fps)
