@@ -17,7 +17,7 @@ MIN_GIF_FPS = 0.01
 OUTPUT_KINDS = {".png": "preview", ".gif": "walk animation", ".glb": "mesh", ".stl": "mesh"}
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
     render = subparsers.add_parser(
