@@ -7,7 +7,8 @@ is a small one that finishes in minutes on a laptop. Keys::
     name = "default"
     designs = "synthetic-designs.json"   # a design dataset, relative to this file
     environments = ["ground", "sine", "valley"]
-    conditions = ["H0", "H5", {name = "H15", humans = 15, max_per_participant = 2}]
+    conditions = ["H0", "H5", {name = "H15", humans = 15, max_per_participant = 2},
+                  {name = "H30-expert", humans = 30, max_per_participant = 3, designs = "cohort.json"}]
     repeats = 2
     seed = 2022                # the campaign's seed; each run's seed derives from it
     iterations = 10
@@ -22,9 +23,16 @@ is a small one that finishes in minutes on a laptop. Keys::
     [variation]                # optional: crossover_probability, crossover_eta, ...
 
 A condition "H<N>" seeds N human designs with the paper's cap per participant.
+A condition table may name its own design dataset (``designs``, relative to
+the campaign file), for example one synthetic cohort per skill level; the
+others seed from the campaign's ``designs``.
 Runs go to ``OUT/ENV/CONDITION/rep-RR``; each run's seed is derived from
-(seed, environment, condition, repeat) alone, so adding a condition or an
-environment leaves the other runs' seeds unchanged. On restart, finished runs
+(seed, environment, condition name, repeat) alone (not from the dataset), so
+adding a condition or an environment leaves the other runs' seeds unchanged.
+``campaign.json`` in the runs folder keeps every condition that a campaign
+file has run there, in the order first run (campaigns sharing a folder, such
+as one adding conditions beside another's H0, with other repeats, leave each
+other's conditions listed); the analysis reads the runs themselves. On restart, finished runs
 are skipped and interrupted ones resume from their checkpoint.
 """
 
@@ -46,7 +54,7 @@ from evorobogami.evolution.evaluation import MAX_WORKERS, Evaluator, make_evalua
 from evorobogami.evolution.operators import VariationParams
 from evorobogami.evolution.run import MAX_DURATION_S, RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import CAMPAIGN_FILE, RunFolder
-from evorobogami.files import MIB, atomic_write_text, read_user_toml, refuse_links
+from evorobogami.files import MIB, atomic_write_text, read_user_json, read_user_toml, refuse_links
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
 MAX_CAMPAIGN_FILE_BYTES = MIB
@@ -63,6 +71,14 @@ class Condition:
     name: str
     humans: int
     max_per_participant: int | None = None
+    designs: str | None = None  # this condition's own design dataset (absolute); None: the campaign's
+
+    def to_dict(self) -> dict[str, Any]:
+        data: dict[str, Any] = {"name": self.name, "humans": self.humans,
+                                "max_per_participant": self.max_per_participant}
+        if self.designs is not None:  # only then, so a campaign.json without per-condition datasets is unchanged
+            data["designs"] = self.designs
+        return data
 
 
 @dataclass(frozen=True)
@@ -103,7 +119,7 @@ class CampaignConfig:
                         initial_population=self.initial_population,
                         humans=condition.humans,
                         max_per_participant=condition.max_per_participant,
-                        designs=self.designs if condition.humans else None,
+                        designs=(condition.designs or self.designs) if condition.humans else None,
                         exclude_synthetic=self.exclude_synthetic,
                         duration_s=self.duration_s,
                         condition=condition.name,
@@ -116,7 +132,7 @@ class CampaignConfig:
         return {
             "name": self.name,
             "environments": list(self.environments),
-            "conditions": [vars(c) for c in self.conditions],
+            "conditions": [c.to_dict() for c in self.conditions],
             "repeats": self.repeats,
             "seed": self.seed,
             "iterations": self.iterations,
@@ -146,13 +162,14 @@ def _whole(data: dict[str, Any], key: str, path: Path, minimum: int, default: in
 
 
 def _parse_condition(item: Any, path: Path) -> Condition:
+    """A condition entry; a table's ``designs`` is resolved against the campaign file's folder."""
     if isinstance(item, str):
         match = _CONDITION_NAME.fullmatch(item)
         if not match:
             raise _fail(path, "conditions", f"entry {item!r} is not of the form H<number> (e.g. H25) or a table")
         return Condition(name=item, humans=int(match.group(1)))
     if isinstance(item, dict):
-        unknown = sorted(set(item) - {"name", "humans", "max_per_participant"})
+        unknown = sorted(set(item) - {"name", "humans", "max_per_participant", "designs"})
         if unknown:
             raise _fail(path, "conditions", f"entry has an unknown key '{unknown[0]}'")
         humans = _whole(item, "humans", path, 0)
@@ -162,7 +179,14 @@ def _parse_condition(item: Any, path: Path) -> Condition:
         cap = item.get("max_per_participant")
         if cap is not None:
             cap = _whole(item, "max_per_participant", path, 1)
-        return Condition(name=name, humans=humans, max_per_participant=cap)
+        designs = item.get("designs")
+        if designs is not None:
+            if not isinstance(designs, str) or not designs:
+                raise _fail(path, "conditions", f"entry {name!r}: 'designs' must be a path")
+            if not humans:
+                raise _fail(path, "conditions", f"entry {name!r} names 'designs' but seeds no human designs")
+            designs = str((path.parent / designs).resolve())
+        return Condition(name=name, humans=humans, max_per_participant=cap, designs=designs)
     raise _fail(path, "conditions", f"entry {item!r} must be a string such as \"H5\" or a table")
 
 
@@ -192,8 +216,8 @@ def load_campaign(path: str | Path) -> CampaignConfig:
         if not isinstance(designs, str):
             raise _fail(path, "designs", "must be a path")
         designs = str((path.parent / designs).resolve())
-    if any(c.humans for c in conditions) and designs is None:
-        raise _fail(path, "designs", "is needed by the conditions with human designs")
+    if any(c.humans and c.designs is None for c in conditions) and designs is None:
+        raise _fail(path, "designs", "is needed by the conditions with human designs (or a condition's own)")
     duration = data.get("duration_s", 30.0)
     if isinstance(duration, bool) or not isinstance(duration, int | float) or not 0 < duration <= MAX_DURATION_S:
         raise _fail(path, "duration_s", f"must be in (0, {MAX_DURATION_S:g}] seconds, got {duration!r}")
@@ -253,6 +277,34 @@ def load_campaign(path: str | Path) -> CampaignConfig:
     return config
 
 
+def campaign_record(config: CampaignConfig, out_dir: Path) -> dict[str, Any]:
+    """What ``campaign.json`` holds: this campaign's settings, its conditions after those of earlier campaigns
+    in the same folder that it does not name (so their order survives), and ``campaigns``, each campaign's
+    name with its conditions and repeats."""
+    record = config.to_dict()
+    previous: dict[str, Any] = {}
+    if (out_dir / CAMPAIGN_FILE).exists():
+        try:
+            previous = read_user_json(out_dir / CAMPAIGN_FILE, what="campaign file", max_bytes=MIB,
+                                      error=EvolutionError, root=out_dir)
+        except EvolutionError:
+            previous = {}  # a damaged campaign.json is replaced; it holds nothing the runs do not
+    if not isinstance(previous, dict):
+        previous = {}
+    ours = {c.name for c in config.conditions}
+    earlier = [c for c in previous.get("conditions", []) if isinstance(c, dict) and c.get("name") not in ours]
+    if earlier:
+        record["conditions"] = earlier + record["conditions"]
+    campaigns = [c for c in previous.get("campaigns", []) if isinstance(c, dict) and c.get("name") != config.name]
+    if not campaigns and previous.get("name") not in (None, config.name):
+        campaigns = [{"name": previous["name"], "conditions": [c.get("name") for c in previous.get("conditions", [])
+                                                              if isinstance(c, dict)],
+                      "repeats": previous.get("repeats")}]
+    this = {"name": config.name, "conditions": [c.name for c in config.conditions], "repeats": config.repeats}
+    record["campaigns"] = [*campaigns, this]
+    return record
+
+
 def _make_runs_folder(out_dir: Path) -> None:
     if out_dir.exists() and not out_dir.is_dir():
         raise EvolutionError(f"runs folder {out_dir} is a file, not a folder")
@@ -289,8 +341,8 @@ def run_campaign(
 
     out_dir = Path(out_dir)
     _make_runs_folder(out_dir)
-    atomic_write_text(out_dir / CAMPAIGN_FILE, json.dumps(config.to_dict(), indent=1) + "\n", root=out_dir,
-                      what="the campaign file", error=EvolutionError)
+    atomic_write_text(out_dir / CAMPAIGN_FILE, json.dumps(campaign_record(config, out_dir), indent=1) + "\n",
+                      root=out_dir, what="the campaign file", error=EvolutionError)
     planned = config.runs(out_dir)
     for _run, path in planned:  # a link on the way to a run (ENV/CONDITION/rep-RR) would put it elsewhere
         refuse_links(path, root=out_dir, what="a run folder", error=RunDirectoryError)

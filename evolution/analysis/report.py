@@ -49,7 +49,14 @@ from evorobogami.evolution.analysis.measures import (
 )
 from evorobogami.evolution.analysis.runs import RunRecord, RunSet, load_runs
 from evorobogami.evolution.analysis.seeding_effect import MilestoneEffect, effect_table, seeding_section
-from evorobogami.evolution.analysis.stats import compare, difference_cell, matrix_markdown, symbol_cell
+from evorobogami.evolution.analysis.skill_sweep import skill_sweep_section
+from evorobogami.evolution.analysis.stats import (
+    compare,
+    comparison_table,
+    difference_cell,
+    matrix_markdown,
+    symbol_cell,
+)
 from evorobogami.evolution.analysis.tables import markdown_table, number_cell, write_csv, write_text
 from evorobogami.evolution.archive import QD_SCORE_OFFSET_M
 from evorobogami.evolution.errors import AnalysisError
@@ -119,6 +126,7 @@ class _EnvironmentSection:
         self._milestones()
         self._paper(figures)
         self._seeding()
+        self.lines += skill_sweep_section(self.env, self.groups, self.out, self.report.files)  # skill_sweep.py
         self._tests(values)
         self._maps(values, figures)
         self._best_elites(gifs)
@@ -226,7 +234,8 @@ class _EnvironmentSection:
             comparisons = compare(values[measure], self.conditions)
             fitness_rows += [{"test": label, "measure": title, **asdict(c)} for c in comparisons]
             blocks.append(f"**{label}** ({title} of the final archive)\n\n"
-                          + matrix_markdown(comparisons, self.conditions, label, symbol_cell))
+                          + matrix_markdown(comparisons, self.conditions, label, symbol_cell)
+                          + "\n\n" + comparison_table(comparisons, "m"))
         write_csv(self.out / "tables" / f"{self.env}-mannwhitney-fitness.csv", fitness_rows, self.report.files)
         coverage_rows = []
         for level in (0.5, 0.9):
@@ -234,12 +243,15 @@ class _EnvironmentSection:
             comparisons = compare(iterations, self.conditions)
             coverage_rows += [{"coverage": f"{round(level * 100)}%", **asdict(c)} for c in comparisons]
             blocks.append(f"**{round(level * 100)}% coverage** (iterations, column minus row)\n\n"
-                          + matrix_markdown(comparisons, self.conditions, f"{round(level * 100)}%", difference_cell))
+                          + matrix_markdown(comparisons, self.conditions, f"{round(level * 100)}%", difference_cell)
+                          + "\n\n" + comparison_table(comparisons, "iterations", digits=1))
         write_csv(self.out / "tables" / f"{self.env}-mannwhitney-coverage.csv", coverage_rows, self.report.files)
         self.lines += [
             "### Pairwise Mann-Whitney U tests", "",
             '"+": the column\'s mean is larger than the row\'s, "-": smaller, "~": within 0.5% of the smaller; '
-            "**bold**: significant (two-sided Mann-Whitney U, p < 0.05). p-values in the CSV tables.", "",
+            "**bold**: significant (two-sided Mann-Whitney U, p < 0.05). Below each matrix, every pair with its "
+            "difference (column minus row), the difference's 95% bootstrap interval, Cliff's delta and p (also in the "
+            "CSV tables).", "",
             *[line for block in blocks for line in (block, "")],
         ]
 

@@ -5,8 +5,9 @@ population do to the search? Its answer is a delay in coverage that grows with
 the number of human seeds and with the terrain's difficulty. For every
 condition with human seeds and every coverage milestone (30-90% of the map),
 this module compares the iterations at which its runs reached the milestone
-with H0's: the mean difference, a two-sided Mann-Whitney U test
-(``analysis.stats.compare``) over the runs that reached it, and the direction
+with H0's: the mean difference with its 95% bootstrap interval, Cliff's delta
+and a two-sided Mann-Whitney U test (``analysis.stats.compare``) over the runs
+that reached it, and the direction
 in words beside the direction of the paper's means ("H30 reaches 50% later
 than H0 in the Sine, as in the paper"). A milestone that some runs did not
 reach within the run's length is reported with how many did, never filled in.
@@ -65,6 +66,9 @@ class MilestoneEffect:
     paper_condition: float | None
     paper_symbol: str | None
     agrees_with_paper: bool | None  # None: the paper has no such figure, or the direction is n/a
+    cliffs_delta: float = math.nan  # of the condition's iterations against H0's (+1: every run later)
+    ci_low: float = math.nan  # 95% bootstrap interval of ``difference``
+    ci_high: float = math.nan
 
     @property
     def level_text(self) -> str:
@@ -79,7 +83,11 @@ class MilestoneEffect:
         else:
             text = f"{self.condition} reaches {self.level_text} {_WORDS[self.symbol]} {BASELINE} {where}"
             tested = f"p = {self.p_value:.2f}" if math.isfinite(self.p_value) else "too few runs for a test"
-            text += f" ({self.difference:+.1f} iterations, {tested})"
+            extent = ""
+            if math.isfinite(self.ci_low):
+                extent = (f", 95% bootstrap interval [{self.ci_low:+.1f}, {self.ci_high:+.1f}], "
+                          f"Cliff's delta {self.cliffs_delta:+.2f}")
+            text += f" ({self.difference:+.1f} iterations, {tested}{extent})"
         unreached = []
         for name, reached, runs in ((self.condition, self.condition_reached, self.condition_runs),
                                     (BASELINE, self.baseline_reached, self.baseline_runs)):
@@ -111,6 +119,12 @@ class EarlyFitness:
     best_fitness_std: float
     p_mean_vs_baseline: float  # Mann-Whitney U of the runs' mean fitness against H0's; NaN for H0 itself
     p_best_vs_baseline: float
+    delta_mean_vs_baseline: float = math.nan  # Cliff's delta against H0's runs
+    delta_best_vs_baseline: float = math.nan
+    ci_mean_low: float = math.nan  # 95% bootstrap interval of the mean fitness minus H0's
+    ci_mean_high: float = math.nan
+    ci_best_low: float = math.nan  # ... and of the best fitness minus H0's
+    ci_best_high: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -134,7 +148,7 @@ class SeedProfile:
     seeds_better_than_random_best: int  # seeds fitter than the best random design
 
 
-def _tested(comparison: Comparison) -> Comparison:
+def tested_comparison(comparison: Comparison) -> Comparison:
     """No p-value from one run against one (a rank test of two numbers always gives p = 1: it says nothing)."""
     if min(comparison.row_n, comparison.column_n) >= MIN_RUNS_FOR_A_TEST:
         return comparison
@@ -155,7 +169,7 @@ def milestone_effects(
             continue
         for level in levels:
             iterations = {name: [m[level] for m in reached[name]] for name in (BASELINE, condition)}
-            comparison = _tested(compare(iterations, [BASELINE, condition])[0])
+            comparison = tested_comparison(compare(iterations, [BASELINE, condition])[0])
             paper_baseline = paper.milestone("coverage", env, BASELINE, level)
             paper_condition = paper.milestone("coverage", env, condition, level)
             paper_symbol = agrees = None
@@ -171,6 +185,7 @@ def milestone_effects(
                 difference=comparison.difference, symbol=comparison.symbol, p_value=comparison.p_value,
                 significant=comparison.significant, paper_baseline=paper_baseline,
                 paper_condition=paper_condition, paper_symbol=paper_symbol, agrees_with_paper=agrees,
+                cliffs_delta=comparison.cliffs_delta, ci_low=comparison.ci_low, ci_high=comparison.ci_high,
             ))
     return effects
 
@@ -189,12 +204,15 @@ def early_fitness(env: str, groups: Mapping[str, Sequence[RunRecord]]) -> list[E
         values = {column: {c: [float(r.metrics[column][iteration]) for r in records] for c, records in groups.items()}
                   for column in ("mean_fitness", "best_fitness")}
         for condition, records in groups.items():
-            p_values = []
+            tests: list[Comparison | None] = []
             for column in ("mean_fitness", "best_fitness"):
                 if condition == BASELINE or BASELINE not in groups:
-                    p_values.append(math.nan)
+                    tests.append(None)
                 else:
-                    p_values.append(_tested(compare(values[column], [BASELINE, condition])[0]).p_value)
+                    tests.append(tested_comparison(compare(values[column], [BASELINE, condition])[0]))
+            p_values = [t.p_value if t else math.nan for t in tests]
+            deltas = [t.cliffs_delta if t else math.nan for t in tests]
+            intervals = [(t.ci_low, t.ci_high) if t else (math.nan, math.nan) for t in tests]
             mean, best = values["mean_fitness"][condition], values["best_fitness"][condition]
             rows.append(EarlyFitness(
                 env=env, condition=condition, iteration=iteration, runs=len(records),
@@ -202,6 +220,9 @@ def early_fitness(env: str, groups: Mapping[str, Sequence[RunRecord]]) -> list[E
                 mean_fitness=float(np.mean(mean)), mean_fitness_std=float(np.std(mean)),
                 best_fitness=float(np.mean(best)), best_fitness_std=float(np.std(best)),
                 p_mean_vs_baseline=p_values[0], p_best_vs_baseline=p_values[1],
+                delta_mean_vs_baseline=deltas[0], delta_best_vs_baseline=deltas[1],
+                ci_mean_low=intervals[0][0], ci_mean_high=intervals[0][1],
+                ci_best_low=intervals[1][0], ci_best_high=intervals[1][1],
             ))
     return rows
 
@@ -278,8 +299,8 @@ def _with_runs(value: float, reached: int, runs: int) -> str:
 
 def effect_table(effects: Sequence[MilestoneEffect], *, with_env: bool = False) -> str:
     """The effects as one Markdown table (``with_env``: a first column naming the environment)."""
-    header = ["coverage", "condition", f"{BASELINE} (measured)", "condition (measured)", "difference", "p",
-              f"paper {BASELINE} / condition", "direction"]
+    header = ["coverage", "condition", f"{BASELINE} (measured)", "condition (measured)", "difference",
+              "95% bootstrap interval", "Cliff's delta", "p", f"paper {BASELINE} / condition", "direction"]
     rows = []
     for e in effects:
         paper = ("n/a" if e.paper_baseline is None or e.paper_condition is None
@@ -291,13 +312,25 @@ def effect_table(effects: Sequence[MilestoneEffect], *, with_env: bool = False) 
         rows.append(([e.env] if with_env else []) + [
             e.level_text, e.condition, _with_runs(e.baseline_mean, e.baseline_reached, e.baseline_runs),
             _with_runs(e.condition_mean, e.condition_reached, e.condition_runs),
-            f"**{difference}**" if e.significant else difference, number_cell(e.p_value, 2), paper, verdict,
+            f"**{difference}**" if e.significant else difference, _interval(e.ci_low, e.ci_high, 1),
+            number_cell(e.cliffs_delta, 2), number_cell(e.p_value, 2), paper, verdict,
         ])
     return markdown_table((["environment"] if with_env else []) + header, rows)
 
 
+def _interval(low: float, high: float, digits: int) -> str:
+    return f"[{low:+.{digits}f}, {high:+.{digits}f}]" if math.isfinite(low) and math.isfinite(high) else "n/a"
+
+
+def _against_baseline(p_value: float, delta: float, interval: tuple[float, float]) -> str:
+    """p, Cliff's delta and the interval of the difference from H0 in one cell ("-" for H0 itself)."""
+    if not math.isfinite(delta):
+        return "-"
+    return f"{number_cell(p_value, 2)}; {delta:+.2f}; {_interval(*interval, 3)}"
+
+
 def _seed_statement(profile: SeedProfile, paper: PaperFigures) -> str:
-    kind = ("SYNTHETIC participants (seeded hill climbers, study/synthetic.py), not people"
+    kind = ("SYNTHETIC participants (scripted designers, study/synthetic.py), not people"
             if profile.synthetic_seeds == profile.distinct_genomes
             else f"{profile.synthetic_seeds} of them synthetic" if profile.synthetic_seeds else "participants")
     human_mean = paper.table3_value(profile.env, "mean", "human")
@@ -344,20 +377,25 @@ def seeding_section(
         f"Each seeded condition against {BASELINE}: the mean iteration at which its runs first reached each "
         "coverage, over the runs that reached it (n: runs; k/n reached: only k of n did within the run's length), "
         "the difference "
-        f"(condition minus {BASELINE}; later = a delay), a two-sided Mann-Whitney U test over the runs that reached "
+        f"(condition minus {BASELINE}; later = a delay) with its 95% bootstrap interval (seeded; percentile, each "
+        "side resampled on its own), Cliff's delta (+1: every run of the condition later than every "
+        f"{BASELINE} run), a two-sided Mann-Whitney U test over the runs that reached "
         "it (**bold**: p < 0.05), and the paper's means (10 runs of 2000 iterations) with the direction of its "
         f"effect. Here {floors}: a direction is a tendency, not a finding, unless the test says otherwise.", "",
         effect_table(effects), "",
         *[f"- {e.sentence()}." for e in effects if e.level in (0.3, 0.5, 0.7)], "",
         "Early fitness: the archive's coverage and its mean and best fitness (m) after the initial population "
-        f"(iteration 0) and a quarter of the way in; mean ± std over runs; p: Mann-Whitney U against {BASELINE}.", "",
+        f"(iteration 0) and a quarter of the way in; mean ± std over runs; against {BASELINE}: the Mann-Whitney U "
+        f"p; Cliff's delta; the 95% bootstrap interval of the difference from {BASELINE}'s mean (m).", "",
         markdown_table(
-            ["iteration", "condition", "runs", "coverage", "mean fitness (m)", f"p vs {BASELINE}", "best fitness (m)",
-             f"p vs {BASELINE}"],
+            ["iteration", "condition", "runs", "coverage", "mean fitness (m)", f"vs {BASELINE}: p; delta; interval",
+             "best fitness (m)", f"vs {BASELINE}: p; delta; interval"],
             [[str(r.iteration), r.condition, str(r.runs), f"{100 * r.coverage:.1f}%",
-              f"{r.mean_fitness:.3f} ± {r.mean_fitness_std:.3f}", number_cell(r.p_mean_vs_baseline, 2),
+              f"{r.mean_fitness:.3f} ± {r.mean_fitness_std:.3f}",
+              _against_baseline(r.p_mean_vs_baseline, r.delta_mean_vs_baseline, (r.ci_mean_low, r.ci_mean_high)),
               f"{r.best_fitness:.3f} ± {r.best_fitness_std:.3f}",
-              number_cell(r.p_best_vs_baseline, 2)] for r in early]), "",
+              _against_baseline(r.p_best_vs_baseline, r.delta_best_vs_baseline, (r.ci_best_low, r.ci_best_high))]
+             for r in early]), "",
     ]
     if profiles:
         lines += ["**What the seeds are.** " + " ".join(_seed_statement(p, paper) for p in profiles), "",

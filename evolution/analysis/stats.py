@@ -7,6 +7,17 @@ two (in absolute value); a two-sided Mann-Whitney U test
 (``scipy.stats.mannwhitneyu``) at p < 0.05 marks the difference significant
 (bold in the Markdown tables, ``significant`` in the CSV). For the coverage
 milestones the cell is the difference in mean iterations, column minus row.
+
+Every comparison also carries an effect size and an interval, which a p-value
+at a handful of runs cannot replace: Cliff's delta (``cliffs_delta``: the
+share of (column, row) pairs of runs where the column's value is larger,
+minus the share where it is smaller; -1 to 1, the rank-biserial correlation
+of the same U test) and a 95% bootstrap interval of the difference in means
+(``scipy.stats.bootstrap``, percentile method, 9,999 resamples of each side
+separately, seeded with ``BOOTSTRAP_SEED`` so a report is the same each time
+it is made). With 2 runs a side the interval is the range of the few possible
+resampled differences: read it as the spread of the runs, not as a
+confidence statement; with 5-10 a side it is the usual percentile interval.
 """
 
 from __future__ import annotations
@@ -16,12 +27,15 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import mannwhitneyu
+from scipy.stats import bootstrap, mannwhitneyu
 
 from evorobogami.evolution.analysis.tables import markdown_table
 
 ALPHA = 0.05
 SAME_TOLERANCE = 0.005
+CONFIDENCE = 0.95
+BOOTSTRAP_RESAMPLES = 9999
+BOOTSTRAP_SEED = 2022
 
 
 @dataclass(frozen=True)
@@ -36,6 +50,42 @@ class Comparison:
     significant: bool
     row_n: int
     column_n: int
+    cliffs_delta: float = math.nan  # P(column > row) - P(column < row) over pairs of runs; NaN without values
+    ci_low: float = math.nan  # 95% bootstrap interval of ``difference``; NaN with fewer than 2 values a side
+    ci_high: float = math.nan
+
+    def interval_text(self, digits: int = 1) -> str:
+        """``[low, high]`` of the difference, or "n/a"."""
+        if not (math.isfinite(self.ci_low) and math.isfinite(self.ci_high)):
+            return "n/a"
+        return f"[{self.ci_low:+.{digits}f}, {self.ci_high:+.{digits}f}]"
+
+
+def cliffs_delta(column: Sequence[float], row: Sequence[float]) -> float:
+    """Cliff's delta of ``column`` against ``row``: (#pairs column > row - #pairs column < row) / all pairs."""
+    a, b = np.asarray(row, dtype=float), np.asarray(column, dtype=float)
+    if not (a.size and b.size):
+        return math.nan
+    signs = np.sign(b[:, None] - a[None, :])
+    return float(signs.mean())
+
+
+def _mean_difference(column: np.ndarray, row: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.mean(column, axis=axis) - np.mean(row, axis=axis)
+
+
+def difference_interval(column: Sequence[float], row: Sequence[float], confidence: float = CONFIDENCE,
+                        seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
+    """A percentile bootstrap interval of mean(column) - mean(row), each side resampled on its own (seeded)."""
+    a, b = np.asarray(row, dtype=float), np.asarray(column, dtype=float)
+    if a.size < 2 or b.size < 2:
+        return math.nan, math.nan
+    if np.ptp(a) == 0 and np.ptp(b) == 0:  # nothing to resample: the difference is what it is
+        value = float(b.mean() - a.mean())
+        return value, value
+    result = bootstrap((b, a), _mean_difference, n_resamples=BOOTSTRAP_RESAMPLES, confidence_level=confidence,
+                       method="percentile", vectorized=True, paired=False, rng=np.random.default_rng(seed))
+    return float(result.confidence_interval.low), float(result.confidence_interval.high)
 
 
 def direction(row_mean: float, column_mean: float, tolerance: float = SAME_TOLERANCE) -> str:
@@ -59,12 +109,14 @@ def compare(values: dict[str, Sequence[float]], conditions: Sequence[str], alpha
             p_value = math.nan
             if a.size and b.size:
                 p_value = float(mannwhitneyu(b, a, alternative="two-sided").pvalue)
+            low, high = difference_interval(b, a)
             results.append(
                 Comparison(
                     row=row, column=column, row_mean=row_mean, column_mean=column_mean,
                     difference=column_mean - row_mean, symbol=direction(row_mean, column_mean),
                     p_value=p_value, significant=bool(math.isfinite(p_value) and p_value < alpha),
-                    row_n=int(a.size), column_n=int(b.size),
+                    row_n=int(a.size), column_n=int(b.size), cliffs_delta=cliffs_delta(b, a),
+                    ci_low=low, ci_high=high,
                 )
             )
     return results
@@ -91,3 +143,18 @@ def matrix_markdown(
     body = [[row, *[cell(lookup[(row, column)]) if (row, column) in lookup else "" for column in columns]]
             for row in rows]
     return markdown_table([corner, *columns], body)
+
+
+def comparison_table(comparisons: Sequence[Comparison], what: str, digits: int = 3) -> str:
+    """Every comparison on one line: the means, the difference with its bootstrap interval, Cliff's delta, p."""
+    rows = []
+    for c in comparisons:
+        if not (c.row_n and c.column_n):
+            continue
+        difference = f"{c.difference:+.{digits}f}"
+        rows.append([c.row, c.column, f"{c.row_mean:.{digits}f} (n={c.row_n})",
+                     f"{c.column_mean:.{digits}f} (n={c.column_n})",
+                     f"**{difference}**" if c.significant else difference, c.interval_text(digits),
+                     f"{c.cliffs_delta:+.2f}", "n/a" if not math.isfinite(c.p_value) else f"{c.p_value:.3f}"])
+    return markdown_table(["row", "column", "row mean", "column mean", f"difference ({what})",
+                           f"{round(CONFIDENCE * 100)}% bootstrap interval", "Cliff's delta", "p"], rows)

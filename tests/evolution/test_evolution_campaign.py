@@ -133,3 +133,101 @@ def test_the_seeding_conditions_campaign_reuses_the_replications_h0_runs_and_can
             assert len(chosen) == condition.humans
             assert max(sum(d.participant == p for d in chosen) for p in {d.participant for d in chosen}) <= (
                 condition.max_per_participant)
+
+
+SWEEP = """
+name = "sweep"
+environments = ["ground"]
+conditions = [{name = "H2-other", humans = 2, designs = "other.json"}]
+repeats = 1
+seed = 7
+iterations = 2
+batch_size = 4
+initial_population = 6
+duration_s = 0.5
+workers = 1
+"""
+
+
+def test_a_condition_seeds_from_its_own_dataset_and_keeps_its_seed(tmp_path: Path, write_dataset, write_config):
+    write_dataset(tmp_path / "designs.json")
+    write_dataset(tmp_path / "other.json", participants=4)
+    both = TINY.replace('{name = "H2", humans = 2}', '{name = "H2", humans = 2}, '
+                        '{name = "H2-other", humans = 2, designs = "other.json"}')
+    config = load_campaign(write_config(tmp_path, both))
+    runs = {run.condition: run for run, _ in config.runs(tmp_path)}
+    assert runs["H2"].designs == str((tmp_path / "designs.json").resolve())
+    assert runs["H2-other"].designs == str((tmp_path / "other.json").resolve())
+    assert runs["H0"].designs is None
+    # the seed is (seed, environment, condition name, repeat) alone: naming a dataset does not change it
+    assert config.run_seed("ground", "H2-other", 1) == load_campaign(write_config(tmp_path, TINY)).run_seed(
+        "ground", "H2-other", 1)
+    alone = load_campaign(write_config(tmp_path, SWEEP))  # no campaign-wide dataset needed
+    assert alone.designs is None and alone.conditions[0].designs == str((tmp_path / "other.json").resolve())
+    out = tmp_path / "runs"
+    run_campaign(alone, out, evaluator=SerialEvaluator(), progress=False)
+    seeds = json.loads((out / "ground/H2-other/rep-01/seeds.json").read_text())
+    humans = [p for p in seeds["population"] if p["origin"] == "human"]
+    assert len(humans) == 2 and {p["participant"] for p in humans} <= {f"P{i:02d}" for i in range(4)}
+
+
+@pytest.mark.parametrize(
+    ("entry", "message"),
+    [
+        ('{name = "H2", humans = 2, designs = 3}', "'designs' must be a path"),
+        ('{name = "H0x", humans = 0, designs = "designs.json"}', "seeds no human designs"),
+    ],
+)
+def test_bad_condition_datasets_name_the_condition(tmp_path: Path, entry, message, write_dataset, write_config):
+    write_dataset(tmp_path / "designs.json")
+    path = write_config(tmp_path, TINY.replace('{name = "H2", humans = 2}', entry))
+    with pytest.raises(CampaignConfigError, match=message):
+        load_campaign(path)
+
+
+def test_campaigns_sharing_a_folder_with_other_repeats_keep_each_others_conditions(tmp_path: Path, write_dataset,
+                                                                                  write_config):
+    from evorobogami.evolution.analysis.runs import load_runs
+
+    write_dataset(tmp_path / "designs.json")
+    write_dataset(tmp_path / "other.json", participants=4)
+    out = tmp_path / "runs"
+    first = load_campaign(write_config(tmp_path, TINY))  # H0 and H2, 2 repeats
+    run_campaign(first, out, evaluator=SerialEvaluator(), progress=False)
+    second = load_campaign(write_config(tmp_path, SWEEP))  # H2-other, 1 repeat, the same folder
+    summary = run_campaign(second, out, evaluator=SerialEvaluator(), progress=False)
+    assert (summary.started, summary.skipped) == (1, 0)
+    record = json.loads((out / "campaign.json").read_text())
+    assert [c["name"] for c in record["conditions"]] == ["H0", "H2", "H2-other"]
+    assert record["campaigns"] == [{"name": "tiny", "conditions": ["H0", "H2"], "repeats": 2},
+                                   {"name": "sweep", "conditions": ["H2-other"], "repeats": 1}]
+    runset = load_runs(out)
+    assert runset.condition_order == ["H0", "H2", "H2-other"]
+    assert {c: len(r) for c, r in runset.by_condition("ground").items()} == {"H0": 2, "H2": 2, "H2-other": 1}
+    run_campaign(first, out, evaluator=SerialEvaluator(), progress=False)  # the first again: nothing forgotten
+    record = json.loads((out / "campaign.json").read_text())
+    assert [c["name"] for c in record["conditions"]] == ["H2-other", "H0", "H2"]
+    assert [c["name"] for c in record["campaigns"]] == ["sweep", "tiny"]
+
+
+def test_the_skill_sweep_shares_the_seeding_power_settings_and_every_cohort_seeds_h30():
+    from evorobogami.evolution.seeding import load_designs, select_humans
+
+    sweep = load_campaign(REPO / "data/experiments/skill-sweep.toml")
+    power = load_campaign(REPO / "data/experiments/seeding-power.toml")
+    assert (sweep.seed, sweep.environments, sweep.iterations, sweep.batch_size, sweep.initial_population,
+            sweep.duration_s, sweep.out) == (power.seed, power.environments, power.iterations, power.batch_size,
+                                             power.initial_population, power.duration_s, power.out)
+    assert sweep.repeats == 5 and "H0" not in [c.name for c in sweep.conditions]  # H0 is seeding-power's
+    assert [c.name for c in sweep.conditions] == ["H30-novice", "H30-intermediate", "H30-expert"]
+    seeds = set()
+    for condition in sweep.conditions:
+        assert (condition.humans, condition.max_per_participant) == (30, 3)
+        dataset = json.loads(Path(condition.designs).read_text())
+        records = [r for env in dataset["environments"].values() for r in env]
+        assert records and all(r["synthetic"] for r in records)  # every cohort is labelled synthetic
+        assert len({r["participant"] for r in records}) == 13
+        chosen = select_humans(load_designs(condition.designs), "sine", 30, 3)
+        assert len(chosen) == 30
+        seeds |= {sweep.run_seed("sine", condition.name, r) for r in range(1, 6)}
+    assert len(seeds) == 15
