@@ -83,11 +83,10 @@ class MilestoneEffect:
         else:
             text = f"{self.condition} reaches {self.level_text} {_WORDS[self.symbol]} {BASELINE} {where}"
             tested = f"p = {self.p_value:.2f}" if math.isfinite(self.p_value) else "too few runs for a test"
-            extent = ""
+            text += f" ({self.difference:+.1f} iterations, {tested})"
             if math.isfinite(self.ci_low):
-                extent = (f", 95% bootstrap interval [{self.ci_low:+.1f}, {self.ci_high:+.1f}], "
-                          f"Cliff's delta {self.cliffs_delta:+.2f}")
-            text += f" ({self.difference:+.1f} iterations, {tested}{extent})"
+                text += (f" with a 95% bootstrap interval of [{self.ci_low:+.1f}, {self.ci_high:+.1f}] and Cliff's "
+                         f"delta {self.cliffs_delta:+.2f}")
         unreached = []
         for name, reached, runs in ((self.condition, self.condition_reached, self.condition_runs),
                                     (BASELINE, self.baseline_reached, self.baseline_runs)):

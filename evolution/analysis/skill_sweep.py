@@ -119,7 +119,8 @@ def skill_points(env: str, groups: Mapping[str, Sequence[RunRecord]]) -> list[Sk
 
 def _cell(point: SkillPoint, digits: int) -> str:
     if not (point.condition_reached and point.baseline_reached):
-        return f"not reached ({point.condition_reached}/{point.runs})"
+        return (f"no comparison: reached by {point.condition_reached}/{point.runs} runs, {BASELINE} "
+                f"{point.baseline_reached}/{point.baseline_runs}")
     interval = ("" if not math.isfinite(point.ci_low)
                 else f" [{point.ci_low:+.{digits}f}, {point.ci_high:+.{digits}f}]")
     partial = "" if point.condition_reached == point.runs else f" ({point.condition_reached}/{point.runs} reached)"
@@ -155,6 +156,8 @@ def plot_sweep(points: Sequence[SkillPoint], env: str, path: Path) -> None:
     for axis, group, title in zip(axes, panels, titles, strict=True):
         for k, measure in enumerate(group):
             mine = [p for p in points if p.measure == measure and p.condition_reached and p.baseline_reached]
+            if has_fitness:  # a line from the weakest seeds to the fittest
+                mine.sort(key=lambda p: p.seed_mean_fitness)
             if not mine:
                 continue
             x = np.array([p.seed_mean_fitness if has_fitness else fallback[p.condition] for p in mine])
@@ -166,6 +169,9 @@ def plot_sweep(points: Sequence[SkillPoint], env: str, path: Path) -> None:
             for xi, yi, p in zip(x, y, mine, strict=True):
                 if k == 0:
                     axis.annotate(p.condition, (xi, yi), textcoords="offset points", xytext=(5, 5), fontsize=8)
+        if not axis.lines:
+            axis.text(0.5, 0.5, f"no value for both {BASELINE} and a condition", ha="center", va="center",
+                      transform=axis.transAxes)
         axis.axhline(0.0, color="grey", linewidth=0.8)
         axis.set_title(f"{title}, minus {BASELINE}")
         axis.set_xlabel("seeds' mean fitness (m)" if has_fitness else "condition (weakest skill first)")
