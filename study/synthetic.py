@@ -35,8 +35,12 @@ saved fitness can go down. A cohort (``--cohort N``) of such participants is
 climbed, replayed headless through the study protocol into a fresh data
 folder and exported as one design dataset::
 
-    .venv/bin/python -m evorobogami.study.synthetic --skill expert --cohort 13 --seed 1 \
-        --out data/replays --dataset data/experiments/synthetic-skill-expert.json
+    .venv/bin/python -m evorobogami.study.synthetic --skill expert --cohort 13 --seed 1 --workers 2 \
+        --out data/replays/synthetic-skill --dataset data/experiments/synthetic-skill-expert.json
+
+A saved script of the same skill, seed and duration is reused for the
+environments it has, so ``--environments sine`` first and all three later
+makes the same cohort as one call (docs/replication.md, "The designers' skill").
 """
 
 from __future__ import annotations
