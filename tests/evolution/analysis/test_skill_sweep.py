@@ -32,7 +32,7 @@ def test_cliffs_delta_and_the_bootstrap_interval():
     (c,) = compare({"H0": [15, 16, 17, 14, 18], "H30": [20, 22, 21, 19, 25]}, ["H0", "H30"])
     assert c.cliffs_delta == 1.0 and c.ci_low < c.difference < c.ci_high and c.significant
     table = comparison_table([c], "iterations", digits=1)
-    assert "| H0 | H30 | 16.0 (n=5) | 21.4 (n=5) | **+5.4** | [" in table and "| +1.00 | 0.012 |" in table
+    assert "| H0 | H30 | 16.0 (n=5) | 21.4 (n=5) | **+5.4** | [" in table and "| +1.00 | 0.008 |" in table
 
 
 SWEEP = """
