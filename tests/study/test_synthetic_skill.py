@@ -90,8 +90,12 @@ def test_the_committed_cohorts_are_labelled_synthetic_and_match_their_scripts():
         participants = sorted({r["participant"] for r in sine})
         assert participants == [f"synthetic-{name}-{n:02d}" for n in range(1, 14)]
         assert all(r["synthetic"] for env in dataset["environments"].values() for r in env)
+        assert {env: len(records) for env, records in dataset["environments"].items()} == {
+            "ground": 143, "sine": 143, "valley": 143}  # 13 x 11, every design new
         for participant in participants[:2]:
             script = load_replay_script(root / "replays" / "synthetic-skill" / f"{participant}.json")
             assert f"skill '{name}'" in script.description and script.synthetic
-            mine = [r["fitness"] for r in sine if r["participant"] == participant]
-            assert mine == pytest.approx(list(script.expected_fitness["sine"]))
+            for env, records in dataset["environments"].items():
+                assert script.simulations(env) == 11
+                mine = [r["fitness"] for r in records if r["participant"] == participant]
+                assert mine == pytest.approx(list(script.expected_fitness[env]))
