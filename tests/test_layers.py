@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 from installed_shape import installed_shape, pyproject
 
+
 def _lint_imports(top: Path) -> subprocess.CompletedProcess[str]:
     # The installed shape must be what Python finds as "evorobogami", before the editable install's finder.
     env = {**os.environ, "PYTHONPATH": str(top), "PYTHONDONTWRITEBYTECODE": "1"}

@@ -37,5 +37,6 @@ def test_a_type_error_is_reported(tmp_path: Path) -> None:
     )
     result = _mypy(top, "--follow-imports=silent", "-m", "evorobogami.sim.mistyped")
     assert result.returncode == 1, result.stdout
-    assert 'mistyped.py:4: error: Argument 1 to "load_design" has incompatible type "float"' in result.stdout, result.stdout
+    wrong_argument = 'mistyped.py:4: error: Argument 1 to "load_design" has incompatible type "float"'
+    assert wrong_argument in result.stdout, result.stdout
     assert 'mistyped.py:7: error: Unused "type: ignore" comment' in result.stdout, result.stdout
