@@ -52,8 +52,8 @@ import numpy as np
 from evorobogami.evolution.errors import CampaignConfigError, EvolutionError, RunConfigError, RunDirectoryError
 from evorobogami.evolution.evaluation import MAX_WORKERS, Evaluator, make_evaluator
 from evorobogami.evolution.operators import VariationParams
-from evorobogami.evolution.run import MAX_DURATION_S, RunConfig, run_map_elites
-from evorobogami.evolution.run_folder import CAMPAIGN_FILE, RunFolder, holding_campaign_lock
+from evorobogami.evolution.run import RunConfig, run_map_elites
+from evorobogami.evolution.run_folder import CAMPAIGN_FILE, MAX_DURATION_S, RunFolder, holding_campaign_lock
 from evorobogami.files import MIB, atomic_write_text, read_user_json, read_user_toml, refuse_links
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 

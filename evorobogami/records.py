@@ -168,8 +168,8 @@ def refuse_output_over_records(out: str | Path, *, force: bool, error: ErrorFact
     out = Path(out)
     found = record_folder(out if out.is_dir() else out.parent)  # a link to a folder: judged where it leads
     if found is not None:
-        folder, kind = found
-        raise error(f"{option} {out} is inside the {kind} {folder}, whose files are data of record; "
+        record, kind = found
+        raise error(f"{option} {out} is inside the {kind} {record}, whose files are data of record; "
                     "choose another place (or pass --force)")
     if is_record_file(out):
         raise error(f"{option} {out} holds data this tool saved; choose another file (or pass --force to replace it)")

@@ -181,7 +181,7 @@ def _data_dir(value: Any) -> Path:
 
 
 def _participant_id_from(value: Any) -> str:
-    if value not in PARTICIPANT_ID_SOURCES:
+    if not isinstance(value, str) or value not in PARTICIPANT_ID_SOURCES:
         raise _BadValueError(f"must be one of {', '.join(PARTICIPANT_ID_SOURCES)}, got {_show(value)}")
     return value
 

@@ -8,7 +8,7 @@ from pathlib import Path
 MAX_LINKS = 100_000
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     links = subparsers.add_parser(
         "links",
         help="make one signed study link per participant for `evorobogami serve` (participant_id_from = "

@@ -85,8 +85,9 @@ class StudyApp(App[None]):
     # Participants should not wander into themes or commands.
     ENABLE_COMMAND_PALETTE = False
     # Screen classes for the stylesheet: more room for the panels and the environment's description.
-    HORIZONTAL_BREAKPOINTS: ClassVar[list[tuple[int, str]]] = [(0, "-narrow"), (100, "-wide")]
-    VERTICAL_BREAKPOINTS: ClassVar[list[tuple[int, str]]] = [(0, "-short"), (30, "-tall")]
+    # Textual declares these as App's instance variables, so they are annotated as it does, not as ClassVars.
+    HORIZONTAL_BREAKPOINTS: list[tuple[int, str]] | None = [(0, "-narrow"), (100, "-wide")]  # noqa: RUF012
+    VERTICAL_BREAKPOINTS: list[tuple[int, str]] | None = [(0, "-short"), (30, "-tall")]  # noqa: RUF012
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("ctrl+q", "save_and_quit", "Save & quit", priority=True),
         # The keys that quit or stop other programs (the terminal is in raw mode: no signal is sent) say how

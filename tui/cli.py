@@ -64,7 +64,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     register_monitor(subparsers)  # the experimenter's monitor (tui/monitor/)
 
 
-def _load_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+def _load_config(args: argparse.Namespace):
     from evorobogami.study.config import load_config
 
     overrides = {"data_dir": Path(args.data)} if args.data else None
@@ -156,7 +156,7 @@ def _import_image_support() -> None:
     import textual_image.widget  # noqa: F401
 
 
-def _run_app(config, args: argparse.Namespace, session):  # type: ignore[no-untyped-def]
+def _run_app(config, args: argparse.Namespace, session):
     from evorobogami.tui.app import StudyApp
     from evorobogami.tui.rendering import PreviewRenderer
     from evorobogami.tui.simulation import SimulationRunner

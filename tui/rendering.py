@@ -59,7 +59,7 @@ import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from PIL import Image
@@ -426,7 +426,9 @@ def ansi16_picture(part_ids: np.ndarray, morphology: Morphology, highlight: tupl
         choice = ANSI16_COLORS["highlight" if index in highlight else role]
         numbers.append(choice[part.link % 2] if isinstance(choice, tuple) else choice)
     # Indices -3, -2 and -1 (render.scene's MARKING_ID, GROUND_ID, none): the marking of +x, the terrain, the sky.
-    numbers += [ANSI16_COLORS["marking"], ANSI16_COLORS["ground"], ANSI16_COLORS["none"]]
+    for name in ("marking", "ground", "none"):
+        choice = ANSI16_COLORS[name]
+        numbers.append(choice[0] if isinstance(choice, tuple) else choice)
     return ansi16_palette()[np.asarray(numbers)][part_ids]
 
 
@@ -605,7 +607,7 @@ class PreviewRenderer:
         view = view or View()
         morphology = build_morphology(design)
         highlight = view.parts(morphology)
-        options = {"env": env, "highlight": highlight, **view.camera()}
+        options: dict[str, Any] = {"env": env, "highlight": highlight, **view.camera()}
         if self.graphics_protocol:
             width, height = _protocol_pixels(cells)
             scene = preview_scene(morphology, width=width, height=height, **options)

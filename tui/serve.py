@@ -194,7 +194,8 @@ def is_loopback(host: str) -> bool:
         addresses = {info[4][0] for info in socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)}
     except OSError:
         return False
-    return bool(addresses) and all(ipaddress.ip_address(address.split("%")[0]).is_loopback for address in addresses)
+    return bool(addresses) and all(ipaddress.ip_address(str(address).split("%")[0]).is_loopback
+                                   for address in addresses)
 
 
 def origin_of(url: str) -> str:
@@ -411,7 +412,7 @@ class StudyServer(Server):
         # site can make point here (DNS rebinding).
         return request.headers.get("Origin", "").lower() in self._origins
 
-    async def handle_websocket(self, request: web.Request) -> web.StreamResponse:
+    async def handle_websocket(self, request: web.Request) -> web.WebSocketResponse:
         if not self._origin_allowed(request):
             raise web.HTTPForbidden(text="This page may only be opened from the study's own address.")
         entry = self._tickets.pop(request.match_info["ticket"], None)

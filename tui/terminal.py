@@ -75,4 +75,4 @@ def install_paste_guard() -> None:
     """
     for module in (linux_driver, web_driver):
         if getattr(module, "XTermParser", None) is _xterm_parser.XTermParser:
-            module.XTermParser = PasteGuardParser  # type: ignore[misc]
+            module.XTermParser = PasteGuardParser  # type: ignore[attr-defined]  # the drivers import it by name

@@ -27,6 +27,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.stats import bootstrap, mannwhitneyu
 
 from evorobogami.evolution.analysis.tables import markdown_table
@@ -61,7 +62,7 @@ class Comparison:
         return f"[{self.ci_low:+.{digits}f}, {self.ci_high:+.{digits}f}]"
 
 
-def cliffs_delta(column: Sequence[float], row: Sequence[float]) -> float:
+def cliffs_delta(column: ArrayLike, row: ArrayLike) -> float:
     """Cliff's delta of ``column`` against ``row``: (#pairs column > row - #pairs column < row) / all pairs."""
     a, b = np.asarray(row, dtype=float), np.asarray(column, dtype=float)
     if not (a.size and b.size):
@@ -71,10 +72,11 @@ def cliffs_delta(column: Sequence[float], row: Sequence[float]) -> float:
 
 
 def _mean_difference(column: np.ndarray, row: np.ndarray, axis: int = -1) -> np.ndarray:
-    return np.mean(column, axis=axis) - np.mean(row, axis=axis)
+    difference: np.ndarray = np.mean(column, axis=axis) - np.mean(row, axis=axis)
+    return difference
 
 
-def difference_interval(column: Sequence[float], row: Sequence[float], confidence: float = CONFIDENCE,
+def difference_interval(column: ArrayLike, row: ArrayLike, confidence: float = CONFIDENCE,
                         seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
     """A percentile bootstrap interval of mean(column) - mean(row), each side resampled on its own (seeded)."""
     a, b = np.asarray(row, dtype=float), np.asarray(column, dtype=float)

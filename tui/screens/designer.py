@@ -306,7 +306,7 @@ class DesignerScreen(ViewKeys, Screen[None]):
             return
         self.post_pending_edit()
         self.running = True
-        self.designer.robot_view.stop_animation()
+        self.designer.robot_view.stop_walk()
         self.refresh_status()
         self.post_message(SimulateRequested(self.design, self.env))
 

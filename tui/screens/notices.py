@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
@@ -25,7 +25,7 @@ class ReplacingNotice:
     def __init__(self) -> None:
         self._shown: Notification | None = None
 
-    def show(self, app: App[object], message: str, *, severity: SeverityLevel = "information",
+    def show(self, app: App[Any], message: str, *, severity: SeverityLevel = "information",
              timeout_s: float = 4.0) -> None:
         if self._shown is not None and self._shown in app._notifications:
             # Textual has no public call to withdraw one notification (only all of them, which would also

@@ -23,6 +23,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, VerticalScroll
 from textual.content import Content
+from textual.dom import DOMNode
 from textual.message import Message
 from textual.widget import Widget
 from textual.widgets import Checkbox, Collapsible, Label, Select, Static
@@ -264,7 +265,7 @@ class AlleleControls(VerticalScroll):
 
     def editing(self, focused: Widget | None) -> str | None:
         """The part worked on with ``focused`` the focused widget: its control's part, else the last leg opened."""
-        node = focused
+        node: DOMNode | None = focused
         while isinstance(node, Widget) and node is not self:
             path = getattr(node, "allele_path", None)
             if path is not None:

@@ -24,7 +24,8 @@ from textual.containers import Horizontal
 from textual.message import Message
 from textual.timer import Timer
 
-from evorobogami.sim.design import Design, DesignError, set_allele
+from evorobogami.sim.design import Design, set_allele
+from evorobogami.sim.errors import DesignError
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.widgets.allele_controls import AlleleControls
 from evorobogami.tui.widgets.environment_panel import EnvironmentPanel
@@ -150,5 +151,5 @@ class Designer(Horizontal):
         """Draw the walk of ``design`` (just simulated, ``label`` its version) and play it, unless the design was
         edited meanwhile."""
         if self.renderer.enabled:
-            self.robot_view.stop_animation()
+            self.robot_view.stop_walk()
             self.robot_view.show_walk(result, design, label=label)

@@ -259,7 +259,7 @@ class RobotView(Vertical):
             self._set_aside = None
             self._stop_drawing()  # its frames are not wanted any more: the walk thread is free for the next
         self._design = design
-        self.stop_animation()
+        self.stop_walk()
         self._walk = None
         self.query_one("#robot-caption", Static).update(design_summary(design))
         self._show_status(self._preview_status())
@@ -317,6 +317,7 @@ class RobotView(Vertical):
             if isinstance(self._picture, CellPicture):
                 self._picture.set_labels({})
             return
+        assert isinstance(self._picture, CellPicture)  # a cell picture is drawn (`picture` above is its picture)
         self._picture.set_labels(leg_label_cells(picture, build_morphology(self._design)))
 
     def set_highlight(self, part: str | None) -> None:
@@ -448,7 +449,7 @@ class RobotView(Vertical):
         await walk.finished()  # the last frame, to rest on
         if walk is not self._drawing:  # another walk, design or size meanwhile
             return
-        self.stop_animation()
+        self.stop_walk()
         self._walk = walk
         if self._frames_failed(walk, len(walk) - 1):
             return
@@ -461,7 +462,7 @@ class RobotView(Vertical):
 
     def play(self, walk: TerminalWalk) -> None:
         """Play ``walk`` ``WALK_PLAYS`` times, then rest on its last frame (until the next design)."""
-        self.stop_animation()
+        self.stop_walk()
         if not walk:
             return
         self._walk = walk
@@ -473,7 +474,7 @@ class RobotView(Vertical):
         walk = self._walk or self._set_aside
         if walk is None:
             return False
-        self.stop_animation()
+        self.stop_walk()
         self._walk, self._set_aside = walk, None
         self._plays_left = 1
         self._start_play()
@@ -523,7 +524,7 @@ class RobotView(Vertical):
         """Whether frame ``index`` will never come (drawing failed or stopped): then say so and stop playing."""
         if walk.has_frame(index) or (walk.failure is None and not walk.cancelled):
             return False
-        self.stop_animation()  # a cancelled walk is being replaced: its successor says what it shows
+        self.stop_walk()  # a cancelled walk is being replaced: its successor says what it shows
         if walk.failure is not None:
             self.show_render_problem(f"(no animation: {walk.failure})")
         return True
@@ -537,7 +538,7 @@ class RobotView(Vertical):
         return f"{self._walk_fitness_line(walk)}\n{FELL_OVER if walk.fell_over else WATCH_AGAIN_HINT}"
 
     def _rest(self) -> None:
-        self.stop_animation()
+        self.stop_walk()
         if self._walk is not None:
             self._show_status(self._resting_status(self._walk))
 
@@ -545,7 +546,7 @@ class RobotView(Vertical):
     def playing(self) -> bool:
         return self._player is not None
 
-    def stop_animation(self) -> None:
+    def stop_walk(self) -> None:
         if self._player is not None:
             self._player.stop()
             self._player = None
