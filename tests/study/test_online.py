@@ -54,7 +54,9 @@ def test_a_signed_link_opens_its_own_participant_only(tmp_path):
     with pytest.raises(LinkError) as refused:
         participant_from_link(altered, config, secret)
     assert str(refused.value) == BAD_LINK
-    for changed in ({**query(link), "key": query(link)["key"][:-1] + "A"}, {"participant": "P07"}):
+    key = query(link)["key"]
+    other_last = "B" if key[-1] == "A" else "A"  # always a different key (the last character was "A" 1 time in 16)
+    for changed in ({**query(link), "key": key[:-1] + other_last}, {"participant": "P07"}):
         with pytest.raises(LinkError):
             participant_from_link(changed, config, secret)
     with pytest.raises(LinkError, match="personal link"):  # no ID: a typed one is never asked for
