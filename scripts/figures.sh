@@ -4,7 +4,8 @@
 #   - the Tutorial's pipeline, exactly its commands, in build/figures (made afresh): three synthetic participants
 #     replayed, their export, the tutorial's campaign (the TOML block of docs/tutorial.md), `analyze` and
 #     `analyze-study`; their figures are copied to docs/figures/tutorial-*.png.
-# The screen captures (app-*.png, monitor-*.png, highlight-legs.png) are drawn from tmux and are not made here.
+# Not made here: the screen captures (app-*.png, monitor-*.png: the app in tmux, `tmux capture-pane -e -p -N` drawn
+# to PNG a cell per character) and highlight-legs.png (four `evorobogami render --highlight` pictures side by side).
 # Takes about 15 minutes on a quiet 2-core machine. Prints each figure it wrote.
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"

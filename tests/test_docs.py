@@ -339,7 +339,7 @@ def test_every_marker_expands_and_an_unknown_one_fails() -> None:
 def test_every_fact_in_the_docs_is_what_the_shipped_files_say() -> None:
     """A fact's value in the page's source (what GitHub shows) is the one the build computes from the files."""
     seen = 0
-    for path in doc_files():
+    for path in [*doc_files(), *sorted((ROOT / "data" / "experiments").glob("*.toml"))]:  # their comments too
         for name, written in reference.facts_in(path.read_text(encoding="utf-8")):
             assert written == reference.fact(name), f"{path.relative_to(ROOT)}: {name} is {reference.fact(name)}"
             seen += 1
@@ -396,7 +396,10 @@ def test_every_picture_has_a_caption_with_its_command_machine_and_date() -> None
         paragraphs = re.split(r"\n\s*\n", path.read_text(encoding="utf-8"))
         for index, paragraph in enumerate(paragraphs):
             if paragraph.startswith("!["):
-                caption = paragraphs[index + 1] if index + 1 < len(paragraphs) else ""
+                after = paragraphs[index + 1:index + 3]
+                if after and after[0].startswith("|"):  # a caption table naming the picture's panels comes first
+                    after = after[1:]
+                caption = after[0] if after else ""
                 where = f"{path.relative_to(ROOT)}: {paragraph[:60]}"
                 assert caption.startswith("*") and caption.rstrip().endswith("*"), f"{where}: no caption"
                 assert "`evorobogami " in caption or "`tmux " in caption, f"{where}: the caption names no command"
