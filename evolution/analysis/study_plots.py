@@ -12,10 +12,23 @@ from evorobogami.evolution.analysis.study_measures import ChangeSummary, human_c
 from evorobogami.evolution.analysis.tables import pyplot, save_figure
 
 VERSIONS = 11  # the first design and 10 updates, the paper's budget
+MEDIAN_FROM = 5  # participants; with fewer the median is one of their own lines and would cover it
 ENV_COLOURS = {"ground": "tab:green", "sine": "tab:blue", "valley": "tab:red"}
 
 
+def median_words(participants: int) -> str:
+    """What the progression figure shows of the median, for its caption."""
+    if participants >= MEDIAN_FROM:
+        return f"their median (n={participants}) as a pale band behind them"
+    return f"no median under {MEDIAN_FROM} participants (n={participants}: it would be one of their own lines)"
+
+
 def plot_progression(study: StudyData, env: str, path: Path) -> None:
+    """A line per participant; their median only from ``MEDIAN_FROM`` participants on, drawn behind them all.
+
+    With fewer participants the median is one of their own lines (or the mean of two) and would cover it, so it is
+    left out and the title says so; n is in the title and, where a median is drawn, in its legend entry.
+    """
     series = progressions(study, env)
     if not series:
         raise ValueError(f"no task simulation in {env} yet: nothing to plot")  # the report leaves the figure out
@@ -24,18 +37,28 @@ def plot_progression(study: StudyData, env: str, path: Path) -> None:
     palette = plt.get_cmap("tab20")
     for k, (participant, values) in enumerate(series.items()):
         y = [np.nan if v is None else v for v in values]
-        axis.plot(range(len(y)), y, marker="o", markersize=3, linewidth=1, color=palette(k % 20),
+        axis.plot(range(len(y)), y, marker="o", markersize=3, linewidth=1, color=palette(k % 20), zorder=3,
                   linestyle="--" if study.synthetic[participant] else "-", label=study.label(participant))
     longest = max(len(v) for v in series.values())
-    median = [np.nanmedian([v[i] if i < len(v) and v[i] is not None else np.nan for v in series.values()])
-              if any(i < len(v) and v[i] is not None for v in series.values()) else np.nan for i in range(longest)]
-    axis.plot(range(longest), median, color="black", linewidth=2.5, label="median")
+    n = len(series)
+    if n >= MEDIAN_FROM:
+        columns = [[v[i] for v in series.values() if i < len(v) and v[i] is not None] for i in range(longest)]
+        median = [float(np.median(c)) if c else np.nan for c in columns]
+        counts = sorted({len(c) for c in columns if c})
+        shown = f"n={counts[0]}" if len(counts) == 1 else f"n={counts[0]}-{counts[-1]} per design"
+        # wide, pale and under the participants' lines (zorder 3), so it never hides one of them
+        axis.plot(range(longest), median, color="black", alpha=0.35, linewidth=4, solid_capstyle="round",
+                  zorder=2, label=f"median ({shown})")
+        note = f"n={n} participants"
+    else:
+        note = f"n={n} participant{'s' if n != 1 else ''}, no median under {MEDIAN_FROM}"
     axis.set_xlabel("design (0: first design, 1-10: updates)")
     axis.set_ylabel("fitness (m)")
     axis.set_xticks(range(max(longest, VERSIONS)))
     axis.grid(alpha=0.3)
     axis.legend(fontsize="x-small", ncol=2, loc="best")
-    axis.set_title(f"{env.title()}: fitness over the design iterations (*: synthetic, dashed)")
+    axis.set_title(f"{env.title()}: fitness over the design iterations ({note})\n*: synthetic, dashed",
+                   fontsize="medium")
     save_figure(figure, path, dpi=110)
     plt.close(figure)
 

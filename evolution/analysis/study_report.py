@@ -5,7 +5,9 @@ From a study's data folder (the participants' capture logs, read through
 
 - ``figures/ENV-progression.png``: fitness over the designs 0-10 (the first
   design and 10 updates), a line per participant (synthetic ones dashed, "*"
-  in the legend) and the median over participants in black;
+  in the legend) and, from 5 participants on, their median as a pale band
+  behind them (with fewer it would be one of their lines and hide it); n in
+  the title;
 - ``figures/design-change.png`` and ``tables/design-change*.csv``: for update k
   (version k-1 -> k) the number of alleles changed (allele paths of either
   design whose values differ, a leg or link present in only one counting as
@@ -52,8 +54,14 @@ from evorobogami.evolution.analysis.study_measures import (
     design_changes,
     environment_table,
     human_vs_evolution,
+    progressions,
 )
-from evorobogami.evolution.analysis.study_plots import plot_design_change, plot_human_archives, plot_progression
+from evorobogami.evolution.analysis.study_plots import (
+    median_words,
+    plot_design_change,
+    plot_human_archives,
+    plot_progression,
+)
 from evorobogami.evolution.analysis.tables import markdown_table, number_cell, write_csv, write_text
 
 REPORT_FILE = "report.md"
@@ -138,8 +146,8 @@ def build_study_report(
         plot_progression(study, env, path)
         report.files.append(path)
         lines += [f"![{env} progression](figures/{path.name})", "",
-                  f"*{env.title()}: fitness of designs 0-10 per participant (dashed, *: synthetic) and the median "
-                  "(black).*", ""]
+                  f"*{env.title()}: fitness of designs 0-10 per participant (dashed, *: synthetic), "
+                  f"{median_words(len(progressions(study, env)))}.*", ""]
 
     summary = change_summary(changes, environments)
     write_csv(out / "tables" / "design-change.csv", changes, report.files)

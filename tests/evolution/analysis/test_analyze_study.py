@@ -296,4 +296,47 @@ def test_a_failed_report_leaves_no_report_and_an_old_one_as_it_was(study: Path, 
     assert main(["analyze-study", "--data", str(study), "--out", str(out)]) == 0
     assert (out / "notes.txt").read_text() == "mine\n"  # a file the report does not make is kept
     assert "# EvoRobogami human-study report" in (out / "report.md").read_text()
+    assert "no median under 5 participants (n=3" in (out / "report.md").read_text()  # the figure's caption says why
     assert (out / "tables" / "environments.csv").is_file()
+
+
+def test_the_progression_figure_hides_no_participant_and_marks_n(study: Path, tmp_path: Path,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """3 participants: a line each and no median (it would be one of their lines and cover it); 6: a median, pale
+    and under every participant's line, with n in its legend entry."""
+    import dataclasses
+
+    from evorobogami.evolution.analysis import study_plots
+    from evorobogami.evolution.analysis.study_data import load_study
+
+    figures: list = []
+    monkeypatch.setattr(study_plots, "save_figure", lambda figure, path, **_: figures.append(figure))
+    three = load_study(study)
+    study_plots.plot_progression(three, "ground", tmp_path / "three.png")
+    six = dataclasses.replace(three, synthetic={**three.synthetic, **{f"{p}-b": s for p, s in three.synthetic.items()}},
+                              simulations=three.simulations + [
+                                  dataclasses.replace(s, participant=f"{s.participant}-b",
+                                                      fitness=None if s.fitness is None else s.fitness + 0.01)
+                                  for s in three.simulations])
+    study_plots.plot_progression(six, "ground", tmp_path / "six.png")
+    few, many = (figure.axes[0] for figure in figures)
+
+    lines = {line.get_label(): line for line in few.lines}
+    assert set(lines) == {"synthetic-01*", "synthetic-02*", "P01"}  # every participant, nothing over them
+    assert "n=3 participants, no median under 5" in few.get_title()
+    logged = _logged(study)
+    for participant, label in (("synthetic-01", "synthetic-01*"), ("P01", "P01")):
+        fitness = [e["result"]["fitness"] for e in logged[(participant, "ground")]]
+        assert list(lines[label].get_ydata()) == pytest.approx(fitness)
+
+    (median,) = [line for line in many.lines if line.get_label().startswith("median")]
+    participants = [line for line in many.lines if line is not median]
+    assert len(participants) == 6 and "n=6 participants" in many.get_title()
+    assert median.get_zorder() < min(line.get_zorder() for line in participants)
+    ys = [np.asarray(line.get_ydata(), dtype=float) for line in participants]
+    longest = max(len(y) for y in ys)
+    columns = [[y[i] for y in ys if i < len(y) and np.isfinite(y[i])] for i in range(longest)]
+    counts = [len(c) for c in columns]
+    assert min(counts) < 6  # P01 made fewer Ground designs: n differs from design to design, and the legend says so
+    assert median.get_label() == f"median (n={min(counts)}-{max(counts)} per design)"
+    assert list(median.get_ydata()) == pytest.approx([np.median(c) for c in columns])
