@@ -41,10 +41,11 @@ def plot_progression(study: StudyData, env: str, path: Path) -> None:
                   linestyle="--" if study.synthetic[participant] else "-", label=study.label(participant))
     longest = max(len(v) for v in series.values())
     n = len(series)
-    if n >= MEDIAN_FROM:
+    if n >= MEDIAN_FROM:  # then design 0 has n values: every participant has made a first design
         columns = [[v[i] for v in series.values() if i < len(v) and v[i] is not None] for i in range(longest)]
-        median = [float(np.median(c)) if c else np.nan for c in columns]
-        counts = sorted({len(c) for c in columns if c})
+        # a design fewer than MEDIAN_FROM participants have made so far gets no median point either
+        median = [float(np.median(c)) if len(c) >= MEDIAN_FROM else np.nan for c in columns]
+        counts = sorted({len(c) for c in columns if len(c) >= MEDIAN_FROM})
         shown = f"n={counts[0]}" if len(counts) == 1 else f"n={counts[0]}-{counts[-1]} per design"
         # wide, pale and under the participants' lines (zorder 3), so it never hides one of them
         axis.plot(range(longest), median, color="black", alpha=0.35, linewidth=4, solid_capstyle="round",

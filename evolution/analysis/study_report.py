@@ -6,8 +6,8 @@ From a study's data folder (the participants' capture logs, read through
 - ``figures/ENV-progression.png``: fitness over the designs 0-10 (the first
   design and 10 updates), a line per participant (synthetic ones dashed, "*"
   in the legend) and, from 5 participants on, their median as a pale band
-  behind them (with fewer it would be one of their lines and hide it); n in
-  the title;
+  behind them, at each design at least 5 have made (with fewer it would be
+  one of their lines and hide it); n in the title;
 - ``figures/design-change.png`` and ``tables/design-change*.csv``: for update k
   (version k-1 -> k) the number of alleles changed (allele paths of either
   design whose values differ, a leg or link present in only one counting as

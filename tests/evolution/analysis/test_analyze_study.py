@@ -337,6 +337,9 @@ def test_the_progression_figure_hides_no_participant_and_marks_n(study: Path, tm
     longest = max(len(y) for y in ys)
     columns = [[y[i] for y in ys if i < len(y) and np.isfinite(y[i])] for i in range(longest)]
     counts = [len(c) for c in columns]
-    assert min(counts) < 6  # P01 made fewer Ground designs: n differs from design to design, and the legend says so
-    assert median.get_label() == f"median (n={min(counts)}-{max(counts)} per design)"
-    assert list(median.get_ydata()) == pytest.approx([np.median(c) for c in columns])
+    assert min(counts) < 5  # P01 made fewer Ground designs: those last designs have 4 values
+    shown = sorted({n for n in counts if n >= 5})
+    assert median.get_label() == (f"median (n={shown[0]})" if len(shown) == 1 else
+                                  f"median (n={shown[0]}-{shown[-1]} per design)")
+    expected = [np.median(c) if len(c) >= 5 else np.nan for c in columns]  # no median point of under 5 either
+    assert list(median.get_ydata()) == pytest.approx(expected, nan_ok=True)
