@@ -252,6 +252,8 @@ def archive_state(archive: GridArchive) -> tuple[dict[str, Any], dict[str, np.nd
     store; the running sum of objectives that pyribs keeps (its QD-score and
     mean come from it, not from a fresh sum) and its own generator's state are
     fields, so a resumed run's metrics are the same bits as an uninterrupted one's.
+    pyribs has no public way to save or rebuild an archive but pickling: the
+    private parts used here are pinned by tests/evolution/test_pyribs_private.py.
     """
     data = archive.data()  # pyribs' storage order
     arrays = {ARCHIVE_STATE_PREFIX + name: np.ascontiguousarray(values) for name, values in data.items()}

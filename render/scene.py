@@ -268,6 +268,8 @@ class RobotScene:
         self.set_highlight(())
         self._robot_material = _unlit_material()
         self._robot_node: pyrender.Node | None = None
+        # Primitives whose vertices changed since they were last drawn (kept here, not marked on pyrender's objects).
+        self._stale: set[pyrender.Primitive] = set()
         camera = pyrender.PerspectiveCamera(
             yfov=math.radians(FIELD_OF_VIEW_DEG), aspectRatio=width / height, znear=0.01, zfar=50.0
         )
@@ -303,9 +305,9 @@ class RobotScene:
             primitive = pyrender.Primitive(positions=positions, color_0=colours, material=self._robot_material)
             self._robot_node = self.scene.add(pyrender.Mesh(primitives=[primitive], name="robot"))
         else:
-            _replace_vertices(self._robot_node.mesh.primitives[0], positions, colours)
+            self._replace_vertices(self._robot_node.mesh.primitives[0], positions, colours)
         if self._id_node is not None:
-            _replace_vertices(self._id_node.mesh.primitives[0], positions, None)
+            self._replace_vertices(self._id_node.mesh.primitives[0], positions, None)
 
     def show_robot(self, visible: bool) -> None:
         """Hide or show the robot (a picture of the terrain alone tells which pixels are the robot's)."""
@@ -364,24 +366,25 @@ class RobotScene:
         ids[red == 0] = NO_PART_ID
         return ids
 
+    def _replace_vertices(
+        self, primitive: pyrender.Primitive, positions: np.ndarray, colours: np.ndarray | None
+    ) -> None:
+        """New vertex data for a primitive of the same size; sent to its GL buffer by ``_upload`` before a draw.
+
+        The robot moves every frame: rebuilding its mesh made pyrender create and
+        delete a vertex array and its buffers in the context each frame (about
+        1 ms of Python a frame at a terminal's size).
+        """
+        primitive.positions = positions
+        if colours is not None:
+            primitive.color_0 = colours
+        self._stale.add(primitive)
+
     def _upload(self) -> None:
         """With the context current: send the moved robot's vertices to the buffers it already has there."""
-        for node in (self._robot_node, self._id_node):
-            if node is not None:
-                _upload_vertices(node.mesh.primitives[0])
-
-
-def _replace_vertices(primitive: pyrender.Primitive, positions: np.ndarray, colours: np.ndarray | None) -> None:
-    """New vertex data for a primitive of the same size; sent to its GL buffer by ``_upload_vertices``.
-
-    The robot moves every frame: rebuilding its mesh made pyrender create and
-    delete a vertex array and its buffers in the context each frame (about
-    1 ms of Python a frame at a terminal's size).
-    """
-    primitive.positions = positions
-    if colours is not None:
-        primitive.color_0 = colours
-    primitive._stale_vertices = True
+        stale, self._stale = self._stale, set()
+        for primitive in stale:
+            _upload_vertices(primitive)
 
 
 def _upload_vertices(primitive: pyrender.Primitive) -> None:
@@ -389,10 +392,9 @@ def _upload_vertices(primitive: pyrender.Primitive) -> None:
 
     A primitive not in the context (never drawn, or dropped by pyrender while
     another scene was drawn) is uploaded whole by pyrender from its current data.
+    ``_vaid`` and ``_buffers`` are pyrender's private record of what it made in
+    the context (it has no public one): tests/render/test_pyrender_private.py pins them.
     """
-    if not getattr(primitive, "_stale_vertices", False):
-        return
-    primitive._stale_vertices = False
     if primitive._vaid is None or not primitive._buffers:
         return
     from OpenGL.GL import GL_ARRAY_BUFFER, glBindBuffer, glBufferSubData

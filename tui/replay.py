@@ -98,7 +98,7 @@ class PilotActions:
 
     async def settled(self, what: str) -> None:
         """Wait until the app has handled every message pending now (within the guard, not Pilot's own 30 s)."""
-        try:
+        try:  # private, no public wait with a timeout (pinned: tests/tui/test_textual_private.py)
             await self.pilot._wait_for_screen(timeout=self.step_timeout_s)
         except WaitForScreenTimeout:
             raise ReplayStalledError(

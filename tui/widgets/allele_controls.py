@@ -86,7 +86,7 @@ class AlleleCheckbox(Checkbox):
         self.allele_path = path
 
     @property
-    def _button(self) -> Content:
+    def _button(self) -> Content:  # Textual's private hook for the box (pinned: tests/tui/test_textual_private.py)
         inner = "x" if self.value else " "
         style = self.get_visual_style("toggle--button")
         return Content.assemble("[", (inner, style), "]")
