@@ -56,6 +56,7 @@ from evorobogami.evolution.lineage import Lineage
 from evorobogami.evolution.operators import random_genomes
 from evorobogami.evolution.run import RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import ARCHIVE_FILE, METRIC_COLUMNS, RunFolder
+from evorobogami.sim.summary import EndReason
 
 
 class InstantEvaluator(SerialEvaluator):
@@ -69,7 +70,7 @@ class InstantEvaluator(SerialEvaluator):
     def evaluate(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
         return [
             Evaluation(fitness=float(self.rng.normal(0.3, 0.3)), features=tuple(self.rng.random(2)), dx=0.0, dy=0.0,
-                       fell_off=False, failed=False, reason="completed", wall_seconds=0.0)
+                       fell_off=False, failed=False, reason=EndReason.COMPLETED, wall_seconds=0.0)
             for _ in genomes
         ]
 

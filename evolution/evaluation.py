@@ -31,19 +31,20 @@ import time
 from collections.abc import Sequence
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
-from typing import Any, Literal, Protocol
+from typing import Any, Literal, Protocol, get_args
 
 import numpy as np
 
 from evorobogami.evolution.errors import EvolutionError
 from evorobogami.files import nan_to_none
+from evorobogami.sim.summary import EndReason
 from evorobogami.workers import start_worker_pool
 
 # How a process pool hands out a batch. "longest-first" (the default): one genome a task, the robots with the
 # most links first; "in-order": one genome a task in the batch's order; "chunks": the batch cut in order into
 # about CHUNKS_PER_WORKER chunks per worker (the schedule before 2026-12-17, kept for bench/bench_evolution.py).
 Schedule = Literal["longest-first", "in-order", "chunks"]
-SCHEDULES: tuple[Schedule, ...] = ("longest-first", "in-order", "chunks")
+SCHEDULES: tuple[Schedule, ...] = get_args(Schedule)
 CHUNKS_PER_WORKER = 4
 DASK_CONNECT_TIMEOUT_S = 20
 
@@ -58,7 +59,7 @@ class Evaluation:
     dy: float
     fell_off: bool
     failed: bool
-    reason: str
+    reason: EndReason
     wall_seconds: float
     cpu_seconds: float = 0.0  # CPU time of the worker process for this evaluation
     busy_seconds: float = 0.0  # wall time of the whole evaluation in the worker (decoding, building, simulating)

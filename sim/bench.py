@@ -29,7 +29,8 @@ import numpy as np
 from evorobogami.sim.design import GENOME_LENGTH, Design, design_from_genome, neutral_design
 from evorobogami.sim.environments import ENVIRONMENT_NAMES, TASK_ENVIRONMENTS, Environment, load_environment
 from evorobogami.sim.morphology import build_morphology
-from evorobogami.sim.simulation import DURATION_S, REASON_COMPLETED, SAMPLE_EVERY_STEPS, TIME_STEP_S, Walk
+from evorobogami.sim.simulation import DURATION_S, SAMPLE_EVERY_STEPS, TIME_STEP_S, Walk
+from evorobogami.sim.summary import EndReason
 from evorobogami.sim.world import COLLISION_DETECTORS
 
 WORKLOAD_SEED = 1
@@ -55,7 +56,7 @@ def measure(env: str, physics: dict[str, str] | None = None) -> dict[str, float]
         if reason is not None:
             break
     wall = time.perf_counter() - wall_start
-    result = walk.result(reason or REASON_COMPLETED, wall)
+    result = walk.result(reason or EndReason.COMPLETED, wall)
     return {
         "raw_us_per_step": in_step / walk.steps_done * 1e6,
         "full_us_per_step": wall / walk.steps_done * 1e6,
@@ -125,7 +126,7 @@ class WorkloadFigures:
             reason = walk.after_step(last=step == total_steps - 1)
             if reason is not None:
                 break
-        result = walk.result(reason or REASON_COMPLETED, 0.0)
+        result = walk.result(reason or EndReason.COMPLETED, 0.0)
         self.cpu_seconds += time.process_time() - cpu_start
         self.wall_seconds += time.perf_counter() - wall_start
         self.steps += walk.steps_done

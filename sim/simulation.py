@@ -24,7 +24,7 @@ from evorobogami.sim.design import Design
 from evorobogami.sim.environments import Environment, load_environment
 from evorobogami.sim.gait import GaitController
 from evorobogami.sim.morphology import Morphology, build_morphology
-from evorobogami.sim.summary import ResultSummary
+from evorobogami.sim.summary import EndReason, ResultSummary
 from evorobogami.sim.world import build_robot, build_terrain, build_world
 
 DURATION_S = 30.0
@@ -34,9 +34,6 @@ START_CLEARANCE_M = 0.02
 FALL_DEPTH_M = 0.10
 EXPLODED_SPEED_M_S = 50.0
 
-REASON_COMPLETED = "completed"
-REASON_FELL_OFF = "fell_off"
-REASON_UNSTABLE = "unstable"
 
 
 @dataclass
@@ -80,8 +77,8 @@ class Result:
     ``fitness`` (m) is ``dx - 0.5 * abs(dy)``, the body centre's forward and
     sideways displacement (m); NaN when ``failed`` (the state stopped being
     finite or exploded). ``fell_off``: the body fell off an edge and the run
-    ended there. ``reason`` is ``"completed"``, ``"fell_off"`` or
-    ``"unstable"``. ``sim_seconds`` of simulated time took ``wall_seconds``.
+    ended there. ``reason`` says which of these it was (``EndReason``).
+    ``sim_seconds`` of simulated time took ``wall_seconds``.
     ``trajectory`` holds the poses of every part (only the first and last
     with ``record_trajectory=False``).
     """
@@ -92,7 +89,7 @@ class Result:
     dy: float
     fell_off: bool
     failed: bool
-    reason: str
+    reason: EndReason
     sim_seconds: float
     wall_seconds: float
     trajectory: Trajectory = field(repr=False)
@@ -199,7 +196,7 @@ class Walk:
         self.commands[6:] = self.controller.command(self.steps_done * self.dt, joint_angles)
         self.robot.setCommands(self.commands)
 
-    def after_step(self, *, last: bool) -> str | None:
+    def after_step(self, *, last: bool) -> EndReason | None:
         """Count the step; every ``sample_every`` steps (and at the end) check and record. Returns why it ended."""
         self.steps_done += 1
         if self.steps_done % self.sample_every and not last:
@@ -207,24 +204,24 @@ class Walk:
         state = self.robot.getPositions()
         speed = float(np.abs(self.robot.getVelocities()).max())
         if not (np.all(np.isfinite(state)) and speed < EXPLODED_SPEED_M_S):
-            return REASON_UNSTABLE
+            return EndReason.UNSTABLE
         fell_off = state[5] < self.fall_height
         if self.record or last or fell_off:
             self._sample(state)
         if fell_off:
-            return REASON_FELL_OFF
-        return REASON_COMPLETED if last else None
+            return EndReason.FELL_OFF
+        return EndReason.COMPLETED if last else None
 
-    def result(self, reason: str, wall_seconds: float) -> Result:
+    def result(self, reason: EndReason, wall_seconds: float) -> Result:
         end = self.robot.getPositions()[3:6]
-        failed = reason == REASON_UNSTABLE
+        failed = reason is EndReason.UNSTABLE
         dx, dy = (math.nan, math.nan) if failed else (float(end[0] - self.start[0]), float(end[1] - self.start[1]))
         return Result(
             env=self.environment.name,
             fitness=math.nan if failed else fitness_of(dx, dy),
             dx=dx,
             dy=dy,
-            fell_off=reason == REASON_FELL_OFF,
+            fell_off=reason is EndReason.FELL_OFF,
             failed=failed,
             reason=reason,
             sim_seconds=self.steps_done * self.dt,
@@ -278,4 +275,4 @@ def simulate(
         reason = walk.after_step(last=step == total_steps - 1)
         if reason is not None:
             break
-    return walk.result(reason or REASON_COMPLETED, time.perf_counter() - wall_start)
+    return walk.result(reason or EndReason.COMPLETED, time.perf_counter() - wall_start)

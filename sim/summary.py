@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import TYPE_CHECKING, Any
 
 from evorobogami.files import nan_to_none
@@ -20,32 +21,50 @@ if TYPE_CHECKING:
 _NUMBERS = ("fitness", "dx", "dy")
 
 
+class EndReason(StrEnum):
+    """Why a simulation ended; the value is what a result's JSON holds under "reason"."""
+
+    COMPLETED = "completed"  # it ran its whole duration
+    FELL_OFF = "fell_off"  # the body fell off an edge and the run ended there
+    UNSTABLE = "unstable"  # the state stopped being finite or exploded: a failed run, no fitness
+
+
 @dataclass(frozen=True, slots=True)
 class ResultSummary:
-    """A simulation's outcome. fitness, dx, dy in metres (None: not finite, a failed run); times in seconds."""
+    """A simulation's outcome. fitness, dx, dy in metres (None: not finite, a failed run); times in seconds.
+
+    ``fell_off`` and ``failed`` follow from ``reason``; the JSON keeps both flags
+    (the format is unchanged) and ``from_json`` checks they agree with it.
+    """
 
     env: str
     fitness: float | None
     dx: float | None
     dy: float | None
-    fell_off: bool
-    failed: bool
-    reason: str
+    reason: EndReason
     sim_seconds: float
     wall_seconds: float
+
+    @property
+    def fell_off(self) -> bool:
+        return self.reason is EndReason.FELL_OFF
+
+    @property
+    def failed(self) -> bool:
+        return self.reason is EndReason.UNSTABLE
 
     @classmethod
     def of(cls, result: Result) -> ResultSummary:
         return cls(
             env=result.env, fitness=nan_to_none(result.fitness), dx=nan_to_none(result.dx), dy=nan_to_none(result.dy),
-            fell_off=bool(result.fell_off), failed=bool(result.failed), reason=str(result.reason),
-            sim_seconds=float(result.sim_seconds), wall_seconds=float(result.wall_seconds),
+            reason=EndReason(result.reason), sim_seconds=float(result.sim_seconds),
+            wall_seconds=float(result.wall_seconds),
         )
 
     def to_json(self) -> dict[str, Any]:
         return {
             "env": self.env, "fitness": self.fitness, "dx": self.dx, "dy": self.dy, "fell_off": self.fell_off,
-            "failed": self.failed, "reason": self.reason, "sim_seconds": self.sim_seconds,
+            "failed": self.failed, "reason": self.reason.value, "sim_seconds": self.sim_seconds,
             "wall_seconds": self.wall_seconds,
         }
 
@@ -55,11 +74,18 @@ class ResultSummary:
         if not isinstance(data, dict):
             raise ValueError(f"result: expected an object, got {type(data).__name__}")
         numbers = {name: _number_or_none(data, name) for name in _NUMBERS}
-        return cls(
-            env=_text(data, "env"), **numbers, fell_off=_flag(data, "fell_off"), failed=_flag(data, "failed"),
-            reason=_text(data, "reason"), sim_seconds=_seconds(data, "sim_seconds"),
+        reason = _text(data, "reason")
+        if reason not in {known.value for known in EndReason}:
+            raise ValueError(f"result field 'reason': {reason!r} is not one of "
+                             f"{', '.join(repr(known.value) for known in EndReason)}")
+        summary = cls(
+            env=_text(data, "env"), **numbers, reason=EndReason(reason), sim_seconds=_seconds(data, "sim_seconds"),
             wall_seconds=_seconds(data, "wall_seconds"),
         )
+        for name, derived in (("fell_off", summary.fell_off), ("failed", summary.failed)):
+            if _flag(data, name) != derived:
+                raise ValueError(f"result field '{name}': {data[name]!r} does not agree with reason {reason!r}")
+        return summary
 
 
 def _field(data: dict[str, Any], name: str) -> Any:

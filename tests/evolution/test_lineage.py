@@ -19,6 +19,7 @@ from evorobogami.evolution.operators import VariationTrace, make_children
 from evorobogami.evolution.run import RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import ARCHIVE_FILE, SEEDS_FILE
 from evorobogami.sim.design import GENOME_LENGTH, allele_paths, design_from_genome
+from evorobogami.sim.summary import EndReason
 
 DESIGNS = data_file("experiments", "synthetic-designs.json")
 SMALL = {"env": "ground", "seed": 5, "batch_size": 6, "initial_population": 6, "humans": 3, "duration_s": 0.5}
@@ -44,7 +45,7 @@ def test_sbx_weights() -> None:
 def _evaluation(fitness: float, features: tuple[float, float]) -> Evaluation:
     """An evaluation result as a back-end returns it (the bookkeeping under test does not simulate)."""
     return Evaluation(fitness=fitness, features=features, dx=fitness, dy=0.0, fell_off=False, failed=False,
-                      reason="", wall_seconds=0.0, cpu_seconds=0.0)
+                      reason=EndReason.COMPLETED, wall_seconds=0.0, cpu_seconds=0.0)
 
 
 def test_shares_follow_crossover_weights_and_replaced_elites_are_dropped(tmp_path: Path) -> None:

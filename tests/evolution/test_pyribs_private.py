@@ -22,6 +22,7 @@ from ribs.archives import ArrayStore
 from evorobogami.evolution.archive import archive_state, insert, make_archive, restore_archive
 from evorobogami.evolution.evaluation import Evaluation
 from evorobogami.sim.design import GENOME_LENGTH
+from evorobogami.sim.summary import EndReason
 
 
 def _filled(count: int = 12):
@@ -29,7 +30,7 @@ def _filled(count: int = 12):
     rng = np.random.default_rng(5)
     evaluations = [
         Evaluation(fitness=float(rng.normal()), features=(float(rng.random()), float(rng.random())), dx=0.0, dy=0.0,
-                   fell_off=False, failed=False, reason="completed", wall_seconds=0.0)
+                   fell_off=False, failed=False, reason=EndReason.COMPLETED, wall_seconds=0.0)
         for _ in range(count)
     ]
     insert(archive, rng.random((count, GENOME_LENGTH)), evaluations, iteration=1)

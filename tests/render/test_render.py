@@ -24,6 +24,7 @@ from evorobogami.sim.design import GENOME_LENGTH, design_from_genome, load_desig
 from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
 from evorobogami.sim.morphology import build_morphology
 from evorobogami.sim.simulation import rest_pose_transforms, simulate
+from evorobogami.sim.summary import EndReason
 from evorobogami.tui.rendering import QUADRANT, TERMINAL_SUPERSAMPLE, picture_pixels, to_glyph_grid
 
 REPO = Path(__file__).resolve().parents[2]
@@ -219,7 +220,7 @@ def test_the_frames_come_one_at_a_time_and_match_the_whole_walk(short_walk):
 def test_a_failed_evaluation_is_animated_and_says_so(short_walk):
     design, result = short_walk
     failed = dataclasses.replace(
-        result, failed=True, reason="unstable", fitness=math.nan, dx=math.nan, dy=math.nan
+        result, failed=True, reason=EndReason.UNSTABLE, fitness=math.nan, dx=math.nan, dy=math.nan
     )
     normal, broken = animation_frames(result, design), animation_frames(failed, design)
     assert len(broken) == len(normal)

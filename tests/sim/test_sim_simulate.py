@@ -14,15 +14,13 @@ from evorobogami.sim.design import neutral_design
 from evorobogami.sim.environments import load_environment
 from evorobogami.sim.morphology import build_morphology
 from evorobogami.sim.simulation import (
-    REASON_COMPLETED,
-    REASON_FELL_OFF,
-    REASON_UNSTABLE,
     Trajectory,
     Walk,
     fitness_of,
     rest_pose_transforms,
     simulate,
 )
+from evorobogami.sim.summary import EndReason
 
 # The neutral robot walks 8.6 cm forward on Ground in 30 s (docs/simulation.md, "Simulation");
 # the test asks for more than half of that.
@@ -48,7 +46,7 @@ def test_the_same_design_and_environment_give_bit_identical_results():
 @pytest.mark.slow
 def test_the_neutral_robot_walks_forward_on_ground():
     result = simulate(neutral_design(), "ground")
-    assert result.reason == REASON_COMPLETED and not result.fell_off and not result.failed
+    assert result.reason == EndReason.COMPLETED and not result.fell_off and not result.failed
     assert result.sim_seconds == 30.0
     assert result.dx > NEUTRAL_GROUND_MIN_DX_M
     assert abs(result.dy) < 0.1 * result.dx
@@ -74,7 +72,7 @@ def test_a_robot_started_beyond_an_edge_falls_off_and_keeps_the_fitness_of_its_l
     ground = load_environment("ground")
     beyond = dataclasses.replace(ground, start_xy_m=(ground.length_m / 2 + 0.3, 0.0))
     result = simulate(neutral_design(), beyond)
-    assert result.fell_off and result.reason == REASON_FELL_OFF and not result.failed
+    assert result.fell_off and result.reason == EndReason.FELL_OFF and not result.failed
     assert result.sim_seconds < 1.0
     assert math.isfinite(result.fitness) and result.fitness == fitness_of(result.dx, result.dy)
 
@@ -108,7 +106,7 @@ def test_an_exploding_state_ends_the_run_as_a_failed_evaluation():
         reason = walk.after_step(last=False)
         if reason:
             break
-    assert reason == REASON_UNSTABLE
+    assert reason == EndReason.UNSTABLE
     result = walk.result(reason, wall_seconds=0.0)
     assert result.failed and math.isnan(result.fitness)
     summary = result.summary().to_json()

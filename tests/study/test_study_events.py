@@ -14,7 +14,7 @@ import pytest
 
 from evorobogami.sim.design import neutral_design, set_allele
 from evorobogami.sim.simulation import simulate
-from evorobogami.sim.summary import ResultSummary
+from evorobogami.sim.summary import EndReason, ResultSummary
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import LogFormatError, StudyError
 from evorobogami.study.events import (
@@ -94,10 +94,11 @@ def test_every_event_kind_round_trips_through_strict_json() -> None:
 
 
 def test_a_failed_runs_summary_is_null_not_nan() -> None:
-    failed = ResultSummary(env="ground", fitness=None, dx=None, dy=None, fell_off=False, failed=True,
-                           reason="unstable", sim_seconds=0.4, wall_seconds=0.1)
+    failed = ResultSummary(env="ground", fitness=None, dx=None, dy=None, reason=EndReason.UNSTABLE, sim_seconds=0.4,
+                           wall_seconds=0.1)
     data = json.loads(json.dumps(failed.to_json(), allow_nan=False))
     assert data["fitness"] is None and ResultSummary.from_json(data) == failed
+    assert (data["failed"], data["fell_off"], data["reason"]) == (True, False, "unstable")  # the format as before
 
 
 @pytest.mark.parametrize(
@@ -107,10 +108,14 @@ def test_a_failed_runs_summary_is_null_not_nan() -> None:
         ({"fitness": True}, "result field 'fitness': True is not a number"),
         ({"failed": "no"}, "result field 'failed': 'no' is not true or false"),
         ({"sim_seconds": -1}, "result field 'sim_seconds': -1 is not a number of seconds"),
+        ({"reason": "bored"}, "result field 'reason': 'bored' is not one of 'completed', 'fell_off', 'unstable'"),
+        ({"failed": True}, "result field 'failed': True does not agree with reason 'completed'"),
+        ({"fell_off": True}, "result field 'fell_off': True does not agree with reason 'completed'"),
     ],
 )
 def test_a_damaged_result_names_its_field(change: dict[str, Any], message: str) -> None:
     data = summary_of().to_json() | change
+    assert data["reason"] == "completed" or change.keys() == {"reason"}
     with pytest.raises(ValueError, match=message):
         ResultSummary.from_json(data)
 

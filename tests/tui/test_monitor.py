@@ -16,7 +16,7 @@ from textual.widgets import DataTable
 
 from evorobogami.cli import main
 from evorobogami.sim.design import neutral_design
-from evorobogami.sim.summary import ResultSummary
+from evorobogami.sim.summary import EndReason, ResultSummary
 from evorobogami.study import monitor as monitor_module
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.log import read_events, utc_now_iso
@@ -81,8 +81,9 @@ def _task_fitness(data: Path, participant: str) -> dict[str, list[float | None]]
 
 
 def _summary(fitness: float | None) -> ResultSummary:
-    return ResultSummary(env="sine", fitness=fitness, dx=fitness, dy=0.0, fell_off=False, failed=fitness is None,
-                         reason="completed" if fitness is not None else "unstable", sim_seconds=0.3, wall_seconds=0.1)
+    reason = EndReason.COMPLETED if fitness is not None else EndReason.UNSTABLE
+    return ResultSummary(env="sine", fitness=fitness, dx=fitness, dy=0.0, reason=reason, sim_seconds=0.3,
+                         wall_seconds=0.1)
 
 
 def _dead_pid() -> int:
