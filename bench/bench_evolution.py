@@ -5,8 +5,9 @@
 1. The evaluation pool: the same short MAP-Elites run (``evolve --env ground
    --iterations 2 --seed 21``: an initial population of 30 and 2 batches of 30,
    30 s simulations) with process pools of 1 and of 2 workers, for each schedule
-   of ``ProcessPoolEvaluator``: ``chunks`` (the old one: each batch cut in order
-   into 4 chunks per worker), ``in-order`` (one genome a task, in the batch's
+   of ``ProcessPoolEvaluator`` and the old one: ``chunks`` (the old one, kept
+   here as ``ChunkedPoolEvaluator``: each batch cut in order into 4 chunks per
+   worker), ``in-order`` (one genome a task, in the batch's
    order) and ``longest-first`` (the default: one genome a task, most links
    first; with the largest pool only, since one worker cannot idle while work
    is left). Each pool is warmed up first (process start-up not counted). For
@@ -41,15 +42,15 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
 from evorobogami.evolution.evaluation import (
-    CHUNKS_PER_WORKER,
     Evaluation,
     ProcessPoolEvaluator,
-    Schedule,
     SerialEvaluator,
+    evaluate_chunk,
     expected_cost,
 )
 from evorobogami.evolution.lineage import Lineage
@@ -117,6 +118,26 @@ class PoolRun:
         return (self.workers * self.wall_seconds - self.busy_seconds) / self.tasks
 
 
+# The pool's schedules and the old one they are measured against.
+Schedule = Literal["chunks", "longest-first", "in-order"]
+CHUNKS_PER_WORKER = 4
+
+
+def chunk_size(genomes: int, workers: int) -> int:
+    return max(1, math.ceil(genomes / (workers * CHUNKS_PER_WORKER)))
+
+
+class ChunkedPoolEvaluator(ProcessPoolEvaluator):
+    """The pool's schedule before 2026-12-17: each batch cut in order into about CHUNKS_PER_WORKER chunks a worker."""
+
+    def evaluate(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
+        genomes = np.asarray(genomes, dtype=float)
+        chunk = chunk_size(len(genomes), self.workers)
+        chunks = [genomes[start : start + chunk] for start in range(0, len(genomes), chunk)]
+        futures = [self._executor.submit(evaluate_chunk, part, env, duration_s) for part in chunks]
+        return [evaluation for future in futures for evaluation in future.result()]
+
+
 class _Recording(SerialEvaluator):
     """Passes each batch to ``inner`` and adds up the phase's wall time and the workers' busy and CPU time."""
 
@@ -134,9 +155,8 @@ class _Recording(SerialEvaluator):
         record.busy_seconds += busy
         record.cpu_seconds += sum(r.cpu_seconds for r in results)
         record.evaluations += len(results)
-        if self.inner.schedule == "chunks":
-            chunk = max(1, math.ceil(len(results) / (self.workers * CHUNKS_PER_WORKER)))
-            record.tasks += math.ceil(len(results) / chunk)
+        if isinstance(self.inner, ChunkedPoolEvaluator):
+            record.tasks += math.ceil(len(results) / chunk_size(len(results), self.workers))
         else:
             record.tasks += len(results)
         record.phase_utilisation.append(busy / (self.workers * seconds))
@@ -147,7 +167,8 @@ class _Recording(SerialEvaluator):
 
 def pool_run(config: RunConfig, folder: Path, workers: int, schedule: Schedule) -> PoolRun:
     record = PoolRun(workers, schedule)
-    with ProcessPoolEvaluator(workers, schedule=schedule) as pool:
+    pool = ChunkedPoolEvaluator(workers) if schedule == "chunks" else ProcessPoolEvaluator(workers, schedule=schedule)
+    with pool:
         warm = random_genomes(2 * workers, np.random.default_rng(0))
         pool.evaluate(warm, config.env, 0.5)  # start the workers, import and JIT everything
         run_map_elites(config, folder, evaluator=_Recording(pool, record))
@@ -212,7 +233,7 @@ def modelled_utilisation(run: PoolRun, workers: int, orders: int = 2000) -> dict
     rng = np.random.default_rng(0)
     shares: dict[Schedule, list[float]] = {schedule: [] for schedule, _ in SCHEDULE_ROWS}
     for busy, cost in run.batches:
-        chunk = max(1, math.ceil(len(busy) / (workers * CHUNKS_PER_WORKER)))
+        chunk = chunk_size(len(busy), workers)
         for _ in range(orders):
             order = rng.permutation(len(busy))
             seconds, ranks = busy[order], cost[order]

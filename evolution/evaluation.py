@@ -25,7 +25,6 @@ same whatever the back-end or the number of workers.
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from collections.abc import Sequence
@@ -41,11 +40,10 @@ from evorobogami.sim.summary import EndReason
 from evorobogami.workers import start_worker_pool
 
 # How a process pool hands out a batch. "longest-first" (the default): one genome a task, the robots with the
-# most links first; "in-order": one genome a task in the batch's order; "chunks": the batch cut in order into
-# about CHUNKS_PER_WORKER chunks per worker (the schedule before 2026-12-17, kept for bench/bench_evolution.py).
-Schedule = Literal["longest-first", "in-order", "chunks"]
+# most links first; "in-order": one genome a task in the batch's order. (The schedule before 2026-12-17, the
+# batch cut into chunks, lives in bench/bench_evolution.py, which measures these against it.)
+Schedule = Literal["longest-first", "in-order"]
 SCHEDULES: tuple[Schedule, ...] = get_args(Schedule)
-CHUNKS_PER_WORKER = 4
 DASK_CONNECT_TIMEOUT_S = 20
 
 
@@ -163,8 +161,6 @@ class ProcessPoolEvaluator(_ClosingContext):
         if len(genomes) == 0:
             return []
         try:
-            if self.schedule == "chunks":
-                return self._evaluate_chunks(genomes, env, duration_s)
             order = list(range(len(genomes)))
             if self.schedule == "longest-first":  # a stable sort: equal costs keep the batch's order
                 order.sort(key=lambda index: -expected_cost(genomes[index]))
@@ -177,12 +173,6 @@ class ProcessPoolEvaluator(_ClosingContext):
                 "a worker process died during an evaluation (out of memory, or killed); the run's checkpoint is "
                 "intact: continue it with --resume"
             ) from exc
-
-    def _evaluate_chunks(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
-        chunk = max(1, math.ceil(len(genomes) / (self.workers * CHUNKS_PER_WORKER)))
-        chunks = [genomes[start : start + chunk] for start in range(0, len(genomes), chunk)]
-        futures = [self._executor.submit(evaluate_chunk, part, env, duration_s) for part in chunks]
-        return [evaluation for future in futures for evaluation in future.result()]
 
     def close(self) -> None:
         self._executor.shutdown(wait=True, cancel_futures=True)

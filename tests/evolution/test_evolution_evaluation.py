@@ -59,8 +59,8 @@ def test_each_schedule_returns_the_serial_results_in_the_batch_order(batch: np.n
 
 
 def test_an_unknown_schedule_is_one_clear_error():
-    with pytest.raises(EvolutionError, match="schedule must be one of longest-first, in-order, chunks"):
-        ProcessPoolEvaluator(1, schedule="random")  # type: ignore[arg-type]
+    with pytest.raises(EvolutionError, match="schedule must be one of longest-first, in-order, got 'chunks'"):
+        ProcessPoolEvaluator(1, schedule="chunks")  # type: ignore[arg-type]  # only bench/ has it now
 
 
 def test_one_and_two_worker_pools_give_the_same_archive_and_metrics(tmp_path: Path):
