@@ -54,8 +54,6 @@ def glyph_figures(repeats: int) -> None:
     import numpy as np
 
     from evorobogami.tui.rendering import (
-        HALF,
-        QUADRANT,
         TERMINAL_SUPERSAMPLE,
         PreviewRenderer,
         picture_pixels,
@@ -69,21 +67,21 @@ def glyph_figures(repeats: int) -> None:
             # The finer grid, square pixels: what either encoding tries to show.
             reference = preview(design, env="practice", width=cells[0] * 2, height=cells[1] * 4,
                                 supersample=TERMINAL_SUPERSAMPLE).astype(int)
-            pictures = {}
-            for glyphs in (HALF, QUADRANT):
-                width, height = picture_pixels(cells, glyphs)
-                drawn = preview(design, env="practice", width=width, height=height, supersample=TERMINAL_SUPERSAMPLE)
-                grid = to_glyph_grid(drawn, glyphs)
-                shown = grid if glyphs == HALF else quadrant_reconstruction(grid)
-                # Each shown pixel covers reference pixels: half blocks 2x2 of them, quadrants 1 wide x 2 tall.
-                scale = (2, 2) if glyphs == HALF else (2, 1)
-                pictures[glyphs] = np.repeat(np.repeat(shown, scale[0], axis=0), scale[1], axis=1).astype(int)
+            # Half blocks ("▀", the encoding before quadrants, no longer in the app): 1x2 pixels a cell, each exact.
+            half = preview(design, env="practice", width=cells[0], height=cells[1] * 2,
+                           supersample=TERMINAL_SUPERSAMPLE)
+            width, height = picture_pixels(cells)
+            drawn = preview(design, env="practice", width=width, height=height, supersample=TERMINAL_SUPERSAMPLE)
+            quadrants = quadrant_reconstruction(to_glyph_grid(drawn))
+            # Each shown pixel covers reference pixels: half blocks 2x2 of them, quadrants 1 wide x 2 tall.
+            pictures = {"half": np.repeat(np.repeat(half, 2, axis=0), 2, axis=1).astype(int),
+                        "quadrant": np.repeat(quadrants, 2, axis=0).astype(int)}
             errors = {glyphs: float(np.abs(shown - reference).mean()) for glyphs, shown in pictures.items()}
-            print(f"{cells[0]}x{cells[1]} cells, {name:<11}: mean colour error half blocks {errors[HALF]:5.2f}, "
-                  f"quadrants {errors[QUADRANT]:5.2f} ({1 - errors[QUADRANT] / errors[HALF]:+.0%} less)")
+            print(f"{cells[0]}x{cells[1]} cells, {name:<11}: mean colour error half blocks {errors['half']:5.2f}, "
+                  f"quadrants {errors['quadrant']:5.2f} ({1 - errors['quadrant'] / errors['half']:+.0%} less)")
 
 
-    renderer = PreviewRenderer(glyphs=QUADRANT, graphics_protocol=False)
+    renderer = PreviewRenderer(graphics_protocol=False)
     design = designs["6-leg mixed"]
     result = simulate(design, "practice")
     for cells in [(32, 23), (80, 21)]:
@@ -164,9 +162,9 @@ def _old_quadrant_cells(image):
 
 
 def _old_lines(image, styles):
-    from evorobogami.tui.rendering import QUADRANT, QUADRANT_GLYPHS, to_glyph_grid
+    from evorobogami.tui.rendering import QUADRANT_GLYPHS, to_glyph_grid
 
-    best, foreground, background = _old_quadrant_cells(to_glyph_grid(image, QUADRANT))
+    best, foreground, background = _old_quadrant_cells(to_glyph_grid(image))
     return _old_strips(np.asarray(list(QUADRANT_GLYPHS))[best], foreground, background, styles)
 
 
@@ -245,13 +243,13 @@ def shown_pixels(frames_lines) -> np.ndarray:
 
 def walk_figures(env: str) -> None:
     from evorobogami import render
-    from evorobogami.tui.rendering import QUADRANT, PreviewRenderer
+    from evorobogami.tui.rendering import PreviewRenderer
 
     design = neutral_design()
     render.warm_up()
     result, sim_cpu, sim_wall = cpu_timed(simulate, design, env)
     print(f"simulation of the neutral robot, 30 s on {env}: CPU {sim_cpu:.2f} s, wall {sim_wall:.2f} s")
-    renderer = PreviewRenderer(glyphs=QUADRANT, graphics_protocol=False)
+    renderer = PreviewRenderer(graphics_protocol=False)
     for label, cells in WALK_CELLS.items():
         walk_at_size(renderer, result, design, env, label, cells, sim_cpu)
     for label, cells in list(WALK_CELLS.items())[:2]:
@@ -271,7 +269,7 @@ def old_walk_lines(result, design, env, cells, styles):
     from evorobogami import render
     from evorobogami.tui import rendering
 
-    width, height = rendering.picture_pixels(cells, rendering.QUADRANT)
+    width, height = rendering.picture_pixels(cells)
     with old_scene():
         images = render.animation_frames(result, design, env, width=width, height=height,
                                          supersample=rendering.TERMINAL_SUPERSAMPLE, **_walk_options())
@@ -282,9 +280,9 @@ def old_walk_lines(result, design, env, cells, styles):
 def walk_at_size(renderer, result, design, env, label, cells, sim_cpu) -> None:
     from evorobogami import render
     from evorobogami.tui import rendering
-    from evorobogami.tui.rendering import QUADRANT, TerminalWalk, picture_pixels, terminal_lines
+    from evorobogami.tui.rendering import TerminalWalk, picture_pixels, terminal_lines
 
-    width, height = picture_pixels(cells, QUADRANT)
+    width, height = picture_pixels(cells)
     options = _walk_options()
     with old_scene():
         old_images, old_frame_cpu, old_frame_wall = cpu_timed(
@@ -302,7 +300,7 @@ def walk_at_size(renderer, result, design, env, label, cells, sim_cpu) -> None:
     styles = rendering._WALK_STYLES
     with rendering.long_lived_objects():
         new_lines, new_line_cpu, new_line_wall = cpu_timed(
-            lambda: [terminal_lines(i, QUADRANT, styles, rendering.WALK_COLOUR_STEP) for i in new_images]
+            lambda: [terminal_lines(i, styles, rendering.WALK_COLOUR_STEP) for i in new_images]
         )
     new_styles = len(styles)
     # The app's own path, frames and lines interleaved as it draws them (one pass, end to end; styles made).
@@ -369,7 +367,7 @@ def contention_figures(env: str) -> None:
     import threading
     from concurrent.futures import ProcessPoolExecutor
 
-    from evorobogami.tui.rendering import QUADRANT, PreviewRenderer
+    from evorobogami.tui.rendering import PreviewRenderer
 
     core = min(os.sched_getaffinity(0))
     design = neutral_design()
@@ -383,7 +381,7 @@ def contention_figures(env: str) -> None:
             alone.append(time.perf_counter() - started)
         figures = {}
         for name, paced in (("old (walks drawn at full speed)", False), ("new (paced)", True)):
-            renderer = PreviewRenderer(glyphs=QUADRANT, graphics_protocol=False)
+            renderer = PreviewRenderer(graphics_protocol=False)
             stop = threading.Event()
             drawer = threading.Thread(target=_draw_walks, args=(renderer, result, design, env, core, paced, stop))
             drawer.start()

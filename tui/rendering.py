@@ -20,16 +20,12 @@ kept from walk to walk); after its first second a walk is drawn at
 ``WALK_DRAW_FPS``, three times as fast as it plays, so a simulation started
 meanwhile finds the CPU free (``bench/bench_render.py --walk`` measures all
 of it against the old path). Playing or replaying a walk only swaps prepared
-lines. Two cell encodings, measured against each other with
-``bench/bench_render.py --glyphs``:
-
-- ``half``: one "▀" per cell, its two pixels exact (foreground top, background
-  bottom): a cell is 1x2 pixels.
-- ``quadrant`` (the default): the Unicode quadrant blocks, 2x2 pixels a cell
-  in two colours (the best split of the four into two groups, each drawn in
-  its mean): twice the columns, at the cost of a colour error where a cell
-  holds three. Against a picture drawn at the finer grid it shows 13-35% less
-  mean colour error than half blocks, and thin legs stay sharp.
+lines. The cells are Unicode quadrant blocks, 2x2 pixels a cell in two
+colours (the best split of the four into two groups, each drawn in its mean):
+against a picture drawn at the finer grid they show 13-35% less mean colour
+error than half blocks ("▀", 1x2 pixels a cell, kept in
+``bench/bench_render.py --glyphs``, which measures the two), and thin legs
+stay sharp.
 
 A cell is about twice as tall as it is wide, so a quadrant pixel is half as
 wide as it is tall: the picture is drawn with square pixels at twice its
@@ -100,12 +96,9 @@ MAX_CACHED_STYLES = 50_000
 # Pixels per cell assumed for a graphics protocol; textual-image scales to the cells.
 CELL_PIXELS = (10, 20)
 MAX_PROTOCOL_WIDTH_PX = 640
-HALF = "half"
-QUADRANT = "quadrant"
-GLYPH_PIXELS = {HALF: (1, 2), QUADRANT: (2, 2)}
-# Square pixels per cell drawn for each encoding: (columns, rows); the rows are then averaged down to GLYPH_PIXELS.
-SQUARE_PIXELS = {HALF: (1, 2), QUADRANT: (2, 4)}
-DEFAULT_GLYPHS = QUADRANT
+# A quadrant cell's pixels (columns, rows), and the square pixels drawn for it, whose rows are averaged down to it.
+GLYPH_PIXELS = (2, 2)
+SQUARE_PIXELS = (2, 4)
 
 # The 16-colour picture: ANSI colour numbers per role (links alternate between the pair, hip first).
 ANSI16_COLORS: dict[str, int | tuple[int, int]] = {
@@ -241,22 +234,21 @@ class View:
             return ()
 
 
-def _glyph_grid_pixels(cells: tuple[int, int], glyphs: str) -> tuple[int, int]:
-    """(width, height) of a picture of ``cells`` at the glyphs' own pixel grid."""
-    per_x, per_y = GLYPH_PIXELS[glyphs]
+def _glyph_grid_pixels(cells: tuple[int, int]) -> tuple[int, int]:
+    """(width, height) of a picture of ``cells`` at the quadrant blocks' own pixel grid."""
+    per_x, per_y = GLYPH_PIXELS
     return cells[0] * per_x, cells[1] * per_y
 
 
-def picture_pixels(cells: tuple[int, int], glyphs: str) -> tuple[int, int]:
-    """(width, height) in square pixels to draw a picture of ``cells`` (columns, rows) with ``glyphs`` at."""
-    per_x, per_y = SQUARE_PIXELS[glyphs]
+def picture_pixels(cells: tuple[int, int]) -> tuple[int, int]:
+    """(width, height) in square pixels to draw a picture of ``cells`` (columns, rows) at."""
+    per_x, per_y = SQUARE_PIXELS
     return cells[0] * per_x, cells[1] * per_y
 
 
-def to_glyph_grid(image: np.ndarray, glyphs: str) -> np.ndarray:
-    """A picture drawn at ``picture_pixels`` averaged down to the glyphs' pixel grid (cells x ``GLYPH_PIXELS``)."""
-    factor = SQUARE_PIXELS[glyphs][1] // GLYPH_PIXELS[glyphs][1]
-    return image if factor == 1 else np.asarray(Image.fromarray(image).reduce((1, factor)))
+def to_glyph_grid(image: np.ndarray) -> np.ndarray:
+    """A picture drawn at ``picture_pixels`` averaged down to the quadrant pixel grid (cells x ``GLYPH_PIXELS``)."""
+    return np.asarray(Image.fromarray(image).reduce((1, SQUARE_PIXELS[1] // GLYPH_PIXELS[1])))
 
 
 class _StyleCache(dict[int, Style]):
@@ -313,17 +305,6 @@ def _strips(
     return tuple(
         Strip(segments[start:end], columns) for start, end in zip([0, *row_ends], row_ends, strict=False)
     )
-
-
-def half_block_lines(
-    image: np.ndarray, styles: _StyleCache | None = None, colour_step: int = 1
-) -> tuple[Strip, ...]:
-    """(2R, C, 3) uint8 RGB as R lines of "▀": top pixel in the foreground, bottom in the background (rounded to
-    multiples of ``colour_step``)."""
-    image = quantised(image, colour_step)
-    top, bottom = image[0::2], image[1::2]
-    glyphs = np.full(top.shape[:2], "▀")
-    return _strips(glyphs, top, bottom, _StyleCache() if styles is None else styles)
 
 
 def quadrant_cells(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -441,21 +422,13 @@ def quadrant_reconstruction(image: np.ndarray) -> np.ndarray:
     return shown.reshape(rows, columns, 2, 2, 3).transpose(0, 2, 1, 3, 4).reshape(rows * 2, columns * 2, 3)
 
 
-def terminal_lines(
-    image: np.ndarray, glyphs: str, styles: _StyleCache | None = None, colour_step: int = 1
-) -> tuple[Strip, ...]:
-    """A picture drawn at ``picture_pixels`` for ``glyphs`` as lines of cells (colours rounded to ``colour_step``)."""
-    grid = to_glyph_grid(image, glyphs)
-    styles = _StyleCache() if styles is None else styles
-    if glyphs == HALF:
-        return half_block_lines(grid, styles, colour_step)
-    return quadrant_lines(grid, styles, colour_step=colour_step)
+def terminal_lines(image: np.ndarray, styles: _StyleCache | None = None, colour_step: int = 1) -> tuple[Strip, ...]:
+    """A picture drawn at ``picture_pixels`` as lines of cells (colours rounded to ``colour_step``)."""
+    return quadrant_lines(to_glyph_grid(image), _StyleCache() if styles is None else styles, colour_step=colour_step)
 
 
-def ansi16_lines(grid: np.ndarray, glyphs: str, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
-    """A 16-colour picture already at the glyphs' pixel grid (``ansi16_picture``) as lines of cells."""
-    if glyphs == HALF:
-        return half_block_lines(grid, styles)
+def ansi16_lines(grid: np.ndarray, styles: _StyleCache | None = None) -> tuple[Strip, ...]:
+    """A 16-colour picture already at the quadrant pixel grid (``ansi16_picture``) as lines of cells."""
     return quadrant_lines(grid, styles, palette=ansi16_palette())
 
 
@@ -480,7 +453,7 @@ def _protocol_pixels(cells: tuple[int, int]) -> tuple[int, int]:
 class PreviewRenderer:
     """Draws design previews and walks as terminal pictures on one worker thread.
 
-    ``glyphs``: ``half`` or ``quadrant`` cells; ``graphics_protocol``: draw PIL images for textual-image instead;
+    ``graphics_protocol``: draw PIL images for textual-image instead;
     ``warm_up``: start ``start_warm_up`` now (else the caller does, when it suits it).
     """
 
@@ -488,14 +461,10 @@ class PreviewRenderer:
         self,
         *,
         enabled: bool = True,
-        glyphs: str = DEFAULT_GLYPHS,
         graphics_protocol: bool | None = None,
         warm_up: bool = True,
     ) -> None:
-        if glyphs not in GLYPH_PIXELS:
-            raise ValueError(f"glyphs must be one of {sorted(GLYPH_PIXELS)}, got {glyphs!r}")
         self.enabled = enabled
-        self.glyphs = glyphs
         self.graphics_protocol = terminal_has_graphics_protocol() if graphics_protocol is None else graphics_protocol
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="render") if enabled else None
         # Walks are drawn on a thread of their own, paced (``WALK_DRAW_FPS``): a preview is not queued behind a walk.
@@ -612,14 +581,14 @@ class PreviewRenderer:
             width, height = _protocol_pixels(cells)
             scene = preview_scene(morphology, width=width, height=height, **options)
             return Picture(cells, image=_to_image(scene.render()), part_ids=scene.render_part_ids())
-        width, height = picture_pixels(cells, self.glyphs)
+        width, height = picture_pixels(cells)
         scene = preview_scene(morphology, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options)
         ids = scene.render_part_ids()
         if colors16:
-            grid_ids = scene.render_part_ids(*_glyph_grid_pixels(cells, self.glyphs), ground=True)
-            lines = ansi16_lines(ansi16_picture(grid_ids, morphology, highlight), self.glyphs)
+            grid_ids = scene.render_part_ids(*_glyph_grid_pixels(cells), ground=True)
+            lines = ansi16_lines(ansi16_picture(grid_ids, morphology, highlight))
         else:
-            lines = terminal_lines(scene.render(), self.glyphs)
+            lines = terminal_lines(scene.render())
         return Picture(cells, lines=lines, part_ids=ids)
 
     def _draw_walk(
@@ -681,19 +650,19 @@ class PreviewRenderer:
             for image in render.iter_animation_frames(result, design, env, width=width, height=height, **options):
                 yield Picture(cells, image=_to_image(image))
             return
-        width, height = picture_pixels(cells, self.glyphs)
+        width, height = picture_pixels(cells)
         styles = _WALK_STYLES if colour_step > 1 else _StyleCache()
         if colors16:
             from evorobogami.sim.morphology import build_morphology
 
             morphology = build_morphology(design)
-            grid = _glyph_grid_pixels(cells, self.glyphs)
+            grid = _glyph_grid_pixels(cells)
             ids = render.iter_animation_frames(
                 result, design, env, width=width, height=height, supersample=1,
                 draw=lambda scene: scene.render_part_ids(*grid, ground=True), **options,
             )
             pictures = (
-                Picture(cells, lines=ansi16_lines(ansi16_picture(frame, morphology, ()), self.glyphs, styles))
+                Picture(cells, lines=ansi16_lines(ansi16_picture(frame, morphology, ()), styles))
                 for frame in ids
             )
         else:
@@ -701,7 +670,7 @@ class PreviewRenderer:
                 result, design, env, width=width, height=height, supersample=supersample, **options
             )
             pictures = (
-                Picture(cells, lines=terminal_lines(image, self.glyphs, styles, colour_step)) for image in images
+                Picture(cells, lines=terminal_lines(image, styles, colour_step)) for image in images
             )
         yield from _frozen_in_batches(pictures)
 

@@ -25,7 +25,7 @@ from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
 from evorobogami.sim.morphology import build_morphology
 from evorobogami.sim.simulation import rest_pose_transforms, simulate
 from evorobogami.sim.summary import EndReason
-from evorobogami.tui.rendering import QUADRANT, TERMINAL_SUPERSAMPLE, picture_pixels, to_glyph_grid
+from evorobogami.tui.rendering import TERMINAL_SUPERSAMPLE, picture_pixels, to_glyph_grid
 
 REPO = Path(__file__).resolve().parents[2]
 NEUTRAL_JSON = REPO / "data" / "designs" / "neutral.json"
@@ -374,9 +374,9 @@ def yellow_mask(image: np.ndarray) -> np.ndarray:
 
 def terminal_preview(design, **options) -> np.ndarray:
     """The preview at the 80x24 practice screen's glyph pixels, as the app draws it."""
-    width, height = picture_pixels(PREVIEW_CELLS_AT_80X24, QUADRANT)
+    width, height = picture_pixels(PREVIEW_CELLS_AT_80X24)
     image = preview(design, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options)
-    return to_glyph_grid(image, QUADRANT)
+    return to_glyph_grid(image)
 
 
 @pytest.mark.parametrize(

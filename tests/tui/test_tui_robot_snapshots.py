@@ -29,7 +29,6 @@ from evorobogami.sim.simulation import simulate
 from evorobogami.study.protocol import StudySession
 from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import (
-    QUADRANT,
     TERMINAL_SUPERSAMPLE,
     WALK_BURST_FRAMES,
     WALK_COLOUR_STEP,
@@ -73,11 +72,11 @@ def contrast_ratio(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def app_picture_with_and_without_robot(design: Design, cells: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    width, height = picture_pixels(cells, QUADRANT)
+    width, height = picture_pixels(cells)
     scene = preview_scene(design, env="practice", width=width, height=height, supersample=TERMINAL_SUPERSAMPLE)
-    with_robot = to_glyph_grid(scene.render(), QUADRANT).astype(float)
+    with_robot = to_glyph_grid(scene.render()).astype(float)
     scene.show_robot(False)
-    terrain = to_glyph_grid(scene.render(), QUADRANT).astype(float)
+    terrain = to_glyph_grid(scene.render()).astype(float)
     return with_robot, terrain
 
 
@@ -103,7 +102,7 @@ def test_preview_robot_fills_half_the_view_and_stands_out_from_the_floor(name, c
 
 @pytest.fixture(scope="module")
 def renderer():
-    pictures = PreviewRenderer(glyphs=QUADRANT, graphics_protocol=False)
+    pictures = PreviewRenderer(graphics_protocol=False)
     yield pictures
     pictures.close()
 
@@ -187,7 +186,7 @@ class GatedRenderer(PreviewRenderer):
     """The real renderer, whose walk thread waits at ``gate`` after each walk's first frame (to see streaming)."""
 
     def __init__(self) -> None:
-        super().__init__(glyphs=QUADRANT, graphics_protocol=False)
+        super().__init__(graphics_protocol=False)
         self.gate = threading.Event()
 
     def walk_pictures(self, *args, **kwargs):
