@@ -17,9 +17,10 @@ from typing import Any
 from evorobogami import data_file
 from evorobogami.files import MIB, read_user_toml
 from evorobogami.study.errors import ConfigError
+from evorobogami.study.order import OrderMode
 
 DEFAULT_CONFIG_PATH = data_file("study.toml")
-ORDER_MODES = ("random", "latin_square")
+ORDER_MODES = tuple(mode.value for mode in OrderMode)
 # Where `evorobogami serve` takes the participant ID from (the SSH app always asks, or takes --participant).
 PARTICIPANT_ID_SOURCES = ("typed", "signed_link", "url_parameter")
 MAX_PARTICIPANTS_AT_ONCE = 1000
@@ -39,7 +40,7 @@ class StudyConfig:
     # Which consent form this is, as the ethics approval names it; logged with each participant's consent.
     consent_version: str
     environments: tuple[str, ...]
-    order_mode: str
+    order_mode: OrderMode
     simulations_per_environment: int
     practice_enabled: bool
     practice_time_limit_s: float
@@ -59,6 +60,7 @@ class StudyConfig:
         data = asdict(self)
         data["environments"] = list(self.environments)
         data["data_dir"] = str(self.data_dir)
+        data["order_mode"] = self.order_mode.value
         return data
 
 
@@ -152,10 +154,10 @@ def _consent_version(value: Any) -> str:
     return text
 
 
-def _order_mode(value: Any) -> str:
+def _order_mode(value: Any) -> OrderMode:
     if not isinstance(value, str) or value not in ORDER_MODES:
         raise _BadValueError(f"must be one of {', '.join(ORDER_MODES)}, got {_show(value)}")
-    return value
+    return OrderMode(value)
 
 
 def _environments(value: Any) -> tuple[str, ...]:

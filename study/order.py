@@ -18,8 +18,17 @@ from __future__ import annotations
 import hashlib
 import random
 from collections.abc import Sequence
+from enum import StrEnum
+from typing import assert_never
 
 from evorobogami.study.errors import ConfigError
+
+
+class OrderMode(StrEnum):
+    """How a participant's environment order is chosen; the value is the config's and the capture log's string."""
+
+    RANDOM = "random"
+    LATIN_SQUARE = "latin_square"
 
 
 def random_order(environments: Sequence[str], *, seed: int, participant_id: str) -> tuple[str, ...]:
@@ -54,10 +63,12 @@ def latin_square_order(environments: Sequence[str], *, participant_number: int) 
 
 
 def environment_order(
-    mode: str, environments: Sequence[str], *, seed: int, participant_id: str, participant_number: int
+    mode: OrderMode, environments: Sequence[str], *, seed: int, participant_id: str, participant_number: int
 ) -> tuple[str, ...]:
-    if mode == "random":
-        return random_order(environments, seed=seed, participant_id=participant_id)
-    if mode == "latin_square":
-        return latin_square_order(environments, participant_number=participant_number)
-    raise ConfigError(f"study config: key 'order_mode' must be random or latin_square, got {mode!r}")
+    match mode:
+        case OrderMode.RANDOM:
+            return random_order(environments, seed=seed, participant_id=participant_id)
+        case OrderMode.LATIN_SQUARE:
+            return latin_square_order(environments, participant_number=participant_number)
+        case _:
+            assert_never(mode)  # the config's reader admits only these
