@@ -53,9 +53,12 @@ def six_leg_mixed_design():
 def glyph_figures(repeats: int) -> None:
     import numpy as np
 
+    from evorobogami.render.animation import frame_captions
     from evorobogami.tui.rendering import (
+        ANIMATION_FPS,
         TERMINAL_SUPERSAMPLE,
         PreviewRenderer,
+        TerminalWalk,
         picture_pixels,
         quadrant_reconstruction,
         to_glyph_grid,
@@ -86,9 +89,10 @@ def glyph_figures(repeats: int) -> None:
     result = simulate(design, "practice")
     for cells in [(32, 23), (80, 21)]:
         times = [timed(renderer._draw_preview, design, "practice", cells)[1] for _ in range(repeats)]
-        walk, walk_s = timed(renderer._draw_walk, result, design, "practice", cells)
+        walk = TerminalWalk(result, design, "practice", tuple(frame_captions(result, fps=ANIMATION_FPS)))
+        frames, walk_s = timed(lambda walk=walk, cells=cells: list(renderer.walk_pictures(walk, cells)))
         print(f"terminal picture {cells[0]}x{cells[1]} cells: preview {statistics.median(times) * 1000:5.1f} ms, "
-              f"walk {len(walk)} frames {walk_s:4.2f} s (once per simulation; a replay swaps prepared lines)")
+              f"walk {len(frames)} frames {walk_s:4.2f} s (once per simulation; a replay swaps prepared lines)")
     renderer.close()
 
 
