@@ -39,6 +39,7 @@ from typing import Any, ClassVar, Self
 
 from evorobogami.sim.design import GENOME_LENGTH, Design, design_from_dict, design_to_dict, design_to_genome
 from evorobogami.sim.summary import ResultSummary
+from evorobogami.study.order import OrderMode
 
 FORMAT_VERSION = 2
 READABLE_FORMAT_VERSIONS = (1, 2)
@@ -86,6 +87,11 @@ class _Fields:
 
     def optional_text(self, name: str) -> str | None:
         return None if self._data.get(name) is None else self.text(name)
+
+    def order_mode(self, name: str) -> OrderMode | None:
+        if self.optional_text(name) is None:
+            return None
+        return OrderMode(self.text(name, choices=tuple(mode.value for mode in OrderMode)))
 
     def stage(self, name: str, *, choices: tuple[Stage, ...] = tuple(Stage)) -> Stage:
         return Stage(self.text(name, choices=tuple(stage.value for stage in choices)))
@@ -177,7 +183,7 @@ class SessionStart(Event):
     stage: Stage | None = None  # resumed only: the stage it resumed at
     participant_number: int | None = None  # the first one only, from here to `config`
     environment_order: tuple[str, ...] | None = None
-    order_mode: str | None = None
+    order_mode: OrderMode | None = None  # None in logs written before it was logged
     synthetic: bool = False
     config: Mapping[str, Any] | None = None
 
@@ -188,7 +194,8 @@ class SessionStart(Event):
             return {**common, "stage": None if self.stage is None else self.stage.value}
         assert self.environment_order is not None
         return {**common, "participant_number": self.participant_number,
-                "environment_order": list(self.environment_order), "order_mode": self.order_mode,
+                "environment_order": list(self.environment_order),
+                "order_mode": None if self.order_mode is None else self.order_mode.value,
                 "synthetic": self.synthetic, "config": dict(self.config or {})}
 
     @classmethod
@@ -203,7 +210,7 @@ class SessionStart(Event):
         if not isinstance(order, list) or not order or not all(isinstance(name, str) for name in order):
             raise EventError(f"field 'environment_order': {order!r} is not a list of environment names")
         return cls(**common, participant_number=f.whole("participant_number", minimum=1),
-                   environment_order=tuple(order), order_mode=f.optional_text("order_mode"),
+                   environment_order=tuple(order), order_mode=f.order_mode("order_mode"),
                    synthetic=f.flag("synthetic", default=False),
                    config=f.object("config") if f.has("config") else None)
 

@@ -232,7 +232,7 @@ class StudySession:
         del config["consent_text"], config["consent_version"]  # logged with the consent event
         return SessionStart(
             resumed=False, participant=self.participant_id, pid=os.getpid(), host=socket.gethostname(),
-            participant_number=number, environment_order=tuple(order), order_mode=self.config.order_mode.value,
+            participant_number=number, environment_order=tuple(order), order_mode=self.config.order_mode,
             synthetic=self._synthetic, config=config,
         )
 

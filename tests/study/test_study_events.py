@@ -36,6 +36,7 @@ from evorobogami.study.events import (
 )
 from evorobogami.study.export import collect_dataset
 from evorobogami.study.log import read_events, read_log, utc_now_iso
+from evorobogami.study.order import OrderMode
 from evorobogami.study.protocol import Stage, StudySession
 from evorobogami.study.registry import REGISTRY_FILE, events_path, register_participant
 
@@ -64,7 +65,8 @@ def one_of_each() -> list[Any]:
     six = set_allele(neutral_design(), "num_legs", 6)
     return [
         SessionStart(time=now, participant="P01", pid=12, host="h", resumed=False, participant_number=3,
-                     environment_order=("sine", "ground"), order_mode="random", synthetic=True, config={"seed": 1}),
+                     environment_order=("sine", "ground"), order_mode=OrderMode.RANDOM, synthetic=True,
+                     config={"seed": 1}),
         SessionStart(time=now, participant="P01", pid=13, host="h", resumed=True, stage=Stage.TASK),
         Consent(time=now, consent_text="yes"),
         TutorialEnd(time=now),
@@ -130,6 +132,15 @@ def test_damaged_event_fields_are_named() -> None:
     ]:
         with pytest.raises(EventError, match=message):
             parse_event(record | change)
+
+
+def test_a_session_starts_order_mode_is_read_as_the_enum_and_an_unknown_one_is_named() -> None:
+    (start,) = [event for event in one_of_each() if isinstance(event, SessionStart) and not event.resumed]
+    record = start.to_json()
+    assert record["order_mode"] == "random" and parse_event(record).order_mode is OrderMode.RANDOM
+    assert parse_event(record | {"order_mode": None}).order_mode is None  # logs from before it was logged
+    with pytest.raises(EventError, match="field 'order_mode': 'alphabetical' is not one of random, latin_square"):
+        parse_event(record | {"order_mode": "alphabetical"})
 
 
 # ---------------------------------------------------------------- one parser, one rule
