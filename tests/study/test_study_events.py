@@ -14,7 +14,7 @@ import pytest
 
 from evorobogami.sim.design import neutral_design, set_allele
 from evorobogami.sim.simulation import simulate
-from evorobogami.sim.summary import ResultSummary
+from evorobogami.sim.summary import EndReason, ResultSummary
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import LogFormatError, StudyError
 from evorobogami.study.events import (
@@ -36,6 +36,7 @@ from evorobogami.study.events import (
 )
 from evorobogami.study.export import collect_dataset
 from evorobogami.study.log import read_events, read_log, utc_now_iso
+from evorobogami.study.order import OrderMode
 from evorobogami.study.protocol import Stage, StudySession
 from evorobogami.study.registry import REGISTRY_FILE, events_path, register_participant
 
@@ -64,7 +65,8 @@ def one_of_each() -> list[Any]:
     six = set_allele(neutral_design(), "num_legs", 6)
     return [
         SessionStart(time=now, participant="P01", pid=12, host="h", resumed=False, participant_number=3,
-                     environment_order=("sine", "ground"), order_mode="random", synthetic=True, config={"seed": 1}),
+                     environment_order=("sine", "ground"), order_mode=OrderMode.RANDOM, synthetic=True,
+                     config={"seed": 1}),
         SessionStart(time=now, participant="P01", pid=13, host="h", resumed=True, stage=Stage.TASK),
         Consent(time=now, consent_text="yes"),
         TutorialEnd(time=now),
@@ -94,10 +96,11 @@ def test_every_event_kind_round_trips_through_strict_json() -> None:
 
 
 def test_a_failed_runs_summary_is_null_not_nan() -> None:
-    failed = ResultSummary(env="ground", fitness=None, dx=None, dy=None, fell_off=False, failed=True,
-                           reason="unstable", sim_seconds=0.4, wall_seconds=0.1)
+    failed = ResultSummary(env="ground", fitness=None, dx=None, dy=None, reason=EndReason.UNSTABLE, sim_seconds=0.4,
+                           wall_seconds=0.1)
     data = json.loads(json.dumps(failed.to_json(), allow_nan=False))
     assert data["fitness"] is None and ResultSummary.from_json(data) == failed
+    assert (data["failed"], data["fell_off"], data["reason"]) == (True, False, "unstable")  # the format as before
 
 
 @pytest.mark.parametrize(
@@ -107,10 +110,14 @@ def test_a_failed_runs_summary_is_null_not_nan() -> None:
         ({"fitness": True}, "result field 'fitness': True is not a number"),
         ({"failed": "no"}, "result field 'failed': 'no' is not true or false"),
         ({"sim_seconds": -1}, "result field 'sim_seconds': -1 is not a number of seconds"),
+        ({"reason": "bored"}, "result field 'reason': 'bored' is not one of 'completed', 'fell_off', 'unstable'"),
+        ({"failed": True}, "result field 'failed': True does not agree with reason 'completed'"),
+        ({"fell_off": True}, "result field 'fell_off': True does not agree with reason 'completed'"),
     ],
 )
 def test_a_damaged_result_names_its_field(change: dict[str, Any], message: str) -> None:
     data = summary_of().to_json() | change
+    assert data["reason"] == "completed" or change.keys() == {"reason"}
     with pytest.raises(ValueError, match=message):
         ResultSummary.from_json(data)
 
@@ -125,6 +132,15 @@ def test_damaged_event_fields_are_named() -> None:
     ]:
         with pytest.raises(EventError, match=message):
             parse_event(record | change)
+
+
+def test_a_session_starts_order_mode_is_read_as_the_enum_and_an_unknown_one_is_named() -> None:
+    (start,) = [event for event in one_of_each() if isinstance(event, SessionStart) and not event.resumed]
+    record = start.to_json()
+    assert record["order_mode"] == "random" and parse_event(record).order_mode is OrderMode.RANDOM
+    assert parse_event(record | {"order_mode": None}).order_mode is None  # logs from before it was logged
+    with pytest.raises(EventError, match="field 'order_mode': 'alphabetical' is not one of random, latin_square"):
+        parse_event(record | {"order_mode": "alphabetical"})
 
 
 # ---------------------------------------------------------------- one parser, one rule
