@@ -42,7 +42,8 @@ def plot_progression(study: StudyData, env: str, path: Path) -> None:
     longest = max(len(v) for v in series.values())
     n = len(series)
     if n >= MEDIAN_FROM:  # then design 0 has n values: every participant has made a first design
-        columns = [[v[i] for v in series.values() if i < len(v) and v[i] is not None] for i in range(longest)]
+        columns = [[value for v in series.values() if i < len(v) and (value := v[i]) is not None]
+                   for i in range(longest)]
         # a design fewer than MEDIAN_FROM participants have made so far gets no median point either
         median = [float(np.median(c)) if len(c) >= MEDIAN_FROM else np.nan for c in columns]
         counts = sorted({len(c) for c in columns if len(c) >= MEDIAN_FROM})
