@@ -90,6 +90,9 @@ class StudyApp(App[None]):
     VERTICAL_BREAKPOINTS: list[tuple[int, str]] | None = [(0, "-short"), (30, "-tall")]  # noqa: RUF012
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("ctrl+q", "save_and_quit", "Save & quit", priority=True),
+        # Before the participant agreed nothing is stored, so the same key is offered as "Leave" there, not as a
+        # promise to save (check_action shows one of the two).
+        Binding("ctrl+q", "leave", "Leave", priority=True),
         # The keys that quit or stop other programs (the terminal is in raw mode: no signal is sent) say how
         # to quit here instead of doing nothing.
         Binding("ctrl+c,ctrl+z,ctrl+backslash", "help_quit", show=False, priority=True),
@@ -384,6 +387,17 @@ class StudyApp(App[None]):
     def anything_stored(self) -> bool:
         """Whether the participant agreed, so that their designs are kept (before that nothing is written)."""
         return self.session is not None and self.session.stage is not Stage.WELCOME
+
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        if action == "save_and_quit":
+            return self.anything_stored
+        if action == "leave":
+            return not self.anything_stored
+        return True
+
+    def action_leave(self) -> None:
+        """ctrl+q before consent: nothing is stored yet, so there is nothing to save."""
+        self.exit()
 
     def action_help_quit(self) -> None:
         self._quit_notice.show(self, QUIT_HINT if self.anything_stored else QUIT_HINT_BEFORE_CONSENT, timeout_s=6)

@@ -199,13 +199,17 @@ async def test_nothing_is_stored_before_consent_and_enter_agrees(tmp_path, runne
         await pilot.press("enter")
         await wait_for_screen(pilot, ConsentScreen)
         assert app.screen.focused is app.screen.query_one("#consent")  # the text has the focus (arrows scroll)
-        assert footer_keys(app.screen) >= {("enter", "I agree: start"), ("ctrl+q", "Save & quit")}
+        # Nothing is stored yet: ctrl+q is offered as leaving, not as saving.
+        assert footer_keys(app.screen) >= {("enter", "I agree: start"), ("ctrl+q", "Leave")}
+        assert ("ctrl+q", "Save & quit") not in footer_keys(app.screen)
         assert not (tmp_path / "participants").exists() and not (tmp_path / "registry.jsonl").exists()
         await pilot.press("enter")  # Enter agrees from the text
         await wait_for_screen(pilot, TutorialScreen)
         await pilot.press("enter")  # a second Enter turns the guide's page (it does not skip the tutorial)
         await pilot.pause()
         assert isinstance(app.screen, TutorialScreen) and app.screen.query_one(TutorialGuide).page_index == 1
+        assert ("ctrl+q", "Save & quit") in footer_keys(app.screen)  # once agreed, the designs are kept
+        assert ("ctrl+q", "Leave") not in footer_keys(app.screen)
         assert app.session.participant_number == 1
         registry, _ = read_events(tmp_path / "registry.jsonl")
         assert [(e["participant"], e["number"]) for e in registry] == [("P30", 1)]
