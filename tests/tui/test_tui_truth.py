@@ -176,6 +176,25 @@ async def test_no_hidden_tab_stop_between_the_panel_and_the_first_control(tmp_pa
 
 
 @pytest.mark.slow
+async def test_simulate_is_filled_only_while_it_has_the_focus(tmp_path, runner, small_config):
+    """A filled Simulate beside a focused row read as a second focus: only the focused button is filled."""
+    config = small_config(tmp_path)
+    session = practice_session(config, "P46")
+    app = make_app(config, runner, session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        screen = app.screen
+        simulate_button = screen.query_one("#simulate", Button)
+        simulate_button.focus()
+        await pilot.pause()
+        focused_background = simulate_button.styles.background
+        screen.query_one("#allele-body_shape").focus()
+        await pilot.pause()
+        assert not simulate_button.has_focus
+        assert simulate_button.styles.background != focused_background
+        assert simulate_button.styles.background == screen.query_one("#next", Button).styles.background
+
+
+@pytest.mark.slow
 async def test_opening_a_leg_row_closes_the_one_open(tmp_path, runner, small_config):
     config = small_config(tmp_path)
     session = practice_session(config, "P45")
