@@ -12,7 +12,8 @@ import re
 
 import pytest
 from pilots import wait_for, wait_for_screen
-from textual.widgets import Button, Static
+from textual.widgets import Button, Select, Static
+from textual.widgets._select import SelectOverlay
 
 from evorobogami.study.protocol import StudySession
 from evorobogami.tui.app import StudyApp
@@ -192,6 +193,31 @@ async def test_simulate_is_filled_only_while_it_has_the_focus(tmp_path, runner, 
         assert not simulate_button.has_focus
         assert simulate_button.styles.background != focused_background
         assert simulate_button.styles.background == screen.query_one("#next", Button).styles.background
+
+
+@pytest.mark.slow
+async def test_the_earlier_designs_open_above_the_footer_by_mouse_as_with_l(tmp_path, runner, small_config):
+    config = small_config(tmp_path)
+    session = practice_session(config, "P47")
+    app = make_app(config, runner, session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await simulate(pilot)
+        await simulate(pilot)
+        load = app.screen.query_one("#load", Select)
+        overlay = load.query_one(SelectOverlay)
+        await pilot.click("#load")
+        await wait_for(pilot, lambda: load.expanded)
+        await pilot.pause()
+        by_mouse = overlay.region
+        assert by_mouse.bottom <= app.size.height - 1, "the list covers the footer"
+        assert overlay.highlighted == 1  # the first design, not the prompt row
+        await pilot.press("escape")
+        await pilot.pause()
+        assert not load.expanded
+        await pilot.press("l")
+        await wait_for(pilot, lambda: load.expanded)
+        await pilot.pause()
+        assert overlay.region == by_mouse
 
 
 @pytest.mark.slow

@@ -68,10 +68,20 @@ class EnvironmentPanel(Vertical):
     def show_last_result(self, text: str) -> None:
         self._show("#last-result", text)
 
+    def on_mount(self) -> None:
+        # However the list opens (l, Enter, or a click on its line), it opens the same way.
+        self.watch(self.query_one("#load", Select), "expanded", self._place_load_list, init=False)
+
     def open_load_list(self) -> None:
         """Open the earlier designs with the first of them highlighted (not the prompt row above them)."""
         load = self.query_one("#load", Select)
         load.focus()
+        load.expanded = True
+
+    def _place_load_list(self, expanded: bool) -> None:
+        if not expanded:
+            return
+        load = self.query_one("#load", Select)
         overlay = load.query_one(SelectOverlay)
         # Above the list's line where the rows below it, down to the footer, cannot hold it (at 80x24 it covered
         # the footer): the overlay is placed under the line, so it is moved up by its own height and the line's.
@@ -79,7 +89,6 @@ class EnvironmentPanel(Vertical):
         below = self.screen.size.height - FOOTER_ROWS - load.region.bottom
         above = load.region.y - 1  # under the header
         overlay.styles.offset = (0, -(height + load.region.height)) if height > below and above >= height else (0, 0)
-        load.expanded = True
         if overlay.option_count > 1:
             overlay.highlighted = 1
 
