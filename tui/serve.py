@@ -146,6 +146,8 @@ TICKET_LIFETIME_S = 600.0
 MAX_TICKETS = 10_000
 QUEUE_REFRESH_S = 5.0
 REPLACE_TIMEOUT_S = 60.0
+STARTING = "Starting the study…"
+ALTERNATE_SCREEN = b"\x1b[?1049h"  # what a terminal app sends first: switch to the (blank) alternate screen
 SHUTDOWN_WAIT_S = 60.0  # an app that is still starting reads its quit only once it is up
 APP_NICENESS = 5  # the apps yield the CPU to the server, which must answer every page at once
 
@@ -457,7 +459,7 @@ class StudyServer(Server):
                     return
             finally:
                 queued.cancel()
-        await seat.websocket.send_bytes(terminal_screen(seat.width, seat.height, [self.title, "Starting the study…"]))
+        await seat.websocket.send_bytes(self._starting_screen(seat))
         if previous is not None:  # the same participant's app in the older tab: it saves and ends first
             with _suppressed_timeout():
                 await asyncio.wait_for(previous.app_ended.wait(), REPLACE_TIMEOUT_S)
@@ -468,6 +470,9 @@ class StudyServer(Server):
             await self._end(seat, "finished")  # finished in another tab since this page was opened
             return
         await self._run_app(seat)
+
+    def _starting_screen(self, seat: Seat) -> bytes:
+        return terminal_screen(seat.width, seat.height, [self.title, STARTING])
 
     async def _wait_for(self, event: asyncio.Event, seat: Seat) -> bool:
         """Answer the page (pings, sizes) until ``event`` is set (True) or the tab closed (False)."""
@@ -515,11 +520,17 @@ class StudyServer(Server):
             command += ["--participant", seat.participant_id]
 
         drawn = False
+        starting_shown_again = False
 
         async def draw(data: bytes) -> None:
-            nonlocal drawn
+            nonlocal drawn, starting_shown_again
             drawn = True
             await seat.websocket.send_bytes(data)
+            # The app switches the page's terminal to its blank alternate screen seconds before it draws its
+            # first screen (more on a busy server): "Starting the study…" is drawn there too, until that screen.
+            if not starting_shown_again and ALTERNATE_SCREEN in data:
+                starting_shown_again = True
+                await seat.websocket.send_bytes(self._starting_screen(seat))
 
         async def app_closed() -> None:  # the app ended by itself: quit, finished, or it never started
             if seat.websocket.closed:

@@ -104,6 +104,7 @@ class Tab:
 
     ws: aiohttp.ClientWebSocketResponse
     text: str = ""
+    raw: bytes = b""  # the terminal's bytes as sent, escape sequences included
     end: str | None = None
     closed: asyncio.Event = field(default_factory=asyncio.Event)
     task: asyncio.Task | None = None
@@ -111,6 +112,7 @@ class Tab:
     async def read(self) -> None:
         async for message in self.ws:
             if message.type == aiohttp.WSMsgType.BINARY:
+                self.raw += message.data
                 self.text += ESCAPE.sub("", message.data.decode("utf-8", "replace"))
             elif message.type == aiohttp.WSMsgType.TEXT:
                 kind, data = json.loads(message.data)[:2]
@@ -196,6 +198,11 @@ async def test_waiting_room_same_link_again_and_each_end_says_what_to_do(server:
     async with aiohttp.ClientSession() as session:
         a = await open_tab(session, server, first)
         await a.shows("I agree", APP_START_S)  # the app's consent screen
+        # The app's first output switches the page to the blank alternate screen, seconds before its first
+        # screen: "Starting the study" is drawn there too, so the words stay until the consent screen.
+        before, switch, after = a.raw.partition(b"\x1b[?1049h")
+        assert switch and b"Starting the study" in before
+        assert 0 <= after.find(b"Starting the study") < after.find(b"I agree")
         b = await open_tab(session, server, second)
         assert await b.shows("number 1 in the queue", 1.0) < 1.0
         assert "Your turn comes in about" in b.text
