@@ -57,7 +57,7 @@ def test_kill_9_of_the_study_app_leaves_no_process(tmp_path: Path):
                       "--no-preview"], env=env)
     try:
         descendants = workers_up(app.process.pid, workers=1)
-        wait_until(lambda: b"Save & quit" in app.output, 60, "the app's first screen")  # App.run() is under way
+        wait_until(lambda: b"I agree" in app.output, 60, "the app's first screen (consent)")  # App.run() is under way
         assert_killing_leaves_nothing(app.process.pid, descendants)
     finally:
         app.close()
