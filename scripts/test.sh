@@ -56,7 +56,7 @@ ruff check .
 bash scripts/docs.sh --strict   # a broken link, a missing page or an unmakeable reference fails here
 # Two workers on 2 cores (pytest-xdist); --dist loadgroup keeps each xdist_group (the sshd tests, the browser
 # tests) on one worker, one test after another. `bash scripts/test.sh -m "not slow"` is the quick loop.
-python -m pytest -q -n auto --dist loadgroup "$@"
+python -m pytest -q -n auto --dist loadgroup --durations=15 "$@"   # the 15 slowest tests listed at the end
 if [ -n "$wheel_pid" ]; then
   wheel_status=0
   wait "$wheel_pid" || wheel_status=$?
