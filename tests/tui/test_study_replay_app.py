@@ -65,20 +65,19 @@ def test_the_guard_says_what_the_app_was_doing(tmp_path: Path) -> None:
         "format": "evorobogami-replay", "format_version": 1, "participant": "slow", "practice": [{"simulate": True}],
         "environments": {"ground": [], "sine": [], "valley": []},
     })
-    # A walk far longer than the guard: the guard fires while the simulation runs (every step before it is quick:
-    # a guard of 20 s, since one tutorial page once took over 10 s beside the other worker in a fresh-clone run).
+    # A walk far longer than the guard: the guard fires while the simulation runs (every step before it is quick).
     config = load_config(overrides={"data_dir": tmp_path, "simulation_duration_s": 600.0})
     with SimulationRunner() as runner:
         runner.wait_until_ready()  # every step before the simulation is quick: the worker's start is not one of them
         try:
             with pytest.raises(ReplayStalledError) as caught:
                 asyncio.run(replay_in_app(script, config, runner=runner, renderer=PreviewRenderer(enabled=False),
-                                          step_timeout_s=20.0))
+                                          step_timeout_s=10.0))
         finally:
             for worker in list(runner._executor._processes.values()):  # not wait out the long walk
                 worker.kill()
     assert re.fullmatch(
-        r"replay slow: no progress for \d+ s waiting for the simulation's record to be saved \(--step-timeout 20 s\); "
+        r"replay slow: no progress for \d+ s waiting for the simulation's record to be saved \(--step-timeout 10 s\); "
         r"the app: screen \w+Screen; simulation in practice running for \d+ s; workers: \S+ running; "
         r"0 simulations saved by this app", str(caught.value)), str(caught.value)
     assert default_step_timeout_s(30.0) == 900.0
