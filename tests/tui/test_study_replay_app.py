@@ -7,6 +7,7 @@ CPU-bound processes that keep every core busy while the replay runs.
 from __future__ import annotations
 
 import asyncio
+import importlib
 import json
 import os
 import re
@@ -67,6 +68,11 @@ def test_the_guard_says_what_the_app_was_doing(tmp_path: Path) -> None:
     })
     # A walk far longer than the guard: the guard fires while the simulation runs (every step before it is quick).
     config = load_config(overrides={"data_dir": tmp_path, "simulation_duration_s": 600.0})
+    # The app imports the simulator and the renderer when it first needs them (its first screen comes sooner): in
+    # this process that is the step into the practice, which took over 10 s beside the other xdist worker when no
+    # earlier test of the worker had imported them. Imported here, every step before the simulation is quick.
+    for module in ("evorobogami.sim.simulation", "evorobogami.sim.world", "evorobogami.render.stills"):
+        importlib.import_module(module)
     with SimulationRunner() as runner:
         runner.wait_until_ready()  # every step before the simulation is quick: the worker's start is not one of them
         try:
