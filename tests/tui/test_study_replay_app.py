@@ -7,10 +7,10 @@ CPU-bound processes that keep every core busy while the replay runs.
 from __future__ import annotations
 
 import asyncio
-import importlib
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -28,6 +28,8 @@ DEMO_SCRIPT = Path(__file__).resolve().parents[2] / "data" / "replays" / "demo.j
 SIM_SECONDS = 0.5
 # Each burner ends by itself after this long, should the test die before it stops them.
 BURN_LIMIT_S = 600
+# The replay guard's test: long enough for any step before its hung simulation, under the suite's load.
+GUARD_S = 20.0
 BURN = "import time\nend = time.monotonic() + {limit}\nwhile time.monotonic() < end:\n    pass\n"
 
 
@@ -61,32 +63,30 @@ def test_a_replay_on_a_busy_machine_saves_what_a_quiet_run_saves(tmp_path: Path,
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") != "1",
-                    reason="flaky beside another xdist worker: a tutorial step before the long simulation then takes "
-                           "over the 10 s guard (known, to be found); run this file on its own")
 def test_the_guard_says_what_the_app_was_doing(tmp_path: Path) -> None:
     script = replay_script_from_dict({
         "format": "evorobogami-replay", "format_version": 1, "participant": "slow", "practice": [{"simulate": True}],
         "environments": {"ground": [], "sine": [], "valley": []},
     })
-    # A walk far longer than the guard: the guard fires while the simulation runs (every step before it is quick).
-    config = load_config(overrides={"data_dir": tmp_path, "simulation_duration_s": 600.0})
-    # The app imports the simulator and the renderer when it first needs them (its first screen comes sooner): in
-    # this process that is the step into the practice, which took over 10 s beside the other xdist worker when no
-    # earlier test of the worker had imported them. Imported here, every step before the simulation is quick.
-    for module in ("evorobogami.sim.simulation", "evorobogami.sim.world", "evorobogami.render.stills"):
-        importlib.import_module(module)
+    config = load_config(overrides={"data_dir": tmp_path, "simulation_duration_s": 2.0})
     with SimulationRunner() as runner:
-        runner.wait_until_ready()  # every step before the simulation is quick: the worker's start is not one of them
+        runner.wait_until_ready()
+        # A hung simulator: its (real) worker process stopped, so the practice's simulation never comes back and
+        # the guard fires while it "runs". Stopped, it takes no CPU, so the steps before it are not slowed by it;
+        # the guard is long enough for each of them beside another xdist worker and the wheel check (the step into
+        # the practice takes about 1.7 s on a quiet machine and over 4 s beside three busy processes).
+        workers = list(runner._executor._processes.values())
+        for worker in workers:
+            os.kill(worker.pid, signal.SIGSTOP)
         try:
             with pytest.raises(ReplayStalledError) as caught:
                 asyncio.run(replay_in_app(script, config, runner=runner, renderer=PreviewRenderer(enabled=False),
-                                          step_timeout_s=10.0))
+                                          step_timeout_s=GUARD_S))
         finally:
-            for worker in list(runner._executor._processes.values()):  # not wait out the long walk
+            for worker in workers:
                 worker.kill()
     assert re.fullmatch(
-        r"replay slow: no progress for \d+ s waiting for the simulation's record to be saved \(--step-timeout 10 s\); "
+        r"replay slow: no progress for \d+ s waiting for the simulation's record to be saved \(--step-timeout 20 s\); "
         r"the app: screen \w+Screen; simulation in practice running for \d+ s; workers: \S+ running; "
         r"0 simulations saved by this app", str(caught.value)), str(caught.value)
     assert default_step_timeout_s(30.0) == 900.0
