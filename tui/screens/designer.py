@@ -11,18 +11,16 @@ the app calls back ``simulation_finished`` / ``simulation_failed`` /
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 from typing import TYPE_CHECKING, ClassVar
 
-from textual import on, work
+from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.screen import Screen
 from textual.timer import Timer
 from textual.widgets import Button, Footer, Header, Select
-from textual.worker import Worker, WorkerCancelled, WorkerFailed
 
 from evorobogami.sim.design import Design
 from evorobogami.tui.messages import LoadRequested, SimulateRequested, StageFinished
@@ -93,33 +91,18 @@ def clock_text(seconds: float) -> str:
     return f"{seconds // 60}:{seconds % 60:02d}"
 
 
-class ViewKeys:
+class ViewKeys(Screen[None]):
     """The robot view's keys, for every screen with a designer: f full view, w watch the walk again.
 
     w is in the footer only while there is a walk to watch (none before the first simulation, after an
-    edit, or after a reconnect, which keeps the results but not the walks' frames).
+    edit, or after a reconnect, which keeps the results but not the walks' frames): the view's
+    ``can_watch_again`` refreshes the footer as it changes.
     """
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
         if action == "watch_again":
-            return self.query_one(RobotView).can_watch_again  # type: ignore[attr-defined]
+            return self.query_one(RobotView).can_watch_again
         return True
-
-    def follow_walk_key(self) -> None:
-        """Put w in the footer once the walk being drawn now is ready (its frames are drawn in a worker)."""
-        view = self.query_one(RobotView)  # type: ignore[attr-defined]
-        drawing = [w for w in self.app.workers if w.node is view and w.group == "walk"]  # type: ignore[attr-defined]
-        if drawing:
-            self._refresh_keys_after(drawing[-1])
-
-    @work(group="walk-key", exclusive=True, description="show w once the walk is drawn")
-    async def _refresh_keys_after(self, worker: Worker[object]) -> None:
-        with contextlib.suppress(WorkerCancelled, WorkerFailed):
-            await worker.wait()
-        self.refresh_bindings()  # type: ignore[attr-defined]
-
-    def on_designer_edit_settled(self, _event: Designer.EditSettled) -> None:
-        self.refresh_bindings()  # type: ignore[attr-defined]  # an edit puts the preview back: no walk to watch
 
     def on_designer_design_shown(self, _event: Designer.DesignShown) -> None:
         self.refresh_result()
@@ -131,16 +114,16 @@ class ViewKeys:
         """Say again what the design on screen scored (a screen without a result panel has nothing to do)."""
 
     def action_full_view(self) -> None:
-        self.query_one(RobotView).toggle_full_view()  # type: ignore[attr-defined]
+        self.query_one(RobotView).toggle_full_view()
 
     def action_turn(self, steps: int) -> None:
-        self.query_one(RobotView).turn(steps)  # type: ignore[attr-defined]
+        self.query_one(RobotView).turn(steps)
 
     def action_from_above(self) -> None:
-        self.query_one(RobotView).toggle_from_above()  # type: ignore[attr-defined]
+        self.query_one(RobotView).toggle_from_above()
 
     def action_watch_again(self) -> None:
-        self.query_one(RobotView).watch_again()  # type: ignore[attr-defined]
+        self.query_one(RobotView).watch_again()
 
 
 VIEW_BINDINGS: list[BindingType] = [
@@ -152,7 +135,7 @@ VIEW_BINDINGS: list[BindingType] = [
 HIDDEN_TURN_BINDINGS: list[BindingType] = [dataclasses.replace(binding, show=False) for binding in TURN_BINDINGS]
 
 
-class DesignerScreen(ViewKeys, Screen[None]):
+class DesignerScreen(ViewKeys):
     """Edit a design in ``session``'s current environment, simulate it, see its walk."""
 
     BINDINGS: ClassVar[list[BindingType]] = [
@@ -273,7 +256,6 @@ class DesignerScreen(ViewKeys, Screen[None]):
     async def show_loaded_design(self, design: Design, version: int) -> None:
         """Called by the app after the session made an earlier design current (and logged it)."""
         await self.designer.show_loaded_design(design)
-        self.refresh_bindings()  # the loaded design's preview replaces the walk: no w
         records = {r.version: r for r in self.session.history(self.env)}
         result = f" ({fitness_text(records[version].result)})" if version in records else ""
         self.notify(f"Loaded the design of {simulation_name(version).lower()}{result}")
@@ -318,7 +300,6 @@ class DesignerScreen(ViewKeys, Screen[None]):
         self.refresh_status()
         self.refresh_history()
         self.designer.show_walk(result, record.design, label=short_simulation_name(record.version))
-        self.follow_walk_key()
 
     def refresh_result(self) -> None:
         self.refresh_status()

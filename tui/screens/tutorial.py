@@ -13,7 +13,6 @@ from typing import ClassVar
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
-from textual.screen import Screen
 from textual.widget import Widget
 from textual.widgets import Button, Footer, Header
 
@@ -34,7 +33,7 @@ def highlight_target(widget: Widget) -> Widget:
     return parent if isinstance(parent, Widget) and parent.has_class("allele-row") else widget
 
 
-class TutorialScreen(ViewKeys, Screen[None]):
+class TutorialScreen(ViewKeys):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("right_square_bracket,pagedown", "guide_next", "Next page"),
         Binding("left_square_bracket,pageup", "guide_back", "Back"),

@@ -203,15 +203,20 @@ class AlleleControls(VerticalScroll):
             return
         # Every edit comes here: only the controls whose value differs are touched (each change restyles and
         # lays out its row, and a design has 15-40 controls).
-        for control in self.query("AlleleSelect, AlleleCheckbox, AlleleSlider"):
-            value = get_allele(design, control.allele_path)  # type: ignore[attr-defined]
-            if isinstance(control, AlleleSlider):
-                position = scale_to_slider(value)
-                if control.value != position:
-                    control.value = position
-                self._show_scale_value(control.allele_path, value)
-            elif control.value != value:  # type: ignore[attr-defined]
-                control.value = value  # type: ignore[attr-defined]
+        for slider in self.query(AlleleSlider):
+            scale = get_allele(design, slider.allele_path)
+            position = scale_to_slider(scale)
+            if slider.value != position:
+                slider.value = position
+            self._show_scale_value(slider.allele_path, scale)
+        for select in self.query(AlleleSelect):
+            choice = get_allele(design, select.allele_path)
+            if select.value != choice:
+                select.value = choice
+        for checkbox in self.query(AlleleCheckbox):
+            checked = get_allele(design, checkbox.allele_path)
+            if checkbox.value != checked:
+                checkbox.value = checked
 
     async def _rebuild_keeping_focus(self) -> None:
         focused = self.screen.focused

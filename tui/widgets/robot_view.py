@@ -37,6 +37,7 @@ from textual.binding import Binding
 from textual.containers import Vertical
 from textual.events import Click, Resize
 from textual.message import Message
+from textual.reactive import reactive
 from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
@@ -189,6 +190,10 @@ class RobotView(Vertical):
             super().__init__()
             self.part = part
 
+    # Whether ``watch_again`` has a walk of the design shown to play (shown now, or put aside): the screen's
+    # footer offers w while it holds (bindings=True refreshes the footer as it changes).
+    can_watch_again: reactive[bool] = reactive(False, bindings=True, init=False)
+
     def __init__(
         self, renderer: PreviewRenderer, env: str, *, view: View | None = None, id: str | None = None
     ) -> None:
@@ -199,7 +204,8 @@ class RobotView(Vertical):
         self.view = view or View()
         self._design: Design | None = None
         self._debounce: Timer | None = None
-        self._walk: TerminalWalk | None = None
+        self._shown_walk: TerminalWalk | None = None
+        self._walk_aside: TerminalWalk | None = None
         self._frame_index = 0
         self._plays_left = 0
         self._held_ticks = 0
@@ -208,7 +214,6 @@ class RobotView(Vertical):
         self._walk_cells: tuple[int, int] | None = None
         self._walk_redraw: Timer | None = None
         self._walk_label = ""
-        self._set_aside: TerminalWalk | None = None  # the design's walk, put aside for its preview while a part is lit
         self._last_walk_text = ""  # what the last walk's fitness was, and of which version, once edited away
         self._drawing: TerminalWalk | None = None  # the walk whose frames are being drawn now
         self._leg_numbers = False
@@ -245,9 +250,24 @@ class RobotView(Vertical):
         return self._walk
 
     @property
-    def can_watch_again(self) -> bool:
-        """Whether ``watch_again`` has a walk of the design shown to play (shown now, or put aside)."""
-        return (self._walk or self._set_aside) is not None
+    def _walk(self) -> TerminalWalk | None:
+        """The walk shown, playing or resting on its last frame (None: the preview is shown)."""
+        return self._shown_walk
+
+    @_walk.setter
+    def _walk(self, walk: TerminalWalk | None) -> None:
+        self._shown_walk = walk
+        self.can_watch_again = (walk or self._walk_aside) is not None
+
+    @property
+    def _set_aside(self) -> TerminalWalk | None:
+        """The design's walk, put aside for its preview while a part is lit (w plays it again)."""
+        return self._walk_aside
+
+    @_set_aside.setter
+    def _set_aside(self, walk: TerminalWalk | None) -> None:
+        self._walk_aside = walk
+        self.can_watch_again = (self._shown_walk or walk) is not None
 
     # ------------------------------------------------------------ preview
 
