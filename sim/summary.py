@@ -8,11 +8,11 @@ null in JSON, so the JSON is strict.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import TYPE_CHECKING, Any
 
+from evorobogami.fields import Fields, FieldTypeError, is_number
 from evorobogami.files import nan_to_none
 
 if TYPE_CHECKING:
@@ -73,56 +73,26 @@ class ResultSummary:
         """The summary a ``to_json`` wrote; ValueError naming the field for anything else (e.g. fitness "high")."""
         if not isinstance(data, dict):
             raise ValueError(f"result: expected an object, got {type(data).__name__}")
-        numbers = {name: _number_or_none(data, name) for name in _NUMBERS}
-        reason = _text(data, "reason")
-        if reason not in {known.value for known in EndReason}:
-            raise ValueError(f"result field 'reason': {reason!r} is not one of "
-                             f"{', '.join(repr(known.value) for known in EndReason)}")
-        summary = cls(
-            env=_text(data, "env"), **numbers, reason=EndReason(reason), sim_seconds=_seconds(data, "sim_seconds"),
-            wall_seconds=_seconds(data, "wall_seconds"),
-        )
+        f = Fields(data, ValueError, label="result field")
+        numbers = {name: f.read(name, _number_or_null) for name in _NUMBERS}
+        reason = f.member("reason", EndReason, show=repr)
+        summary = cls(env=f.text("env"), **numbers, reason=reason, sim_seconds=f.read("sim_seconds", _seconds),
+                      wall_seconds=f.read("wall_seconds", _seconds))
         for name, derived in (("fell_off", summary.fell_off), ("failed", summary.failed)):
-            if _flag(data, name) != derived:
-                raise ValueError(f"result field '{name}': {data[name]!r} does not agree with reason {reason!r}")
+            if f.flag(name) != derived:
+                raise f.problem(name, f"{data[name]!r} does not agree with reason {reason.value!r}")
         return summary
 
 
-def _field(data: dict[str, Any], name: str) -> Any:
-    if name not in data:
-        raise ValueError(f"result field '{name}': missing")
-    return data[name]
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _number_or_none(data: dict[str, Any], name: str) -> float | None:
-    value = _field(data, name)
+def _number_or_null(value: object) -> float | None:
     if value is None:
         return None
-    if not _is_number(value):
-        raise ValueError(f"result field '{name}': {value!r} is not a number (or null for a failed run)")
+    if not is_number(value):
+        raise FieldTypeError(value, "a number (or null for a failed run)")
     return float(value)
 
 
-def _seconds(data: dict[str, Any], name: str) -> float:
-    value = _field(data, name)
-    if not _is_number(value) or value < 0:
-        raise ValueError(f"result field '{name}': {value!r} is not a number of seconds")
+def _seconds(value: object) -> float:
+    if not is_number(value) or value < 0:
+        raise FieldTypeError(value, "a number of seconds")
     return float(value)
-
-
-def _flag(data: dict[str, Any], name: str) -> bool:
-    value = _field(data, name)
-    if not isinstance(value, bool):
-        raise ValueError(f"result field '{name}': {value!r} is not true or false")
-    return value
-
-
-def _text(data: dict[str, Any], name: str) -> str:
-    value = _field(data, name)
-    if not isinstance(value, str):
-        raise ValueError(f"result field '{name}': {value!r} is not text")
-    return value

@@ -31,12 +31,12 @@ skipped, as is a result whose fitness is not a number or null).
 from __future__ import annotations
 
 import enum
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from datetime import datetime
 from typing import Any, ClassVar, Self
 
+from evorobogami.fields import Fields, FieldTypeError, list_of, member, number, text
 from evorobogami.sim.design import GENOME_LENGTH, Design, design_from_dict, design_to_dict, design_to_genome
 from evorobogami.sim.summary import ResultSummary
 from evorobogami.study.order import OrderMode
@@ -63,75 +63,36 @@ class EventError(ValueError):
 # ---------------------------------------------------------------- reading fields
 
 
-class _Fields:
-    """Typed access to one event's JSON fields; every problem is an EventError naming the field."""
+def _fields(data: Mapping[str, Any]) -> Fields:
+    """The reader of one event's fields: every problem is an EventError naming the field."""
+    return Fields(data, EventError, missing="missing field '{name}'")
 
-    def __init__(self, data: Mapping[str, Any]) -> None:
-        self._data = data
 
-    def has(self, name: str) -> bool:
-        return name in self._data
+def _iso_time(value: object) -> str:
+    stamp = text(value)
+    try:
+        datetime.fromisoformat(stamp)
+    except ValueError:
+        raise FieldTypeError(value, "an ISO 8601 time") from None
+    return stamp
 
-    def raw(self, name: str) -> Any:
-        if name not in self._data:
-            raise EventError(f"missing field '{name}'")
-        return self._data[name]
 
-    def text(self, name: str, *, choices: tuple[str, ...] | None = None) -> str:
-        value = self.raw(name)
-        if not isinstance(value, str):
-            raise EventError(f"field '{name}': {value!r} is not text")
-        if choices is not None and value not in choices:
-            raise EventError(f"field '{name}': {value!r} is not one of {', '.join(choices)}")
-        return value
+def _order_mode(value: object) -> OrderMode:
+    return member(value, OrderMode)
 
-    def optional_text(self, name: str) -> str | None:
-        return None if self._data.get(name) is None else self.text(name)
 
-    def order_mode(self, name: str) -> OrderMode | None:
-        if self.optional_text(name) is None:
-            return None
-        return OrderMode(self.text(name, choices=tuple(mode.value for mode in OrderMode)))
+def _environment_names(value: object) -> tuple[str, ...]:
+    names = list_of(value, text, what="a list of environment names")
+    if not names:
+        raise FieldTypeError(value, "a list of environment names")
+    return names
 
-    def stage(self, name: str, *, choices: tuple[Stage, ...] = tuple(Stage)) -> Stage:
-        return Stage(self.text(name, choices=tuple(stage.value for stage in choices)))
 
-    def whole(self, name: str, *, minimum: int = 0) -> int:
-        value = self.raw(name)
-        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-            raise EventError(f"field '{name}': {value!r} is not a whole number >= {minimum}")
-        return value
-
-    def number(self, name: str) -> float:
-        value = self.raw(name)
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise EventError(f"field '{name}': {value!r} is not a number")
-        return float(value)
-
-    def flag(self, name: str, default: bool | None = None) -> bool:
-        if default is not None and name not in self._data:
-            return default
-        value = self.raw(name)
-        if not isinstance(value, bool):
-            raise EventError(f"field '{name}': {value!r} is not true or false")
-        return value
-
-    def time(self, name: str) -> str:
-        value = self.text(name)
-        try:
-            datetime.fromisoformat(value)
-        except ValueError:
-            raise EventError(f"field '{name}': {value!r} is not an ISO 8601 time") from None
-        return value
-
-    def design(self, name: str) -> Design:
-        return design_from_dict(self.raw(name))  # DesignError (a ValueError) names the design field
-
-    def object(self, name: str) -> dict[str, Any]:
-        value = self.raw(name)
-        if not isinstance(value, dict):
-            raise EventError(f"field '{name}': expected an object")
-        return value
+def _genome(value: object) -> tuple[float, ...]:
+    genes = list_of(value, number)
+    if len(genes) != GENOME_LENGTH:
+        raise FieldTypeError(value, f"a list of {GENOME_LENGTH} numbers")
+    return genes
 
 
 # ---------------------------------------------------------------- the events
@@ -153,12 +114,12 @@ class Event:
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> Self:
         """The event of one log line (already checked to be an object of this kind); EventError if damaged."""
-        reader = _Fields(data)
+        reader = _fields(data)
         event = cls._from_fields(reader)
-        return replace(event, time=reader.time("time"))
+        return replace(event, time=reader.read("time", _iso_time))
 
     @classmethod
-    def _from_fields(cls, f: _Fields) -> Self:
+    def _from_fields(cls, f: Fields) -> Self:
         return cls()
 
     def stamped(self, time: str) -> Self:
@@ -199,20 +160,18 @@ class SessionStart(Event):
                 "synthetic": self.synthetic, "config": dict(self.config or {})}
 
     @classmethod
-    def _from_fields(cls, f: _Fields) -> Self:
+    def _from_fields(cls, f: Fields) -> Self:
         version = f.whole("format_version", minimum=1) if f.has("format_version") else 1
         resumed = f.flag("resumed")
         common: dict[str, Any] = {"participant": f.text("participant"), "pid": f.whole("pid"),
                                   "host": f.text("host"), "resumed": resumed, "format_version": version}
         if resumed:
-            return cls(**common, stage=f.stage("stage") if f.optional_text("stage") is not None else None)
-        order = f.raw("environment_order")
-        if not isinstance(order, list) or not order or not all(isinstance(name, str) for name in order):
-            raise EventError(f"field 'environment_order': {order!r} is not a list of environment names")
+            return cls(**common, stage=f.optional("stage", lambda value: member(value, Stage)))
         return cls(**common, participant_number=f.whole("participant_number", minimum=1),
-                   environment_order=tuple(order), order_mode=f.order_mode("order_mode"),
+                   environment_order=f.read("environment_order", _environment_names),
+                   order_mode=f.optional("order_mode", _order_mode),
                    synthetic=f.flag("synthetic", default=False),
-                   config=f.object("config") if f.has("config") else None)
+                   config=f.table("config") if f.has("config") else None)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -230,8 +189,8 @@ class Consent(Event):
         return data
 
     @classmethod
-    def _from_fields(cls, f: _Fields) -> Self:
-        return cls(consent_text=f.text("consent_text"), consent_version=f.optional_text("consent_version"))
+    def _from_fields(cls, f: Fields) -> Self:
+        return cls(consent_text=f.text("consent_text"), consent_version=f.optional("consent_version", text))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -245,7 +204,7 @@ class PracticeStart(Event):
     time_limit_s: float
 
     @classmethod
-    def _from_fields(cls, f: _Fields) -> Self:
+    def _from_fields(cls, f: Fields) -> Self:
         return cls(time_limit_s=f.number("time_limit_s"))
 
 
@@ -255,7 +214,7 @@ class PracticeEnd(Event):
     simulations: int
 
     @classmethod
-    def _from_fields(cls, f: _Fields) -> Self:
+    def _from_fields(cls, f: Fields) -> Self:
         return cls(simulations=f.whole("simulations"))
 
 
@@ -267,7 +226,7 @@ class EnvironmentStart(Event):
     budget: int
 
     @classmethod
-    def _from_fields(cls, f: _Fields) -> Self:
+    def _from_fields(cls, f: Fields) -> Self:
         return cls(environment=f.text("environment"), index=f.whole("index"), budget=f.whole("budget"))
 
 
@@ -280,7 +239,7 @@ class EnvironmentEnd(Event):
     unused_budget: int
 
     @classmethod
-    def _from_fields(cls, f: _Fields) -> Self:
+    def _from_fields(cls, f: Fields) -> Self:
         return cls(environment=f.text("environment"), index=f.whole("index"), simulations=f.whole("simulations"),
                    unused_budget=f.whole("unused_budget"))
 
@@ -298,9 +257,9 @@ class DesignEdit(Event):
         return {"stage": self.stage.value, "environment": self.environment, "design": design_to_dict(self.design)}
 
     @classmethod
-    def _from_fields(cls, f: _Fields) -> Self:
-        return cls(stage=f.stage("stage"), environment=f.optional_text("environment"),
-                   design=f.design("design"))
+    def _from_fields(cls, f: Fields) -> Self:
+        return cls(stage=f.member("stage", Stage), environment=f.optional("environment", text),
+                   design=design_from_dict(f.raw("design")))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -340,21 +299,20 @@ class SimulationRecord(Event):
                 "result": self.result.to_json(), "started_at": self.started_at, "finished_at": self.finished_at}
 
     @classmethod
-    def _from_fields(cls, f: _Fields) -> Self:
+    def _from_fields(cls, f: Fields) -> Self:
         environment = f.text("environment")
         version = f.whole("version")
-        design = f.design("design")
+        design = design_from_dict(f.raw("design"))  # DesignError (a ValueError) names the design field
         genome: tuple[float, ...] = ()
         if f.has("genome"):
-            raw = f.raw("genome")
-            if not (isinstance(raw, list) and len(raw) == GENOME_LENGTH and all(
-                    isinstance(g, int | float) and not isinstance(g, bool) and math.isfinite(g) for g in raw)):
-                raise EventError(f"field 'genome': not a list of {GENOME_LENGTH} numbers")
-            genome = tuple(float(g) for g in raw)
+            try:
+                genome = _genome(f.raw("genome"))
+            except FieldTypeError:  # named, not shown: 53 numbers would fill the line
+                raise f.problem("genome", f"not a list of {GENOME_LENGTH} numbers") from None
         result = ResultSummary.from_json(f.raw("result"))
-        started_at, finished_at = f.time("started_at"), f.time("finished_at")
+        started_at, finished_at = f.read("started_at", _iso_time), f.read("finished_at", _iso_time)
         default_stage = Stage.PRACTICE if environment == PRACTICE_ENVIRONMENT else Stage.TASK
-        stage = f.stage("stage", choices=(Stage.PRACTICE, Stage.TASK)) if f.has("stage") else default_stage
+        stage = f.member("stage", Stage, choices=(Stage.PRACTICE, Stage.TASK)) if f.has("stage") else default_stage
         return cls(stage=stage, environment=environment, version=version, design=design, genome=genome,
                    result=result, started_at=started_at, finished_at=finished_at)
 
@@ -377,8 +335,8 @@ class SessionClose(Event):
         return {"stage": self.stage.value}
 
     @classmethod
-    def _from_fields(cls, f: _Fields) -> Self:
-        return cls(stage=f.stage("stage"))
+    def _from_fields(cls, f: Fields) -> Self:
+        return cls(stage=f.member("stage", Stage))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -397,7 +355,7 @@ class Registered(Event):
         return data
 
     @classmethod
-    def _from_fields(cls, f: _Fields) -> Self:
+    def _from_fields(cls, f: Fields) -> Self:
         return cls(participant=f.text("participant"), number=f.whole("number", minimum=1),
                    rebuilt=f.flag("rebuilt", default=False))
 
