@@ -36,6 +36,7 @@ from ribs.archives import AddStatus, GridArchive
 
 from evorobogami.evolution.evaluation import Evaluation
 from evorobogami.evolution.run_folder import ARCHIVE_FORMAT, ARCHIVE_FORMAT_VERSION
+from evorobogami.fields import is_number, is_whole
 from evorobogami.sim.design import GENOME_LENGTH, design_from_genome, design_to_dict
 from evorobogami.sim.morphology import BODY_LENGTH_RANGE_CM, LEG_LENGTH_STD_RANGE_CM
 
@@ -185,10 +186,6 @@ def archive_to_json(archive: GridArchive, **header: Any) -> dict[str, Any]:
     }
 
 
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
 def archive_json_problem(document: Any) -> str | None:
     """What makes ``document`` not an ``archive_to_json`` document (None: it is one), for a one-line message.
 
@@ -208,19 +205,18 @@ def archive_json_problem(document: Any) -> str | None:
             return f"{where} is not a JSON object"
         cell = elite.get("cell")
         if not (isinstance(cell, list) and len(cell) == len(ARCHIVE_DIMS)
-                and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c < d
+                and all(is_whole(c) and 0 <= c < d
                         for c, d in zip(cell, ARCHIVE_DIMS, strict=True))):
             return f"{where}: 'cell' {cell!r} is not a cell of the {ARCHIVE_DIMS[0]}x{ARCHIVE_DIMS[1]} grid"
-        if not _is_number(elite.get("fitness")):
+        if not is_number(elite.get("fitness"), finite=False):
             return f"{where}: 'fitness' {elite.get('fitness')!r} is not a number"
         for key in ("features", "genome"):
             values = elite.get(key)
-            if not (isinstance(values, list) and all(_is_number(v) for v in values)):
+            if not (isinstance(values, list) and all(is_number(v, finite=False) for v in values)):
                 return f"{where}: '{key}' is not a list of numbers"
         if not isinstance(elite.get("design"), dict):
             return f"{where}: 'design' is not a JSON object"
-    if "iteration" in document and not (isinstance(document["iteration"], int)
-                                        and not isinstance(document["iteration"], bool)):
+    if "iteration" in document and not is_whole(document["iteration"]):
         return f"'iteration' {document['iteration']!r} is not a whole number"
     return None
 
@@ -274,7 +270,7 @@ def restore_archive(fields: dict[str, Any], arrays: dict[str, np.ndarray]) -> Gr
     archive = make_archive()
     expected = archive.dtypes
     count = fields.get("elites")
-    if isinstance(count, bool) or not isinstance(count, int) or not 0 <= count <= archive.cells:
+    if not is_whole(count) or not 0 <= count <= archive.cells:
         raise ArchiveStateError(f"elite count {count!r} is not in [0, {archive.cells}]")
     columns: dict[str, np.ndarray] = {}
     for name, dtype in expected.items():

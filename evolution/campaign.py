@@ -54,6 +54,7 @@ from evorobogami.evolution.evaluation import MAX_WORKERS, Evaluator, make_evalua
 from evorobogami.evolution.operators import VariationParams
 from evorobogami.evolution.run import RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import CAMPAIGN_FILE, MAX_DURATION_S, RunFolder, holding_campaign_lock
+from evorobogami.fields import FieldTypeError, is_number, whole
 from evorobogami.files import MIB, atomic_write_text, read_user_json, read_user_toml, refuse_links
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
@@ -154,11 +155,10 @@ def _whole(data: dict[str, Any], key: str, path: Path, minimum: int, default: in
     value = data.get(key, default)
     if value is None:
         raise _fail(path, key, "is missing")
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise _fail(path, key, f"must be a whole number of at least {minimum}, got {value!r}")
-    if maximum is not None and value > maximum:
-        raise _fail(path, key, f"must be a whole number of at most {maximum}, got {value!r}")
-    return value
+    try:
+        return whole(value, minimum=minimum, maximum=maximum)
+    except FieldTypeError as exc:
+        raise _fail(path, key, f"must be {exc.expected}, got {value!r}") from None
 
 
 def _parse_condition(item: Any, path: Path) -> Condition:
@@ -219,7 +219,7 @@ def load_campaign(path: str | Path) -> CampaignConfig:
     if any(c.humans and c.designs is None for c in conditions) and designs is None:
         raise _fail(path, "designs", "is needed by the conditions with human designs (or a condition's own)")
     duration = data.get("duration_s", 30.0)
-    if isinstance(duration, bool) or not isinstance(duration, int | float) or not 0 < duration <= MAX_DURATION_S:
+    if not is_number(duration, finite=False) or not 0 < duration <= MAX_DURATION_S:
         raise _fail(path, "duration_s", f"must be in (0, {MAX_DURATION_S:g}] seconds, got {duration!r}")
     workers = data.get("workers")
     if workers is not None:
@@ -237,7 +237,7 @@ def load_campaign(path: str | Path) -> CampaignConfig:
         if key not in allowed_variation:
             allowed = ", ".join(sorted(allowed_variation))
             raise _fail(path, f"variation.{key}", f"is not a variation key (allowed: {allowed})")
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if not is_number(value, finite=False):
             raise _fail(path, f"variation.{key}", f"must be a number, got {value!r}")
     try:
         variation_params = VariationParams(**{key: float(value) for key, value in variation.items()})

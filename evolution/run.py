@@ -53,6 +53,7 @@ from evorobogami.evolution.run_folder import (  # the limits live there so the C
     RunState,
 )
 from evorobogami.evolution.seeding import HumanDesign, default_cap, initial_population, load_designs, select_humans
+from evorobogami.fields import FieldTypeError, is_number, whole
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
 
@@ -88,9 +89,7 @@ class RunConfig:
             raise RunConfigError("designs", f"(a design dataset) is needed to seed {self.humans} human designs")
         if self.max_per_participant is not None:
             _check_int("max_per_participant", self.max_per_participant, 1)
-        if isinstance(self.duration_s, bool) or not (
-            isinstance(self.duration_s, int | float) and 0 < self.duration_s <= MAX_DURATION_S
-        ):
+        if not (is_number(self.duration_s, finite=False) and 0 < self.duration_s <= MAX_DURATION_S):
             raise RunConfigError("duration_s", f"must be in (0, {MAX_DURATION_S:g}] seconds, got {self.duration_s!r}")
 
     @property
@@ -130,19 +129,15 @@ class RunConfig:
 
 
 def _check_int(key: str, value: Any, minimum: int, maximum: int | None = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise RunConfigError(key, f"must be a whole number of at least {minimum}, got {value!r}")
-    if maximum is not None and value > maximum:
-        raise RunConfigError(key, f"must be a whole number of at most {maximum}, got {value!r}")
+    try:
+        whole(value, minimum=minimum, maximum=maximum)
+    except FieldTypeError as exc:
+        raise RunConfigError(key, f"must be {exc.expected}, got {value!r}") from None
 
 
 def read_run_config(out_dir: str | Path) -> RunConfig:
     """The configuration of the run in ``out_dir`` (its ``run.json``)."""
-    folder = RunFolder(out_dir)
-    try:
-        return RunConfig.from_dict(folder.read_run())
-    except RunConfigError as exc:
-        raise RunDirectoryError(f"{folder.file(RUN_FILE)}: {exc}") from exc
+    return RunFolder(out_dir).read_run()
 
 
 @dataclass(frozen=True)
@@ -180,7 +175,7 @@ class _Run:
         if restart:
             self.folder.remove_run()
         self.folder.create()
-        self.folder.write_run(config.to_dict())
+        self.folder.write_run(config)
         self.folder.write_seeds(
             {"env": config.env, "humans": config.humans, "max_per_participant": config.cap,
              "population": [{**origin, "genome": genome.tolist()}
@@ -217,7 +212,7 @@ class _Run:
             }
         )
         state.wall_seconds = self.wall()
-        self.folder.save_checkpoint(self.config.to_dict(), state)
+        self.folder.save_checkpoint(self.config, state)
 
     def resume(self, state: RunState) -> RunState:
         if state.iteration > self.config.iterations:
@@ -233,7 +228,7 @@ class _Run:
             self.lineage = Lineage(self.folder.path, state.lineage)
             self.lineage.cut_file()
         self.wall_at_start = state.wall_seconds
-        self.folder.write_run(self.config.to_dict())
+        self.folder.write_run(self.config)
         return state
 
     def iterate(self, state: RunState) -> None:

@@ -71,7 +71,8 @@ from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import numpy as np
 
-from evorobogami.evolution.errors import RunDirectoryError
+from evorobogami.evolution.errors import RunConfigError, RunDirectoryError
+from evorobogami.fields import is_number, is_whole
 from evorobogami.files import (
     MIB,
     atomic_write_bytes,
@@ -89,6 +90,7 @@ if TYPE_CHECKING:  # pyribs (and numba under it) takes seconds to import: not ne
     from ribs.archives import GridArchive
 
     from evorobogami.evolution.lineage import LineageState
+    from evorobogami.evolution.run import RunConfig
 
 RUN_FILE = "run.json"
 SEEDS_FILE = "seeds.json"
@@ -318,8 +320,9 @@ class RunFolder:
             data = data[:up_to]
         return decode_user_text(data, where=f"{what} {self.file(name)}", error=RunDirectoryError)
 
-    def write_run(self, config: dict[str, Any]) -> None:
-        self._write_json(RUN_FILE, {"format": RUN_FORMAT, "format_version": FORMAT_VERSION, "config": config})
+    def write_run(self, config: RunConfig) -> None:
+        self._write_json(RUN_FILE, {"format": RUN_FORMAT, "format_version": FORMAT_VERSION,
+                                    "config": config.to_dict()})
 
     def write_seeds(self, document: dict[str, Any]) -> None:
         self._write_json(SEEDS_FILE, document)
@@ -345,7 +348,7 @@ class RunFolder:
         """Drop the rows after a checkpoint's point (the iterations it is about to redo)."""
         self.cut_file(METRICS_FILE, offset)
 
-    def save_checkpoint(self, config: dict[str, Any], state: RunState) -> None:
+    def save_checkpoint(self, config: RunConfig, state: RunState) -> None:
         from evorobogami.evolution.archive import archive_state
 
         archive_fields, arrays = archive_state(state.archive)
@@ -356,7 +359,7 @@ class RunFolder:
         document = {
             "format": CHECKPOINT_FORMAT,
             "format_version": CHECKPOINT_VERSION,
-            "config": config,
+            "config": config.to_dict(),
             "iteration": state.iteration,
             "evaluations": state.evaluations,
             "failed_evaluations": state.failed_evaluations,
@@ -385,8 +388,10 @@ class RunFolder:
 
     # ------------------------------------------------------------ reading
 
-    def read_run(self) -> dict[str, Any]:
-        """The configuration stored in ``run.json`` (as written by ``write_run``)."""
+    def read_run(self) -> RunConfig:
+        """The configuration stored in ``run.json`` (as written by ``write_run``); a bad setting is named."""
+        from evorobogami.evolution.run import RunConfig  # run.py imports this module: the config is read here
+
         path = self.file(RUN_FILE)
         document = read_user_json(path, what="run file", max_bytes=MAX_SMALL_FILE_BYTES, error=RunDirectoryError,
                                   root=self.path)
@@ -398,7 +403,10 @@ class RunFolder:
         config = document.get("config")
         if not isinstance(config, dict):
             raise RunDirectoryError(f"{path}: the run file has no configuration")
-        return config
+        try:
+            return RunConfig.from_dict(config)
+        except RunConfigError as exc:
+            raise RunDirectoryError(f"{path}: {exc}") from exc
 
     def read_archive(self) -> dict[str, Any]:
         """``archive.json``, its shape checked (elites with a cell in the grid and numbers where numbers belong)."""
@@ -624,7 +632,7 @@ def _config_of(document: dict[str, Any]) -> dict[str, Any]:
 
 def whole_number(value: Any, what: str) -> int:
     """``value`` if it is a JSON whole number of at least 0 (not a bool), else ValueError naming ``what``."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+    if not is_whole(value) or value < 0:
         raise ValueError(f"{what} {value!r} is not a whole number")
     return value
 
@@ -637,7 +645,7 @@ def _run_state(document: dict[str, Any], archive: GridArchive, lineage: LineageS
     rng = np.random.default_rng()
     rng.bit_generator.state = document["rng_state"]
     wall = document["wall_seconds"]
-    if isinstance(wall, bool) or not isinstance(wall, int | float):
+    if not is_number(wall, finite=False):
         raise ValueError("'wall_seconds'")
     return RunState(
         archive=archive,

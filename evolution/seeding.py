@@ -53,6 +53,7 @@ import numpy as np
 
 from evorobogami.evolution.errors import SeedDatasetError
 from evorobogami.evolution.operators import random_genomes
+from evorobogami.fields import is_number, is_whole
 from evorobogami.files import MIB, read_user_json
 from evorobogami.sim.design import GENOME_LENGTH, design_from_dict, design_from_genome, design_to_genome
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
@@ -108,7 +109,7 @@ def genome_from_original(gene: Any, where: str) -> np.ndarray:
     """A 53-gene vector from an original gene list (padded with 0.5 or cut), validated by decoding."""
     if not isinstance(gene, list) or not gene:
         raise SeedDatasetError(f"{where}: 'gene' must be a non-empty list of numbers")
-    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in gene):
+    if not all(is_number(v, finite=False) for v in gene):
         raise SeedDatasetError(f"{where}: 'gene' must hold numbers only")
     values = np.asarray(gene, dtype=float)[:GENOME_LENGTH]
     if not np.all(np.isfinite(values)):
@@ -129,7 +130,7 @@ def _check_genome(genome: np.ndarray, where: str) -> None:
 
 
 def _fitness(value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if not is_number(value, finite=False):
         return math.nan
     return float(value)
 
@@ -178,7 +179,7 @@ def _from_export(data: dict[str, Any], source: str) -> list[HumanDesign]:
 
 def _from_bag(data: dict[str, Any], source: str) -> list[HumanDesign]:
     total = data.get("total_count")
-    if isinstance(total, bool) or not isinstance(total, int) or total < 0:
+    if not is_whole(total) or total < 0:
         raise SeedDatasetError(f"{source}: 'total_count' must be a whole number, got {json.dumps(total)}")
     designs = []
     for i in range(1, total + 1):

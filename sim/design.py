@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from evorobogami.fields import is_number, is_whole
 from evorobogami.files import MIB, read_user_json
 from evorobogami.sim.errors import DesignError
 from evorobogami.sim.parts import BODY_SHAPES_CM, LEG_COUNTS, LINK_COUNTS, LINK_SHAPES_CM, SCALE_RANGE
@@ -124,8 +125,8 @@ def _check_keys(obj: Any, field: str, required: set[str], allowed: set[str]) -> 
 
 
 def _whole(value: Any, field: str, allowed: Sequence[int]) -> int:
-    # bool is an int subclass in Python; a JSON true is not a shape ID.
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    # A JSON true is not a shape ID (is_number refuses bools); 2.0 is 2.
+    if not is_number(value, finite=False):
         raise _fail(field, f"expected an integer in {_describe(allowed)}, got {json.dumps(value)}")
     if isinstance(value, float) and (math.isnan(value) or not value.is_integer()):
         raise _fail(field, f"expected an integer in {_describe(allowed)}, got {value}")
@@ -136,7 +137,7 @@ def _whole(value: Any, field: str, allowed: Sequence[int]) -> int:
 
 def _scale(value: Any, field: str) -> float:
     lo, hi = SCALE_RANGE
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if not is_number(value, finite=False):
         raise _fail(field, f"expected a number in [{lo}, {hi}], got {json.dumps(value)}")
     number = float(value)
     if math.isnan(number):
@@ -157,7 +158,7 @@ def design_from_dict(data: Any) -> Design:
     """Validate a JSON-form design; raises ``DesignError`` naming the first bad field."""
     data = _check_keys(data, "", _REQUIRED_TOP, _TOP_FIELDS)
     version = data["schema_version"]
-    if version != SCHEMA_VERSION or isinstance(version, bool):
+    if not is_whole(version) or version != SCHEMA_VERSION:  # JSON true == 1 in Python
         raise _fail("schema_version", f"{json.dumps(version)} is not supported (allowed: {SCHEMA_VERSION})")
     if "name" in data and not isinstance(data["name"], str):
         raise _fail("name", "expected a string")

@@ -8,13 +8,13 @@ Relative ``data_dir`` paths are relative to the current folder (as ``--data``).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from evorobogami import data_file
+from evorobogami.fields import FieldTypeError, flag, member, number, shown, text, whole
 from evorobogami.files import MIB, read_user_toml
 from evorobogami.study.errors import ConfigError
 from evorobogami.study.order import OrderMode
@@ -92,136 +92,115 @@ def _parse_value(key: str, value: Any, source: str) -> Any:
         raise ConfigError(f"study config {source}: unknown key '{key}' (allowed: {', '.join(CONFIG_KEYS)})")
     try:
         return _PARSERS[key](value)
+    except FieldTypeError as exc:
+        raise ConfigError(f"study config {source}: key '{key}' must be {exc.expected}, got {shown(value)}") from None
     except _BadValueError as exc:
         raise ConfigError(f"study config {source}: key '{key}' {exc}") from None
 
 
 class _BadValueError(Exception):
-    pass
-
-
-def _show(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
+    """A value of the right type that is still wrong (an unknown environment, one listed twice); says why."""
 
 
 def _integer(low: int, high: int) -> Callable[[Any], int]:
     def parse(value: Any) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise _BadValueError(f"must be a whole number, got {_show(value)}")
-        if not low <= value <= high:
-            raise _BadValueError(f"must be a whole number in [{low}, {high}], got {_show(value)}")
-        return value
+        number = whole(value)
+        if not low <= number <= high:
+            raise FieldTypeError(value, f"a whole number in [{low}, {high}]")
+        return number
 
     return parse
 
 
 def _number(low: float, high: float, *, low_open: bool = False) -> Callable[[Any], float]:
     def parse(value: Any) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise _BadValueError(f"must be a number, got {_show(value)}")
-        if (value <= low if low_open else value < low) or value > high:
-            bracket = "(" if low_open else "["
-            raise _BadValueError(f"must be in {bracket}{low:g}, {high:g}], got {_show(value)}")
-        return float(value)
+        parsed = number(value)
+        if (parsed <= low if low_open else parsed < low) or parsed > high:
+            raise FieldTypeError(value, f"in {'(' if low_open else '['}{low:g}, {high:g}]")
+        return parsed
 
     return parse
 
 
-def _boolean(value: Any) -> bool:
-    if not isinstance(value, bool):
-        raise _BadValueError(f"must be true or false, got {_show(value)}")
-    return value
-
-
-def _text(value: Any) -> str:
-    if not isinstance(value, str):
-        raise _BadValueError(f"must be text, got {_show(value)}")
-    return value
-
-
-def _consent(value: Any) -> str:
-    text = _text(value).strip()
-    if not text:
+def _nonempty(value: Any) -> str:
+    stripped = text(value).strip()
+    if not stripped:
         raise _BadValueError("must not be empty")
-    return text
+    return stripped
 
 
 def _consent_version(value: Any) -> str:
-    text = _text(value).strip()
-    if not text or len(text) > 64 or not text.isprintable():
-        raise _BadValueError(f"must be a short label on one line (1-64 characters), got {_show(value)}")
-    return text
+    label = text(value).strip()
+    if not label or len(label) > 64 or not label.isprintable():
+        raise FieldTypeError(value, "a short label on one line (1-64 characters)")
+    return label
 
 
 def _order_mode(value: Any) -> OrderMode:
-    if not isinstance(value, str) or value not in ORDER_MODES:
-        raise _BadValueError(f"must be one of {', '.join(ORDER_MODES)}, got {_show(value)}")
-    return OrderMode(value)
+    return member(value, OrderMode)
 
 
 def _environments(value: Any) -> tuple[str, ...]:
     from evorobogami.sim.environments import TASK_ENVIRONMENTS
 
     if isinstance(value, str) or not isinstance(value, list | tuple) or not value:
-        raise _BadValueError(f"must be a non-empty list of environment names, got {_show(value)}")
+        raise FieldTypeError(value, "a non-empty list of environment names")
     for name in value:
         if name not in TASK_ENVIRONMENTS:
             allowed = ", ".join(TASK_ENVIRONMENTS)
-            raise _BadValueError(f"has unknown task environment {_show(name)} (allowed: {allowed})")
+            raise _BadValueError(f"has unknown task environment {shown(name)} (allowed: {allowed})")
     if len(set(value)) != len(value):
-        raise _BadValueError(f"lists an environment twice: {_show(value)}")
+        raise _BadValueError(f"lists an environment twice: {shown(value)}")
     return tuple(value)
 
 
 def _data_dir(value: Any) -> Path:
     if isinstance(value, Path):
         return value
-    if not _text(value).strip():
-        raise _BadValueError("must not be empty")
-    return Path(value)
+    _nonempty(value)
+    return Path(value)  # as written: the check strips, the path does not
 
 
 def _participant_id_from(value: Any) -> str:
     if not isinstance(value, str) or value not in PARTICIPANT_ID_SOURCES:
-        raise _BadValueError(f"must be one of {', '.join(PARTICIPANT_ID_SOURCES)}, got {_show(value)}")
+        raise FieldTypeError(value, f"one of {', '.join(PARTICIPANT_ID_SOURCES)}")
     return value
 
 
 def _url_parameter(value: Any) -> str:
-    text = _text(value)
-    if not 1 <= len(text) <= 64 or not all(ch.isascii() and (ch.isalnum() or ch in "-_") for ch in text):
-        raise _BadValueError(f"must be a URL parameter name (1-64 ASCII letters, digits, - and _), got {_show(value)}")
-    return text
+    name = text(value)
+    if not 1 <= len(name) <= 64 or not all(ch.isascii() and (ch.isalnum() or ch in "-_") for ch in name):
+        raise FieldTypeError(value, "a URL parameter name (1-64 ASCII letters, digits, - and _)")
+    return name
 
 
 def _completion_code(value: Any) -> str:
-    text = _text(value).strip()
-    if len(text) > 64 or not text.isprintable():
-        raise _BadValueError(f"must be a code on one line (at most 64 characters; empty: none), got {_show(value)}")
-    return text
+    code = text(value).strip()
+    if len(code) > 64 or not code.isprintable():
+        raise FieldTypeError(value, "a code on one line (at most 64 characters; empty: none)")
+    return code
 
 
 def _completion_url(value: Any) -> str:
     from urllib.parse import urlsplit
 
-    text = _text(value).strip()
-    if not text:
-        return text
-    parts = urlsplit(text)
-    if parts.scheme not in ("https", "http") or not parts.netloc or len(text) > 2000 or not text.isprintable() \
-            or " " in text:
-        raise _BadValueError(f"must be an http:// or https:// address (empty: none), got {_show(value)}")
-    return text
+    address = text(value).strip()
+    if not address:
+        return address
+    parts = urlsplit(address)
+    if parts.scheme not in ("https", "http") or not parts.netloc or len(address) > 2000 or not address.isprintable() \
+            or " " in address:
+        raise FieldTypeError(value, "an http:// or https:// address (empty: none)")
+    return address
 
 
 _PARSERS: dict[str, Callable[[Any], Any]] = {
-    "consent_text": _consent,
+    "consent_text": _nonempty,
     "consent_version": _consent_version,
     "environments": _environments,
     "order_mode": _order_mode,
     "simulations_per_environment": _integer(1, MAX_SIMULATIONS_PER_ENVIRONMENT),
-    "practice_enabled": _boolean,
+    "practice_enabled": flag,
     "practice_time_limit_s": _number(0.0, MAX_PRACTICE_TIME_LIMIT_S),
     "min_seconds_between_simulations": _number(0.0, MAX_SECONDS_BETWEEN_SIMULATIONS),
     "simulation_duration_s": _number(0.0, MAX_SIMULATION_DURATION_S, low_open=True),

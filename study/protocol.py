@@ -27,6 +27,7 @@ from pathlib import Path
 from types import TracebackType
 
 from evorobogami import data_file
+from evorobogami.fields import is_whole
 from evorobogami.sim.design import Design, design_to_genome, load_design, neutral_design
 from evorobogami.sim.summary import ResultSummary
 from evorobogami.study import lock
@@ -389,7 +390,7 @@ class StudySession:
         """Make one of this participant's earlier designs in the current environment the current design."""
         env = self._state.current_environment
         records = self._state.history.get(env or "", [])
-        if isinstance(version, bool) or not isinstance(version, int) or not 0 <= version < len(records):
+        if not is_whole(version) or not 0 <= version < len(records):
             available = f"0-{len(records) - 1}" if records else "none yet"
             raise ProtocolError(f"no design version {version!r} in {env} (available: {available})")
         design = records[version].design

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from evorobogami.evolution.errors import AnalysisError
+from evorobogami.fields import is_number
 from evorobogami.sim.design import Design
 from evorobogami.sim.environments import TASK_ENVIRONMENTS
 
@@ -108,7 +109,7 @@ def load_study(data_dir: str | Path, *, exclude_synthetic: bool = False) -> Stud
         first = next((e for e in events if isinstance(e, SessionStart) and e.environment_order is not None), None)
         synthetic = bool(first is not None and first.synthetic)
         duration = (first.config or {}).get("simulation_duration_s") if first is not None else None
-        if isinstance(duration, int | float) and not isinstance(duration, bool):
+        if is_number(duration, finite=False):
             study.durations_s.add(float(duration))
         if synthetic and exclude_synthetic:
             study.excluded.append(participant)

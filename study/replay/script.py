@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Literal, TypeAlias
 
+from evorobogami.fields import is_number, is_whole
 from evorobogami.files import MIB, read_user_json
 from evorobogami.sim.design import Design, neutral_design, set_allele
 from evorobogami.sim.errors import DesignError
@@ -114,7 +115,7 @@ def replay_script_from_dict(data: Any) -> ReplayScript:
         raise ReplayScriptError(f"unknown key '{unknown[0]}' (allowed: {', '.join(sorted(_TOP_KEYS))})")
     if data.get("format") != REPLAY_FORMAT:
         raise ReplayScriptError(f"'format' must be {REPLAY_FORMAT!r}, got {data.get('format')!r}")
-    if data.get("format_version") != REPLAY_FORMAT_VERSION or isinstance(data.get("format_version"), bool):
+    if not is_whole(data.get("format_version")) or data.get("format_version") != REPLAY_FORMAT_VERSION:
         raise ReplayScriptError(f"'format_version' {data.get('format_version')!r} is not supported (allowed: 1)")
     try:
         participant = validate_participant_id(data.get("participant"))
@@ -158,7 +159,7 @@ def _parse_steps(steps: Any, where: str) -> tuple[ReplayStep, ...]:
                 raise ReplayScriptError(f"{at}: 'set' needs an object of allele path -> value")
             parsed.append(SetStep(assignments=tuple(value.items())))
         elif kind == "load":
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            if not is_whole(value) or value < 0:
                 raise ReplayScriptError(f"{at}: 'load' needs a design version (0, 1, ...), got {value!r}")
             parsed.append(LoadStep(version=value))
         else:
@@ -200,7 +201,7 @@ def _with_expected(script: ReplayScript, expected: Any) -> ReplayScript:
     if not isinstance(expected, dict) or set(expected) != {"simulation_duration_s", "fitness"}:
         raise ReplayScriptError("'expected' must be {\"simulation_duration_s\": S, \"fitness\": {env: [...]}}")
     duration = expected["simulation_duration_s"]
-    if isinstance(duration, bool) or not isinstance(duration, int | float) or not duration > 0:
+    if not is_number(duration, finite=False) or not duration > 0:
         raise ReplayScriptError(f"expected.simulation_duration_s must be a positive number, got {duration!r}")
     fitness = expected["fitness"]
     if not isinstance(fitness, dict):
@@ -213,7 +214,7 @@ def _with_expected(script: ReplayScript, expected: Any) -> ReplayScript:
         if not isinstance(values, list) or len(values) != count:
             raise ReplayScriptError(f"expected.fitness.{env}: expected a list of {count} values (one per simulate)")
         for value in values:
-            if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)):
+            if value is not None and not is_number(value, finite=False):
                 raise ReplayScriptError(f"expected.fitness.{env}: {value!r} is not a number or null")
         parsed[env] = tuple(None if v is None else float(v) for v in values)
     return dataclasses.replace(script, expected_fitness=parsed, expected_duration_s=float(duration))
