@@ -323,10 +323,7 @@ def check_run_folder(
 
 def _check_checkpoint_settings(folder: RunFolder, config: RunConfig, checkpoint: Checkpoint) -> None:
     """The run's settings (``run.json``, as ``config`` holds them) must be those its checkpoint was made with."""
-    try:
-        made_with = RunConfig.from_dict(checkpoint.config)
-    except RunConfigError as exc:
-        raise RunDirectoryError(f"{folder}: its checkpoint holds bad settings ({exc})") from exc
+    made_with = checkpoint.config
     different = made_with.differences(config)
     if different:
         key = different[0]

@@ -170,7 +170,7 @@ class RunState:
 @dataclass(frozen=True)
 class Checkpoint:
     state: RunState
-    config: dict[str, Any]  # the settings the checkpoint was made with
+    config: RunConfig  # the settings the checkpoint was made with
     note: str | None  # set when the last checkpoint was unusable and an older one was taken
 
 
@@ -467,12 +467,21 @@ class RunFolder:
             if problems:
                 note = (f"{'; '.join(problems)}; resuming from {name} instead (iteration {state.iteration}), "
                         "whose later iterations are redone with the same random draws")
-            return Checkpoint(state, config=config, note=note)
+            return Checkpoint(state, config=self._checkpoint_config(config), note=note)
         if not problems:
             raise RunDirectoryError(f"{self.file(CHECKPOINT_FILE)} is missing")
         if len(problems) == 1:
             raise RunDirectoryError(problems[0])
         raise RunDirectoryError(f"{problems[0]}; the previous one is unusable too ({'; '.join(problems[1:])})")
+
+    def _checkpoint_config(self, config: dict[str, Any]) -> RunConfig:
+        """A usable checkpoint's settings: bad ones are refused, not a reason to fall back to an older one."""
+        from evorobogami.evolution.run import RunConfig
+
+        try:
+            return RunConfig.from_dict(config)
+        except RunConfigError as exc:
+            raise RunDirectoryError(f"{self}: its checkpoint holds bad settings ({exc})") from exc
 
     def _write_json(self, name: str, document: dict[str, Any]) -> None:
         text = json.dumps(nan_to_none(document), indent=1, allow_nan=False) + "\n"
