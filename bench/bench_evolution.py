@@ -71,7 +71,7 @@ class InstantEvaluator(SerialEvaluator):
     def evaluate(self, genomes: np.ndarray, env: str, duration_s: float) -> list[Evaluation]:
         return [
             Evaluation(fitness=float(self.rng.normal(0.3, 0.3)), features=tuple(self.rng.random(2)), dx=0.0, dy=0.0,
-                       fell_off=False, failed=False, reason=EndReason.COMPLETED, wall_seconds=0.0)
+                       reason=EndReason.COMPLETED, wall_seconds=0.0)
             for _ in genomes
         ]
 

@@ -29,7 +29,7 @@ import os
 import time
 from collections.abc import Sequence
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any, Literal, Protocol, get_args
 
 import numpy as np
@@ -49,21 +49,36 @@ DASK_CONNECT_TIMEOUT_S = 20
 
 @dataclass(frozen=True, slots=True)
 class Evaluation:
-    """What MAP-Elites keeps of one simulation. fitness, dx, dy in metres; NaN when ``failed``."""
+    """What MAP-Elites keeps of one simulation. fitness, dx, dy in metres; NaN when ``failed``.
+
+    ``fell_off`` and ``failed`` follow from ``reason`` (as in ``ResultSummary``), so no evaluation can hold a
+    pair that disagrees with it; ``to_dict`` still writes both.
+    """
 
     fitness: float
     features: tuple[float, float]
     dx: float
     dy: float
-    fell_off: bool
-    failed: bool
     reason: EndReason
     wall_seconds: float
     cpu_seconds: float = 0.0  # CPU time of the worker process for this evaluation
     busy_seconds: float = 0.0  # wall time of the whole evaluation in the worker (decoding, building, simulating)
 
+    @property
+    def fell_off(self) -> bool:
+        return self.reason is EndReason.FELL_OFF
+
+    @property
+    def failed(self) -> bool:
+        return self.reason is EndReason.UNSTABLE
+
     def to_dict(self) -> dict[str, Any]:
-        row: dict[str, Any] = nan_to_none(asdict(self))  # features as a list, NaN fitness/dx/dy as null
+        """The keys in the order they always had (the two flags after dy), NaN fitness/dx/dy as null."""
+        row: dict[str, Any] = nan_to_none({
+            "fitness": self.fitness, "features": list(self.features), "dx": self.dx, "dy": self.dy,
+            "fell_off": self.fell_off, "failed": self.failed, "reason": self.reason, "wall_seconds": self.wall_seconds,
+            "cpu_seconds": self.cpu_seconds, "busy_seconds": self.busy_seconds,
+        })
         return row
 
 
@@ -82,8 +97,6 @@ def evaluate_genome(genome: Sequence[float] | np.ndarray, env: str, duration_s: 
         features=features(morphology),
         dx=float(result.dx),
         dy=float(result.dy),
-        fell_off=bool(result.fell_off),
-        failed=bool(result.failed),
         reason=result.reason,
         wall_seconds=float(result.wall_seconds),
         cpu_seconds=time.process_time() - cpu_start,

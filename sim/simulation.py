@@ -87,12 +87,19 @@ class Result:
     fitness: float
     dx: float
     dy: float
-    fell_off: bool
-    failed: bool
     reason: EndReason
     sim_seconds: float
     wall_seconds: float
     trajectory: Trajectory = field(repr=False)
+
+    @property
+    def fell_off(self) -> bool:
+        """Derived from ``reason``, so a result cannot say both that it fell off and that it completed."""
+        return self.reason is EndReason.FELL_OFF
+
+    @property
+    def failed(self) -> bool:
+        return self.reason is EndReason.UNSTABLE
 
     def summary(self) -> ResultSummary:
         """The result without its trajectory, as it crosses package boundaries (NaN becomes None)."""
@@ -221,8 +228,6 @@ class Walk:
             fitness=math.nan if failed else fitness_of(dx, dy),
             dx=dx,
             dy=dy,
-            fell_off=reason is EndReason.FELL_OFF,
-            failed=failed,
             reason=reason,
             sim_seconds=self.steps_done * self.dt,
             wall_seconds=wall_seconds,

@@ -26,7 +26,7 @@ from evorobogami.sim.summary import EndReason
 def _evaluation(fitness: float, features: tuple[float, float], failed: bool = False) -> Evaluation:
     reason = EndReason.UNSTABLE if failed else EndReason.COMPLETED
     return Evaluation(fitness=math.nan if failed else fitness, features=features, dx=fitness, dy=0.0,
-                      fell_off=False, failed=failed, reason=reason, wall_seconds=0.0)
+                      reason=reason, wall_seconds=0.0)
 
 
 def _genomes(count: int, seed: int = 0) -> np.ndarray:

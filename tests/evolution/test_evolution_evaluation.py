@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import astuple
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from evorobogami.evolution.operators import random_genomes
 from evorobogami.evolution.run import RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import ARCHIVE_FILE, METRIC_COLUMNS, RunFolder
 from evorobogami.sim.design import design_from_genome, design_to_genome, neutral_design
+from evorobogami.sim.summary import EndReason
 
 TIMINGS = ("wall_seconds", "cpu_seconds", "busy_seconds")
 
@@ -75,3 +77,17 @@ def test_one_and_two_worker_pools_give_the_same_archive_and_metrics(tmp_path: Pa
     for column in METRIC_COLUMNS:
         if column not in ("eval_seconds", "wall_seconds"):
             assert np.array_equal(a[column], b[column], equal_nan=True), column
+
+
+def test_an_evaluations_flags_follow_its_reason_and_its_dict_keeps_both():
+    for reason in EndReason:
+        evaluation = Evaluation(fitness=0.1, features=(0.2, 0.3), dx=0.1, dy=0.0, reason=reason, wall_seconds=1.0)
+        assert (evaluation.fell_off, evaluation.failed) == (reason is EndReason.FELL_OFF, reason is EndReason.UNSTABLE)
+        row = evaluation.to_dict()
+        # the keys and their order as the dataclass's fields gave them when the flags were stored
+        assert list(row) == ["fitness", "features", "dx", "dy", "fell_off", "failed", "reason", "wall_seconds",
+                             "cpu_seconds", "busy_seconds"]
+        assert (row["fell_off"], row["failed"], row["reason"]) == (evaluation.fell_off, evaluation.failed, reason)
+        assert row["features"] == [0.2, 0.3]
+    assert Evaluation(fitness=math.nan, features=(0.0, 0.0), dx=math.nan, dy=math.nan, reason=EndReason.UNSTABLE,
+                      wall_seconds=0.0).to_dict()["fitness"] is None

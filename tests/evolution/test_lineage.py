@@ -44,7 +44,7 @@ def test_sbx_weights() -> None:
 
 def _evaluation(fitness: float, features: tuple[float, float]) -> Evaluation:
     """An evaluation result as a back-end returns it (the bookkeeping under test does not simulate)."""
-    return Evaluation(fitness=fitness, features=features, dx=fitness, dy=0.0, fell_off=False, failed=False,
+    return Evaluation(fitness=fitness, features=features, dx=fitness, dy=0.0,
                       reason=EndReason.COMPLETED, wall_seconds=0.0, cpu_seconds=0.0)
 
 

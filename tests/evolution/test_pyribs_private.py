@@ -30,7 +30,7 @@ def _filled(count: int = 12):
     rng = np.random.default_rng(5)
     evaluations = [
         Evaluation(fitness=float(rng.normal()), features=(float(rng.random()), float(rng.random())), dx=0.0, dy=0.0,
-                   fell_off=False, failed=False, reason=EndReason.COMPLETED, wall_seconds=0.0)
+                   reason=EndReason.COMPLETED, wall_seconds=0.0)
         for _ in range(count)
     ]
     insert(archive, rng.random((count, GENOME_LENGTH)), evaluations, iteration=1)

@@ -220,7 +220,7 @@ def test_the_frames_come_one_at_a_time_and_match_the_whole_walk(short_walk):
 def test_a_failed_evaluation_is_animated_and_says_so(short_walk):
     design, result = short_walk
     failed = dataclasses.replace(
-        result, failed=True, reason=EndReason.UNSTABLE, fitness=math.nan, dx=math.nan, dy=math.nan
+        result, reason=EndReason.UNSTABLE, fitness=math.nan, dx=math.nan, dy=math.nan
     )
     normal, broken = animation_frames(result, design), animation_frames(failed, design)
     assert len(broken) == len(normal)
