@@ -3,7 +3,8 @@
 The holder writes ``{"pid": ..., "host": ..., "since": ISO 8601 UTC}`` into the
 file right after it takes the flock (and empties it on release), so another
 connection with the same ID can say "P07 is open in another connection since
-16:40" and, on request, ask that process to end (``protocol.take_over_session``).
+16:40" and, on request, ask that process to end (``take_over``, which
+``protocol.take_over_session`` calls before it opens the session).
 The flock is the truth about whether the session is held; the file's content
 only says by whom. The lock goes with its process, however it ends. Inside
 the data folder (``root``) the lock file is never reached through a link,
@@ -16,6 +17,7 @@ import contextlib
 import fcntl
 import json
 import os
+import signal
 import socket
 import time
 from dataclasses import dataclass
@@ -24,7 +26,7 @@ from pathlib import Path
 
 from evorobogami.files import open_lock_file as _open_lock_file
 from evorobogami.files import read_user_bytes
-from evorobogami.study.errors import StudyError
+from evorobogami.study.errors import SessionLockedError, StudyError
 
 # A probe holds the flock (shared) for microseconds; an opener retries for this long before saying "locked".
 _LOCK_RETRY_S = 0.25
@@ -89,6 +91,56 @@ def acquire(path: Path, *, root: Path | None = None) -> int | None:
     except OSError:
         pass  # who holds it is only for messages; the flock is what counts
     return fd
+
+
+def take(path: Path, participant_id: str, *, root: Path) -> int:
+    """The descriptor holding the session lock ``path``; SessionLockedError saying who holds it if another does."""
+    fd = acquire(path, root=root)
+    if fd is None:
+        raise locked_error(participant_id, holder(path, root=root))
+    return fd
+
+
+def locked_error(participant_id: str, found: LockHolder | None) -> SessionLockedError:
+    """The one line a second connection sees: who has ``participant_id`` open, since when, which process."""
+    since = "" if found is None or found.since is None else f" since {found.since.astimezone():%H:%M}"
+    process = "" if found is None or found.pid is None else f" (process {found.pid})"
+    return SessionLockedError(
+        f"{participant_id} is open in another connection{since}{process}; close that one first or take it over",
+        participant_id=participant_id, pid=None if found is None else found.pid,
+        since=None if found is None else found.since,
+    )
+
+
+def take_over(path: Path, participant_id: str, *, root: Path, timeout_s: float) -> None:
+    """Ask the process holding the session lock ``path`` to end, and wait until it has let go.
+
+    The holder (a process on this host whose pid is in the lock file and alive) is sent SIGTERM, so it can
+    save and exit; this waits up to ``timeout_s`` for its lock to be released. Returns at once if nobody holds
+    it. SessionLockedError (with the holder's pid and since) if the holder cannot be signalled or does not let go.
+    """
+    found = holder(path, root=root)
+    if found is None:
+        return
+    if not found.alive():
+        raise locked_error(participant_id, found)
+    try:
+        os.kill(found.pid, signal.SIGTERM)  # type: ignore[arg-type]  # alive() means pid is known
+    except ProcessLookupError:
+        pass  # it ended by itself meanwhile
+    except PermissionError as exc:
+        raise SessionLockedError(
+            f"{participant_id} is open in another connection run by another user (process {found.pid}); "
+            "it cannot be taken over from here", participant_id=participant_id, pid=found.pid, since=found.since,
+        ) from exc
+    deadline = time.monotonic() + timeout_s
+    while holder(path, root=root) is not None:
+        if time.monotonic() > deadline:
+            raise SessionLockedError(
+                f"{locked_error(participant_id, found)} (it did not close within {timeout_s:g} s of being asked to)",
+                participant_id=participant_id, pid=found.pid, since=found.since,
+            )
+        time.sleep(0.05)
 
 
 def release(fd: int) -> None:

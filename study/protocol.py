@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
 import socket
 import threading
 import time
@@ -32,7 +31,7 @@ from evorobogami.sim.design import Design, design_to_genome, load_design, neutra
 from evorobogami.sim.summary import ResultSummary
 from evorobogami.study import lock
 from evorobogami.study.config import StudyConfig
-from evorobogami.study.errors import ProtocolError, SessionLockedError, StudyCompleteError, StudyError
+from evorobogami.study.errors import ProtocolError, StudyCompleteError, StudyError
 from evorobogami.study.events import (
     PRACTICE_ENVIRONMENT,
     Consent,
@@ -147,7 +146,7 @@ class StudySession:
         left as it is: the consent writes the first events.
         """
         folder = participant_dir(self.config.data_dir, self.participant_id)
-        self._lock_fd = _take_session_lock(folder / SESSION_LOCK, self.participant_id, self.config.data_dir)
+        self._lock_fd = lock.take(folder / SESSION_LOCK, self.participant_id, root=self.config.data_dir)
         try:
             contents = read_log(self.log_path, root=self.config.data_dir)
             self.warnings = contents.warnings
@@ -527,23 +526,6 @@ class StudySession:
             self._lock_fd = None
 
 
-def _take_session_lock(path: Path, participant_id: str, data_dir: Path) -> int:
-    fd = lock.acquire(path, root=data_dir)
-    if fd is None:
-        raise _locked_error(participant_id, lock.holder(path, root=data_dir))
-    return fd
-
-
-def _locked_error(participant_id: str, holder: LockHolder | None) -> SessionLockedError:
-    since = "" if holder is None or holder.since is None else f" since {holder.since.astimezone():%H:%M}"
-    process = "" if holder is None or holder.pid is None else f" (process {holder.pid})"
-    return SessionLockedError(
-        f"{participant_id} is open in another connection{since}{process}; close that one first or take it over",
-        participant_id=participant_id, pid=None if holder is None else holder.pid,
-        since=None if holder is None else holder.since,
-    )
-
-
 def session_lock_holder(config: StudyConfig, participant_id: str) -> LockHolder | None:
     """Who has this participant open right now (None: nobody), without taking the lock or creating anything.
 
@@ -556,37 +538,13 @@ def session_lock_holder(config: StudyConfig, participant_id: str) -> LockHolder 
 def take_over_session(
     config: StudyConfig, participant_id: str, *, timeout_s: float = 10.0, synthetic: bool = False
 ) -> StudySession:
-    """Open this participant's session here, asking the process that holds it to end first.
+    """Open this participant's session here, asking the process that holds it to end first (``lock.take_over``).
 
-    The holder (a process on this host whose pid is in the lock file and alive) is sent SIGTERM, so it can
-    save and exit; this waits up to ``timeout_s`` for its lock to be released, then opens the session.
     SessionLockedError (with the holder's pid and since) if the holder cannot be signalled or does not let go.
     """
     participant_id = validate_participant_id(participant_id)
     path = participant_dir(config.data_dir, participant_id) / SESSION_LOCK
-    holder = lock.holder(path, root=config.data_dir)
-    if holder is not None:
-        if not holder.alive():
-            raise _locked_error(participant_id, holder)
-        try:
-            os.kill(holder.pid, signal.SIGTERM)  # type: ignore[arg-type]  # alive() means pid is known
-        except ProcessLookupError:
-            pass  # it ended by itself meanwhile
-        except PermissionError as exc:
-            raise SessionLockedError(
-                f"{participant_id} is open in another connection run by another user (process {holder.pid}); "
-                "it cannot be taken over from here", participant_id=participant_id, pid=holder.pid,
-                since=holder.since,
-            ) from exc
-        deadline = time.monotonic() + timeout_s
-        while lock.holder(path, root=config.data_dir) is not None:
-            if time.monotonic() > deadline:
-                error = _locked_error(participant_id, holder)
-                raise SessionLockedError(
-                    f"{error} (it did not close within {timeout_s:g} s of being asked to)",
-                    participant_id=participant_id, pid=holder.pid, since=holder.since,
-                )
-            time.sleep(0.05)
+    lock.take_over(path, participant_id, root=config.data_dir, timeout_s=timeout_s)
     return StudySession.open(config, participant_id, synthetic=synthetic)
 
 
