@@ -186,48 +186,78 @@ def archive_to_json(archive: GridArchive, **header: Any) -> dict[str, Any]:
     }
 
 
-def archive_json_problem(document: Any) -> str | None:
-    """What makes ``document`` not an ``archive_to_json`` document (None: it is one), for a one-line message.
+@dataclass(frozen=True)
+class FinalElite:
+    """One elite of a final archive (``archive.json``): its cell, fitness (m), features and genome as numbers."""
+
+    cell: tuple[int, int]
+    fitness: float
+    features: tuple[float, ...]
+    genome: tuple[float, ...]
+    design: dict[str, Any]  # the design's JSON form (``sim.design.design_to_dict``), read with design_from_dict
+
+
+@dataclass(frozen=True)
+class FinalArchive:
+    """What the analysis reads of ``archive.json``; ``iteration`` None in a file written before it was kept."""
+
+    elites: tuple[FinalElite, ...]
+    iteration: int | None = None
+
+
+class FinalArchiveError(ValueError):
+    """A document that is not an ``archive_to_json`` one; the message says what, in one line."""
+
+
+def read_final_archive(document: Any) -> FinalArchive:
+    """The final archive an ``archive_to_json`` document holds; FinalArchiveError naming what does not fit.
 
     The analysis reads a final archive handed over with a run folder: each elite's cell must lie in the grid
     and its numbers be numbers, so a hand-edited file is refused by name instead of failing deep in a plot.
     """
     if not isinstance(document, dict):
-        return "not a JSON object"
+        raise FinalArchiveError("not a JSON object")
     if document.get("dims", list(ARCHIVE_DIMS)) != list(ARCHIVE_DIMS):
-        return f"'dims' is {document.get('dims')!r}, not {list(ARCHIVE_DIMS)}"
+        raise FinalArchiveError(f"'dims' is {document.get('dims')!r}, not {list(ARCHIVE_DIMS)}")
     elites = document.get("elites")
     if not isinstance(elites, list):
-        return f"'elites' is {type(elites).__name__}, not a list"
-    for number, elite in enumerate(elites):
-        where = f"elite {number}"
-        if not isinstance(elite, dict):
-            return f"{where} is not a JSON object"
-        cell = elite.get("cell")
-        if not (isinstance(cell, list) and len(cell) == len(ARCHIVE_DIMS)
-                and all(is_whole(c) and 0 <= c < d
-                        for c, d in zip(cell, ARCHIVE_DIMS, strict=True))):
-            return f"{where}: 'cell' {cell!r} is not a cell of the {ARCHIVE_DIMS[0]}x{ARCHIVE_DIMS[1]} grid"
-        if not is_number(elite.get("fitness"), finite=False):
-            return f"{where}: 'fitness' {elite.get('fitness')!r} is not a number"
-        for key in ("features", "genome"):
-            values = elite.get(key)
-            if not (isinstance(values, list) and all(is_number(v, finite=False) for v in values)):
-                return f"{where}: '{key}' is not a list of numbers"
-        if not isinstance(elite.get("design"), dict):
-            return f"{where}: 'design' is not a JSON object"
-    if "iteration" in document and not is_whole(document["iteration"]):
-        return f"'iteration' {document['iteration']!r} is not a whole number"
-    return None
+        raise FinalArchiveError(f"'elites' is {type(elites).__name__}, not a list")
+    read = tuple(_final_elite(elite, f"elite {number}") for number, elite in enumerate(elites))
+    iteration = document.get("iteration")
+    if "iteration" in document and not is_whole(iteration):
+        raise FinalArchiveError(f"'iteration' {iteration!r} is not a whole number")
+    return FinalArchive(elites=read, iteration=iteration)
 
 
-def fitness_grid(archive_json: dict[str, Any]) -> np.ndarray:
-    """(20, 20) fitness per cell from an ``archive_to_json`` document; NaN for empty cells."""
-    dims = tuple(archive_json.get("dims", ARCHIVE_DIMS))
-    grid = np.full(dims, np.nan)
-    for elite in archive_json["elites"]:
-        i, j = elite["cell"]
-        grid[i, j] = elite["fitness"]
+def _final_elite(elite: Any, where: str) -> FinalElite:
+    if not isinstance(elite, dict):
+        raise FinalArchiveError(f"{where} is not a JSON object")
+    cell = elite.get("cell")
+    if not (isinstance(cell, list) and len(cell) == len(ARCHIVE_DIMS)
+            and all(is_whole(c) and 0 <= c < d for c, d in zip(cell, ARCHIVE_DIMS, strict=True))):
+        raise FinalArchiveError(f"{where}: 'cell' {cell!r} is not a cell of the {ARCHIVE_DIMS[0]}x{ARCHIVE_DIMS[1]} "
+                                "grid")
+    fitness = elite.get("fitness")
+    if not is_number(fitness, finite=False):
+        raise FinalArchiveError(f"{where}: 'fitness' {fitness!r} is not a number")
+    numbers = {}
+    for key in ("features", "genome"):
+        values = elite.get(key)
+        if not (isinstance(values, list) and all(is_number(v, finite=False) for v in values)):
+            raise FinalArchiveError(f"{where}: '{key}' is not a list of numbers")
+        numbers[key] = tuple(float(v) for v in values)
+    design = elite.get("design")
+    if not isinstance(design, dict):
+        raise FinalArchiveError(f"{where}: 'design' is not a JSON object")
+    return FinalElite(cell=(cell[0], cell[1]), fitness=float(fitness), features=numbers["features"],
+                      genome=numbers["genome"], design=design)
+
+
+def fitness_grid(archive: FinalArchive) -> np.ndarray:
+    """(20, 20) fitness per cell of a final archive; NaN for empty cells."""
+    grid = np.full(ARCHIVE_DIMS, np.nan)
+    for elite in archive.elites:
+        grid[elite.cell] = elite.fitness
     return grid
 
 

@@ -89,6 +89,7 @@ from evorobogami.files import (
 if TYPE_CHECKING:  # pyribs (and numba under it) takes seconds to import: not needed to refuse a bad folder
     from ribs.archives import GridArchive
 
+    from evorobogami.evolution.archive import FinalArchive
     from evorobogami.evolution.lineage import LineageState
     from evorobogami.evolution.run import RunConfig
 
@@ -239,10 +240,10 @@ class RunFolder:
         if not self.file(ARCHIVE_FILE).exists():
             return False
         try:
-            document = self.read_archive()
-            return iterations is None or int(document.get("iteration", -1)) >= iterations
-        except (RunDirectoryError, TypeError, ValueError):
+            iteration = self.read_archive().iteration
+        except RunDirectoryError:
             return False
+        return iterations is None or (iteration is not None and iteration >= iterations)
 
     # ------------------------------------------------------------ writing
 
@@ -408,17 +409,17 @@ class RunFolder:
         except RunConfigError as exc:
             raise RunDirectoryError(f"{path}: {exc}") from exc
 
-    def read_archive(self) -> dict[str, Any]:
+    def read_archive(self) -> FinalArchive:
         """``archive.json``, its shape checked (elites with a cell in the grid and numbers where numbers belong)."""
-        from evorobogami.evolution.archive import archive_json_problem
+        from evorobogami.evolution.archive import FinalArchiveError, read_final_archive
 
         path = self.file(ARCHIVE_FILE)
-        document: dict[str, Any] = read_user_json(path, what="final archive", max_bytes=MAX_LARGE_FILE_BYTES,
-                                                  error=RunDirectoryError, root=self.path)
-        problem = archive_json_problem(document)
-        if problem is not None:
-            raise RunDirectoryError(f"{path}: not a final archive ({problem})")
-        return document
+        document = read_user_json(path, what="final archive", max_bytes=MAX_LARGE_FILE_BYTES,
+                                  error=RunDirectoryError, root=self.path)
+        try:
+            return read_final_archive(document)
+        except FinalArchiveError as exc:
+            raise RunDirectoryError(f"{path}: not a final archive ({exc})") from None
 
     def read_seeds(self) -> dict[str, Any]:
         """``seeds.json``: the initial population, human designs first, each with its origin."""

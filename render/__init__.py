@@ -42,7 +42,7 @@ _PUBLIC = {
     "offscreen_context": "evorobogami.render.context",
 }
 
-__all__ = ["OSMesaUnavailableError", "RenderError", *_PUBLIC]
+__all__ = ["OSMesaUnavailableError", "RenderError", *_PUBLIC]  # noqa: PLE0604  (_PUBLIC's keys: names)
 
 
 __getattr__ = lazy_getattr(__name__, _PUBLIC)

@@ -210,7 +210,7 @@ _context_lock = threading.Lock()
 
 def offscreen_context() -> OffscreenContext:
     """The process's offscreen context, created on first use (and afresh in a forked child)."""
-    global _context
+    global _context  # noqa: PLW0603  (one context a process, made on first use, under the lock)
     with _context_lock:
         if _context is None or _context.pid != os.getpid():
             _context = OffscreenContext()

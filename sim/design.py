@@ -175,9 +175,9 @@ def design_from_dict(data: Any) -> Design:
     if len(legs_data) != num_legs:
         raise _fail("legs", f"has {len(legs_data)} legs but num_legs is {num_legs}")
     legs = []
-    for i, leg_data in enumerate(legs_data):
+    for i, raw_leg in enumerate(legs_data):
         where = f"legs[{i}]"
-        leg_data = _check_keys(leg_data, where, {"num_links", "links"}, {"num_links", "links"})
+        leg_data = _check_keys(raw_leg, where, {"num_links", "links"}, {"num_links", "links"})
         num_links = _whole(leg_data["num_links"], f"{where}.num_links", LINK_COUNTS)
         links_data = leg_data["links"]
         if not isinstance(links_data, list):
@@ -185,9 +185,9 @@ def design_from_dict(data: Any) -> Design:
         if len(links_data) != num_links:
             raise _fail(f"{where}.links", f"has {len(links_data)} links but num_links is {num_links}")
         links = []
-        for j, link_data in enumerate(links_data):
+        for j, raw_link in enumerate(links_data):
             at = f"{where}.links[{j}]"
-            link_data = _check_keys(link_data, at, {"shape", "length_scale"}, {"shape", "length_scale"})
+            link_data = _check_keys(raw_link, at, {"shape", "length_scale"}, {"shape", "length_scale"})
             links.append(
                 Link(
                     shape=_whole(link_data["shape"], f"{at}.shape", LINK_SHAPE_IDS),

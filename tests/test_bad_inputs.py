@@ -465,7 +465,7 @@ def test_experiment_bad_settings_speak_in_its_keys(change: str, message: str, in
     if change == "OUT IS A FILE":
         out.write_text("x")
     else:
-        key = change.split(" = ")[0]
+        key = change.split(" = ", 1)[0]
         text = "\n".join(change if line.startswith(f"{key} =") else line for line in CAMPAIGN.splitlines())
         if 'H40' in change:
             text += '\ndesigns = "designs.json"\n'

@@ -195,8 +195,7 @@ def _best(pairs: Sequence[tuple[Cell, float]]) -> dict[Cell, float]:
 
 def archive_cells(records: Sequence[RunRecord]) -> dict[Cell, float]:
     """The cells the final archives fill (union over runs), with the best fitness per cell over them."""
-    return _best([((int(e["cell"][0]), int(e["cell"][1])), float(e["fitness"]))
-                  for record in records for e in record.archive["elites"]])
+    return _best([(e.cell, e.fitness) for record in records for e in record.archive.elites])
 
 
 def environment_space(humans: HumanDesigns, groups: Mapping[str, Sequence[RunRecord]], env: str) -> EnvironmentSpace:

@@ -1,4 +1,4 @@
-"""The lineage part of ``analyze``: does the human genetic material survive? (``evolution.lineage`` defines it.)
+"""The lineage part of ``analyze``: does the human genetic material survive (``evolution.lineage`` defines it)?
 
 Per environment, from each run's ``lineage.csv``:
 

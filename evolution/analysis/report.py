@@ -58,7 +58,7 @@ from evorobogami.evolution.analysis.stats import (
     symbol_cell,
 )
 from evorobogami.evolution.analysis.tables import markdown_table, number_cell, write_csv, write_text
-from evorobogami.evolution.archive import QD_SCORE_OFFSET_M
+from evorobogami.evolution.archive import QD_SCORE_OFFSET_M, FinalElite
 from evorobogami.evolution.errors import AnalysisError
 
 if TYPE_CHECKING:
@@ -275,12 +275,12 @@ class _EnvironmentSection:
     def _best_elites(self, gifs: bool) -> None:
         rows = []
         for condition, records in self.groups.items():
-            record, elite = max(((r, e) for r in records for e in r.archive["elites"]), key=lambda p: p[1]["fitness"])
+            record, elite = max(((r, e) for r in records for e in r.archive.elites), key=lambda p: p[1].fitness)
             path = self.out / "best-elites" / f"{self.env}-{condition}.json"
             path.parent.mkdir(parents=True, exist_ok=True)
-            write_text(path, json.dumps(elite["design"], indent=2) + "\n")
+            write_text(path, json.dumps(elite.design, indent=2) + "\n")
             self.report.files.append(path)
-            row = [condition, number_cell(elite["fitness"], 4), f"{record.config.seed}", str(elite["cell"]),
+            row = [condition, number_cell(elite.fitness, 4), f"{record.config.seed}", str(list(elite.cell)),
                    f"[design]({_relative(path, self.out)})"]
             if gifs:
                 row.append(self._gif(condition, record, elite))
@@ -290,12 +290,12 @@ class _EnvironmentSection:
                        "Each condition's best elite over its runs; the walk is that design simulated again for the "
                        "run's duration (simulate the design file with `evorobogami simulate`).", ""]
 
-    def _gif(self, condition: str, record: RunRecord, elite: dict[str, Any]) -> str:
+    def _gif(self, condition: str, record: RunRecord, elite: FinalElite) -> str:
         from evorobogami.render.errors import RenderError
         from evorobogami.sim.design import design_from_dict
         from evorobogami.sim.simulation import simulate
 
-        design = design_from_dict(elite["design"])
+        design = design_from_dict(elite.design)
         result = simulate(design, self.env, duration_s=record.config.duration_s)
         path = self.out / "gifs" / f"{self.env}-{condition}.gif"
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -6,11 +6,10 @@ import os
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from evorobogami.evolution.archive import fitness_grid
+from evorobogami.evolution.archive import FinalArchive, fitness_grid
 from evorobogami.evolution.errors import AnalysisError, EvolutionError, RunDirectoryError
 from evorobogami.evolution.run import RunConfig, read_run_config
 from evorobogami.evolution.run_folder import ARCHIVE_FILE, CAMPAIGN_FILE, RUN_FILE, RunFolder
@@ -22,7 +21,7 @@ class RunRecord:
     path: Path
     config: RunConfig
     metrics: dict[str, np.ndarray]
-    archive: dict[str, Any]
+    archive: FinalArchive
     grid: np.ndarray  # (20, 20) fitness per cell, NaN where empty
 
     @property
@@ -56,6 +55,10 @@ class RunSet:
                 groups[record.condition].append(record)
         return {name: sorted(groups[name], key=lambda r: r.config.seed) for name in self.condition_order
                 if name in groups}
+
+
+def _reached(archive: FinalArchive, iterations: int) -> bool:
+    return archive.iteration is not None and archive.iteration >= iterations
 
 
 def _load_record(path: Path) -> RunRecord:
@@ -99,8 +102,7 @@ def load_runs(runs_dir: str | Path) -> RunSet:
             incomplete.append(folder)
             continue
         # A final archive that does not read is a damaged run, named, not a run still in progress.
-        if (os.path.lexists(folder / ARCHIVE_FILE)
-                and int(RunFolder(folder).read_archive().get("iteration", -1)) >= config.iterations):
+        if os.path.lexists(folder / ARCHIVE_FILE) and _reached(RunFolder(folder).read_archive(), config.iterations):
             records.append(_load_record(folder))
             continue
         incomplete.append(folder)

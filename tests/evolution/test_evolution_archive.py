@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -17,6 +18,7 @@ from evorobogami.evolution.archive import (
     fitness_grid,
     insert,
     make_archive,
+    read_final_archive,
 )
 from evorobogami.evolution.evaluation import Evaluation
 from evorobogami.sim.design import GENOME_LENGTH, design_from_dict, design_from_genome
@@ -108,5 +110,8 @@ def test_archive_json_keeps_every_elite_with_its_design():
         genome = np.array(elite["genome"])
         assert design_from_dict(elite["design"]) == design_from_genome(genome)
         assert any(np.array_equal(genome, g) for g in genomes)
-    grid = fitness_grid(document)
+    final = read_final_archive(json.loads(json.dumps(document)))  # as the analysis reads archive.json
+    assert final.iteration == 4 and [e.genome for e in final.elites] == [tuple(e["genome"]) for e in document["elites"]]
+    assert all(design_from_dict(e.design) == design_from_genome(np.array(e.genome)) for e in final.elites)
+    grid = fitness_grid(final)
     assert np.isfinite(grid).sum() == 3 and grid[2, 6] == pytest.approx(0.2)

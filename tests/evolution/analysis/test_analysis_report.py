@@ -22,6 +22,7 @@ from evorobogami.evolution.analysis.measures import (
 from evorobogami.evolution.analysis.report import build_report
 from evorobogami.evolution.analysis.runs import RunRecord, load_runs
 from evorobogami.evolution.analysis.stats import compare, difference_cell, direction, matrix_markdown, symbol_cell
+from evorobogami.evolution.archive import FinalArchive
 from evorobogami.evolution.campaign import load_campaign, run_campaign
 from evorobogami.evolution.errors import AnalysisError
 from evorobogami.evolution.evaluation import SerialEvaluator
@@ -52,7 +53,7 @@ def _record(coverage, mean, iterations=None) -> RunRecord:
     metrics = {"iteration": np.arange(count, dtype=float), "coverage": np.array(coverage, dtype=float),
                "mean_fitness": np.array(mean, dtype=float)}
     config = RunConfig(env="ground", seed=0, iterations=iterations or count - 1)
-    return RunRecord(path=Path("."), config=config, metrics=metrics, archive={"elites": []}, grid=_grid({}))
+    return RunRecord(path=Path("."), config=config, metrics=metrics, archive=FinalArchive(elites=()), grid=_grid({}))
 
 
 def test_milestones():
@@ -191,7 +192,7 @@ def _coverage_run(condition: str, reach: dict[float, int], seed: int, iterations
                        designs="d.json" if humans else None, condition=condition)
     metrics = {"iteration": np.arange(iterations + 1, dtype=float), "coverage": coverage,
                "mean_fitness": np.linspace(0, 1, iterations + 1), "best_fitness": np.linspace(1, 2, iterations + 1)}
-    return RunRecord(path=Path("."), config=config, metrics=metrics, archive={"elites": []}, grid=_grid({}))
+    return RunRecord(path=Path("."), config=config, metrics=metrics, archive=FinalArchive(elites=()), grid=_grid({}))
 
 
 def test_seeded_conditions_against_h0_in_words_beside_the_paper():
