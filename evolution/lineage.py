@@ -158,9 +158,9 @@ class Lineage:
 
     def initial(self, genomes: np.ndarray, origins: list[SeedOrigin]) -> Batch:
         """The initial population: human seeds (h = 1) and random designs (h = 0), in ``seeds.json`` order."""
-        human = np.array([o["origin"] == "human" for o in origins], dtype=bool)
+        human = np.array([o.human for o in origins], dtype=bool)
         shares = np.repeat(human[:, None].astype(float), genomes.shape[1], axis=1)
-        labels = [f"{o.get('participant')}:{o.get('version')}" if h else "random" for o, h in zip(origins, human,
+        labels = [f"{o.participant}:{o.version}" if h else "random" for o, h in zip(origins, human,
                                                                                                   strict=True)]
         return Batch(ids=self._ids(len(genomes)), parents=[() for _ in origins],
                      operators=["human" if h else "random" for h in human], origins=labels, shares=shares,

@@ -52,7 +52,15 @@ from evorobogami.evolution.run_folder import (  # the limits live there so the C
     RunFolder,
     RunState,
 )
-from evorobogami.evolution.seeding import HumanDesign, default_cap, initial_population, load_designs, select_humans
+from evorobogami.evolution.seeding import (
+    HumanDesign,
+    RunSeeds,
+    Seed,
+    default_cap,
+    initial_population,
+    load_designs,
+    select_humans,
+)
 from evorobogami.fields import FieldTypeError, is_number, whole
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
 
@@ -176,11 +184,11 @@ class _Run:
             self.folder.remove_run()
         self.folder.create()
         self.folder.write_run(config)
-        self.folder.write_seeds(
-            {"env": config.env, "humans": config.humans, "max_per_participant": config.cap,
-             "population": [{**origin, "genome": genome.tolist()}
-                            for origin, genome in zip(origins, genomes, strict=True)]},
-        )
+        self.folder.write_seeds(RunSeeds(
+            env=config.env, humans=config.humans, max_per_participant=config.cap,
+            population=tuple(Seed(origin=origin, genome=tuple(genome.tolist()))
+                             for origin, genome in zip(origins, genomes, strict=True)),
+        ))
         metrics_offset = self.folder.start_metrics()
         self.lineage = Lineage(self.folder.path)
         state = RunState(archive=make_archive(), rng=rng, iteration=0, evaluations=0, failed_evaluations=0,

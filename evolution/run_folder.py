@@ -92,6 +92,7 @@ if TYPE_CHECKING:  # pyribs (and numba under it) takes seconds to import: not ne
     from evorobogami.evolution.archive import FinalArchive
     from evorobogami.evolution.lineage import LineageState
     from evorobogami.evolution.run import RunConfig
+    from evorobogami.evolution.seeding import RunSeeds
 
 RUN_FILE = "run.json"
 SEEDS_FILE = "seeds.json"
@@ -325,8 +326,8 @@ class RunFolder:
         self._write_json(RUN_FILE, {"format": RUN_FORMAT, "format_version": FORMAT_VERSION,
                                     "config": config.to_dict()})
 
-    def write_seeds(self, document: dict[str, Any]) -> None:
-        self._write_json(SEEDS_FILE, document)
+    def write_seeds(self, seeds: RunSeeds) -> None:
+        self._write_json(SEEDS_FILE, seeds.to_json())
 
     def write_archive(self, document: dict[str, Any]) -> None:
         self._write_json(ARCHIVE_FILE, document)
@@ -421,14 +422,17 @@ class RunFolder:
         except FinalArchiveError as exc:
             raise RunDirectoryError(f"{path}: not a final archive ({exc})") from None
 
-    def read_seeds(self) -> dict[str, Any]:
+    def read_seeds(self) -> RunSeeds:
         """``seeds.json``: the initial population, human designs first, each with its origin."""
+        from evorobogami.evolution.seeding import RunSeeds
+
         path = self.file(SEEDS_FILE)
         document = read_user_json(path, what="seeds file", max_bytes=MAX_LARGE_FILE_BYTES,
                                   error=RunDirectoryError, root=self.path)
-        if not isinstance(document, dict) or not isinstance(document.get("population"), list):
-            raise RunDirectoryError(f"{path}: not a seeds file (no 'population' list)")
-        return document
+        try:
+            return RunSeeds.from_json(document)
+        except ValueError as exc:  # FieldTypeError is one: the message names the field
+            raise RunDirectoryError(f"{path}: not a seeds file ({exc})") from None
 
     def read_metrics(self, *, up_to: int | None = None) -> dict[str, np.ndarray]:
         """``metrics.csv`` (its first ``up_to`` bytes) as one float array per column; a bad row names its line."""

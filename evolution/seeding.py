@@ -47,13 +47,13 @@ from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, NotRequired, TypedDict
+from typing import Any, Literal
 
 import numpy as np
 
 from evorobogami.evolution.errors import SeedDatasetError
 from evorobogami.evolution.operators import random_genomes
-from evorobogami.fields import is_number, is_whole
+from evorobogami.fields import Fields, FieldTypeError, flag, is_number, is_whole, list_of, number, table, text
 from evorobogami.files import MIB, read_user_json
 from evorobogami.sim.design import GENOME_LENGTH, design_from_dict, design_from_genome, design_to_genome
 from evorobogami.sim.environments import ENVIRONMENT_NAMES
@@ -316,16 +316,76 @@ def _version_key(version: str) -> tuple[int, int | str]:
     return (0, int(version)) if version.isdigit() else (1, version)
 
 
-class SeedOrigin(TypedDict):
+@dataclass(frozen=True)
+class SeedOrigin:
     """Where one initial genome came from, as the run's ``seeds.json`` records it: a human design (who, which
-    version, its fitness in m, the dataset it came from) or a random genome."""
+    version, its fitness in m, the dataset it came from) or a random genome (``origin`` alone)."""
 
     origin: Literal["human", "random"]
-    participant: NotRequired[str]
-    version: NotRequired[str]
-    fitness: NotRequired[float]
-    synthetic: NotRequired[bool]
-    source: NotRequired[str]
+    participant: str | None = None
+    version: str | None = None
+    fitness: float | None = None  # NaN (null in the file): a design whose fitness the dataset did not give
+    synthetic: bool | None = None
+    source: str | None = None
+
+    @property
+    def human(self) -> bool:
+        return self.origin == "human"
+
+    def to_json(self) -> dict[str, Any]:
+        """The keys a human's origin has always had in ``seeds.json`` (a random one: ``origin`` only)."""
+        return {name: value for name, value in (
+            ("origin", self.origin), ("participant", self.participant), ("version", self.version),
+            ("fitness", self.fitness), ("synthetic", self.synthetic), ("source", self.source),
+        ) if value is not None}
+
+
+@dataclass(frozen=True)
+class Seed:
+    """One genome of a run's initial population, with where it came from."""
+
+    origin: SeedOrigin
+    genome: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class RunSeeds:
+    """A run's ``seeds.json``: its environment, the human designs asked for, the cap, the initial population."""
+
+    env: str
+    humans: int
+    max_per_participant: int
+    population: tuple[Seed, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"env": self.env, "humans": self.humans, "max_per_participant": self.max_per_participant,
+                "population": [{**seed.origin.to_json(), "genome": list(seed.genome)} for seed in self.population]}
+
+    @staticmethod
+    def from_json(document: object) -> RunSeeds:
+        """The seeds a ``to_json`` wrote; FieldTypeError (or ValueError) naming the field for anything else."""
+        f = Fields(table(document), ValueError)
+        population = f.read("population", lambda value: list_of(value, _seed, what="a list of seeds"))
+        return RunSeeds(env=f.text("env"), humans=f.whole("humans"),
+                        max_per_participant=f.whole("max_per_participant"), population=population)
+
+
+def _seed(value: object) -> Seed:
+    f = Fields(table(value), ValueError)
+    origin = f.text("origin")
+    if origin not in ("human", "random"):
+        raise FieldTypeError(value, "a seed of origin 'human' or 'random'")
+    return Seed(
+        origin=SeedOrigin(
+            origin="human" if origin == "human" else "random", participant=f.optional("participant", text),
+            version=f.optional("version", text), fitness=f.read("fitness", _fitness_or_null) if f.has("fitness")
+            else None, synthetic=f.optional("synthetic", flag), source=f.optional("source", text)),
+        genome=f.read("genome", lambda genes: list_of(genes, number, what="a list of numbers")),
+    )
+
+
+def _fitness_or_null(value: object) -> float:
+    return math.nan if value is None else number(value)
 
 
 def initial_population(

@@ -241,11 +241,11 @@ def _initial_designs(run: Path) -> list[_InitialDesign] | None:
     lineage = read_lineage(run)
     if lineage is None:
         return None
-    population = RunFolder(run).read_seeds()["population"]
+    population = RunFolder(run).read_seeds().population
     initial = [row for row in lineage if row.iteration == 0]  # ids 0..N-1 follow seeds.json's order
     return [
-        _InitialDesign(origin=str(seed.get("origin")), participant=str(seed.get("participant", "")),
-                       synthetic=bool(seed.get("synthetic", False)), genome=tuple(seed["genome"]),
+        _InitialDesign(origin=seed.origin.origin, participant=seed.origin.participant or "",
+                       synthetic=bool(seed.origin.synthetic), genome=seed.genome,
                        fitness=row.fitness, cell=row.cell)
         for seed, row in zip(population, initial, strict=True)
     ]

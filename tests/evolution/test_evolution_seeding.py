@@ -9,9 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from evorobogami.evolution.errors import SeedDatasetError
+from evorobogami.evolution.errors import RunDirectoryError, SeedDatasetError
+from evorobogami.evolution.run_folder import SEEDS_FILE, RunFolder
 from evorobogami.evolution.seeding import (
     HumanDesign,
+    RunSeeds,
+    Seed,
     default_cap,
     initial_population,
     load_designs,
@@ -69,9 +72,33 @@ def test_initial_population_puts_humans_first_and_fills_with_seeded_randoms():
     again, _ = initial_population(humans, 4, np.random.default_rng(0))
     assert genomes.shape == (4, 53) and np.array_equal(genomes, again)
     assert np.array_equal(genomes[0], humans[0].genome)
-    assert [o["origin"] for o in origins] == ["human", "random", "random", "random"]
+    assert [o.origin for o in origins] == ["human", "random", "random", "random"]
     with pytest.raises(SeedDatasetError, match="more than the initial population"):
         initial_population(humans * 5, 4, np.random.default_rng(0))
+
+
+def test_seeds_json_is_written_and_read_back_as_it_always_was(tmp_path):
+    humans = [_human("P1", 0, math.nan)]
+    genomes, origins = initial_population(humans, 2, np.random.default_rng(0))
+    seeds = RunSeeds(env="ground", humans=1, max_per_participant=1,
+                     population=tuple(Seed(origin=o, genome=tuple(g.tolist())) for o, g in zip(origins, genomes,
+                                                                                              strict=True)))
+    folder = RunFolder(tmp_path / "run")
+    folder.create()
+    folder.write_seeds(seeds)
+    document = json.loads((folder.path / SEEDS_FILE).read_text())
+    assert list(document) == ["env", "humans", "max_per_participant", "population"]
+    # a human's origin has its six keys (a missing fitness is null), a random one only "origin"; then the genome
+    assert document["population"][0] == {"origin": "human", "participant": "P1", "version": "0", "fitness": None,
+                                         "synthetic": False, "source": "", "genome": [0.5] * 53}
+    assert list(document["population"][1]) == ["origin", "genome"]
+    read = folder.read_seeds()
+    assert read.population[1] == seeds.population[1] and read.population[0].origin.participant == "P1"
+    assert math.isnan(read.population[0].origin.fitness)
+    document["population"][1]["genome"][3] = "half"
+    (folder.path / SEEDS_FILE).write_text(json.dumps(document))
+    with pytest.raises(RunDirectoryError, match=r"not a seeds file \(field 'genome': .* is not a list of numbers\)"):
+        folder.read_seeds()
 
 
 def _write(path: Path, document) -> Path:

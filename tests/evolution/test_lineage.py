@@ -18,6 +18,7 @@ from evorobogami.evolution.lineage import LINEAGE_FILE, Lineage, sbx_weights
 from evorobogami.evolution.operators import VariationTrace, make_children
 from evorobogami.evolution.run import RunConfig, run_map_elites
 from evorobogami.evolution.run_folder import ARCHIVE_FILE, SEEDS_FILE
+from evorobogami.evolution.seeding import SeedOrigin
 from evorobogami.sim.design import GENOME_LENGTH, allele_paths, design_from_genome
 from evorobogami.sim.summary import EndReason
 
@@ -52,7 +53,8 @@ def test_shares_follow_crossover_weights_and_replaced_elites_are_dropped(tmp_pat
     lineage = Lineage(tmp_path)
     archive = make_archive()
     genomes = np.vstack([np.full(GENOME_LENGTH, 0.2), np.full(GENOME_LENGTH, 0.8)])
-    batch = lineage.initial(genomes, [{"origin": "human", "participant": "P1", "version": 3}, {"origin": "random"}])
+    batch = lineage.initial(genomes, [SeedOrigin(origin="human", participant="P1", version="3"),
+                                          SeedOrigin(origin="random")])
     evaluations = [_evaluation(0.1, (0.1, 0.1)), _evaluation(0.2, (0.9, 0.9))]
     insert(archive, genomes, evaluations, 0)
     lineage.settle(batch, archive, genomes, evaluations, 0)

@@ -13,7 +13,7 @@ def test_the_workload_is_the_neutral_robot_and_an_h0_runs_initial_population():
     genomes, origins = initial_population([], 4, np.random.default_rng(1))
     assert designs[0] == neutral_design()
     assert designs[1:] == [design_from_genome(genome) for genome in genomes]
-    assert {origin["origin"] for origin in origins} == {"random"}
+    assert {origin.origin for origin in origins} == {"random"}
 
 
 def test_every_task_environment_has_an_old_terrain_to_compare_with():
