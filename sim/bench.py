@@ -144,7 +144,8 @@ class WorkloadFigures:
 
 def _as_mesh(env: Environment) -> Environment:
     """The same shape, collided as its mesh instead of its boxes (what the boxes save)."""
-    return dataclasses.replace(env, name=f"{env.name}-as-mesh", surface={**env.surface, "collide_as": "mesh"})
+    mesh_surface = dataclasses.replace(env.surface, collide_as="mesh")
+    return dataclasses.replace(env, name=f"{env.name}-as-mesh", surface=mesh_surface)
 
 
 def print_workload(environments: Sequence[str] | None = None, count: int = WORKLOAD_RANDOM_DESIGNS) -> None:

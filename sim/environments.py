@@ -20,11 +20,13 @@ import itertools
 import math
 import tomllib
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from enum import StrEnum
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from evorobogami import data_file
+from evorobogami.fields import Fields, FieldTypeError, list_of, number
 from evorobogami.sim.errors import UnknownEnvironmentError
 
 if TYPE_CHECKING:
@@ -35,13 +37,40 @@ ENVIRONMENT_NAMES = ("ground", "sine", "valley", "practice")
 TASK_ENVIRONMENTS = ("ground", "sine", "valley")
 # Earlier shapes, kept selectable by name (benchmarks, comparisons); not the study's.
 VARIANT_NAMES = ("sine-smooth", "valley-wide")
-SURFACE_KINDS = ("flat", "sine_x", "sine_y", "profile_y", "polyline")
 # Depth of the solid block under the surface: deep enough that nothing tunnels through.
 BLOCK_DEPTH_M = 0.2
 WALL_STEP_M = 1e-6
 # A polyline's base block stops this far below its lowest point, so that a foot at
 # the bottom of a dip touches the slabs only, not a third box as well.
 BASE_GAP_M = 0.005
+
+
+class SurfaceKind(StrEnum):
+    """The shape of a terrain's top surface; the value is what an environment file's ``surface.kind`` holds."""
+
+    FLAT = "flat"
+    SINE_X = "sine_x"  # a sine whose ridges cross the x axis
+    SINE_Y = "sine_y"
+    PROFILE_Y = "profile_y"  # an (y, z) profile, smooth (collided as its mesh)
+    POLYLINE = "polyline"  # an (along, z) profile of straight segments, collided as boxes (or as its mesh)
+
+
+SURFACE_KINDS = tuple(kind.value for kind in SurfaceKind)
+
+
+@dataclass(frozen=True)
+class Surface:
+    """An environment file's ``[surface]`` table, read and checked once (``load_environment``)."""
+
+    kind: SurfaceKind
+    amplitude_m: float = 0.0  # the sines
+    wavelength_m: float = 0.0  # the sines
+    samples_per_wavelength: int = 32  # the sines: the smooth mesh's resolution
+    points_m: tuple[tuple[float, float], ...] = ()  # profile_y, polyline: (along, z) pairs in order
+    axis: str = "y"  # polyline: the axis the profile runs along, "x" or "y"
+    collide_as: str = "boxes"  # polyline: "boxes" or "mesh"
+    bottom_m: float | None = None  # the solid's bottom (None: BLOCK_DEPTH_M below the lowest point)
+    slab_thickness_m: float = 0.0  # polyline: the slab under each sloped segment
 
 
 @dataclass(frozen=True)
@@ -60,16 +89,16 @@ class Environment:
     length_m: float
     width_m: float
     start_xy_m: tuple[float, float]
-    surface: dict[str, Any] = field(hash=False, compare=False)
+    surface: Surface = field(hash=False, compare=False)
 
     @property
-    def kind(self) -> str:
-        return str(self.surface["kind"])
+    def kind(self) -> SurfaceKind:
+        return self.surface.kind
 
     @property
     def profile_axis(self) -> str:
         """The axis a profile runs along: "x" (Sine's ridges cross the path) or "y" (the Valley's section)."""
-        return str(self.surface.get("axis", "y"))
+        return self.surface.axis
 
     def height_at(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
         """Surface height (m) at points (x, y); for a vertical wall, the top of the wall."""
@@ -80,9 +109,8 @@ class Environment:
             return np.zeros(np.broadcast(x, y).shape)
         if kind in ("sine_x", "sine_y"):
             along = x if kind == "sine_x" else y
-            amplitude = float(self.surface["amplitude_m"])
-            wavelength = float(self.surface["wavelength_m"])
-            heights = amplitude * np.sin(2.0 * math.pi * along / wavelength)
+            surface = self.surface
+            heights = surface.amplitude_m * np.sin(2.0 * math.pi * along / surface.wavelength_m)
             return np.broadcast_to(heights, np.broadcast(x, y).shape).copy()
         points = self._profile_points()
         along = x if kind == "polyline" and self.profile_axis == "x" else y
@@ -95,7 +123,7 @@ class Environment:
         A wall is then a very steep slope: a heightfield, and a solid whose
         vertices stay distinct (so its mesh is watertight).
         """
-        points = np.asarray(self.surface["points_m"], dtype=float).copy()
+        points = np.asarray(self.surface.points_m, dtype=float).copy()
         for index in range(1, len(points)):
             if points[index, 0] <= points[index - 1, 0]:
                 points[index, 0] = points[index - 1, 0] + WALL_STEP_M
@@ -104,7 +132,7 @@ class Environment:
     @property
     def lowest_surface_m(self) -> float:
         if self.kind == "polyline":
-            return float(np.min(np.asarray(self.surface["points_m"], dtype=float)[:, 1]))
+            return min(z for _along, z in self.surface.points_m)
         return float(self._surface_grid()[2].min())
 
     def _surface_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -124,9 +152,9 @@ class Environment:
         xs = np.array([-half_l, half_l])
         ys = np.array([-half_w, half_w])
         if kind in ("sine_x", "sine_y"):
-            per = int(self.surface.get("samples_per_wavelength", 32))
+            per = self.surface.samples_per_wavelength
             span = self.length_m if kind == "sine_x" else self.width_m
-            count = max(2, math.ceil(span / float(self.surface["wavelength_m"]) * per) + 1)
+            count = max(2, math.ceil(span / self.surface.wavelength_m * per) + 1)
             if kind == "sine_x":
                 xs = np.linspace(-half_l, half_l, count)
             else:
@@ -139,7 +167,7 @@ class Environment:
         if self.kind == "flat":
             size = (self.length_m, self.width_m, BLOCK_DEPTH_M)
             return (TerrainBox(size, _pose(0.0, (0.0, 0.0, -BLOCK_DEPTH_M / 2))),)
-        if self.kind == "polyline" and self.surface.get("collide_as", "boxes") == "boxes":
+        if self.kind == "polyline" and self.surface.collide_as == "boxes":
             return _polyline_boxes(self)
         return None
 
@@ -170,9 +198,10 @@ def _polyline_boxes(env: Environment) -> tuple[TerrainBox, ...]:
     above the union's top surface is the polyline itself.
     """
     axis = env.profile_axis
-    points = np.asarray(env.surface["points_m"], dtype=float)
-    bottom = float(env.surface["bottom_m"])
-    thickness = float(env.surface["slab_thickness_m"])
+    points = np.asarray(env.surface.points_m, dtype=float)
+    bottom = env.surface.bottom_m
+    assert bottom is not None  # a polyline's reader requires it
+    thickness = env.surface.slab_thickness_m
     across = env.width_m if axis == "x" else env.length_m
 
     def box(along_size: float, height: float, angle: float, along: float, z: float) -> TerrainBox:
@@ -212,7 +241,7 @@ def _platform_mesh(env: Environment) -> trimesh.Trimesh:
         return solid
     xs, ys, heights = env._surface_grid()
     nx, ny = int(heights.shape[0]), int(heights.shape[1])
-    bottom = float(env.surface["bottom_m"]) if "bottom_m" in env.surface else float(heights.min()) - BLOCK_DEPTH_M
+    bottom = env.surface.bottom_m if env.surface.bottom_m is not None else float(heights.min()) - BLOCK_DEPTH_M
     grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
     top = np.column_stack([grid_x.ravel(), grid_y.ravel(), heights.ravel()])
     low = np.column_stack([grid_x.ravel(), grid_y.ravel(), np.full(nx * ny, bottom)])
@@ -255,35 +284,70 @@ def load_environment(name: str) -> Environment:
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise UnknownEnvironmentError(f"environment file {path}: {exc}") from exc
     try:
-        surface = dict(data["surface"])
-        if surface.get("kind") not in SURFACE_KINDS:
-            raise UnknownEnvironmentError(f"{path}: surface.kind must be one of {', '.join(SURFACE_KINDS)}")
-        if surface["kind"] == "polyline":
-            _check_polyline(path, surface, float(data["length_m"]), float(data["width_m"]))
         start = data["start_xy_m"]
-        return Environment(
-            name=str(data["name"]),
-            title=str(data["title"]),
-            description=str(data["description"]),
-            length_m=float(data["length_m"]),
-            width_m=float(data["width_m"]),
-            start_xy_m=(float(start[0]), float(start[1])),
-            surface=surface,
-        )
+        length_m, width_m = float(data["length_m"]), float(data["width_m"])
+        name, title, description = str(data["name"]), str(data["title"]), str(data["description"])
+        start_xy_m = (float(start[0]), float(start[1]))
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise UnknownEnvironmentError(f"{path}: missing or malformed key {exc}") from exc
+    return Environment(name=name, title=title, description=description, length_m=length_m, width_m=width_m,
+                       start_xy_m=start_xy_m, surface=_read_surface(path, data.get("surface"), length_m, width_m))
 
 
-def _check_polyline(path: object, surface: dict[str, Any], length_m: float, width_m: float) -> None:
-    axis, collide_as = surface.get("axis", "y"), surface.get("collide_as", "boxes")
-    if axis not in ("x", "y") or collide_as not in ("boxes", "mesh"):
+def _read_surface(path: object, table: object, length_m: float, width_m: float) -> Surface:
+    """The ``[surface]`` table as a Surface: the fields its kind needs, each checked (one line naming it)."""
+    if not isinstance(table, dict):
+        raise UnknownEnvironmentError(f"{path}: missing or malformed key 'surface'")
+    f = Fields(table, lambda line: UnknownEnvironmentError(f"{path}: {line}"), label="surface field")
+    kind = f.member("kind", SurfaceKind)
+    bottom = f.number("bottom_m") if f.has("bottom_m") else None
+    if kind in (SurfaceKind.SINE_X, SurfaceKind.SINE_Y):
+        samples = f.whole("samples_per_wavelength", minimum=1) if f.has("samples_per_wavelength") else 32
+        return Surface(kind=kind, amplitude_m=f.number("amplitude_m"), wavelength_m=f.read("wavelength_m", _positive),
+                       samples_per_wavelength=samples, bottom_m=bottom)
+    if kind is SurfaceKind.FLAT:
+        return Surface(kind=kind, bottom_m=bottom)
+    points = f.read("points_m", _profile)
+    if kind is SurfaceKind.PROFILE_Y:
+        return Surface(kind=kind, points_m=points, bottom_m=bottom)
+    surface = Surface(kind=kind, points_m=points, axis=f.text("axis") if f.has("axis") else "y",
+                      collide_as=f.text("collide_as") if f.has("collide_as") else "boxes",
+                      bottom_m=f.number("bottom_m"), slab_thickness_m=f.number("slab_thickness_m"))  # both required
+    _check_polyline(path, surface, length_m, width_m)
+    return surface
+
+
+def _positive(value: object) -> float:
+    parsed = number(value)
+    if not parsed > 0:
+        raise FieldTypeError(value, "a number above 0")
+    return parsed
+
+
+def _profile(value: object) -> tuple[tuple[float, float], ...]:
+    """[[along, z], ...] as pairs of floats."""
+
+    def pair(item: object) -> tuple[float, float]:
+        values = list_of(item, number)
+        if len(values) != 2:
+            raise FieldTypeError(item, "an [along, z] pair")
+        return values[0], values[1]
+
+    return list_of(value, pair, what="a list of [along, z] pairs")
+
+
+def _check_polyline(path: object, surface: Surface, length_m: float, width_m: float) -> None:
+    if surface.axis not in ("x", "y") or surface.collide_as not in ("boxes", "mesh"):
         raise UnknownEnvironmentError(f"{path}: surface.axis must be x or y, surface.collide_as boxes or mesh")
-    points = np.asarray(surface["points_m"], dtype=float)
-    if points.ndim != 2 or points.shape[1] != 2 or len(points) < 2 or np.any(np.diff(points[:, 0]) < 0):
+    points = np.asarray(surface.points_m, dtype=float)
+    if len(points) < 2 or np.any(np.diff(points[:, 0]) < 0):
         raise UnknownEnvironmentError(f"{path}: surface.points_m must be two or more [along, z] pairs in order")
     span = points[-1, 0] - points[0, 0]
-    stated = length_m if axis == "x" else width_m
+    stated = length_m if surface.axis == "x" else width_m
     if abs(span - stated) > 1e-6:
-        raise UnknownEnvironmentError(f"{path}: the profile spans {span:.6f} m along {axis}, the file says {stated}")
-    if not float(surface["bottom_m"]) < points[:, 1].min() - BASE_GAP_M or not float(surface["slab_thickness_m"]) > 0:
+        raise UnknownEnvironmentError(f"{path}: the profile spans {span:.6f} m along {surface.axis}, the file says "
+                                      f"{stated}")
+    assert surface.bottom_m is not None  # read as required for a polyline
+    if not surface.bottom_m < points[:, 1].min() - BASE_GAP_M or not surface.slab_thickness_m > 0:
         raise UnknownEnvironmentError(f"{path}: surface.bottom_m must lie below the profile, slab_thickness_m above 0")
+

@@ -10,8 +10,8 @@ import pytest
 
 from evorobogami.sim import world
 from evorobogami.sim.design import neutral_design
-from evorobogami.sim.environments import ENVIRONMENT_NAMES, VARIANT_NAMES, load_environment
-from evorobogami.sim.errors import SimError, SimulationError
+from evorobogami.sim.environments import ENVIRONMENT_NAMES, VARIANT_NAMES, SurfaceKind, _read_surface, load_environment
+from evorobogami.sim.errors import SimError, SimulationError, UnknownEnvironmentError
 from evorobogami.sim.simulation import simulate
 
 
@@ -53,9 +53,26 @@ def test_the_drawn_solid_is_closed_and_its_top_is_the_surface_the_simulator_uses
     assert _surface_from_above(mesh, inner_x, inner_y) == pytest.approx(expected, abs=tolerance)
 
 
+@pytest.mark.parametrize(("table", "message"), [
+    ({"kind": "spiral"}, "surface field 'kind': 'spiral' is not one of flat, sine_x, sine_y, profile_y, polyline"),
+    ({"kind": "sine_x", "amplitude_m": 0.1, "wavelength_m": 0},
+     "surface field 'wavelength_m': 0 is not a number above 0"),
+    ({"kind": "sine_y", "wavelength_m": 0.3}, "surface field 'amplitude_m': missing"),
+    ({"kind": "profile_y", "points_m": [[0, 0], [1, True]]},
+     "surface field 'points_m': .* is not a list of \\[along, z\\]"),
+    ({"kind": "polyline", "points_m": [[-0.5, 0.0], [0.5, 0.0]], "slab_thickness_m": 0.01},
+     "surface field 'bottom_m': missing"),
+])
+def test_an_environment_files_bad_surface_is_named_in_one_line(table, message):
+    with pytest.raises(UnknownEnvironmentError, match=f"^bad.toml: {message}"):
+        _read_surface("bad.toml", table, 1.0, 1.0)
+    good = _read_surface("good.toml", {"kind": "sine_x", "amplitude_m": 0.1, "wavelength_m": 0.4}, 1.0, 1.0)
+    assert (good.kind, good.wavelength_m, good.samples_per_wavelength) == (SurfaceKind.SINE_X, 0.4, 32)
+
+
 def test_the_sine_is_the_studys_coarse_irregular_polyline():
     sine = load_environment("sine")
-    points = np.asarray(sine.surface["points_m"])
+    points = np.asarray(sine.surface.points_m)
     assert len(points) == 53 and np.diff(points[:, 0]).max() < 0.115
     assert points[:, 1].min() == pytest.approx(-0.0123, abs=1e-4)
     assert points[:, 1].max() == pytest.approx(0.0184, abs=1e-4)
