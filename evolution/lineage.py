@@ -259,12 +259,24 @@ class Lineage:
         self.state.file_offset += len(data)
 
 
-def read_lineage_rows(run_dir: Path, *, up_to: int | None = None) -> list[dict[str, Any]]:
-    """``lineage.csv`` (its first ``up_to`` bytes) as typed rows; any row that does not parse names its line.
+@dataclass(frozen=True)
+class LineageRecord:
+    """One row of ``lineage.csv``; fitness NaN for a failed evaluation, cell -1 then."""
 
-    Keys are ``LINEAGE_COLUMNS``: ids, iteration and cell as int, parents a tuple of ids, fitness a float (NaN
-    for a failed evaluation), entered and human_ancestor bool, human_share a float.
-    """
+    id: int
+    iteration: int
+    parents: tuple[int, ...]
+    operator: str
+    origin: str
+    fitness: float
+    cell: int
+    entered: bool
+    human_share: float
+    human_ancestor: bool
+
+
+def read_lineage_rows(run_dir: Path, *, up_to: int | None = None) -> list[LineageRecord]:
+    """``lineage.csv`` (its first ``up_to`` bytes) as typed rows; any row that does not parse names its line."""
     folder = RunFolder(run_dir)
     path = folder.file(LINEAGE_FILE)
     text = folder.read_appended_text(LINEAGE_FILE, what="lineage file", up_to=up_to)
@@ -274,14 +286,14 @@ def read_lineage_rows(run_dir: Path, *, up_to: int | None = None) -> list[dict[s
     for line, row in read_csv_rows(text, path=path, columns=LINEAGE_COLUMNS):
         cells = dict(zip(LINEAGE_COLUMNS, row, strict=True))
         try:
-            typed.append({
-                "id": int(cells["id"]), "iteration": int(cells["iteration"]),
-                "parents": tuple(int(p) for p in cells["parents"].split(";") if p),
-                "operator": _choice(cells["operator"], OPERATORS), "origin": cells["origin"],
-                "fitness": float(cells["fitness"]) if cells["fitness"] else math.nan, "cell": int(cells["cell"]),
-                "entered": _bit(cells["entered"]), "human_share": float(cells["human_share"]),
-                "human_ancestor": _bit(cells["human_ancestor"]),
-            })
+            typed.append(LineageRecord(
+                id=int(cells["id"]), iteration=int(cells["iteration"]),
+                parents=tuple(int(p) for p in cells["parents"].split(";") if p),
+                operator=_choice(cells["operator"], OPERATORS), origin=cells["origin"],
+                fitness=float(cells["fitness"]) if cells["fitness"] else math.nan, cell=int(cells["cell"]),
+                entered=_bit(cells["entered"]), human_share=float(cells["human_share"]),
+                human_ancestor=_bit(cells["human_ancestor"]),
+            ))
         except ValueError as exc:
             raise RunDirectoryError(f"{path} line {line}: {exc}") from None
     return typed

@@ -27,31 +27,15 @@ from typing import Any
 import numpy as np
 
 from evorobogami.evolution.analysis.tables import markdown_table, pyplot, save_figure, write_csv
-from evorobogami.evolution.lineage import read_lineage_rows
+from evorobogami.evolution.lineage import LineageRecord, read_lineage_rows
 from evorobogami.evolution.run_folder import LINEAGE_FILE
-
-
-@dataclass(frozen=True)
-class LineageRecord:
-    """One row of ``lineage.csv``; fitness NaN for a failed evaluation, cell -1 then."""
-
-    id: int
-    iteration: int
-    parents: tuple[int, ...]
-    operator: str
-    origin: str
-    fitness: float
-    cell: int
-    entered: bool
-    human_share: float
-    human_ancestor: bool
 
 
 def read_lineage(run_dir: Path) -> list[LineageRecord] | None:
     """A run's lineage rows in order, or None where the run has no ``lineage.csv``; a bad row names its line."""
     if not os.path.lexists(Path(run_dir) / LINEAGE_FILE):
         return None
-    return [LineageRecord(**row) for row in read_lineage_rows(run_dir)]
+    return read_lineage_rows(run_dir)
 
 
 def elites_over_iterations(records: list[LineageRecord]) -> list[dict[int, LineageRecord]]:
