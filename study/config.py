@@ -129,6 +129,15 @@ def _nonempty(value: Any) -> str:
     return stripped
 
 
+# Each key's parser has its own name: docs/hooks/reference.py describes the allowed values by that name.
+def _boolean(value: Any) -> bool:
+    return flag(value)
+
+
+def _consent(value: Any) -> str:
+    return _nonempty(value)
+
+
 def _consent_version(value: Any) -> str:
     label = text(value).strip()
     if not label or len(label) > 64 or not label.isprintable():
@@ -195,12 +204,12 @@ def _completion_url(value: Any) -> str:
 
 
 _PARSERS: dict[str, Callable[[Any], Any]] = {
-    "consent_text": _nonempty,
+    "consent_text": _consent,
     "consent_version": _consent_version,
     "environments": _environments,
     "order_mode": _order_mode,
     "simulations_per_environment": _integer(1, MAX_SIMULATIONS_PER_ENVIRONMENT),
-    "practice_enabled": flag,
+    "practice_enabled": _boolean,
     "practice_time_limit_s": _number(0.0, MAX_PRACTICE_TIME_LIMIT_S),
     "min_seconds_between_simulations": _number(0.0, MAX_SECONDS_BETWEEN_SIMULATIONS),
     "simulation_duration_s": _number(0.0, MAX_SIMULATION_DURATION_S, low_open=True),
