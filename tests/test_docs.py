@@ -19,6 +19,7 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib.metadata
 import importlib.util
 import itertools
@@ -179,6 +180,16 @@ def clone_view(folder: Path) -> Path:
     return folder
 
 
+def venv_is_current() -> bool:
+    """Whether ``.venv`` holds what scripts/bootstrap.sh would install now: its stamp is the hash of the
+    constraints and pyproject.toml (as bootstrap writes it). A page's set-up sources bootstrap in the clone view,
+    whose ``.venv`` is a link to the real one: with a stale stamp it would reinstall the real one from there."""
+    stamp = ROOT / ".venv" / ".evorobogami-installed"
+    wanted = hashlib.sha256((ROOT / "requirements" / "constraints.txt").read_bytes()
+                            + (ROOT / "pyproject.toml").read_bytes()).hexdigest()
+    return stamp.is_file() and stamp.read_text(encoding="utf-8").strip() == wanted
+
+
 def user_environment() -> dict[str, str]:
     """This process's environment as a user's shell has it before any set-up: without the venv (which
     scripts/test.sh activates for pytest) on PATH, and without what the set-up exports."""
@@ -210,6 +221,9 @@ def test_the_user_environment_has_no_evorobogami_command(tmp_path: Path) -> None
 @pytest.mark.slow
 @pytest.mark.parametrize("page", RUNNABLE_PAGES, ids=[str(p.relative_to(ROOT)) for p in RUNNABLE_PAGES])
 def test_runnable_blocks_run(page: Path, tmp_path: Path) -> None:
+    if not venv_is_current():
+        pytest.fail(".venv is older than pyproject.toml or the constraints: run `source scripts/bootstrap.sh`, "
+                    "then this test (the page's set-up would reinstall the real .venv through the clone's link)")
     blocks = [block for block in RUNNABLE if block.path == page]
     result = subprocess.run(["bash", "-euo", "pipefail", "-c", page_session(blocks)], cwd=clone_view(tmp_path),
                             env=user_environment(), capture_output=True, text=True, timeout=600, check=False)
