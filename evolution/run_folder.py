@@ -71,7 +71,8 @@ from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import numpy as np
 
-from evorobogami.evolution.errors import RunDirectoryError
+from evorobogami.evolution.errors import RunConfigError, RunDirectoryError
+from evorobogami.fields import is_number, is_whole
 from evorobogami.files import (
     MIB,
     atomic_write_bytes,
@@ -88,7 +89,10 @@ from evorobogami.files import (
 if TYPE_CHECKING:  # pyribs (and numba under it) takes seconds to import: not needed to refuse a bad folder
     from ribs.archives import GridArchive
 
+    from evorobogami.evolution.archive import FinalArchive
     from evorobogami.evolution.lineage import LineageState
+    from evorobogami.evolution.run import RunConfig
+    from evorobogami.evolution.seeding import RunSeeds
 
 RUN_FILE = "run.json"
 SEEDS_FILE = "seeds.json"
@@ -168,7 +172,7 @@ class RunState:
 @dataclass(frozen=True)
 class Checkpoint:
     state: RunState
-    config: dict[str, Any]  # the settings the checkpoint was made with
+    config: RunConfig  # the settings the checkpoint was made with
     note: str | None  # set when the last checkpoint was unusable and an older one was taken
 
 
@@ -237,10 +241,10 @@ class RunFolder:
         if not self.file(ARCHIVE_FILE).exists():
             return False
         try:
-            document = self.read_archive()
-            return iterations is None or int(document.get("iteration", -1)) >= iterations
-        except (RunDirectoryError, TypeError, ValueError):
+            iteration = self.read_archive().iteration
+        except RunDirectoryError:
             return False
+        return iterations is None or (iteration is not None and iteration >= iterations)
 
     # ------------------------------------------------------------ writing
 
@@ -318,11 +322,12 @@ class RunFolder:
             data = data[:up_to]
         return decode_user_text(data, where=f"{what} {self.file(name)}", error=RunDirectoryError)
 
-    def write_run(self, config: dict[str, Any]) -> None:
-        self._write_json(RUN_FILE, {"format": RUN_FORMAT, "format_version": FORMAT_VERSION, "config": config})
+    def write_run(self, config: RunConfig) -> None:
+        self._write_json(RUN_FILE, {"format": RUN_FORMAT, "format_version": FORMAT_VERSION,
+                                    "config": config.to_dict()})
 
-    def write_seeds(self, document: dict[str, Any]) -> None:
-        self._write_json(SEEDS_FILE, document)
+    def write_seeds(self, seeds: RunSeeds) -> None:
+        self._write_json(SEEDS_FILE, seeds.to_json())
 
     def write_archive(self, document: dict[str, Any]) -> None:
         self._write_json(ARCHIVE_FILE, document)
@@ -345,7 +350,7 @@ class RunFolder:
         """Drop the rows after a checkpoint's point (the iterations it is about to redo)."""
         self.cut_file(METRICS_FILE, offset)
 
-    def save_checkpoint(self, config: dict[str, Any], state: RunState) -> None:
+    def save_checkpoint(self, config: RunConfig, state: RunState) -> None:
         from evorobogami.evolution.archive import archive_state
 
         archive_fields, arrays = archive_state(state.archive)
@@ -356,7 +361,7 @@ class RunFolder:
         document = {
             "format": CHECKPOINT_FORMAT,
             "format_version": CHECKPOINT_VERSION,
-            "config": config,
+            "config": config.to_dict(),
             "iteration": state.iteration,
             "evaluations": state.evaluations,
             "failed_evaluations": state.failed_evaluations,
@@ -385,8 +390,10 @@ class RunFolder:
 
     # ------------------------------------------------------------ reading
 
-    def read_run(self) -> dict[str, Any]:
-        """The configuration stored in ``run.json`` (as written by ``write_run``)."""
+    def read_run(self) -> RunConfig:
+        """The configuration stored in ``run.json`` (as written by ``write_run``); a bad setting is named."""
+        from evorobogami.evolution.run import RunConfig  # run.py imports this module: the config is read here
+
         path = self.file(RUN_FILE)
         document = read_user_json(path, what="run file", max_bytes=MAX_SMALL_FILE_BYTES, error=RunDirectoryError,
                                   root=self.path)
@@ -398,28 +405,34 @@ class RunFolder:
         config = document.get("config")
         if not isinstance(config, dict):
             raise RunDirectoryError(f"{path}: the run file has no configuration")
-        return config
+        try:
+            return RunConfig.from_dict(config)
+        except RunConfigError as exc:
+            raise RunDirectoryError(f"{path}: {exc}") from exc
 
-    def read_archive(self) -> dict[str, Any]:
+    def read_archive(self) -> FinalArchive:
         """``archive.json``, its shape checked (elites with a cell in the grid and numbers where numbers belong)."""
-        from evorobogami.evolution.archive import archive_json_problem
+        from evorobogami.evolution.archive import FinalArchiveError, read_final_archive
 
         path = self.file(ARCHIVE_FILE)
-        document: dict[str, Any] = read_user_json(path, what="final archive", max_bytes=MAX_LARGE_FILE_BYTES,
-                                                  error=RunDirectoryError, root=self.path)
-        problem = archive_json_problem(document)
-        if problem is not None:
-            raise RunDirectoryError(f"{path}: not a final archive ({problem})")
-        return document
+        document = read_user_json(path, what="final archive", max_bytes=MAX_LARGE_FILE_BYTES,
+                                  error=RunDirectoryError, root=self.path)
+        try:
+            return read_final_archive(document)
+        except FinalArchiveError as exc:
+            raise RunDirectoryError(f"{path}: not a final archive ({exc})") from None
 
-    def read_seeds(self) -> dict[str, Any]:
+    def read_seeds(self) -> RunSeeds:
         """``seeds.json``: the initial population, human designs first, each with its origin."""
+        from evorobogami.evolution.seeding import RunSeeds
+
         path = self.file(SEEDS_FILE)
         document = read_user_json(path, what="seeds file", max_bytes=MAX_LARGE_FILE_BYTES,
                                   error=RunDirectoryError, root=self.path)
-        if not isinstance(document, dict) or not isinstance(document.get("population"), list):
-            raise RunDirectoryError(f"{path}: not a seeds file (no 'population' list)")
-        return document
+        try:
+            return RunSeeds.from_json(document)
+        except ValueError as exc:  # FieldTypeError is one: the message names the field
+            raise RunDirectoryError(f"{path}: not a seeds file ({exc})") from None
 
     def read_metrics(self, *, up_to: int | None = None) -> dict[str, np.ndarray]:
         """``metrics.csv`` (its first ``up_to`` bytes) as one float array per column; a bad row names its line."""
@@ -459,12 +472,21 @@ class RunFolder:
             if problems:
                 note = (f"{'; '.join(problems)}; resuming from {name} instead (iteration {state.iteration}), "
                         "whose later iterations are redone with the same random draws")
-            return Checkpoint(state, config=config, note=note)
+            return Checkpoint(state, config=self._checkpoint_config(config), note=note)
         if not problems:
             raise RunDirectoryError(f"{self.file(CHECKPOINT_FILE)} is missing")
         if len(problems) == 1:
             raise RunDirectoryError(problems[0])
         raise RunDirectoryError(f"{problems[0]}; the previous one is unusable too ({'; '.join(problems[1:])})")
+
+    def _checkpoint_config(self, config: dict[str, Any]) -> RunConfig:
+        """A usable checkpoint's settings: bad ones are refused, not a reason to fall back to an older one."""
+        from evorobogami.evolution.run import RunConfig
+
+        try:
+            return RunConfig.from_dict(config)
+        except RunConfigError as exc:
+            raise RunDirectoryError(f"{self}: its checkpoint holds bad settings ({exc})") from exc
 
     def _write_json(self, name: str, document: dict[str, Any]) -> None:
         text = json.dumps(nan_to_none(document), indent=1, allow_nan=False) + "\n"
@@ -624,7 +646,7 @@ def _config_of(document: dict[str, Any]) -> dict[str, Any]:
 
 def whole_number(value: Any, what: str) -> int:
     """``value`` if it is a JSON whole number of at least 0 (not a bool), else ValueError naming ``what``."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+    if not is_whole(value) or value < 0:
         raise ValueError(f"{what} {value!r} is not a whole number")
     return value
 
@@ -637,7 +659,7 @@ def _run_state(document: dict[str, Any], archive: GridArchive, lineage: LineageS
     rng = np.random.default_rng()
     rng.bit_generator.state = document["rng_state"]
     wall = document["wall_seconds"]
-    if isinstance(wall, bool) or not isinstance(wall, int | float):
+    if not is_number(wall, finite=False):
         raise ValueError("'wall_seconds'")
     return RunState(
         archive=archive,

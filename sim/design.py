@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from evorobogami.fields import is_number, is_whole
 from evorobogami.files import MIB, read_user_json
 from evorobogami.sim.errors import DesignError
 from evorobogami.sim.parts import BODY_SHAPES_CM, LEG_COUNTS, LINK_COUNTS, LINK_SHAPES_CM, SCALE_RANGE
@@ -124,8 +125,8 @@ def _check_keys(obj: Any, field: str, required: set[str], allowed: set[str]) -> 
 
 
 def _whole(value: Any, field: str, allowed: Sequence[int]) -> int:
-    # bool is an int subclass in Python; a JSON true is not a shape ID.
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    # A JSON true is not a shape ID (is_number refuses bools); 2.0 is 2.
+    if not is_number(value, finite=False):
         raise _fail(field, f"expected an integer in {_describe(allowed)}, got {json.dumps(value)}")
     if isinstance(value, float) and (math.isnan(value) or not value.is_integer()):
         raise _fail(field, f"expected an integer in {_describe(allowed)}, got {value}")
@@ -136,7 +137,7 @@ def _whole(value: Any, field: str, allowed: Sequence[int]) -> int:
 
 def _scale(value: Any, field: str) -> float:
     lo, hi = SCALE_RANGE
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if not is_number(value, finite=False):
         raise _fail(field, f"expected a number in [{lo}, {hi}], got {json.dumps(value)}")
     number = float(value)
     if math.isnan(number):
@@ -157,7 +158,7 @@ def design_from_dict(data: Any) -> Design:
     """Validate a JSON-form design; raises ``DesignError`` naming the first bad field."""
     data = _check_keys(data, "", _REQUIRED_TOP, _TOP_FIELDS)
     version = data["schema_version"]
-    if version != SCHEMA_VERSION or isinstance(version, bool):
+    if not is_whole(version) or version != SCHEMA_VERSION:  # JSON true == 1 in Python
         raise _fail("schema_version", f"{json.dumps(version)} is not supported (allowed: {SCHEMA_VERSION})")
     if "name" in data and not isinstance(data["name"], str):
         raise _fail("name", "expected a string")
@@ -174,9 +175,9 @@ def design_from_dict(data: Any) -> Design:
     if len(legs_data) != num_legs:
         raise _fail("legs", f"has {len(legs_data)} legs but num_legs is {num_legs}")
     legs = []
-    for i, leg_data in enumerate(legs_data):
+    for i, raw_leg in enumerate(legs_data):
         where = f"legs[{i}]"
-        leg_data = _check_keys(leg_data, where, {"num_links", "links"}, {"num_links", "links"})
+        leg_data = _check_keys(raw_leg, where, {"num_links", "links"}, {"num_links", "links"})
         num_links = _whole(leg_data["num_links"], f"{where}.num_links", LINK_COUNTS)
         links_data = leg_data["links"]
         if not isinstance(links_data, list):
@@ -184,9 +185,9 @@ def design_from_dict(data: Any) -> Design:
         if len(links_data) != num_links:
             raise _fail(f"{where}.links", f"has {len(links_data)} links but num_links is {num_links}")
         links = []
-        for j, link_data in enumerate(links_data):
+        for j, raw_link in enumerate(links_data):
             at = f"{where}.links[{j}]"
-            link_data = _check_keys(link_data, at, {"shape", "length_scale"}, {"shape", "length_scale"})
+            link_data = _check_keys(raw_link, at, {"shape", "length_scale"}, {"shape", "length_scale"})
             links.append(
                 Link(
                     shape=_whole(link_data["shape"], f"{at}.shape", LINK_SHAPE_IDS),
