@@ -343,3 +343,52 @@ def test_the_progression_figure_hides_no_participant_and_marks_n(study: Path, tm
                                   f"median (n={shown[0]}-{shown[-1]} per design)")
     expected = [np.median(c) if len(c) >= 5 else np.nan for c in columns]  # no median point of under 5 either
     assert list(median.get_ydata()) == pytest.approx(expected, nan_ok=True)
+
+
+def test_the_median_legend_gives_the_participants_behind_each_point(study: Path, tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """The legend's "median (n=...)" read from the drawn figure, against the designs each participant made (from the
+    capture logs): one n when every design has the same participants, "n=a-b per design" when some made fewer
+    designs, the median entry only from 5 participants on."""
+    import dataclasses
+
+    from evorobogami.evolution.analysis import study_plots
+    from evorobogami.evolution.analysis.study_data import load_study
+
+    figures: list = []
+    monkeypatch.setattr(study_plots, "save_figure", lambda figure, path, **_: figures.append(figure))
+    three = load_study(study)
+    designs_made = {participant: len(events) for (participant, env), events in _logged(study).items()
+                    if env == "ground"}
+    full, fewer = "synthetic-01", "P01"
+    made = designs_made[fewer]
+    assert designs_made[full] == 11 and 0 < made < 11  # the stand-in for a person stopped early
+
+    def copies(wanted: dict[str, int]):  # a study of `wanted[p]` participants who each made p's designs
+        simulations, synthetic = [], {}
+        for participant, count in wanted.items():
+            for k in range(count):
+                name = f"{participant}-{k}"
+                synthetic[name] = three.synthetic[participant]
+                simulations += [dataclasses.replace(s, participant=name) for s in three.simulations
+                                if s.participant == participant]
+        return dataclasses.replace(three, simulations=simulations, synthetic=synthetic)
+
+    def median_legend(wanted: dict[str, int]) -> list[str]:
+        study_plots.plot_progression(copies(wanted), "ground", tmp_path / "progression.png")
+        legend = figures[-1].axes[0].get_legend()
+        return [text.get_text() for text in legend.get_texts() if text.get_text().startswith("median")]
+
+    assert median_legend({full: 4}) == []  # under 5: no median, so no legend entry for one
+    assert median_legend({full: 5}) == ["median (n=5)"]
+
+    def median_points() -> np.ndarray:
+        line = next(line for line in figures[-1].axes[0].lines if line.get_label().startswith("median"))
+        return np.isfinite(np.asarray(line.get_ydata(), dtype=float))
+
+    # 4 made all 11 designs and 2 only the first `made`: 6 behind those, then 4, too few for a median point
+    assert median_legend({full: 4, fewer: 2}) == ["median (n=6)"]
+    assert list(median_points()) == [True] * made + [False] * (11 - made)
+    # 5 made all 11 and 2 stopped early: 7 behind each early design, 5 behind each later one
+    assert median_legend({full: 5, fewer: 2}) == ["median (n=5-7 per design)"]
+    assert median_points().all()
