@@ -454,3 +454,42 @@ def test_the_site_config_names_every_page_and_builds_offline() -> None:
     named = set(pages(config["nav"]))
     on_disk = {str(path.relative_to(DOCS)) for path in DOCS.rglob("*.md")}
     assert named == on_disk
+
+
+# ---------------------------------------------------------------- the screen captures' drawing
+
+
+def _screen2png() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("screen2png", ROOT / "scripts" / "screen2png.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_captured_screen_is_drawn_a_cell_per_character_in_its_colours(tmp_path: Path) -> None:
+    """What scripts/figures.sh draws the app's captures with: cells, colours (true colour, 16 colours, reverse),
+    quadrant blocks as shapes and text as glyphs, the size COLUMNS x ROWS whatever the capture holds."""
+    from PIL import Image
+
+    screen2png = _screen2png()
+    w, h = screen2png.CELL_WIDTH, screen2png.CELL_HEIGHT
+    captured = ("\x1b[38;2;255;0;0m█\x1b[0m\x1b[31;42m▘\x1b[0m\x1b[7;38;2;0;0;255m \x1b[0mA\n"
+                "\x1b[48;2;10;200;30mab\x1b[0m\n")
+    (tmp_path / "screen.ans").write_text(captured, encoding="utf-8")
+    assert screen2png.main([str(tmp_path / "screen.ans"), str(tmp_path / "screen.png"), "5", "3"]) == 0
+    image = Image.open(tmp_path / "screen.png").convert("RGB")
+    assert image.size == (5 * w, 3 * h)
+
+    def at(column: int, row: int, dx: int, dy: int) -> tuple[int, int, int]:
+        return image.getpixel((column * w + dx, row * h + dy))
+
+    assert at(0, 0, 1, 1) == at(0, 0, w - 2, h - 2) == (255, 0, 0)  # a full block fills its cell
+    red, green = at(1, 0, 1, 1), at(1, 0, w - 2, h - 2)  # ▘: the upper-left quadrant in red on green, the rest green
+    assert red[0] > 100 > red[1] and green[1] > 100 > green[0] and at(1, 0, w - 2, 1) == green
+    assert at(2, 0, w // 2, h // 2) == (0, 0, 255)  # reverse: the blue foreground is the cell's background
+    glyph = [image.getpixel((3 * w + x, y)) for x in range(w) for y in range(h)]
+    assert screen2png.DEFAULT_FOREGROUND in glyph and screen2png.DEFAULT_BACKGROUND in glyph  # "A" in the default
+    assert at(0, 1, 0, 0) == at(1, 1, w - 1, h - 1) == (10, 200, 30)  # both cells of "ab" on their background
+    assert at(4, 2, w // 2, h // 2) == screen2png.DEFAULT_BACKGROUND  # rows past the capture: empty
+    assert screen2png.main([str(tmp_path / "missing.ans"), str(tmp_path / "x.png"), "5", "3"]) == 2
