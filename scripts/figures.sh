@@ -4,9 +4,10 @@
 #   bash scripts/figures.sh screens    only the named parts (walk, tutorial, screens, browser)
 # Parts:
 #   walk      docs/figures/walk.gif: the neutral robot's walk (evorobogami render);
-#   tutorial  the Tutorial's pipeline, exactly its commands, in build/figures/tutorial (made afresh): three synthetic
-#             participants replayed, their export, the tutorial's campaign (the TOML block of docs/tutorial.md),
-#             `analyze` and `analyze-study`; their figures are copied to docs/figures/tutorial-*.png;
+#   tutorial  the Tutorial as written: its runnable blocks (scripts/doc_session.py docs/tutorial.md, what the docs'
+#             test runs too) in build/figures/tutorial (made afresh): three synthetic participants replayed, their
+#             export, the tutorial's campaign, `analyze` and `analyze-study`; their figures are copied to
+#             docs/figures/tutorial-*.png;
 #   screens   in build/figures/screens (made afresh), with a study config of 5 s simulations: the study app in tmux
 #             at 80x24 (P01) and 100x30 (P03, "Leg 2" focused) after one practice simulation, and the monitor at
 #             80x24 beside P01's live session and two synthetic participants replayed; each screen is taken with
@@ -17,7 +18,7 @@
 #             Playwright) while the app starts (scripts/browser_starting.py; it refuses a picture taken after the
 #             app's first screen came: run the part again).
 # The apps run on a tmux server of their own (its own socket), ended with everything it ran when the script ends.
-# Every part takes minutes (the tutorial about 15 on a quiet 2-core machine). Prints each figure it wrote.
+# Each part takes a few minutes on a quiet 2-core machine. Prints each figure it wrote.
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
 cd "$ROOT"
@@ -46,18 +47,17 @@ part_walk() {
 }
 
 part_tutorial() {
-  local work
-  work="$(fresh tutorial)"
-  # The campaign file is the Tutorial's own block, so the page and the figures cannot disagree.
-  awk '/^```toml$/ {inside = 1; next} /^```$/ && inside {exit} inside' docs/tutorial.md > "$work/tutorial.toml"
-  (
-    cd "$work"
-    evorobogami replay data/replays/synthetic-01.json data/replays/synthetic-02.json data/replays/synthetic-03.json --data study-data --no-preview
-    evorobogami export --data study-data --out designs.json
-    evorobogami experiment tutorial.toml --no-progress
-    evorobogami analyze runs/tutorial --out reports/tutorial --no-gifs
-    evorobogami analyze-study --data study-data --out reports/study --runs runs/tutorial
-  )
+  local work name
+  work="$BUILD/tutorial"
+  rm -rf "$work"
+  mkdir -p "$work"
+  # A fresh clone's layout (the tracked top-level entries and .venv, linked), where the page's blocks run as a
+  # user runs them: scripts/doc_session.py makes them one bash script, as the documentation's test does.
+  for name in $(git ls-files | cut -d/ -f1 | sort -u) .venv; do
+    if [ -e "$ROOT/$name" ]; then ln -s "$ROOT/$name" "$work/$name"; fi
+  done
+  python scripts/doc_session.py docs/tutorial.md > "$work/tutorial.sh"
+  (cd "$work" && bash -euo pipefail tutorial.sh)
   copy() {
     cp "$work/$1" "$FIGURES/$2"
     echo "$FIGURES/$2"

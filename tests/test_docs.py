@@ -8,8 +8,9 @@
   and the set-up's ``.venv``), with nothing on PATH that the page does not put
   there (a block must ``source .venv/bin/activate`` or use
   ``bash scripts/run.sh``). A ``python`` block runs as ``python`` in that
-  session; a ``text`` block after ``<!-- output -->`` is what the block before
-  it prints, exactly.
+  session; a block marked ``<!-- runnable: NAME -->`` is saved as NAME (a file
+  the page says to save); a ``text`` block after ``<!-- output -->`` is what the
+  block before it prints, exactly (scripts/doc_session.py makes the session).
 - The generated reference (docs/hooks/reference.py) lists every subcommand with
   every option, every study config key and every capture-log event kind.
 - The front page is at most 200 lines and its links and pictures exist; no page
@@ -28,7 +29,7 @@ import shlex
 import subprocess
 import sys
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from pathlib import Path
 from types import ModuleType
 
@@ -41,8 +42,6 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 README = ROOT / "README.md"
 SHELL_LANGUAGES = {"bash", "sh", "shell", "console", ""}
-RUNNABLE_MARKER = "<!-- runnable -->"
-FENCE = re.compile(r"^(?P<indent>\s*)(?P<fence>```+)(?P<lang>[\w-]*)\s*$")
 WORK_LOG = re.compile(r"\bissue \d+|\(issue|this session|measured in issue|\bPR #?\d+", re.IGNORECASE)
 
 
@@ -57,39 +56,24 @@ def _reference() -> ModuleType:
 reference = _reference()
 
 
-@dataclass(frozen=True)
-class Block:
-    path: Path
-    line: int
-    lang: str
-    text: str
-    runnable: bool
+def _doc_session() -> ModuleType:
+    """scripts/doc_session.py: the page's blocks and its runnable ones as a bash session (figures.sh uses it too)."""
+    spec = importlib.util.spec_from_file_location("doc_session", ROOT / "scripts" / "doc_session.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclass looks its module up
+    spec.loader.exec_module(module)
+    return module
+
+
+doc_session = _doc_session()
+Block = doc_session.Block
+code_blocks = doc_session.code_blocks
+page_session = doc_session.page_session
 
 
 def doc_files() -> list[Path]:
     return [README, *sorted(DOCS.rglob("*.md"))]
-
-
-def code_blocks(path: Path) -> list[Block]:
-    """The fenced blocks of a Markdown file (indented fences in list items included)."""
-    lines = path.read_text(encoding="utf-8").splitlines()
-    blocks = []
-    i = 0
-    while i < len(lines):
-        match = FENCE.match(lines[i])
-        if not match:
-            i += 1
-            continue
-        previous = next((line.strip() for line in reversed(lines[:i]) if line.strip()), "")
-        start, indent, fence = i, match["indent"], match["fence"]
-        body = []
-        i += 1
-        while i < len(lines) and lines[i].strip() != fence:
-            body.append(lines[i][len(indent):] if lines[i].startswith(indent) else lines[i])
-            i += 1
-        blocks.append(Block(path, start + 1, match["lang"], "\n".join(body), previous == RUNNABLE_MARKER))
-        i += 1
-    return blocks
 
 
 def shell_commands(block: Block) -> list[list[str]]:
@@ -152,7 +136,18 @@ def test_the_parse_check_rejects_a_wrong_command(capsys: pytest.CaptureFixture[s
 
 def test_some_blocks_are_runnable() -> None:
     assert len(RUNNABLE) >= 2
-    assert all(block.lang in SHELL_LANGUAGES | {"python"} for block in RUNNABLE)
+    assert all(block.lang in SHELL_LANGUAGES | {"python"} for block in RUNNABLE if block.file is None)
+
+
+def test_a_runnable_file_block_is_saved_where_the_page_says(tmp_path: Path) -> None:
+    page = tmp_path / "page.md"
+    page.write_text("Save this as `a.toml`:\n\n<!-- runnable: a.toml -->\n```toml\nx = 1\n```\n\n"
+                    "<!-- runnable -->\n```bash\ncat a.toml\n```\n\n```bash\nfalse\n```\n", encoding="utf-8")
+    blocks = [block for block in code_blocks(page) if block.runnable]
+    assert [(block.lang, block.file) for block in blocks] == [("toml", "a.toml"), ("bash", None)]
+    result = subprocess.run(["bash", "-euo", "pipefail", "-c", page_session(blocks)], cwd=tmp_path,
+                            capture_output=True, text=True, check=True)
+    assert result.stdout == "@@block 4@@\n@@block 9@@\nx = 1\n"
 
 
 OUTPUT_MARKER = "<!-- output -->"
@@ -186,16 +181,6 @@ def user_environment() -> dict[str, str]:
     env = {key: value for key, value in os.environ.items() if key not in ("VIRTUAL_ENV", "PYOPENGL_PLATFORM")}
     env["PATH"] = os.pathsep.join(entry for entry in env.get("PATH", "").split(os.pathsep) if entry != venv_bin)
     return env
-
-
-def page_session(blocks: list[Block]) -> str:
-    """The page's runnable blocks as one bash script; each block's output starts after a line of its own."""
-    parts = []
-    for block in blocks:
-        parts.append(f"echo '@@block {block.line}@@'")
-        python = f"python - <<'EVOROBOGAMI_PY'\n{block.text}\nEVOROBOGAMI_PY"
-        parts.append(python if block.lang == "python" else block.text)
-    return "\n".join(parts) + "\n"
 
 
 RUNNABLE_PAGES = sorted({block.path for block in RUNNABLE})
@@ -323,7 +308,9 @@ def test_the_toml_examples_load(page: str, kind: str, tmp_path: Path) -> None:
     for number, block in enumerate(blocks):
         path = tmp_path / f"example-{number}.toml"
         path.write_text(block.text, encoding="utf-8")
-        loaded = load_config(path) if kind == "study" else load_campaign(path)
+        # a page's study config among its campaign files is saved as one (the Tutorial's tutorial-study.toml)
+        is_study = kind == "study" or (block.file or "").endswith("study.toml")
+        loaded = load_config(path) if is_study else load_campaign(path)
         assert loaded is not None
 
 
