@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Rebuilds the documentation's figures from shipped inputs, after the same set-up as scripts/run.sh.
-#   bash scripts/figures.sh            every part below, in this order
-#   bash scripts/figures.sh screens    only the named parts (walk, tutorial, screens, browser)
+#   bash scripts/figures.sh            every part below, in this order (hours: the seeding campaign)
+#   bash scripts/figures.sh screens    only the named parts (walk, tutorial, screens, browser, seeding)
 # Parts:
 #   walk      docs/figures/walk.gif: the neutral robot's walk (evorobogami render);
 #   tutorial  the Tutorial as written: its runnable blocks (scripts/doc_session.py docs/tutorial.md, what the docs'
@@ -16,20 +16,23 @@
 #             `evorobogami render --highlight "legs[N]"` pictures side by side;
 #   browser   browser-starting.png: `evorobogami serve` on 127.0.0.1, its page in Debian's Chromium (headless,
 #             Playwright) while the app starts (scripts/browser_starting.py; it refuses a picture taken after the
-#             app's first screen came: run the part again).
+#             app's first screen came: run the part again);
+#   seeding   the seeding figures of Replication and Analysis (seeding-*.png) in build/figures/seeding: the campaign
+#             data/experiments/conditions.toml (18 runs of 40 iterations of 30 children, 30 s simulations; about
+#             4 hours on a 2-core machine) and its report with the participants' designs on the feature map.
 # The apps run on a tmux server of their own (its own socket), ended with everything it ran when the script ends.
-# Each part takes a few minutes on a quiet 2-core machine. Prints each figure it wrote.
+# Each part but seeding takes a few minutes on a 2-core machine. Prints each figure it wrote.
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
 cd "$ROOT"
 FIGURES="$ROOT/docs/figures"
 BUILD="$ROOT/build/figures"
 PARTS=("$@")
-[ ${#PARTS[@]} -gt 0 ] || PARTS=(walk tutorial screens browser)
+[ ${#PARTS[@]} -gt 0 ] || PARTS=(walk tutorial screens browser seeding)
 for part in "${PARTS[@]}"; do
   case "$part" in
-    walk | tutorial | screens | browser) ;;
-    *) echo "figures.sh: unknown part '$part' (walk, tutorial, screens, browser)" >&2; exit 2 ;;
+    walk | tutorial | screens | browser | seeding) ;;
+    *) echo "figures.sh: unknown part '$part' (walk, tutorial, screens, browser, seeding)" >&2; exit 2 ;;
   esac
 done
 
@@ -234,6 +237,23 @@ part_browser() {
   done
   python scripts/browser_starting.py "http://127.0.0.1:$port/" "$FIGURES/browser-starting.png"
   end_serve
+}
+
+# ---------------------------------------------------------------- the seeding campaign
+part_seeding() {
+  local work env
+  work="$(fresh seeding)"
+  (
+    cd "$work"
+    evorobogami experiment data/experiments/conditions.toml --no-progress
+    evorobogami analyze runs/conditions --out report --no-gifs --data data/experiments/synthetic-designs.json
+  )
+  for env in ground sine valley; do
+    cp "$work/report/figures/$env-coverage-vs-paper.png" "$FIGURES/seeding-$env-coverage-vs-paper.png"
+    echo "$FIGURES/seeding-$env-coverage-vs-paper.png"
+  done
+  cp "$work/report/figures/design-space.png" "$FIGURES/seeding-design-space.png"
+  echo "$FIGURES/seeding-design-space.png"
 }
 
 for part in "${PARTS[@]}"; do
