@@ -15,14 +15,14 @@ import sys
 import time
 from pathlib import Path
 
-from playwright.sync_api import WebSocket, sync_playwright
+from playwright.sync_api import ViewportSize, WebSocket, sync_playwright
 
 from evorobogami.tui.serve import STARTING
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync"]
-VIEWPORT = {"width": 1280, "height": 800}
+VIEWPORT: ViewportSize = {"width": 1280, "height": 800}
 FIRST_SCREEN = "Participant ID"
 TIMEOUT_S = 60.0
 
