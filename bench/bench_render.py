@@ -54,15 +54,8 @@ def glyph_figures(repeats: int) -> None:
     import numpy as np
 
     from evorobogami.render.animation import frame_captions
-    from evorobogami.tui.rendering import (
-        ANIMATION_FPS,
-        TERMINAL_SUPERSAMPLE,
-        PreviewRenderer,
-        TerminalWalk,
-        picture_pixels,
-        quadrant_reconstruction,
-        to_glyph_grid,
-    )
+    from evorobogami.tui.cells import picture_pixels, quadrant_reconstruction, to_glyph_grid
+    from evorobogami.tui.rendering import ANIMATION_FPS, TERMINAL_SUPERSAMPLE, PreviewRenderer, TerminalWalk
 
     designs = {"neutral": neutral_design(), "6-leg mixed": six_leg_mixed_design()}
     for cells in [(25, 17), (32, 23), (40, 17), (80, 21)]:
@@ -141,7 +134,7 @@ def _old_strips(glyphs, foreground, background, styles):
 
 def _old_quadrant_cells(image):
     """The quadrant split before: all 16 masks, float64 tensordot."""
-    from evorobogami.tui.rendering import _QUADRANT_MASKS
+    from evorobogami.tui.cells import _QUADRANT_MASKS
 
     rows, columns = image.shape[0] // 2, image.shape[1] // 2
     cells = image[: rows * 2, : columns * 2].reshape(rows, 2, columns, 2, 3).transpose(0, 2, 1, 3, 4)
@@ -166,7 +159,7 @@ def _old_quadrant_cells(image):
 
 
 def _old_lines(image, styles):
-    from evorobogami.tui.rendering import QUADRANT_GLYPHS, to_glyph_grid
+    from evorobogami.tui.cells import QUADRANT_GLYPHS, to_glyph_grid
 
     best, foreground, background = _old_quadrant_cells(to_glyph_grid(image))
     return _old_strips(np.asarray(list(QUADRANT_GLYPHS))[best], foreground, background, styles)
@@ -233,7 +226,7 @@ def _glyphs(frames_lines) -> list[str]:
 
 def shown_pixels(frames_lines) -> np.ndarray:
     """(frames, 2R, 2C, 3) int: the quadrant pixels the lines show (glyph masks painted in their two colours)."""
-    from evorobogami.tui.rendering import _QUADRANT_MASKS, QUADRANT_GLYPHS
+    from evorobogami.tui.cells import _QUADRANT_MASKS, QUADRANT_GLYPHS
 
     colours = _shown(frames_lines)
     masks = np.asarray([[QUADRANT_GLYPHS.index(g) for g in text] for text in _glyphs(frames_lines)])
@@ -271,20 +264,21 @@ def _walk_options() -> dict[str, object]:
 def old_walk_lines(result, design, env, cells, styles):
     """The walk as the app prepared it before: frames 3x supersampled, robot mesh rebuilt, a loop over cells."""
     from evorobogami import render
-    from evorobogami.tui import rendering
+    from evorobogami.tui import cells, memory, rendering
 
-    width, height = rendering.picture_pixels(cells)
+    width, height = cells.picture_pixels(cells)
     with old_scene():
         images = render.animation_frames(result, design, env, width=width, height=height,
                                          supersample=rendering.TERMINAL_SUPERSAMPLE, **_walk_options())
-    with rendering.long_lived_objects():
+    with memory.long_lived_objects():
         return [_old_lines(image, styles) for image in images]
 
 
 def walk_at_size(renderer, result, design, env, label, cells, sim_cpu) -> None:
     from evorobogami import render
-    from evorobogami.tui import rendering
-    from evorobogami.tui.rendering import TerminalWalk, picture_pixels, terminal_lines
+    from evorobogami.tui import cells, memory, rendering
+    from evorobogami.tui.cells import picture_pixels, terminal_lines
+    from evorobogami.tui.rendering import TerminalWalk
 
     width, height = picture_pixels(cells)
     options = _walk_options()
@@ -294,7 +288,7 @@ def walk_at_size(renderer, result, design, env, label, cells, sim_cpu) -> None:
             supersample=rendering.TERMINAL_SUPERSAMPLE, **options,
         )
     old_styles = _OldStyleCache()
-    with rendering.long_lived_objects():  # as the app makes them: no collection while they are made
+    with memory.long_lived_objects():  # as the app makes them: no collection while they are made
         old_lines, old_line_cpu, old_line_wall = cpu_timed(lambda: [_old_lines(i, old_styles) for i in old_images])
     new_images, new_frame_cpu, new_frame_wall = cpu_timed(
         lambda: list(render.iter_animation_frames(result, design, env, width=width, height=height,
@@ -302,7 +296,7 @@ def walk_at_size(renderer, result, design, env, label, cells, sim_cpu) -> None:
     )
     rendering._WALK_STYLES.clear()  # a first walk: no style made by an earlier one
     styles = rendering._WALK_STYLES
-    with rendering.long_lived_objects():
+    with memory.long_lived_objects():
         new_lines, new_line_cpu, new_line_wall = cpu_timed(
             lambda: [terminal_lines(i, styles, rendering.WALK_COLOUR_STEP) for i in new_images]
         )
@@ -332,7 +326,7 @@ def first_frame_at_size(renderer, result, design, env, label, cells) -> None:
     as soon as it is drawn."""
     import asyncio
 
-    from evorobogami.tui import rendering
+    from evorobogami.tui import cells, rendering
 
     async def first_frame():
         started = time.perf_counter()

@@ -131,7 +131,7 @@ class StudyApp(App[None]):
 
     def on_mount(self) -> None:
         # Textual's, DART's and the libraries' objects live as long as the app: leave them out of
-        # the collector's full scans (see tui.rendering.long_lived_objects).
+        # the collector's full scans (see tui.memory.long_lived_objects).
         self.call_after_refresh(gc.freeze)
         # A terminal of 16 colours (Rich's "standard"): the stylesheet's rules for it (App.-colors16) replace the
         # colours that come out wrong there (the accent turned the front-left leg's red, dimmed labels vanished).

@@ -25,7 +25,8 @@ from evorobogami.sim.environments import ENVIRONMENT_NAMES, load_environment
 from evorobogami.sim.morphology import build_morphology
 from evorobogami.sim.simulation import rest_pose_transforms, simulate
 from evorobogami.sim.summary import EndReason
-from evorobogami.tui.rendering import TERMINAL_SUPERSAMPLE, picture_pixels, to_glyph_grid
+from evorobogami.tui.cells import picture_pixels, to_glyph_grid
+from evorobogami.tui.rendering import TERMINAL_SUPERSAMPLE
 
 REPO = Path(__file__).resolve().parents[2]
 NEUTRAL_JSON = REPO / "data" / "designs" / "neutral.json"

@@ -28,14 +28,13 @@ from evorobogami.sim.morphology import build_morphology
 from evorobogami.sim.simulation import simulate
 from evorobogami.study.protocol import StudySession
 from evorobogami.tui.app import StudyApp
+from evorobogami.tui.cells import picture_pixels, to_glyph_grid
 from evorobogami.tui.rendering import (
     TERMINAL_SUPERSAMPLE,
     WALK_BURST_FRAMES,
     WALK_COLOUR_STEP,
     WALK_DRAW_FPS,
     PreviewRenderer,
-    picture_pixels,
-    to_glyph_grid,
 )
 from evorobogami.tui.screens.robot_full_view import RobotFullView
 from evorobogami.tui.widgets.robot_view import NOT_SIMULATED, WALK_PLAYS, WATCH_AGAIN_HINT, RobotView
@@ -406,7 +405,8 @@ def ansi16_numbers(picture) -> set[int]:
 
 
 def test_a_16_colour_terminal_gets_a_palette_chosen_for_the_robot(renderer):
-    from evorobogami.tui.rendering import ANSI16_COLORS, View
+    from evorobogami.tui.cells import ANSI16_COLORS
+    from evorobogami.tui.rendering import View
 
     async def draw(colors16: bool):
         view = View(highlight="legs[2]")

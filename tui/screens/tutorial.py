@@ -14,7 +14,7 @@ from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.widget import Widget
-from textual.widgets import Button, Footer, Header
+from textual.widgets import Button, Footer, Header, Select
 
 from evorobogami.sim.design import Design
 from evorobogami.tui.messages import StageFinished
@@ -64,7 +64,7 @@ class TutorialScreen(ViewKeys):
         panel = self.query_one(Designer).panel
         panel.show_budget("Simulate opens in the practice.")
         panel.query_one("#simulate", Button).disabled = True
-        panel.query_one("#load").disabled = True
+        panel.query_one("#load", Select).disabled = True
         panel.add_class("-tutorial")
         # Simulate and Load are off here, so the first control that takes the focus would be "Start practice":
         # an Enter carried over from the consent would skip the tutorial. Enter pages through the guide instead.

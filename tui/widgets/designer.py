@@ -27,7 +27,7 @@ from textual.timer import Timer
 from evorobogami.sim.design import Design, set_allele
 from evorobogami.sim.errors import DesignError
 from evorobogami.tui.rendering import PreviewRenderer
-from evorobogami.tui.widgets.allele_controls import AlleleControls
+from evorobogami.tui.widgets.allele_controls import AlleleControls, AlleleSelect
 from evorobogami.tui.widgets.environment_panel import EnvironmentPanel
 from evorobogami.tui.widgets.robot_view import RobotView
 
@@ -141,7 +141,7 @@ class Designer(Horizontal):
         event.stop()
         controls = self.query_one(AlleleControls)
         if event.part == "body":
-            controls.query_one("#allele-body_shape").focus()
+            controls.query_one("#allele-body_shape", AlleleSelect).focus()
         else:
             controls.open_leg(int(event.part.removeprefix("legs[").removesuffix("]")))
 
