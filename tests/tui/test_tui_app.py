@@ -369,7 +369,9 @@ async def test_walk_is_played_after_the_record_is_saved(tmp_path, runner, small_
             await wait_for(pilot, lambda: image.picture is not first, timeout_s=5)  # frames are swapped
             await wait_for(pilot, lambda: ("w", "Walk again") in footer_keys(app.screen))
             await wait_for(pilot, lambda: not view.playing)  # while it plays the running fitness is the only one
-            assert "f = " in str(app.screen.query_one("#last-result", Static).render())
+            # The panel says it once the screen has the view's WalkPlaying message (soon after, not at once).
+            await wait_for(pilot, lambda: "f = " in str(app.screen.query_one("#last-result", Static).render()),
+                           timeout_s=5)
     finally:
         renderer.close()
 
