@@ -177,7 +177,7 @@ def _rebuilding_set_part_transforms(self, transforms):
     normals = np.einsum("pij,pvj->pvi", rotations, self._local_normals).reshape(-1, 3)
     primitive = pyrender.Primitive(
         positions=positions.reshape(-1, 3),
-        color_0=_with_alpha(self._vertex_colors * shade(normals)[:, None]),
+        color_0=_with_alpha(self._vertex_colours * shade(normals)[:, None]),
         material=self._robot_material,
     )
     if self._robot_node is not None:

@@ -193,10 +193,10 @@ class OffscreenContext:
                 if before is not None:
                     before()
                 self._renderer.render(scene, flags)
-                color = self._renderer.read_color_buf()
+                colour = self._renderer.read_color_buf()
             finally:
                 self._platform.make_uncurrent()
-        return np.array(color, dtype=np.uint8, copy=True)
+        return np.array(colour, dtype=np.uint8, copy=True)
 
 
 def check_size(width: int, height: int, limit: int = MAX_SIZE_PX) -> None:

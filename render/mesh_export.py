@@ -13,7 +13,7 @@ import trimesh
 
 from evorobogami.render.errors import RenderError
 from evorobogami.render.files import write_output
-from evorobogami.render.robot_mesh import part_boxes, part_colors_srgb
+from evorobogami.render.robot_mesh import part_boxes, part_colours_srgb
 from evorobogami.render.stills import resolve_morphology
 from evorobogami.sim.design import Design
 from evorobogami.sim.morphology import Morphology
@@ -28,10 +28,10 @@ def robot_scene(design: Design | Morphology) -> trimesh.Scene:
     morphology = resolve_morphology(design)
     scene = trimesh.Scene()
     transforms = rest_pose_transforms(morphology)
-    parts = zip(morphology.parts, part_boxes(morphology), part_colors_srgb(morphology), transforms, strict=True)
-    for part, box, color, transform in parts:
+    parts = zip(morphology.parts, part_boxes(morphology), part_colours_srgb(morphology), transforms, strict=True)
+    for part, box, colour, transform in parts:
         assert isinstance(box.visual, trimesh.visual.ColorVisuals)  # a new box's colours are per face
-        box.visual.face_colors = (*color, 255)
+        box.visual.face_colors = (*colour, 255)
         scene.add_geometry(box, node_name=part.name, geom_name=part.name, transform=transform)
     return scene
 

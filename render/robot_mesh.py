@@ -36,7 +36,7 @@ def part_boxes(morphology: Morphology) -> list[trimesh.Trimesh]:
     return [trimesh.creation.box(extents=part.size_m) for part in morphology.parts]
 
 
-def part_colors_srgb(morphology: Morphology, highlight: Collection[int] = ()) -> list[tuple[int, int, int]]:
+def part_colours_srgb(morphology: Morphology, highlight: Collection[int] = ()) -> list[tuple[int, int, int]]:
     """One colour per part: the highlight for the parts (indices) in ``highlight``, else the body's, or its
     leg's shade for the link's parity."""
     return [
@@ -45,7 +45,7 @@ def part_colors_srgb(morphology: Morphology, highlight: Collection[int] = ()) ->
         else BODY_SRGB
         if role == "body"
         else LINK_SHADES_SRGB[role][part.link % 2]
-        for index, (part, role) in enumerate(zip(morphology.parts, morphology.part_colors(), strict=True))
+        for index, (part, role) in enumerate(zip(morphology.parts, morphology.part_colours(), strict=True))
     ]
 
 

@@ -28,7 +28,7 @@ from PIL import Image
 
 from evorobogami.render.context import MAX_SIZE_PX, check_size, load_osmesa_library, offscreen_context
 from evorobogami.render.errors import RenderError
-from evorobogami.render.robot_mesh import part_boxes, part_colors_srgb
+from evorobogami.render.robot_mesh import part_boxes, part_colours_srgb
 from evorobogami.sim.environments import Environment
 from evorobogami.sim.morphology import Morphology
 
@@ -280,14 +280,14 @@ class RobotScene:
         self._id_scene.add(_marking_silhouette(env, os.getpid()))
         self._id_camera_node = self._id_scene.add(camera)
         ids = (np.arange(len(morphology.parts)) + 1) / 255.0  # red channel = part index + 1; 0 is no part
-        self._id_colors = np.repeat(np.column_stack([ids, np.zeros((len(ids), 2))]), self._vertices_per_part, axis=0)
+        self._id_colours = np.repeat(np.column_stack([ids, np.zeros((len(ids), 2))]), self._vertices_per_part, axis=0)
         self._id_node: pyrender.Node | None = None
         self._world_positions: np.ndarray | None = None
 
     def set_highlight(self, parts: Collection[int]) -> None:
         """Draw the parts with these indices in the highlight colour (from the next ``set_part_transforms``)."""
-        colors = np.asarray(part_colors_srgb(self.morphology, highlight=parts), dtype=float) / 255.0
-        self._vertex_colors = np.repeat(colors, self._vertices_per_part, axis=0)
+        part_rgb = np.asarray(part_colours_srgb(self.morphology, highlight=parts), dtype=float) / 255.0
+        self._vertex_colours = np.repeat(part_rgb, self._vertices_per_part, axis=0)
 
     def set_part_transforms(self, transforms: np.ndarray) -> None:
         """Place every part: ``transforms`` (P, 4, 4), world frame, metres."""
@@ -299,7 +299,7 @@ class RobotScene:
             -1, 3
         )
         normals = np.einsum("pij,pvj->pvi", rotations, self._local_normals).reshape(-1, 3)
-        colours = _with_alpha(self._vertex_colors * shade(normals)[:, None])
+        colours = _with_alpha(self._vertex_colours * shade(normals)[:, None])
         self._world_positions = positions
         if self._robot_node is None:
             primitive = pyrender.Primitive(positions=positions, color_0=colours, material=self._robot_material)
@@ -354,7 +354,7 @@ class RobotScene:
             raise RenderError("place the parts (set_part_transforms) before asking which part a pixel shows")
         if self._id_node is None:
             primitive = pyrender.Primitive(
-                positions=self._world_positions, color_0=_with_alpha(self._id_colors), material=self._robot_material
+                positions=self._world_positions, color_0=_with_alpha(self._id_colours), material=self._robot_material
             )
             self._id_node = self._id_scene.add(pyrender.Mesh(primitives=[primitive], name="robot-ids"))
         width, height = width or self.width, height or self.height

@@ -119,7 +119,7 @@ class Morphology:
             )
         return (links[link],)
 
-    def part_colors(self) -> list[str]:
+    def part_colours(self) -> list[str]:
         """'body', 'front_left' or 'leg' per part (render/ maps these to colours)."""
         return [
             "body" if part.leg < 0 else ("front_left" if part.leg == self.front_left_leg else "leg")

@@ -133,10 +133,10 @@ class StudyApp(App[None]):
         # Textual's, DART's and the libraries' objects live as long as the app: leave them out of
         # the collector's full scans (see tui.memory.long_lived_objects).
         self.call_after_refresh(gc.freeze)
-        # A terminal of 16 colours (Rich's "standard"): the stylesheet's rules for it (App.-colors16) replace the
+        # A terminal of 16 colours (Rich's "standard"): the stylesheet's rules for it (App.-colours16) replace the
         # colours that come out wrong there (the accent turned the front-left leg's red, dimmed labels vanished).
         # (Not headless: a test's console says "standard" too, and the snapshots show the app as most terminals do.)
-        self.set_class(self.console.color_system == "standard" and not self.is_headless, "-colors16")
+        self.set_class(self.console.color_system == "standard" and not self.is_headless, "-colours16")
         if self.handle_signals:
             loop = asyncio.get_running_loop()
             for signum in (signal.SIGTERM, signal.SIGHUP):

@@ -17,7 +17,7 @@ In a terminal of 16 colours (``TERM=screen``, ``xterm`` without 256color)
 Rich would match every shaded colour to the nearest of the 16: the body came
 out white on a light-grey floor. There the picture is drawn from which part
 each pixel shows (``RobotScene.render_part_ids``), one of the 16 colours a part
-(``ANSI16_COLORS``: sky black, terrain grey (bright black), the marking of +x
+(``ANSI16_COLOURS``: sky black, terrain grey (bright black), the marking of +x
 green, body bright white, legs bright blue and bright cyan by link, the
 front-left leg bright red and bright magenta, the highlight bright yellow),
 in the very colours Rich matches against, so they reach the terminal as
@@ -47,7 +47,7 @@ GLYPH_PIXELS = (2, 2)
 SQUARE_PIXELS = (2, 4)
 
 # The 16-colour picture: ANSI colour numbers per role (links alternate between the pair, hip first).
-ANSI16_COLORS: dict[str, int | tuple[int, int]] = {
+ANSI16_COLOURS: dict[str, int | tuple[int, int]] = {
     "none": 0, "ground": 8, "marking": 2, "body": 15, "leg": (12, 14), "front_left": (9, 13), "highlight": 11,
 }
 
@@ -221,14 +221,14 @@ def ansi16_palette() -> np.ndarray:
 
 
 def ansi16_picture(part_ids: np.ndarray, morphology: Morphology, highlight: tuple[int, ...]) -> np.ndarray:
-    """(H, W, 3) uint8: ``part_ids`` (H, W) painted in ``ANSI16_COLORS`` (RGB from ``ansi16_palette``)."""
+    """(H, W, 3) uint8: ``part_ids`` (H, W) painted in ``ANSI16_COLOURS`` (RGB from ``ansi16_palette``)."""
     numbers = []
-    for index, (part, role) in enumerate(zip(morphology.parts, morphology.part_colors(), strict=True)):
-        choice = ANSI16_COLORS["highlight" if index in highlight else role]
+    for index, (part, role) in enumerate(zip(morphology.parts, morphology.part_colours(), strict=True)):
+        choice = ANSI16_COLOURS["highlight" if index in highlight else role]
         numbers.append(choice[part.link % 2] if isinstance(choice, tuple) else choice)
     # Indices -3, -2 and -1 (render.scene's MARKING_ID, GROUND_ID, none): the marking of +x, the terrain, the sky.
     for name in ("marking", "ground", "none"):
-        choice = ANSI16_COLORS[name]
+        choice = ANSI16_COLOURS[name]
         numbers.append(choice[0] if isinstance(choice, tuple) else choice)
     return ansi16_palette()[np.asarray(numbers)][part_ids]
 

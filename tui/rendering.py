@@ -266,12 +266,12 @@ class PreviewRenderer:
         width: int,
         height: int,
         view: View | None = None,
-        colors16: bool = False,
+        colours16: bool = False,
         lane: object = None,
     ) -> Picture | None:
         """The design on ``env`` as a picture ``width`` x ``height`` cells (None when drawing is off).
 
-        ``colors16``: for a terminal of 16 colours (``ANSI16_COLORS``). ``lane``: the caller's (a view's) own
+        ``colours16``: for a terminal of 16 colours (``ANSI16_COLOURS``). ``lane``: the caller's (a view's) own
         queue: a preview still waiting for the render thread when a newer one of its lane is asked for is not drawn
         (None), so a quick run of focus changes on a busy machine shows the last one's highlight, not each in turn.
         """
@@ -282,16 +282,16 @@ class PreviewRenderer:
         loop = asyncio.get_running_loop()
         return await loop.run_in_executor(
             self._executor, self._draw_preview_if_newest, lane, number, design, env, (width, height),
-            view or View(), colors16,
+            view or View(), colours16,
         )
 
     def _draw_preview_if_newest(
         self, lane: object, number: int, design: Design, env: str, cells: tuple[int, int], view: View,
-        colors16: bool,
+        colours16: bool,
     ) -> Picture | None:
         if self._latest.get(lane) != number:
             return None  # superseded while it waited: the newer one follows in the queue
-        return self._draw_preview(design, env, cells, view, colors16)
+        return self._draw_preview(design, env, cells, view, colours16)
 
     async def animation(
         self,
@@ -302,7 +302,7 @@ class PreviewRenderer:
         width: int,
         height: int,
         view: View | None = None,
-        colors16: bool = False,
+        colours16: bool = False,
         paced: bool = True,
     ) -> TerminalWalk:
         """The walk of ``result`` as frames ``width`` x ``height`` cells (no frames when drawing is off).
@@ -327,7 +327,7 @@ class PreviewRenderer:
             loop.call_soon_threadsafe(_settle, first, None)
 
         walk._done = self._walk_executor.submit(
-            self._draw_walk, walk, (width, height), view or View(), colors16, first_frame_drawn, paced
+            self._draw_walk, walk, (width, height), view or View(), colours16, first_frame_drawn, paced
         )
         walk._done.add_done_callback(lambda done: loop.call_soon_threadsafe(_settle, first, done.exception()))
         try:
@@ -345,7 +345,7 @@ class PreviewRenderer:
     # ------------------------------------------------------------ on the render thread
 
     def _draw_preview(
-        self, design: Design, env: str, cells: tuple[int, int], view: View | None = None, colors16: bool = False
+        self, design: Design, env: str, cells: tuple[int, int], view: View | None = None, colours16: bool = False
     ) -> Picture:
         from evorobogami.render.stills import preview_scene
         from evorobogami.sim.morphology import build_morphology
@@ -361,7 +361,7 @@ class PreviewRenderer:
         width, height = picture_pixels(cells)
         scene = preview_scene(morphology, width=width, height=height, supersample=TERMINAL_SUPERSAMPLE, **options)
         ids = scene.render_part_ids()
-        if colors16:
+        if colours16:
             grid_ids = scene.render_part_ids(*glyph_grid_pixels(cells), ground=True)
             lines = ansi16_lines(ansi16_picture(grid_ids, morphology, highlight))
         else:
@@ -373,7 +373,7 @@ class PreviewRenderer:
         walk: TerminalWalk,
         cells: tuple[int, int],
         view: View,
-        colors16: bool,
+        colours16: bool,
         first_frame_drawn: Callable[[], None],
         paced: bool = True,
     ) -> None:
@@ -385,7 +385,7 @@ class PreviewRenderer:
         """
         started = time.monotonic()
         try:
-            for picture in self.walk_pictures(walk, cells, view, colors16):
+            for picture in self.walk_pictures(walk, cells, view, colours16):
                 walk.frames.append(picture)
                 drawn = len(walk.frames)
                 if drawn == 1:
@@ -406,7 +406,7 @@ class PreviewRenderer:
         walk: TerminalWalk,
         cells: tuple[int, int],
         view: View | None = None,
-        colors16: bool = False,
+        colours16: bool = False,
         *,
         supersample: int = WALK_SUPERSAMPLE,
         colour_step: int = WALK_COLOUR_STEP,
@@ -429,7 +429,7 @@ class PreviewRenderer:
             return
         width, height = picture_pixels(cells)
         styles = _WALK_STYLES if colour_step > 1 else StyleCache()
-        if colors16:
+        if colours16:
             from evorobogami.sim.morphology import build_morphology
 
             morphology = build_morphology(design)

@@ -405,19 +405,19 @@ def ansi16_numbers(picture) -> set[int]:
 
 
 def test_a_16_colour_terminal_gets_a_palette_chosen_for_the_robot(renderer):
-    from evorobogami.tui.cells import ANSI16_COLORS
+    from evorobogami.tui.cells import ANSI16_COLOURS
     from evorobogami.tui.rendering import View
 
-    async def draw(colors16: bool):
+    async def draw(colours16: bool):
         view = View(highlight="legs[2]")
-        return await renderer.preview(neutral_design(), "practice", width=29, height=18, view=view, colors16=colors16)
+        return await renderer.preview(neutral_design(), "practice", width=29, height=18, view=view, colours16=colours16)
 
     # Rich's own matching of the shaded picture: grey shades everywhere, no yellow (the body white on grey).
     assert {7, 8} <= ansi16_numbers(asyncio.run(draw(False)))
     numbers = ansi16_numbers(asyncio.run(draw(True)))
-    black, body, highlight = ANSI16_COLORS["none"], ANSI16_COLORS["body"], ANSI16_COLORS["highlight"]
-    legs, front_left = set(ANSI16_COLORS["leg"]), set(ANSI16_COLORS["front_left"])
-    ground, marking = ANSI16_COLORS["ground"], ANSI16_COLORS["marking"]
+    black, body, highlight = ANSI16_COLOURS["none"], ANSI16_COLOURS["body"], ANSI16_COLOURS["highlight"]
+    legs, front_left = set(ANSI16_COLOURS["leg"]), set(ANSI16_COLOURS["front_left"])
+    ground, marking = ANSI16_COLOURS["ground"], ANSI16_COLOURS["marking"]
     assert numbers <= {black, ground, marking, body, highlight} | legs | front_left
     assert {ground, marking} <= numbers  # the terrain shows, and the chevrons that point forward
     assert {body, highlight} <= numbers and numbers & legs and numbers & front_left  # (the sky: out of the frame)

@@ -351,7 +351,7 @@ class RobotView(Vertical):
         self._debounce = self.set_timer(PREVIEW_DEBOUNCE_S, self._request_preview)
 
     @property
-    def colors16(self) -> bool:
+    def colours16(self) -> bool:
         """Whether the terminal shows 16 colours only (Rich's 'standard' system): pictures get a palette for it."""
         return self.app.console.color_system == "standard"
 
@@ -373,7 +373,7 @@ class RobotView(Vertical):
         view = self.view
         try:
             picture = await self.renderer.preview(
-                design, self.env, width=width, height=height, view=view, colors16=self.colors16, lane=id(self)
+                design, self.env, width=width, height=height, view=view, colours16=self.colours16, lane=id(self)
             )
         except RenderError as exc:
             self.show_render_problem(f"(no picture: {exc})")
@@ -451,7 +451,7 @@ class RobotView(Vertical):
         self.show_render_problem("drawing the walk…")
         try:
             walk = await self.renderer.animation(
-                result, design, self.env, width=width, height=height, view=view, colors16=self.colors16,
+                result, design, self.env, width=width, height=height, view=view, colours16=self.colours16,
                 paced=play,  # a walk that plays is drawn ahead of it; one to rest on is wanted whole now
             )
         except RenderError as exc:
