@@ -130,7 +130,7 @@ def fit_camera(
 
 
 def unoccluded_elevation(
-    env: Environment, targets: np.ndarray, distance_m: float, azimuth_deg: float, elevation_deg: float
+    environment: Environment, targets: np.ndarray, distance_m: float, azimuth_deg: float, elevation_deg: float
 ) -> float:
     """The lowest elevation, from ``elevation_deg`` up in steps, at which the terrain hides none of ``targets``.
 
@@ -142,7 +142,7 @@ def unoccluded_elevation(
     elevation = elevation_deg
     while elevation < MAX_ELEVATION_DEG:
         rays = targets[:, None, :] + along[None, :, None] * view_direction(azimuth_deg, elevation)
-        if np.all(rays[..., 2] > env.height_at(rays[..., 0], rays[..., 1]) + SIGHT_CLEARANCE_M):
+        if np.all(rays[..., 2] > environment.height_at(rays[..., 0], rays[..., 1]) + SIGHT_CLEARANCE_M):
             break
         elevation += ELEVATION_STEP_DEG
     return min(elevation, MAX_ELEVATION_DEG)
@@ -166,18 +166,18 @@ def _with_alpha(rgb: np.ndarray) -> np.ndarray:
     return np.column_stack([rgb, np.ones(len(rgb))])
 
 
-def environment_mesh(env: Environment) -> pyrender.Mesh:
+def environment_mesh(environment: Environment) -> pyrender.Mesh:
     """The terrain solid, flat-shaded, with the checker projected from above (one texture tile = 2x2 squares).
 
     Cached per process: a mesh remembers the GL context it was uploaded to, and
     a forked child has a context of its own.
     """
-    return _environment_mesh(env, os.getpid())
+    return _environment_mesh(environment, os.getpid())
 
 
 @functools.cache
-def _environment_mesh(env: Environment, pid: int) -> pyrender.Mesh:
-    solid = env.mesh()
+def _environment_mesh(environment: Environment, pid: int) -> pyrender.Mesh:
+    solid = environment.mesh()
     positions = solid.vertices[solid.faces].reshape(-1, 3)
     brightness = np.repeat(shade(solid.face_normals), 3)
     primitive = pyrender.Primitive(
@@ -186,14 +186,14 @@ def _environment_mesh(env: Environment, pid: int) -> pyrender.Mesh:
         color_0=_with_alpha(np.repeat(brightness[:, None], 3, axis=1)),
         material=_unlit_material(_checker_texture()),
     )
-    return pyrender.Mesh(primitives=[primitive], name=f"environment:{env.name}")
+    return pyrender.Mesh(primitives=[primitive], name=f"environment:{environment.name}")
 
 
 @functools.cache
-def _environment_silhouette(env: Environment, pid: int) -> pyrender.Mesh:
+def _environment_silhouette(environment: Environment, pid: int) -> pyrender.Mesh:
     """The terrain in its id colour (``GROUND_ID``): it hides what it hides in the picture, and names no part."""
-    positions = env.mesh().vertices[env.mesh().faces].reshape(-1, 3)
-    return _flat_mesh(positions, _GROUND_RED, f"silhouette:{env.name}")
+    positions = environment.mesh().vertices[environment.mesh().faces].reshape(-1, 3)
+    return _flat_mesh(positions, _GROUND_RED, f"silhouette:{environment.name}")
 
 
 def _flat_mesh(positions: np.ndarray, red: int, name: str) -> pyrender.Mesh:
@@ -205,11 +205,11 @@ def _flat_mesh(positions: np.ndarray, red: int, name: str) -> pyrender.Mesh:
     )
 
 
-def marking_triangles(env: Environment) -> np.ndarray:
-    """(T*3, 3) m: the chevrons that mark +x on ``env``'s surface, along the line the robot starts on
+def marking_triangles(environment: Environment) -> np.ndarray:
+    """(T*3, 3) m: the chevrons that mark +x on ``environment``'s surface, along the line the robot starts on
     (``MARKING_SPACING_M`` apart over the terrain's length), as triangles lifted just above the surface."""
-    bounds = env.mesh().bounds
-    start_y = env.start_xy_m[1]
+    bounds = environment.mesh().bounds
+    start_y = environment.start_xy_m[1]
     tips = np.arange(bounds[0, 0] + MARKING_DEPTH_M, bounds[1, 0], MARKING_SPACING_M)
     triangles = []
     for tip in tips:
@@ -221,21 +221,21 @@ def marking_triangles(env: Environment) -> np.ndarray:
             a, b, c, d = end - across, end + across, point + across, point - across
             triangles += [a, b, c, a, c, d, a, c, b, a, d, c]  # both windings: seen from either side
     xy = np.asarray(triangles)
-    z = env.height_at(xy[:, 0], xy[:, 1]) + MARKING_LIFT_M
+    z = environment.height_at(xy[:, 0], xy[:, 1]) + MARKING_LIFT_M
     return np.column_stack([xy, z])
 
 
 @functools.cache
-def _marking_mesh(env: Environment, pid: int) -> pyrender.Mesh:
-    positions = marking_triangles(env)
+def _marking_mesh(environment: Environment, pid: int) -> pyrender.Mesh:
+    positions = marking_triangles(environment)
     colours = np.tile(np.asarray(MARKING_SRGB, dtype=float) / 255.0, (len(positions), 1))
     primitive = pyrender.Primitive(positions=positions, color_0=_with_alpha(colours), material=_unlit_material())
-    return pyrender.Mesh(primitives=[primitive], name=f"marking:{env.name}")
+    return pyrender.Mesh(primitives=[primitive], name=f"marking:{environment.name}")
 
 
 @functools.cache
-def _marking_silhouette(env: Environment, pid: int) -> pyrender.Mesh:
-    return _flat_mesh(marking_triangles(env), _MARKING_RED, f"marking-ids:{env.name}")
+def _marking_silhouette(environment: Environment, pid: int) -> pyrender.Mesh:
+    return _flat_mesh(marking_triangles(environment), _MARKING_RED, f"marking-ids:{environment.name}")
 
 
 class RobotScene:
@@ -249,7 +249,13 @@ class RobotScene:
     """
 
     def __init__(
-        self, morphology: Morphology, env: Environment, *, width: int, height: int, supersample: int = SUPERSAMPLE
+        self,
+        morphology: Morphology,
+        environment: Environment,
+        *,
+        width: int,
+        height: int,
+        supersample: int = SUPERSAMPLE,
     ) -> None:
         if not 1 <= supersample <= 8:
             raise RenderError(f"supersample must be 1-8, got {supersample}")
@@ -258,8 +264,8 @@ class RobotScene:
         self.width, self.height = width, height
         self.supersample = supersample
         self.scene = pyrender.Scene(bg_color=(*(np.asarray(SKY_SRGB) / 255.0), 1.0))
-        self.scene.add(environment_mesh(env))
-        self.scene.add(_marking_mesh(env, os.getpid()))
+        self.scene.add(environment_mesh(environment))
+        self.scene.add(_marking_mesh(environment, os.getpid()))
         boxes = part_boxes(morphology)
         # Unshared vertices, three per triangle, so every face keeps its own normal and shade.
         self._local_positions = np.stack([box.vertices[box.faces].reshape(-1, 3) for box in boxes])
@@ -276,8 +282,8 @@ class RobotScene:
         self.camera_node = self.scene.add(camera)
         # Which part each pixel shows (for a click on the picture): the same geometry, flat, a colour per part.
         self._id_scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 1.0))
-        self._id_scene.add(_environment_silhouette(env, os.getpid()))
-        self._id_scene.add(_marking_silhouette(env, os.getpid()))
+        self._id_scene.add(_environment_silhouette(environment, os.getpid()))
+        self._id_scene.add(_marking_silhouette(environment, os.getpid()))
         self._id_camera_node = self._id_scene.add(camera)
         ids = (np.arange(len(morphology.parts)) + 1) / 255.0  # red channel = part index + 1; 0 is no part
         self._id_colours = np.repeat(np.column_stack([ids, np.zeros((len(ids), 2))]), self._vertices_per_part, axis=0)

@@ -110,9 +110,11 @@ class WorkloadFigures:
     contact_samples: int = 0
     fitness: list[float] = dataclasses.field(default_factory=list)
 
-    def add(self, design: Design, env: Environment) -> None:
+    def add(self, design: Design, environment: Environment) -> None:
         cpu_start, wall_start = time.process_time(), time.perf_counter()
-        walk = Walk(build_morphology(design), env, dt=TIME_STEP_S, sample_every=SAMPLE_EVERY_STEPS, record=False)
+        walk = Walk(
+            build_morphology(design), environment, dt=TIME_STEP_S, sample_every=SAMPLE_EVERY_STEPS, record=False
+        )
         total_steps = round(DURATION_S / TIME_STEP_S)
         reason = None
         for step in range(total_steps):
@@ -142,10 +144,10 @@ class WorkloadFigures:
         )
 
 
-def _as_mesh(env: Environment) -> Environment:
+def _as_mesh(environment: Environment) -> Environment:
     """The same shape, collided as its mesh instead of its boxes (what the boxes save)."""
-    mesh_surface = dataclasses.replace(env.surface, collide_as="mesh")
-    return dataclasses.replace(env, name=f"{env.name}-as-mesh", surface=mesh_surface)
+    mesh_surface = dataclasses.replace(environment.surface, collide_as="mesh")
+    return dataclasses.replace(environment, name=f"{environment.name}-as-mesh", surface=mesh_surface)
 
 
 def print_workload(environments: Sequence[str] | None = None, count: int = WORKLOAD_RANDOM_DESIGNS) -> None:

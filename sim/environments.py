@@ -189,7 +189,7 @@ def _pose(pitch_or_roll: float, centre: tuple[float, float, float], axis: str = 
 
 
 @functools.cache
-def _polyline_boxes(env: Environment) -> tuple[TerrainBox, ...]:
+def _polyline_boxes(environment: Environment) -> tuple[TerrainBox, ...]:
     """A polyline's solid as boxes: one per segment, and a base block under them all.
 
     A level segment is a block down to the bottom; a sloped one a slab of
@@ -197,12 +197,12 @@ def _polyline_boxes(env: Environment) -> tuple[TerrainBox, ...]:
     segment); a vertical one is the side of the block next to it. Seen from
     above the union's top surface is the polyline itself.
     """
-    axis = env.profile_axis
-    points = np.asarray(env.surface.points_m, dtype=float)
-    bottom = env.surface.bottom_m
+    axis = environment.profile_axis
+    points = np.asarray(environment.surface.points_m, dtype=float)
+    bottom = environment.surface.bottom_m
     assert bottom is not None  # a polyline's reader requires it
-    thickness = env.surface.slab_thickness_m
-    across = env.width_m if axis == "x" else env.length_m
+    thickness = environment.surface.slab_thickness_m
+    across = environment.width_m if axis == "x" else environment.length_m
 
     def box(along_size: float, height: float, angle: float, along: float, z: float) -> TerrainBox:
         size = (along_size, across, height) if axis == "x" else (across, along_size, height)
@@ -229,19 +229,20 @@ def _polyline_boxes(env: Environment) -> tuple[TerrainBox, ...]:
 
 
 @functools.cache
-def _platform_mesh(env: Environment) -> trimesh.Trimesh:
+def _platform_mesh(environment: Environment) -> trimesh.Trimesh:
     import trimesh  # 1-2 s to import: only where a mesh is built, not for the names (every command's options)
 
-    boxes = env.boxes()
+    boxes = environment.boxes()
     if boxes is not None:
         solid = trimesh.util.concatenate(
             [trimesh.creation.box(extents=b.size_m, transform=b.transform) for b in boxes]
         )
         assert isinstance(solid, trimesh.Trimesh)  # concatenating meshes gives a mesh (typed as any geometry)
         return solid
-    xs, ys, heights = env._surface_grid()
+    xs, ys, heights = environment._surface_grid()
     nx, ny = int(heights.shape[0]), int(heights.shape[1])
-    bottom = env.surface.bottom_m if env.surface.bottom_m is not None else float(heights.min()) - BLOCK_DEPTH_M
+    surface = environment.surface
+    bottom = surface.bottom_m if surface.bottom_m is not None else float(heights.min()) - BLOCK_DEPTH_M
     grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
     top = np.column_stack([grid_x.ravel(), grid_y.ravel(), heights.ravel()])
     low = np.column_stack([grid_x.ravel(), grid_y.ravel(), np.full(nx * ny, bottom)])

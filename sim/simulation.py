@@ -124,33 +124,33 @@ def _quaternions_from_matrices(rotations: np.ndarray) -> np.ndarray:
     return flat.reshape((*rotations.shape[:-2], 4))
 
 
-def start_height(morphology: Morphology, env: Environment) -> float:
+def start_height(morphology: Morphology, environment: Environment) -> float:
     """Body-centre height at which the lowest point of the robot is 2 cm above the terrain.
 
     With legs straight down on flat ground this is the paper's rule (the foot of
     the longest leg 2 cm above the terrain under it); on uneven terrain it also
     keeps every other part clear of the surface at the start.
     """
-    start_x, start_y = env.start_xy_m
+    start_x, start_y = environment.start_xy_m
     needed = -math.inf
     grid = np.array([-0.5, 0.0, 0.5])
     for part in morphology.parts:
         cx, cy, cz = part.rest_center_m
         sx, sy, sz = part.size_m
         xs, ys = np.meshgrid(start_x + cx + grid * sx, start_y + cy + grid * sy)
-        surface = env.height_at(xs, ys)
+        surface = environment.height_at(xs, ys)
         needed = max(needed, float((surface - (cz - sz / 2)).max()))
     return needed + START_CLEARANCE_M
 
 
-def rest_pose_transforms(morphology: Morphology, env: Environment | None = None) -> np.ndarray:
+def rest_pose_transforms(morphology: Morphology, environment: Environment | None = None) -> np.ndarray:
     """(P, 4, 4) world transforms of the parts at the start pose (legs straight down).
 
     Without an environment, the body centre is at the origin.
     """
     offset = np.zeros(3)
-    if env is not None:
-        offset = np.array([env.start_xy_m[0], env.start_xy_m[1], start_height(morphology, env)])
+    if environment is not None:
+        offset = np.array([environment.start_xy_m[0], environment.start_xy_m[1], start_height(morphology, environment)])
     transforms = np.tile(np.eye(4), (len(morphology.parts), 1, 1))
     transforms[:, :3, 3] = np.asarray([part.rest_center_m for part in morphology.parts]) + offset
     return transforms

@@ -110,7 +110,7 @@ def _isometry(transform: np.ndarray) -> dart.math.Isometry3:
 
 
 @functools.cache
-def _terrain_mesh_shape(env: Environment) -> dart.dynamics.Shape:
+def _terrain_mesh_shape(environment: Environment) -> dart.dynamics.Shape:
     """A smooth terrain's mesh as a DART shape, loaded once per process.
 
     dartpy builds a mesh shape only from a file, so the STL is written into a
@@ -118,10 +118,10 @@ def _terrain_mesh_shape(env: Environment) -> dart.dynamics.Shape:
     0700), loaded, and the folder removed at once. Nothing is read from a
     path that another user could have written, and nothing is left behind.
     """
-    data = env.mesh().export(file_type="stl")
+    data = environment.mesh().export(file_type="stl")
     assert isinstance(data, bytes)  # binary STL (trimesh types any export as bytes, str or dict)
     with tempfile.TemporaryDirectory(prefix="evorobogami-terrain-") as folder:
-        mesh_path = Path(folder) / f"{env.name}.stl"
+        mesh_path = Path(folder) / f"{environment.name}.stl"
         with open(mesh_path, "xb") as stream:
             stream.write(data)
         urdf = f"""<?xml version="1.0"?>
@@ -137,17 +137,17 @@ def _terrain_mesh_shape(env: Environment) -> dart.dynamics.Shape:
         loaded = loader.parseSkeletonString(urdf, dart.common.Uri(f"file://{folder}/"))
     nodes = loaded.getBodyNode(0).getShapeNodes() if loaded is not None else []
     if not nodes:
-        raise SimulationError(f"DART could not load the {env.name} terrain's mesh")
+        raise SimulationError(f"DART could not load the {environment.name} terrain's mesh")
     return nodes[0].getShape()
 
 
-def build_terrain(env: Environment) -> dart.dynamics.Skeleton:
+def build_terrain(environment: Environment) -> dart.dynamics.Skeleton:
     """A fixed skeleton holding the terrain: its boxes, or (smooth terrain) its mesh."""
     terrain = dart.dynamics.Skeleton("terrain")
     _, body = terrain.createWeldJointAndBodyNodePair()
-    boxes = env.boxes()
+    boxes = environment.boxes()
     if boxes is None:
-        _add_terrain_shape(body, _terrain_mesh_shape(env), np.eye(4))
+        _add_terrain_shape(body, _terrain_mesh_shape(environment), np.eye(4))
     else:
         for box in boxes:
             _add_terrain_shape(body, dart.dynamics.BoxShape(np.asarray(box.size_m)), box.transform)
