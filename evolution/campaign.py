@@ -305,15 +305,6 @@ def campaign_record(config: CampaignConfig, out_dir: Path) -> dict[str, Any]:
     return record
 
 
-def _make_runs_folder(out_dir: Path) -> None:
-    if out_dir.exists() and not out_dir.is_dir():
-        raise EvolutionError(f"runs folder {out_dir} is a file, not a folder")
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise EvolutionError(f"cannot make runs folder {out_dir}: {exc.strerror or exc}") from exc
-
-
 @dataclass(frozen=True)
 class CampaignSummary:
     out_dir: Path
@@ -340,8 +331,7 @@ def run_campaign(
     """
     from tqdm import tqdm
 
-    out_dir = Path(out_dir)
-    _make_runs_folder(out_dir)
+    out_dir = Path(out_dir)  # made, and held against a second writer, by the campaign lock (holding_campaign_lock)
     atomic_write_text(out_dir / CAMPAIGN_FILE, json.dumps(campaign_record(config, out_dir), indent=1) + "\n",
                       root=out_dir, what="the campaign file", error=EvolutionError)
     planned = config.runs(out_dir)
