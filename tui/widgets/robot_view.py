@@ -193,6 +193,8 @@ class RobotView(Vertical):
     # Whether ``watch_again`` has a walk of the design shown to play (shown now, or put aside): the screen's
     # footer offers w while it holds (bindings=True refreshes the footer as it changes).
     can_watch_again: reactive[bool] = reactive(False, bindings=True, init=False)
+    # How the robot is shown (turned, from above, a part lit): watch_view redraws the preview or the walk.
+    view: reactive[View] = reactive(View, init=False)
 
     def __init__(
         self, renderer: PreviewRenderer, env: str, *, view: View | None = None, id: str | None = None
@@ -201,7 +203,7 @@ class RobotView(Vertical):
         self.renderer = renderer
         self.env = env
         self._view_given = view is not None
-        self.view = view or View()
+        self.set_reactive(RobotView.view, view or View())  # not watched: nothing is drawn before the mount
         self._design: Design | None = None
         self._debounce: Timer | None = None
         self._shown_walk: TerminalWalk | None = None
@@ -223,7 +225,11 @@ class RobotView(Vertical):
         # robot from the same side (the app keeps it, ``REMEMBERED_VIEW``).
         remembered = getattr(self.app, REMEMBERED_VIEW, None)
         if not self._view_given and isinstance(remembered, View):
-            self.view = dataclasses.replace(self.view, turns=remembered.turns, from_above=remembered.from_above)
+            # Before the first picture is asked for: set, not watched.
+            self.set_reactive(
+                RobotView.view,
+                dataclasses.replace(self.view, turns=remembered.turns, from_above=remembered.from_above),
+            )
 
     def compose(self) -> ComposeResult:
         picture_class = _ProtocolPicture if self.renderer.graphics_protocol else CellPicture
@@ -296,11 +302,11 @@ class RobotView(Vertical):
 
     def set_view(self, view: View) -> None:
         """Show the robot as ``view`` says (turned, from above, a part highlighted): redrawn soon."""
-        if view == self.view:
-            return
-        turned = (view.turns, view.from_above) != (self.view.turns, self.view.from_above)
-        lit = view.highlight is not None and view.highlight != self.view.highlight
-        self.view = view
+        self.view = view  # watch_view redraws (a reactive: an equal view changes nothing)
+
+    def watch_view(self, old: View, view: View) -> None:
+        turned = (view.turns, view.from_above) != (old.turns, old.from_above)
+        lit = view.highlight is not None and view.highlight != old.highlight
         if turned and hasattr(self.app, REMEMBERED_VIEW):
             setattr(self.app, REMEMBERED_VIEW, View(turns=view.turns, from_above=view.from_above))
         if self._walk is not None:
