@@ -26,6 +26,7 @@ import itertools
 import os
 import re
 import shlex
+import signal
 import subprocess
 import sys
 import tomllib
@@ -184,6 +185,7 @@ def user_environment() -> dict[str, str]:
 
 
 RUNNABLE_PAGES = sorted({block.path for block in RUNNABLE})
+RUNNABLE_PAGE_LIMIT_S = 600
 
 
 def test_the_user_environment_has_no_evorobogami_command(tmp_path: Path) -> None:
@@ -196,10 +198,28 @@ def test_the_user_environment_has_no_evorobogami_command(tmp_path: Path) -> None
 @pytest.mark.parametrize("page", RUNNABLE_PAGES, ids=[str(p.relative_to(ROOT)) for p in RUNNABLE_PAGES])
 def test_runnable_blocks_run(page: Path, tmp_path: Path) -> None:
     blocks = [block for block in RUNNABLE if block.path == page]
-    result = subprocess.run(["bash", "-euo", "pipefail", "-c", page_session(blocks)], cwd=clone_view(tmp_path),
-                            env=user_environment(), capture_output=True, text=True, timeout=600, check=False)
-    assert result.returncode == 0, f"{page.name} failed:\n{result.stdout}\n{result.stderr}"
-    printed = dict(re.findall(r"^@@block (\d+)@@\n(.*?)(?=^@@block |\Z)", result.stdout, flags=re.MULTILINE | re.S))
+    # Each command traced with its start time on stderr, so a failure or a hang says which command it was.
+    session = "PS4='+ $(date +%T) '\nset -x\n" + page_session(blocks)
+    clone = tmp_path / "clone"
+    clone.mkdir()
+    stdout_path, stderr_path = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
+    # Output into files, not pipes: a process the page leaves running cannot hold the test up by keeping a pipe
+    # open (the session fixture reports such a process). Its own session, so that a hang ends with all it started.
+    with open(stdout_path, "w", encoding="utf-8") as stdout, open(stderr_path, "w", encoding="utf-8") as stderr:
+        process = subprocess.Popen(["bash", "-euo", "pipefail", "-c", session], cwd=clone_view(clone),
+                                   env=user_environment(), stdout=stdout, stderr=stderr, start_new_session=True)
+        try:
+            returncode: int | None = process.wait(timeout=RUNNABLE_PAGE_LIMIT_S)
+        except subprocess.TimeoutExpired:
+            returncode = None
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    printed_out = stdout_path.read_text(encoding="utf-8", errors="replace")
+    printed_err = stderr_path.read_text(encoding="utf-8", errors="replace")
+    assert returncode is not None, (f"{page.name}: still running after {RUNNABLE_PAGE_LIMIT_S} s (ended); the last "
+                                    f"commands and their start times:\n{printed_err[-4000:]}")
+    assert returncode == 0, f"{page.name} failed:\n{printed_out}\n{printed_err[-8000:]}"
+    printed = dict(re.findall(r"^@@block (\d+)@@\n(.*?)(?=^@@block |\Z)", printed_out, flags=re.MULTILINE | re.S))
     for line, expected in expected_outputs(page).items():
         assert printed[str(line)].rstrip("\n") == expected.rstrip("\n"), f"{page.name}:{line} printed otherwise"
 
