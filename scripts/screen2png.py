@@ -17,10 +17,10 @@ from pathlib import Path
 
 import matplotlib
 from PIL import Image, ImageDraw, ImageFont
+from rich.ansi import AnsiDecoder
 from rich.cells import cell_len
 from rich.color import Color
 from rich.console import Console
-from rich.text import Text
 
 CELL_WIDTH, CELL_HEIGHT = 10, 20  # pixels; a 16-pixel font fills a cell as in a usual terminal
 FONT_SIZE = 16
@@ -51,9 +51,13 @@ def draw_screen(captured: str, columns: int, rows: int) -> Image.Image:
     draw = ImageDraw.Draw(image)
     fonts = {False: _font(False), True: _font(True)}
     console = Console(width=columns, color_system="truecolor", force_terminal=True)
+    # One decoder for the whole capture: tmux carries the colours and attributes over from one line to the next
+    # (a line that goes on in the previous line's background repeats no code), so a decoder per line would draw
+    # such cells in the default background (black strips beside filled buttons in 16 colours).
+    decoder = AnsiDecoder()
     for row, line in enumerate(lines[:rows]):
         column = 0
-        for segment in Text.from_ansi(line).render(console):
+        for segment in decoder.decode_line(line).render(console):
             style = segment.style
             foreground = _rgb(style.color if style else None, DEFAULT_FOREGROUND)
             background = _rgb(style.bgcolor if style else None, DEFAULT_BACKGROUND)

@@ -513,4 +513,11 @@ def test_a_captured_screen_is_drawn_a_cell_per_character_in_its_colours(tmp_path
     assert screen2png.DEFAULT_FOREGROUND in glyph and screen2png.DEFAULT_BACKGROUND in glyph  # "A" in the default
     assert at(0, 1, 0, 0) == at(1, 1, w - 1, h - 1) == (10, 200, 30)  # both cells of "ab" on their background
     assert at(4, 2, w // 2, h // 2) == screen2png.DEFAULT_BACKGROUND  # rows past the capture: empty
+    # tmux carries colours over from one line to the next: a line that goes on in the last line's background
+    # repeats no code, and its cells are drawn in that background, not the default one.
+    (tmp_path / "carried.ans").write_text("\x1b[40ma\n  \x1b[0mb\n", encoding="utf-8")
+    assert screen2png.main([str(tmp_path / "carried.ans"), str(tmp_path / "carried.png"), "3", "2"]) == 0
+    carried = Image.open(tmp_path / "carried.png").convert("RGB")
+    assert carried.getpixel((w // 2, h + h // 2)) == (0, 0, 0)  # ANSI black (40), carried over from line 1
+    assert carried.getpixel((2 * w + w - 1, h + h - 1)) == screen2png.DEFAULT_BACKGROUND  # after the reset
     assert screen2png.main([str(tmp_path / "missing.ans"), str(tmp_path / "x.png"), "5", "3"]) == 2
