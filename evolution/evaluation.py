@@ -36,7 +36,7 @@ import numpy as np
 
 from evorobogami.evolution.errors import EvolutionError
 from evorobogami.files import nan_to_none
-from evorobogami.sim.summary import EndReason
+from evorobogami.sim.summary import EndReason, EndsByReason
 from evorobogami.workers import start_worker_pool
 
 # How a process pool hands out a batch. "longest-first" (the default): one genome a task, the robots with the
@@ -48,7 +48,7 @@ DASK_CONNECT_TIMEOUT_S = 20
 
 
 @dataclass(frozen=True, slots=True)
-class Evaluation:
+class Evaluation(EndsByReason):
     """What MAP-Elites keeps of one simulation. fitness, dx, dy in metres; NaN when ``failed``.
 
     ``fell_off`` and ``failed`` follow from ``reason`` (as in ``ResultSummary``), so no evaluation can hold a
@@ -63,14 +63,6 @@ class Evaluation:
     wall_seconds: float
     cpu_seconds: float = 0.0  # CPU time of the worker process for this evaluation
     busy_seconds: float = 0.0  # wall time of the whole evaluation in the worker (decoding, building, simulating)
-
-    @property
-    def fell_off(self) -> bool:
-        return self.reason is EndReason.FELL_OFF
-
-    @property
-    def failed(self) -> bool:
-        return self.reason is EndReason.UNSTABLE
 
     def to_dict(self) -> dict[str, Any]:
         """The keys in the order they always had (the two flags after dy), NaN fitness/dx/dy as null."""

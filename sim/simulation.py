@@ -24,7 +24,7 @@ from evorobogami.sim.design import Design
 from evorobogami.sim.environments import Environment, load_environment
 from evorobogami.sim.gait import GaitController
 from evorobogami.sim.morphology import Morphology, build_morphology
-from evorobogami.sim.summary import EndReason, ResultSummary
+from evorobogami.sim.summary import EndReason, EndsByReason, ResultSummary
 from evorobogami.sim.world import build_robot, build_terrain, build_world
 
 DURATION_S = 30.0
@@ -71,7 +71,7 @@ class Trajectory:
 
 
 @dataclass
-class Result:
+class Result(EndsByReason):
     """One walk's outcome.
 
     ``fitness`` (m) is ``dx - 0.5 * abs(dy)``, the body centre's forward and
@@ -91,15 +91,6 @@ class Result:
     sim_seconds: float
     wall_seconds: float
     trajectory: Trajectory = field(repr=False)
-
-    @property
-    def fell_off(self) -> bool:
-        """Derived from ``reason``, so a result cannot say both that it fell off and that it completed."""
-        return self.reason is EndReason.FELL_OFF
-
-    @property
-    def failed(self) -> bool:
-        return self.reason is EndReason.UNSTABLE
 
     def summary(self) -> ResultSummary:
         """The result without its trajectory, as it crosses package boundaries (NaN becomes None)."""

@@ -29,8 +29,26 @@ class EndReason(StrEnum):
     UNSTABLE = "unstable"  # the state stopped being finite or exploded: a failed run, no fitness
 
 
+class EndsByReason:
+    """``fell_off`` and ``failed`` derived from ``reason``, so that no result can say it fell off and completed.
+
+    Shared by every record of a simulation's end (``ResultSummary``, ``Result``, evolution's ``Evaluation``).
+    """
+
+    __slots__ = ()
+    reason: EndReason
+
+    @property
+    def fell_off(self) -> bool:
+        return self.reason is EndReason.FELL_OFF
+
+    @property
+    def failed(self) -> bool:
+        return self.reason is EndReason.UNSTABLE
+
+
 @dataclass(frozen=True, slots=True)
-class ResultSummary:
+class ResultSummary(EndsByReason):
     """A simulation's outcome. fitness, dx, dy in metres (None: not finite, a failed run); times in seconds.
 
     ``fell_off`` and ``failed`` follow from ``reason``; the JSON keeps both flags
@@ -44,14 +62,6 @@ class ResultSummary:
     reason: EndReason
     sim_seconds: float
     wall_seconds: float
-
-    @property
-    def fell_off(self) -> bool:
-        return self.reason is EndReason.FELL_OFF
-
-    @property
-    def failed(self) -> bool:
-        return self.reason is EndReason.UNSTABLE
 
     @classmethod
     def of(cls, result: Result) -> ResultSummary:
