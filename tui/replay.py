@@ -58,6 +58,10 @@ from evorobogami.tui.widgets.tutorial_guide import TutorialGuide
 REPLAY_TERMINAL_SIZE = (120, 40)
 # How often a wait looks at the app again.
 POLL_S = 0.02
+# One try at "the app has handled every message pending now" (Pilot's wait): a widget removed before it ran the
+# wait's callback (the footer recomposes its keys when the bindings change, a row is rebuilt) never answers, so
+# the wait would last its whole timeout; after this long it is asked again of the widgets there now.
+SETTLE_TRY_S = 3.0
 # Below this a step cannot even see the app's first screen: every step would time out (and Textual's own waits,
 # handed a timeout of 1e-300 s, warn and fail into errors.log). Refused before the app starts.
 MIN_STEP_TIMEOUT_S = 1.0
@@ -98,13 +102,18 @@ class PilotActions:
 
     async def settled(self, what: str) -> None:
         """Wait until the app has handled every message pending now (within the guard, not Pilot's own 30 s)."""
-        try:  # private, no public wait with a timeout (pinned: tests/tui/test_textual_private.py)
-            await self.pilot._wait_for_screen(timeout=self.step_timeout_s)
-        except WaitForScreenTimeout:
-            raise ReplayStalledError(
-                f"replay {self.script.participant}: no progress for {self.step_timeout_s:g} s waiting for {what} "
-                f"(--step-timeout); the app: {self.describe_app()}"
-            ) from None
+        started = time.monotonic()
+        while True:
+            left = self.step_timeout_s - (time.monotonic() - started)
+            try:  # private, no public wait with a timeout (pinned: tests/tui/test_textual_private.py)
+                await self.pilot._wait_for_screen(timeout=max(min(SETTLE_TRY_S, left), POLL_S))
+                return
+            except WaitForScreenTimeout:
+                if time.monotonic() - started >= self.step_timeout_s:
+                    raise ReplayStalledError(
+                        f"replay {self.script.participant}: no progress for {self.step_timeout_s:g} s waiting for "
+                        f"{what} (--step-timeout); the app: {self.describe_app()}"
+                    ) from None
 
     async def click(self, selector: str) -> None:
         """Click a widget as a participant would, once the app has caught up (Pilot's own waits stop at 30 s)."""
@@ -184,9 +193,25 @@ class PilotActions:
         guide = screen.query_one(TutorialGuide)
         while self.app.screen is screen:  # one page per click; the last click starts the practice
             page = guide.page_index
-            await self.click("#guide-next")
-            await self.wait_until(lambda: self.app.screen is not screen or guide.page_index != page,  # noqa: B023
-                                  f"tutorial page {page + 2}")
+            started = time.monotonic()
+            while True:
+                await self.click("#guide-next")
+                moved_on = await self._within(SETTLE_TRY_S, lambda: self.app.screen is not screen
+                                              or guide.page_index != page)  # noqa: B023
+                if moved_on:
+                    break
+                # The app has handled everything and the page is the same: the click landed where the button was
+                # drawn a moment before (the page's layout moved), so a person would click it again.
+                self._guard(started, f"tutorial page {page + 2}")
+
+    async def _within(self, seconds: float, condition: Callable[[], Any]) -> bool:
+        """Whether ``condition()`` holds within ``seconds`` (the app runs meanwhile)."""
+        deadline = time.monotonic() + seconds
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            await asyncio.sleep(POLL_S)
+        return True
 
     async def move_on(self) -> None:
         screen = await self.designer()

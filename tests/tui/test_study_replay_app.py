@@ -98,3 +98,32 @@ def test_cli_refuses_a_step_timeout_that_is_not_positive(tmp_path: Path, capsys:
     assert main(["replay", str(DEMO_SCRIPT), "--data", str(tmp_path), "--step-timeout", "0"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--step-timeout must be in (0, 604800] seconds, got 0" in err
+
+
+async def test_settling_asks_again_when_a_widget_is_removed_before_it_answers(tmp_path: Path, runner) -> None:
+    """Pilot's wait counts an answer from every widget on screen; one removed before it answered (the footer's
+    keys recomposed, a row rebuilt) never does. The replay asks again of the widgets there now, not waiting out
+    its whole guard (a tutorial replay once sat 10 minutes, idle, after the session opened)."""
+    from textual.widgets import Static
+
+    from evorobogami.tui.app import StudyApp
+    from evorobogami.tui.replay import SETTLE_TRY_S, PilotActions
+
+    config = load_config(overrides={"data_dir": tmp_path})
+    script = replay_script_from_dict({
+        "format": "evorobogami-replay", "format_version": 1, "participant": "settle",
+        "environments": {"ground": [], "sine": [], "valley": []},
+    })
+    app = StudyApp(config, runner=runner, renderer=PreviewRenderer(enabled=False))
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.pause()
+        doomed = Static("goes away")
+        await app.screen.mount(doomed)
+        await pilot.pause()
+        actions = PilotActions(app, pilot, script, step_timeout_s=60.0)
+        settling = asyncio.create_task(actions.settled("a test"))
+        await asyncio.sleep(0)  # the wait has asked every widget, the doomed one too
+        doomed.remove()
+        started = asyncio.get_running_loop().time()
+        await asyncio.wait_for(settling, timeout=SETTLE_TRY_S + 10)
+        assert asyncio.get_running_loop().time() - started < SETTLE_TRY_S + 10
