@@ -37,7 +37,7 @@ from evorobogami.evolution.analysis.measures import MILESTONE_LEVELS, coverage_m
 from evorobogami.evolution.analysis.paper import PaperFigures
 from evorobogami.evolution.analysis.runs import RunRecord
 from evorobogami.evolution.analysis.stats import Comparison, compare, direction
-from evorobogami.evolution.analysis.tables import markdown_table, number_cell, write_csv
+from evorobogami.evolution.analysis.tables import markdown_table, number_cell, p_value_text, write_csv
 from evorobogami.evolution.run_folder import RunFolder
 
 BASELINE = "H0"
@@ -82,7 +82,7 @@ class MilestoneEffect:
                     f"({self.baseline_reached}/{self.baseline_runs}) cannot be compared at {self.level_text} {where}")
         else:
             text = f"{self.condition} reaches {self.level_text} {_WORDS[self.symbol]} {BASELINE} {where}"
-            tested = f"p = {self.p_value:.2f}" if math.isfinite(self.p_value) else "too few runs for a test"
+            tested = f"p = {p_value_text(self.p_value)}" if math.isfinite(self.p_value) else "too few runs for a test"
             text += f" ({self.difference:+.1f} iterations, {tested})"
             if math.isfinite(self.ci_low):
                 text += (f" with a 95% bootstrap interval of [{self.ci_low:+.1f}, {self.ci_high:+.1f}] and Cliff's "
@@ -312,7 +312,7 @@ def effect_table(effects: Sequence[MilestoneEffect], *, with_env: bool = False) 
             e.level_text, e.condition, _with_runs(e.baseline_mean, e.baseline_reached, e.baseline_runs),
             _with_runs(e.condition_mean, e.condition_reached, e.condition_runs),
             f"**{difference}**" if e.significant else difference, _interval(e.ci_low, e.ci_high, 1),
-            number_cell(e.cliffs_delta, 2), number_cell(e.p_value, 2), paper, verdict,
+            number_cell(e.cliffs_delta, 2), p_value_text(e.p_value), paper, verdict,
         ])
     return markdown_table((["environment"] if with_env else []) + header, rows)
 
@@ -325,7 +325,7 @@ def _against_baseline(p_value: float, delta: float, interval: tuple[float, float
     """p, Cliff's delta and the interval of the difference from H0 in one cell ("-" for H0 itself)."""
     if not math.isfinite(delta):
         return "-"
-    return f"{number_cell(p_value, 2)}; {delta:+.2f}; {_interval(*interval, 3)}"
+    return f"{p_value_text(p_value)}; {delta:+.2f}; {_interval(*interval, 3)}"
 
 
 def _seed_statement(profile: SeedProfile, paper: PaperFigures) -> str:
@@ -366,7 +366,8 @@ def seeding_section(
     if profiles:
         write_csv(tables / f"{env}-seeds.csv", profiles, files)
     sizes = sorted({(len(groups[BASELINE]), len(records)) for c, records in groups.items() if c != BASELINE})
-    floors = "; ".join(f"with {a} against {b} runs the smallest exact p is {smallest_p_value(a, b):.2f} (where "
+    floors = "; ".join(f"with {a} against {b} runs the smallest exact p is {p_value_text(smallest_p_value(a, b))} "
+                       "(where "
                        "values tie, scipy's normal approximation can print less, with no more evidence)"
                        if min(a, b) >= MIN_RUNS_FOR_A_TEST else f"{a} against {b} runs allow no test"
                        for a, b in sizes)

@@ -36,7 +36,14 @@ from evorobogami.evolution.analysis.measures import coverage_milestones
 from evorobogami.evolution.analysis.runs import RunRecord
 from evorobogami.evolution.analysis.seeding_effect import BASELINE, early_iterations, seed_profiles, tested_comparison
 from evorobogami.evolution.analysis.stats import compare
-from evorobogami.evolution.analysis.tables import markdown_table, number_cell, pyplot, save_figure, write_csv
+from evorobogami.evolution.analysis.tables import (
+    markdown_table,
+    number_cell,
+    p_value_text,
+    pyplot,
+    save_figure,
+    write_csv,
+)
 
 SKILL_ORDER = ("novice", "intermediate", "expert")  # study/synthetic.py's SKILLS, weakest first
 SWEEP_LEVELS = (0.3, 0.5, 0.7)
@@ -125,7 +132,7 @@ def _cell(point: SkillPoint, digits: int) -> str:
                 else f" [{point.ci_low:+.{digits}f}, {point.ci_high:+.{digits}f}]")
     partial = "" if point.condition_reached == point.runs else f" ({point.condition_reached}/{point.runs} reached)"
     return (f"{point.difference:+.{digits}f}{interval}; δ {point.cliffs_delta:+.2f}; "
-            f"p {number_cell(point.p_value, 2)}{partial}")
+            f"p {p_value_text(point.p_value)}{partial}")
 
 
 def sweep_table(points: Sequence[SkillPoint]) -> str:

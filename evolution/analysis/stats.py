@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.stats import bootstrap, mannwhitneyu
 
-from evorobogami.evolution.analysis.tables import markdown_table
+from evorobogami.evolution.analysis.tables import markdown_table, p_value_text
 
 ALPHA = 0.05
 SAME_TOLERANCE = 0.005
@@ -157,6 +157,6 @@ def comparison_table(comparisons: Sequence[Comparison], what: str, digits: int =
         rows.append([c.row, c.column, f"{c.row_mean:.{digits}f} (n={c.row_n})",
                      f"{c.column_mean:.{digits}f} (n={c.column_n})",
                      f"**{difference}**" if c.significant else difference, c.interval_text(digits),
-                     f"{c.cliffs_delta:+.2f}", "n/a" if not math.isfinite(c.p_value) else f"{c.p_value:.3f}"])
+                     f"{c.cliffs_delta:+.2f}", p_value_text(c.p_value)])
     return markdown_table(["row", "column", "row mean", "column mean", f"difference ({what})",
                            f"{round(CONFIDENCE * 100)}% bootstrap interval", "Cliff's delta", "p"], rows)

@@ -50,6 +50,14 @@ def number_cell(value: float | None, digits: int = 3) -> str:
     return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
 
 
+def p_value_text(p_value: float | None) -> str:
+    """A p-value as text: two decimals down to 0.01, then two significant digits ("0.0046", "1.1e-05"), so that
+    a small p never reads as 0.00; "n/a" for None or NaN."""
+    if p_value is None or not math.isfinite(p_value):
+        return "n/a"
+    return f"{p_value:.2f}" if p_value >= 0.01 else f"{p_value:.2g}"
+
+
 def pyplot() -> ModuleType:
     """``matplotlib.pyplot`` on the Agg backend (files only, never a window), imported when a report first draws.
 
