@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Rebuilds the documentation's figures from shipped inputs, after the same set-up as scripts/run.sh.
 #   bash scripts/figures.sh            every part below, in this order (hours: the seeding campaign)
-#   bash scripts/figures.sh screens    only the named parts (walk, tutorial, screens, browser, seeding)
+#   bash scripts/figures.sh screens    only the named parts (walk, tutorial, screens, browser, seeding, power)
 # Parts:
 #   walk      docs/figures/walk.gif: the neutral robot's walk (evorobogami render);
 #   tutorial  the Tutorial as written: its runnable blocks (scripts/doc_session.py docs/tutorial.md, what the docs'
@@ -19,7 +19,10 @@
 #             app's first screen came: run the part again);
 #   seeding   the seeding figures of Replication and Analysis (seeding-*.png) in build/figures/seeding: the campaign
 #             data/experiments/conditions.toml (18 runs of 40 iterations of 30 children, 30 s simulations; about
-#             4 hours on a 2-core machine) and its report with the participants' designs on the feature map.
+#             4 hours on a 2-core machine) and its report with the participants' designs on the feature map;
+#   power     the ten-repeat comparison and the skill sweep of Replication (power-*.png), from the runs committed
+#             under results/seeding-power (`evorobogami analyze`, seconds; the campaigns that made them,
+#             data/experiments/seeding-power.toml and skill-sweep.toml, take about 5 hours on a 2-core machine).
 # The apps run on a tmux server of their own (its own socket), ended with everything it ran when the script ends.
 # Each part but seeding takes a few minutes on a 2-core machine. Prints each figure it wrote.
 set -euo pipefail
@@ -28,11 +31,11 @@ cd "$ROOT"
 FIGURES="$ROOT/docs/figures"
 BUILD="$ROOT/build/figures"
 PARTS=("$@")
-[ ${#PARTS[@]} -gt 0 ] || PARTS=(walk tutorial screens browser seeding)
+[ ${#PARTS[@]} -gt 0 ] || PARTS=(walk tutorial screens browser seeding power)
 for part in "${PARTS[@]}"; do
   case "$part" in
-    walk | tutorial | screens | browser | seeding) ;;
-    *) echo "figures.sh: unknown part '$part' (walk, tutorial, screens, browser, seeding)" >&2; exit 2 ;;
+    walk | tutorial | screens | browser | seeding | power) ;;
+    *) echo "figures.sh: unknown part '$part' (walk, tutorial, screens, browser, seeding, power)" >&2; exit 2 ;;
   esac
 done
 
@@ -254,6 +257,17 @@ part_seeding() {
   done
   cp "$work/report/figures/design-space.png" "$FIGURES/seeding-design-space.png"
   echo "$FIGURES/seeding-design-space.png"
+}
+
+# ---------------------------------------------------------------- the ten repeats and the skill sweep
+part_power() {
+  local work
+  work="$(fresh power)"
+  evorobogami analyze results/seeding-power --out "$work/report" --no-gifs
+  cp "$work/report/figures/sine-coverage-vs-paper.png" "$FIGURES/power-sine-coverage-vs-paper.png"
+  cp "$work/report/figures/sine-skill-sweep.png" "$FIGURES/power-sine-skill-sweep.png"
+  echo "$FIGURES/power-sine-coverage-vs-paper.png"
+  echo "$FIGURES/power-sine-skill-sweep.png"
 }
 
 for part in "${PARTS[@]}"; do

@@ -357,6 +357,21 @@ def test_every_marker_expands_and_an_unknown_one_fails() -> None:
         reference.expand("<!-- generated: nothing-like-this -->")
 
 
+def test_the_campaign_tables_count_the_committed_runs() -> None:
+    """Replication's ten-repeat and skill-sweep tables are built from the runs under results/seeding-power: each
+    condition's run count is the number of finished run folders there (counted here from the files)."""
+    sine = ROOT / reference.POWER_RESULTS / "sine"
+    finished = {c.name: len(list(c.glob("rep-*/archive.json"))) for c in sine.iterdir() if c.is_dir()}
+    assert finished["H0"] >= 2 and finished["H30"] >= 2
+    milestones = reference.power_milestones()
+    h0_cell, h30_cell = next(line for line in milestones.splitlines() if line.startswith("| 30% |")).split(" | ")[1:3]
+    assert h0_cell.endswith(f" ({finished['H0']})") and h30_cell.endswith(f" ({finished['H30']})")  # all reach 30%
+    sweep = reference.skill_sweep_results()
+    for skill in ("novice", "intermediate", "expert"):
+        row = next(line for line in sweep.splitlines() if line.startswith(f"| H30-{skill} |"))
+        assert row.split(" | ")[2] == f"{finished[f'H30-{skill}']} / {finished['H0']}"
+
+
 def test_every_fact_in_the_docs_is_what_the_shipped_files_say() -> None:
     """A fact's value in the page's source (what GitHub shows) is the one the build computes from the files."""
     seen = 0

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import inspect
 import re
 import textwrap
@@ -375,6 +376,114 @@ def campaign_module() -> str:
     return module_doc(campaign) + "\n" + "\n".join(rows) + "\n"
 
 
+# ---------------------------------------------------------------- the committed campaign results
+
+POWER_RESULTS = "results/seeding-power"  # seeding-power.toml's and skill-sweep.toml's runs, committed
+
+
+@functools.cache  # both tables read the same runs: load them once a build
+def _power_groups() -> dict[str, list[Any]]:
+    """The Sine's finished runs under ``results/seeding-power``, by condition (what ``analyze`` reads there)."""
+    from evorobogami.evolution.analysis.runs import load_runs
+
+    return load_runs(ROOT / POWER_RESULTS).by_condition("sine")
+
+
+def _planned_repeats(campaign_file: str) -> int:
+    return int(tomllib.loads((ROOT / "data" / "experiments" / campaign_file).read_text(encoding="utf-8"))["repeats"])
+
+
+def _interval(low: float, high: float, digits: int) -> str:
+    import math
+
+    return "" if not math.isfinite(low) else f"[{low:+.{digits}f}, {high:+.{digits}f}]"
+
+
+def power_milestones() -> str:
+    """Replication's ten-repeat table: H30 against H0 on the Sine, iterations to each coverage milestone, from the
+    runs committed under results/seeding-power (``seeding_effect.milestone_effects``, as ``analyze`` prints it)."""
+    from evorobogami.evolution.analysis.paper import load_paper
+    from evorobogami.evolution.analysis.seeding_effect import BASELINE, milestone_effects
+    from evorobogami.evolution.analysis.tables import p_value_text
+
+    groups = _power_groups()
+    pair = {name: groups.get(name, []) for name in (BASELINE, "H30")}
+    planned = _planned_repeats("seeding-power.toml")
+    runs = {name: len(records) for name, records in pair.items()}
+    if not all(runs.values()):
+        raise GeneratorError(f"{POWER_RESULTS}: no finished H0 or H30 run of the Sine")
+
+    def mean(value: float, reached: int, total: int) -> str:
+        if not reached:
+            return f"none of {total}"
+        return f"{value:.1f} ({reached})" if reached == total else f"{value:.1f} ({reached} of {total})"
+
+    rows = ["| coverage | H0 (runs) | H30 (runs) | H30 minus H0 [95% interval] | Cliff's delta | p | paper H0 / H30 |",
+            "|---|---|---|---|---|---|---|"]
+    for effect in milestone_effects("sine", pair, load_paper()):
+        if not (effect.baseline_reached or effect.condition_reached):
+            break
+        compared = effect.symbol != "n/a"
+        difference = f"{effect.difference:+.1f}" if compared else ""
+        rows.append(" | ".join([
+            f"| {effect.level_text}", mean(effect.baseline_mean, effect.baseline_reached, effect.baseline_runs),
+            mean(effect.condition_mean, effect.condition_reached, effect.condition_runs),
+            (f"**{difference}**" if effect.significant else difference) + " " + _interval(effect.ci_low,
+                                                                                       effect.ci_high, 1)
+            if compared else "",
+            f"{effect.cliffs_delta:+.2f}" if compared else "", p_value_text(effect.p_value) if compared else "",
+            f"{effect.paper_baseline} / {effect.paper_condition} |"]))
+    share = (f"the {runs[BASELINE]} H0 and {runs['H30']} H30 runs" if min(runs.values()) >= planned
+             else f"the {runs[BASELINE]} H0 and {runs['H30']} H30 runs finished so far (of {planned} a side)")
+    note = (f"*The Sine, mean iterations to each coverage over the runs that reached it (in brackets: how many "
+            f"runs did, of how many), from {share} of `data/experiments/seeding-power.toml`, committed under "
+            f"`{POWER_RESULTS}`; "
+            f"computed from them when this page was built, as `evorobogami analyze {POWER_RESULTS}` prints it. "
+            f"Interval: 95% bootstrap interval of the difference; bold: p < 0.05 (two-sided Mann-Whitney U). "
+            f"Paper: mean of 10 runs of 2000 iterations.*")
+    return note + "\n\n" + "\n".join(rows) + "\n"
+
+
+def skill_sweep_results() -> str:
+    """Replication's skill-sweep table: each seeded condition of the Sine against the same H0 runs
+    (``skill_sweep.skill_points``, as ``analyze`` prints it), from the runs committed under results/seeding-power."""
+    from evorobogami.evolution.analysis.skill_sweep import skill_points
+    from evorobogami.evolution.analysis.tables import p_value_text
+
+    groups = _power_groups()
+    points = skill_points("sine", groups)
+    if not points:
+        raise GeneratorError(f"{POWER_RESULTS}: no skill sweep in the Sine's runs")
+    # a measure no condition could be compared on (a coverage no run of one side reached) gets no column
+    measures = list(dict.fromkeys(point.measure for point in points
+                                  if point.condition_reached and point.baseline_reached))
+    header = ["condition", "seeds' fitness (m)", "runs / H0 runs", *[f"{m}, minus H0" for m in measures]]
+    rows = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    seeds = {point.condition: point.seed_mean_fitness for point in points}
+    for condition in sorted(seeds, key=seeds.__getitem__):  # by the seeds' fitness, weakest first
+        mine = {point.measure: point for point in points if point.condition == condition}
+        first = next(iter(mine.values()))
+        cells = [condition, f"{first.seed_mean_fitness:.3f}", f"{first.runs} / {first.baseline_runs}"]
+        for measure in measures:
+            point = mine[measure]
+            digits = 1 if measure.startswith("coverage") else 3
+            if not (point.condition_reached and point.baseline_reached):
+                cells.append(f"reached by {point.condition_reached} of {point.runs} (H0 {point.baseline_reached} "
+                             f"of {point.baseline_runs})")
+                continue
+            partial = "" if point.condition_reached == point.runs else f" ({point.condition_reached} reached)"
+            cells.append(f"{point.difference:+.{digits}f} {_interval(point.ci_low, point.ci_high, digits)}, "
+                         f"p {p_value_text(point.p_value)}{partial}")
+        rows.append("| " + " | ".join(cells) + " |")
+    planned = _planned_repeats("skill-sweep.toml")
+    note = (f"*The Sine: each H30 against the same H0 runs, the difference from H0 with its 95% bootstrap interval "
+            f"and the Mann-Whitney p; coverage in iterations (over the runs that reached it), fitness in metres. "
+            f"From the runs committed under `{POWER_RESULTS}` ({planned} a cohort planned in "
+            f"`data/experiments/skill-sweep.toml`); computed from them when this page was built, as `evorobogami "
+            f"analyze {POWER_RESULTS}` prints it.*")
+    return note + "\n\n" + "\n".join(rows) + "\n"
+
+
 # ---------------------------------------------------------------- facts about the shipped files
 
 
@@ -470,6 +579,8 @@ GENERATORS: dict[str, Callable[[], str]] = {
     "export-module": export_module,
     "run-folder-module": run_folder_module,
     "campaign-module": campaign_module,
+    "power-milestones": power_milestones,
+    "skill-sweep-results": skill_sweep_results,
 }
 
 

@@ -51,11 +51,13 @@ def number_cell(value: float | None, digits: int = 3) -> str:
 
 
 def p_value_text(p_value: float | None) -> str:
-    """A p-value as text: two decimals down to 0.01, then two significant digits ("0.0046", "1.1e-05"), so that
-    a small p never reads as 0.00; "n/a" for None or NaN."""
+    """A p-value as text: two decimals from 0.1, three below it (0.048 does not read as 0.05), two significant
+    digits below 0.001 ("0.00046", "1.1e-05"), so that a small p never reads as 0.00; "n/a" for None or NaN."""
     if p_value is None or not math.isfinite(p_value):
         return "n/a"
-    return f"{p_value:.2f}" if p_value >= 0.01 else f"{p_value:.2g}"
+    if p_value >= 0.1:
+        return f"{p_value:.2f}"
+    return f"{p_value:.3f}" if p_value >= 0.001 else f"{p_value:.2g}"
 
 
 def pyplot() -> ModuleType:

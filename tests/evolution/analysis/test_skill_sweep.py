@@ -33,12 +33,12 @@ def test_cliffs_delta_and_the_bootstrap_interval():
     (c,) = compare({"H0": [15, 16, 17, 14, 18], "H30": [20, 22, 21, 19, 25]}, ["H0", "H30"])
     assert c.cliffs_delta == 1.0 and c.ci_low < c.difference < c.ci_high and c.significant
     table = comparison_table([c], "iterations", digits=1)
-    assert "| H0 | H30 | 16.0 (n=5) | 21.4 (n=5) | **+5.4** | [" in table and "| +1.00 | 0.0079 |" in table
+    assert "| H0 | H30 | 16.0 (n=5) | 21.4 (n=5) | **+5.4** | [" in table and "| +1.00 | 0.008 |" in table
 
 
 def test_a_small_p_value_never_reads_as_zero():
-    assert [p_value_text(p) for p in (0.5, 0.0496, 0.01, 0.0079, 0.00455, 1.08e-5)] == [
-        "0.50", "0.05", "0.01", "0.0079", "0.0046", "1.1e-05"]
+    assert [p_value_text(p) for p in (0.5, 0.1, 0.0476, 0.0079, 0.001, 0.00046, 1.08e-5)] == [
+        "0.50", "0.10", "0.048", "0.008", "0.001", "0.00046", "1.1e-05"]
     assert p_value_text(math.nan) == "n/a" and p_value_text(None) == "n/a"
 
 
