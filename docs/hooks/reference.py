@@ -393,18 +393,12 @@ def _planned_repeats(campaign_file: str) -> int:
     return int(tomllib.loads((ROOT / "data" / "experiments" / campaign_file).read_text(encoding="utf-8"))["repeats"])
 
 
-def _interval(low: float, high: float, digits: int) -> str:
-    import math
-
-    return "" if not math.isfinite(low) else f"[{low:+.{digits}f}, {high:+.{digits}f}]"
-
-
 def power_milestones() -> str:
     """Replication's ten-repeat table: H30 against H0 on the Sine, iterations to each coverage milestone, from the
     runs committed under results/seeding-power (``seeding_effect.milestone_effects``, as ``analyze`` prints it)."""
     from evorobogami.evolution.analysis.paper import load_paper
     from evorobogami.evolution.analysis.seeding_effect import BASELINE, milestone_effects
-    from evorobogami.evolution.analysis.tables import p_value_text
+    from evorobogami.evolution.analysis.tables import interval_text, p_value_text
 
     groups = _power_groups()
     pair = {name: groups.get(name, []) for name in (BASELINE, "H30")}
@@ -428,8 +422,8 @@ def power_milestones() -> str:
         rows.append(" | ".join([
             f"| {effect.level_text}", mean(effect.baseline_mean, effect.baseline_reached, effect.baseline_runs),
             mean(effect.condition_mean, effect.condition_reached, effect.condition_runs),
-            (f"**{difference}**" if effect.significant else difference) + " " + _interval(effect.ci_low,
-                                                                                       effect.ci_high, 1)
+            (f"**{difference}**" if effect.significant else difference) + " " + interval_text(effect.ci_low,
+                                                                                           effect.ci_high, 1)
             if compared else "",
             f"{effect.cliffs_delta:+.2f}" if compared else "", p_value_text(effect.p_value) if compared else "",
             f"{effect.paper_baseline} / {effect.paper_condition} |"]))
@@ -448,7 +442,7 @@ def skill_sweep_results() -> str:
     """Replication's skill-sweep table: each seeded condition of the Sine against the same H0 runs
     (``skill_sweep.skill_points``, as ``analyze`` prints it), from the runs committed under results/seeding-power."""
     from evorobogami.evolution.analysis.skill_sweep import skill_points
-    from evorobogami.evolution.analysis.tables import p_value_text
+    from evorobogami.evolution.analysis.tables import interval_text, p_value_text
 
     groups = _power_groups()
     points = skill_points("sine", groups)
@@ -472,7 +466,7 @@ def skill_sweep_results() -> str:
                              f"of {point.baseline_runs})")
                 continue
             partial = "" if point.condition_reached == point.runs else f" ({point.condition_reached} reached)"
-            cells.append(f"{point.difference:+.{digits}f} {_interval(point.ci_low, point.ci_high, digits)}, "
+            cells.append(f"{point.difference:+.{digits}f} {interval_text(point.ci_low, point.ci_high, digits)}, "
                          f"p {p_value_text(point.p_value)}{partial}")
         rows.append("| " + " | ".join(cells) + " |")
     planned = _planned_repeats("skill-sweep.toml")

@@ -37,7 +37,7 @@ from evorobogami.evolution.analysis.measures import MILESTONE_LEVELS, coverage_m
 from evorobogami.evolution.analysis.paper import PaperFigures
 from evorobogami.evolution.analysis.runs import RunRecord
 from evorobogami.evolution.analysis.stats import Comparison, compare, direction
-from evorobogami.evolution.analysis.tables import markdown_table, number_cell, p_value_text, write_csv
+from evorobogami.evolution.analysis.tables import interval_text, markdown_table, number_cell, p_value_text, write_csv
 from evorobogami.evolution.run_folder import RunFolder
 
 BASELINE = "H0"
@@ -311,21 +311,17 @@ def effect_table(effects: Sequence[MilestoneEffect], *, with_env: bool = False) 
         rows.append(([e.env] if with_env else []) + [
             e.level_text, e.condition, _with_runs(e.baseline_mean, e.baseline_reached, e.baseline_runs),
             _with_runs(e.condition_mean, e.condition_reached, e.condition_runs),
-            f"**{difference}**" if e.significant else difference, _interval(e.ci_low, e.ci_high, 1),
+            f"**{difference}**" if e.significant else difference, interval_text(e.ci_low, e.ci_high, 1),
             number_cell(e.cliffs_delta, 2), p_value_text(e.p_value), paper, verdict,
         ])
     return markdown_table((["environment"] if with_env else []) + header, rows)
-
-
-def _interval(low: float, high: float, digits: int) -> str:
-    return f"[{low:+.{digits}f}, {high:+.{digits}f}]" if math.isfinite(low) and math.isfinite(high) else "n/a"
 
 
 def _against_baseline(p_value: float, delta: float, interval: tuple[float, float]) -> str:
     """p, Cliff's delta and the interval of the difference from H0 in one cell ("-" for H0 itself)."""
     if not math.isfinite(delta):
         return "-"
-    return f"{p_value_text(p_value)}; {delta:+.2f}; {_interval(*interval, 3)}"
+    return f"{p_value_text(p_value)}; {delta:+.2f}; {interval_text(*interval, 3)}"
 
 
 def _seed_statement(profile: SeedProfile, paper: PaperFigures) -> str:

@@ -37,6 +37,7 @@ from evorobogami.evolution.analysis.runs import RunRecord
 from evorobogami.evolution.analysis.seeding_effect import BASELINE, early_iterations, seed_profiles, tested_comparison
 from evorobogami.evolution.analysis.stats import compare
 from evorobogami.evolution.analysis.tables import (
+    interval_text,
     markdown_table,
     number_cell,
     p_value_text,
@@ -128,8 +129,7 @@ def _cell(point: SkillPoint, digits: int) -> str:
     if not (point.condition_reached and point.baseline_reached):
         return (f"no comparison: reached by {point.condition_reached}/{point.runs} runs, {BASELINE} "
                 f"{point.baseline_reached}/{point.baseline_runs}")
-    interval = ("" if not math.isfinite(point.ci_low)
-                else f" [{point.ci_low:+.{digits}f}, {point.ci_high:+.{digits}f}]")
+    interval = "" if not math.isfinite(point.ci_low) else " " + interval_text(point.ci_low, point.ci_high, digits)
     partial = "" if point.condition_reached == point.runs else f" ({point.condition_reached}/{point.runs} reached)"
     return (f"{point.difference:+.{digits}f}{interval}; δ {point.cliffs_delta:+.2f}; "
             f"p {p_value_text(point.p_value)}{partial}")

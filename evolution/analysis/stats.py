@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.stats import bootstrap, mannwhitneyu
 
-from evorobogami.evolution.analysis.tables import markdown_table, p_value_text
+from evorobogami.evolution.analysis.tables import interval_text, markdown_table, p_value_text
 
 ALPHA = 0.05
 SAME_TOLERANCE = 0.005
@@ -57,9 +57,7 @@ class Comparison:
 
     def interval_text(self, digits: int = 1) -> str:
         """``[low, high]`` of the difference, or "n/a"."""
-        if not (math.isfinite(self.ci_low) and math.isfinite(self.ci_high)):
-            return "n/a"
-        return f"[{self.ci_low:+.{digits}f}, {self.ci_high:+.{digits}f}]"
+        return interval_text(self.ci_low, self.ci_high, digits)
 
 
 def cliffs_delta(column: ArrayLike, row: ArrayLike) -> float:

@@ -50,6 +50,12 @@ def number_cell(value: float | None, digits: int = 3) -> str:
     return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
 
 
+def interval_text(low: float, high: float, digits: int = 1) -> str:
+    """An interval as ``[+low, +high]`` with ``digits`` decimals (signed: it is of a difference); "n/a" when an end
+    is NaN (too few runs for a bootstrap)."""
+    return f"[{low:+.{digits}f}, {high:+.{digits}f}]" if math.isfinite(low) and math.isfinite(high) else "n/a"
+
+
 def p_value_text(p_value: float | None) -> str:
     """A p-value as text: two decimals from 0.1, three below it (0.048 does not read as 0.05), two significant
     digits below 0.001 ("0.00046", "1.1e-05"), so that a small p never reads as 0.00; "n/a" for None or NaN."""
