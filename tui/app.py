@@ -122,6 +122,7 @@ class StudyApp(App[None]):
         self.simulation_failures = 0
         self.last_failure = ""
         self.failed = False  # an unexpected error was logged to errors.log
+        self.unexpected_error = ""  # the first such error in one line (a replay stops on it, naming it)
         self._size_checked = False
         self._quit_notice = ReplacingNotice()
         # How the participant last turned the robot: every robot view starts from it (RobotView.REMEMBERED_VIEW).
@@ -433,6 +434,8 @@ class StudyApp(App[None]):
         """The traceback to errors.log, a short message on screen (Textual would print it) and exit status 1."""
         first = not self.failed
         self.failed = True
+        if first:
+            self.unexpected_error = f"{type(error).__name__}: {error}".splitlines()[0][:200]
         self._return_code = 1  # what return_code reads; exit() would end the app before the message is read
         write_error_log(self.config, error, self.session.participant_id if self.session is not None else None)
         if first:

@@ -76,6 +76,10 @@ class ReplayStalledError(StudyError):
     """A replay step made no progress within the guard; the message says what the app was doing."""
 
 
+class ReplayAppError(StudyError):
+    """The app hit an unexpected error during a replay (its traceback is in errors.log)."""
+
+
 class PilotActions:
     """``study.replay.ReplayActions`` through the real app's controls (Pilot clicks and keys)."""
 
@@ -109,11 +113,7 @@ class PilotActions:
                 await self.pilot._wait_for_screen(timeout=max(min(SETTLE_TRY_S, left), POLL_S))
                 return
             except WaitForScreenTimeout:
-                if time.monotonic() - started >= self.step_timeout_s:
-                    raise ReplayStalledError(
-                        f"replay {self.script.participant}: no progress for {self.step_timeout_s:g} s waiting for "
-                        f"{what} (--step-timeout); the app: {self.describe_app()}"
-                    ) from None
+                self._guard(started, what)  # the app's failure, or the guard's time spent, ends the wait
 
     async def click(self, selector: str) -> None:
         """Click a widget as a participant would, once the app has caught up (Pilot's own waits stop at 30 s)."""
@@ -130,6 +130,10 @@ class PilotActions:
         await self.settled(f"the app to handle the key {keys[-1]}")
 
     def _guard(self, started: float, what: str) -> None:
+        # An unexpected error shows the error screen, which never goes away: no step could make progress.
+        if self.app.failed:
+            raise ReplayAppError(f"replay {self.script.participant}: the app failed while waiting for {what} "
+                                 f"({self.app.unexpected_error}; the traceback is in errors.log in the data folder)")
         waited = time.monotonic() - started
         if waited > self.step_timeout_s:
             raise ReplayStalledError(

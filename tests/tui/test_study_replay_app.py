@@ -127,3 +127,31 @@ async def test_settling_asks_again_when_a_widget_is_removed_before_it_answers(tm
         started = asyncio.get_running_loop().time()
         await asyncio.wait_for(settling, timeout=SETTLE_TRY_S + 10)
         assert asyncio.get_running_loop().time() - started < SETTLE_TRY_S + 10
+
+
+def test_an_error_in_the_app_ends_the_replay_at_once_naming_it(tmp_path: Path, runner,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """An unexpected error shows the error screen, which never goes away: the replay stops on it with the error in
+    one line, instead of waiting out its guard (900 s for 30 s walks) for a screen that cannot come."""
+    import time
+
+    from evorobogami.tui.replay import ReplayAppError
+    from evorobogami.tui.widgets.tutorial_guide import TutorialGuide
+
+    def broken_advance(self: TutorialGuide) -> None:  # a fault injected where the tutorial turns its page
+        raise RuntimeError("the guide broke")
+
+    monkeypatch.setattr(TutorialGuide, "advance", broken_advance)
+    script = replay_script_from_dict({
+        "format": "evorobogami-replay", "format_version": 1, "participant": "fails",
+        "environments": {"ground": [], "sine": [], "valley": []},
+    })
+    config = load_config(overrides={"data_dir": tmp_path})
+    started = time.monotonic()
+    with pytest.raises(ReplayAppError) as caught:
+        asyncio.run(replay_in_app(script, config, runner=runner, renderer=PreviewRenderer(enabled=False),
+                                  step_timeout_s=300.0))
+    assert time.monotonic() - started < 60  # not the guard's 300 s
+    assert re.fullmatch(r"replay fails: the app failed while waiting for .+ \(RuntimeError: the guide broke; the "
+                        r"traceback is in errors.log in the data folder\)", str(caught.value)), str(caught.value)
+    assert "RuntimeError: the guide broke" in (tmp_path / "errors.log").read_text(encoding="utf-8")
