@@ -72,6 +72,8 @@ def plot_design_change(summary: list[ChangeSummary], environments: list[str], pa
                                 (axes[1], "mean_genome_l1", "genome L1 distance (mean)")):
         for env in environments:
             rows = [r for r in summary if r.env == env]
+            if not rows:  # no update there (yet): no line, and no legend entry for one
+                continue
             axis.plot([r.update for r in rows], [getattr(r, column) for r in rows], marker="o",
                       color=ENV_COLOURS.get(env), label=env)
         axis.set_xlabel("update (version k-1 -> k)")
@@ -87,7 +89,9 @@ def plot_human_archives(study: StudyData, path: Path) -> None:
     from evorobogami.evolution.archive import ARCHIVE_DIMS, FEATURE_RANGES_CM
 
     plt = pyplot()
-    environments = study.environments
+    # A panel per environment with a task simulation: one a study has not reached yet, or does not have (a study
+    # of Ground only), would be an empty map (the report's text says which are missing).
+    environments = study.simulated_environments
     grids = {}
     for env in environments:
         grid = np.full(ARCHIVE_DIMS, np.nan)

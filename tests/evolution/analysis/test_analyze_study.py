@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from evorobogami.cli import main
 from evorobogami.evolution.analysis.study_report import alleles_changed, build_study_report
@@ -276,6 +277,9 @@ def test_every_prefix_of_a_study_gives_a_report_that_says_what_is_not_there_yet(
             if env not in simulated:
                 assert f"no task simulation in {env} yet" in report or "no participant has made a task" in report
         assert (out / "figures" / "human-archives.png").exists() == bool(simulated)
+        if simulated:  # a map per environment with designs, and the designs per cell (3.6 in each, 110 dpi)
+            with Image.open(out / "figures" / "human-archives.png") as figure:
+                assert figure.width == round((3.6 * (len(simulated) + 1) + 1) * 110), (cut, simulated)
         assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging folder left
 
 
