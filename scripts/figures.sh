@@ -167,7 +167,7 @@ practice_after_one_simulation() {
   wait_for "$1" "Start the task"
   tmux_ send-keys -t "$1" s
   wait_for "$1" "w: watch the walk again" 300
-  wait_gone "$1" "next in" 60
+  wait_gone "$1" "Simulate in " 60
   sleep 1
 }
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -387,8 +388,9 @@ async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner,
         screen = app.screen
         await simulate(pilot)
         await pilot.pause(0.6)  # the countdown ticks every 0.5 s
-        assert "next in" in str(screen.query_one("#countdown", Static).render())
-        assert screen.query_one("#simulate", Button).disabled
+        button = screen.query_one("#simulate", Button)
+        assert re.fullmatch(r"Simulate in [1-4] s", str(button.label)) and button.disabled
+        below = [screen.query_one(part).region.y for part in ("#last-result", "#load", "#next")]
         await pilot.press("s")  # refused while counting down, each time with one notice (updated), not a stack
         await pilot.pause(1.1)
         await pilot.press("s", "s")
@@ -401,7 +403,9 @@ async def test_minimum_gap_between_simulations_is_counted_down(tmp_path, runner,
         assert len([m for m in shown if m.startswith("Please wait")]) == 1, shown
         assert len(session.history("practice")) == 1
         await wait_for(pilot, lambda: not screen.query_one("#simulate", Button).disabled, timeout_s=20)
-        assert str(screen.query_one("#countdown", Static).render()).strip() == ""
+        assert str(button.label) == "Simulate"
+        # the count ended without moving what is under the button (a line of its own came and went)
+        assert [screen.query_one(part).region.y for part in ("#last-result", "#load", "#next")] == below
         await simulate(pilot)
     first, second = session.history("practice")
     assert iso_to_epoch(second.started_at) - iso_to_epoch(first.finished_at) >= 4.0
@@ -605,7 +609,7 @@ async def test_last_environment_budget_spent_no_countdown_and_the_footer_says_fi
         await simulate(pilot)
         await pilot.pause(0.6)  # a status tick
         assert "Budget spent" in str(screen.query_one("#budget", Static).render())
-        assert not screen.query_one("#countdown", Static).display  # no countdown to a simulation that cannot come
+        assert str(screen.query_one("#simulate", Button).label) == "Simulate"  # no count to one that cannot come
         await pilot.press("n")  # budget spent: no dialog
         await wait_for_screen(pilot, FinishScreen)
 
@@ -658,7 +662,7 @@ async def test_at_80x24_the_panel_shows_the_description_and_keeps_its_buttons_in
             panel = screen.query_one("#environment-panel")
             if isinstance(screen, PracticeScreen):
                 assert "time left" in str(screen.query_one("#budget", Static).render())
-                assert "next in" in str(screen.query_one("#countdown", Static).render())
+                assert str(screen.query_one("#simulate", Button).label).startswith("Simulate in ")
             description = screen.query_one("#env-description", Static)
             assert description.display and description.region.height >= 1
             assert str(description.render()) == load_environment(screen.env).description

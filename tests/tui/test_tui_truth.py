@@ -100,14 +100,13 @@ async def test_simulating_is_said_in_words_while_it_runs(tmp_path, runner, small
     async with app.run_test(size=(80, 24)) as pilot:
         await wait_for_screen(pilot, PracticeScreen)
         screen = app.screen
-        countdown = screen.query_one("#countdown", Static)
+        button = screen.query_one("#simulate", Button)
         screen.action_simulate()  # what s does; the simulation itself runs in the worker from here on
         assert screen.running
-        assert countdown.display and str(countdown.render()) == SIMULATING_TEXT
-        assert screen.query_one("#simulate", Button).disabled
+        assert str(button.label) == SIMULATING_TEXT and button.disabled
         await wait_for(pilot, lambda: app.simulations_recorded == 1 and not screen.running)
         await pilot.pause()
-        assert SIMULATING_TEXT not in str(countdown.render())
+        assert str(button.label) == "Simulate" and not button.disabled
 
 
 @pytest.mark.slow

@@ -27,7 +27,7 @@ from evorobogami.tui.messages import LoadRequested, SimulateRequested, StageFini
 from evorobogami.tui.rendering import PreviewRenderer
 from evorobogami.tui.screens.notices import ReplacingNotice
 from evorobogami.tui.widgets.designer import Designer
-from evorobogami.tui.widgets.environment_panel import fitness_text
+from evorobogami.tui.widgets.environment_panel import SIMULATE_LABEL, fitness_text
 from evorobogami.tui.widgets.robot_view import TURN_BINDINGS, RobotView
 
 if TYPE_CHECKING:
@@ -211,24 +211,24 @@ class DesignerScreen(ViewKeys):
     def refresh_status(self) -> None:
         can_simulate = self.session.can_simulate
         wait = self.session.seconds_until_next_simulation() if can_simulate else 0.0
-        waiting = f"next in {math.ceil(wait)} s" if wait > 0 else ""
-        countdown = SIMULATING_TEXT if self.running else waiting
+        waiting = f"{SIMULATE_LABEL} in {math.ceil(wait)} s" if wait > 0 else SIMULATE_LABEL
+        simulate_label = SIMULATING_TEXT if self.running else waiting
         # Back after a reconnect the last result is still shown (the design on screen is the one simulated).
         last_result = shown_result_text(
             self.session.history(self.env), self.design, walk_playing=self.designer.robot_view.playing
         )
         status = (
-            self.running, self.budget_text(), countdown,
+            self.running, self.budget_text(), simulate_label,
             last_result, self.running or not can_simulate or wait > 0, can_simulate,
         )
         if status == self._shown_status:  # the clock ticks twice a second; most ticks change nothing
             return
         self._shown_status = status
-        running, budget, countdown, last_result, simulate_disabled, _ = status
+        running, budget, simulate_label, last_result, simulate_disabled, _ = status
         panel = self.designer.panel
         panel.set_running(running)
         panel.show_budget(budget)
-        panel.show_countdown(countdown)
+        panel.show_simulate_label(simulate_label)
         panel.show_last_result(last_result)
         panel.query_one("#simulate", Button).disabled = simulate_disabled
         next_button = panel.query_one("#next", Button)

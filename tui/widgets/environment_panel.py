@@ -15,6 +15,7 @@ from evorobogami.sim.environments import load_environment
 from evorobogami.sim.summary import ResultSummary
 
 LOAD_PROMPT = "Earlier designs…"
+SIMULATE_LABEL = "Simulate"  # the button's label when it can be pressed
 OVERLAY_MAX_ROWS = 8  # the earlier designs' list shows this many at once (study.tcss: max-height 10 with its border)
 FOOTER_ROWS = 1
 
@@ -42,8 +43,9 @@ class EnvironmentPanel(Vertical):
         yield Static(environment.title, id="env-name")
         yield Static(environment.description, id="env-description")
         yield Static("", id="budget")
-        yield Button("Simulate", id="simulate", variant="primary", compact=True)
-        yield Static("", id="countdown").set_styles("display: none;")
+        # The button's own label says why it waits ("Simulate in 12 s", "Simulating…"): a line of its own under it
+        # came and went with every simulation, moving the list and the buttons below it by a row each time.
+        yield Button(SIMULATE_LABEL, id="simulate", variant="primary", compact=True)
         yield ProgressBar(total=None, show_eta=False, show_percentage=False, id="sim-progress")
         yield Static("", id="last-result").set_styles("display: none;")
         yield Select[int]([], prompt=LOAD_PROMPT, allow_blank=True, compact=True, id="load")
@@ -62,8 +64,10 @@ class EnvironmentPanel(Vertical):
     def show_budget(self, text: str) -> None:
         self._show("#budget", text)
 
-    def show_countdown(self, text: str) -> None:
-        self._show("#countdown", text)
+    def show_simulate_label(self, text: str) -> None:
+        if self._shown.get("#simulate") != text:  # the clock ticks twice a second: an unchanged label is not redrawn
+            self._shown["#simulate"] = text
+            self.query_one("#simulate", Button).label = text
 
     def show_last_result(self, text: str) -> None:
         self._show("#last-result", text)

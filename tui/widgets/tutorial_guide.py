@@ -30,7 +30,8 @@ def guide_pages(
     *, simulations: int, duration_s: float, min_gap_s: float, practice_limit_s: float, environments: int
 ) -> tuple[GuidePage, ...]:
     """The tutorial's pages, with this study's budget and timings."""
-    gap = f" Two simulations are at least {min_gap_s:g} s apart." if min_gap_s > 0 else ""
+    gap = (f" Two simulations are at least {min_gap_s:g} s apart: Simulate counts the wait down."
+           if min_gap_s > 0 else "")
     practice = f" (up to {practice_limit_s / 60:g} minutes)" if practice_limit_s > 0 else ""
     return (
         GuidePage(
