@@ -417,15 +417,15 @@ def power_milestones() -> str:
     for effect in milestone_effects("sine", pair, load_paper()):
         if not (effect.baseline_reached or effect.condition_reached):
             break
-        compared = effect.symbol != "n/a"
-        difference = f"{effect.difference:+.1f}" if compared else ""
+        tested = ["", "", ""]  # difference [interval], Cliff's delta, p: only where both sides reached it
+        if effect.symbol != "n/a":
+            difference = f"{effect.difference:+.1f}"
+            tested = [f"{f'**{difference}**' if effect.significant else difference} "
+                      f"{interval_text(effect.ci_low, effect.ci_high, 1)}",
+                      f"{effect.cliffs_delta:+.2f}", p_value_text(effect.p_value)]
         rows.append(" | ".join([
             f"| {effect.level_text}", mean(effect.baseline_mean, effect.baseline_reached, effect.baseline_runs),
-            mean(effect.condition_mean, effect.condition_reached, effect.condition_runs),
-            (f"**{difference}**" if effect.significant else difference) + " " + interval_text(effect.ci_low,
-                                                                                           effect.ci_high, 1)
-            if compared else "",
-            f"{effect.cliffs_delta:+.2f}" if compared else "", p_value_text(effect.p_value) if compared else "",
+            mean(effect.condition_mean, effect.condition_reached, effect.condition_runs), *tested,
             f"{effect.paper_baseline} / {effect.paper_condition} |"]))
     share = (f"the {runs[BASELINE]} H0 and {runs['H30']} H30 runs" if min(runs.values()) >= planned
              else f"the {runs[BASELINE]} H0 and {runs['H30']} H30 runs finished so far (of {planned} a side)")
