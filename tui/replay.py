@@ -35,7 +35,7 @@ from textual.widgets import Checkbox, Input, Select, Static
 from evorobogami.sim.design import Design, allele_paths, get_allele
 from evorobogami.study.config import StudyConfig
 from evorobogami.study.errors import ReplayScriptError, StudyError
-from evorobogami.study.protocol import SimulationRecord, StudySession
+from evorobogami.study.protocol import SimulationRecord, Stage, StudySession
 from evorobogami.study.replay import ReplayReport, ReplayScript, drive_replay, replay_config
 from evorobogami.tui.app import StudyApp
 from evorobogami.tui.rendering import PreviewRenderer
@@ -165,7 +165,8 @@ class PilotActions:
         await self.wait_until(lambda: isinstance(self.app.screen, first_screens), "the first screen")
         screen = self.app.screen
         if isinstance(screen, WelcomeScreen):
-            await self.click("#participant-id")
+            id_field = screen.query_one("#participant-id", Input)
+            await self.click_until("#participant-id", lambda: id_field.has_focus, "the ID field to take the focus")
             await self.press(*self.script.participant)
             await self.wait_until(
                 lambda: screen.query_one("#participant-id", Input).value == self.script.participant,
@@ -178,7 +179,8 @@ class PilotActions:
                 raise StudyError(f"replay {self.script.participant}: {self._welcome_error(screen)}")
         screen = self.app.screen
         if isinstance(screen, ConsentScreen):
-            await self.click("#accept")
+            await self.click_until("#accept", lambda: self.session.stage is not Stage.WELCOME,
+                                   "the consent to be accepted")
             await self.wait_until(lambda: self.app.screen is not screen, "the tutorial")
         return self.app.resumed
 
@@ -194,19 +196,34 @@ class PilotActions:
         await self.wait_until(lambda: isinstance(self.app.screen, TutorialScreen) and self.app.screen.is_mounted,
                               "the tutorial")
         screen = self.app.screen
+        assert isinstance(screen, TutorialScreen)
         guide = screen.query_one(TutorialGuide)
-        while self.app.screen is screen:  # one page per click; the last click starts the practice
+        while self.app.screen is screen and not screen.finished:  # a page a click; the last starts the practice
             page = guide.page_index
-            started = time.monotonic()
-            while True:
-                await self.click("#guide-next")
-                moved_on = await self._within(SETTLE_TRY_S, lambda: self.app.screen is not screen
-                                              or guide.page_index != page)  # noqa: B023
-                if moved_on:
-                    break
-                # The app has handled everything and the page is the same: the click landed where the button was
-                # drawn a moment before (the page's layout moved), so a person would click it again.
-                self._guard(started, f"tutorial page {page + 2}")
+            await self.click_until("#guide-next", lambda: guide.page_index != page or screen.finished,  # noqa: B023
+                                   f"tutorial page {page + 2}")
+        await self.wait_until(lambda: self.app.screen is not screen, "the tutorial to end")
+
+    async def click_until(self, selector: str, took_effect: Callable[[], Any], what: str) -> None:
+        """Click ``selector`` on the screen shown now, and again, as a person would, while the click has come to
+        nothing: the app has handled everything, the screen is the same and ``took_effect()`` does not hold.
+
+        Clicks get lost (about one tutorial replay in five, three at a time on 2 cores, sat at a Next that had
+        been clicked, the app idle): a button ignores a click within 0.2 s of its last press, and a click aimed
+        where the layout drew it a moment before can land beside it. ``took_effect`` must hold as soon as the
+        app has handled the click (a flag its handler sets, not a later screen), so that a slow app is never
+        clicked twice; a new screen always counts as the click's effect.
+        """
+        screen = self.app.screen
+        started = time.monotonic()
+        while True:
+            await self.click(selector)
+            if await self._within(SETTLE_TRY_S, lambda: self.app.screen is not screen or took_effect()):
+                return
+            await self.settled(f"the app to handle the click on {selector}")
+            if self.app.screen is not screen or took_effect():
+                return
+            self._guard(started, what)
 
     async def _within(self, seconds: float, condition: Callable[[], Any]) -> bool:
         """Whether ``condition()`` holds within ``seconds`` (the app runs meanwhile)."""
@@ -221,10 +238,10 @@ class PilotActions:
         screen = await self.designer()
         await self.wait_until(lambda: not screen.running, "the simulation to finish")
         where = (self.session.stage, self.session.environment_index)
-        await self.click("#next")
+        await self.click_until("#next", lambda: screen.moved_on, "the confirm dialog or the next screen")
         await self.wait_until(lambda: self.app.screen is not screen, "the confirm dialog or the next screen")
         if isinstance(self.app.screen, ConfirmScreen):
-            await self.click("#confirm-yes")
+            await self.click_until("#confirm-yes", lambda: screen.moved_on, "the confirm dialog's answer")
         await self.wait_until(
             lambda: (self.session.stage, self.session.environment_index) != where and self.app.screen is not screen
             and not isinstance(self.app.screen, ConfirmScreen),
@@ -302,7 +319,9 @@ class PilotActions:
         failures = self.app.simulation_failures
         await self.wait_until(lambda: not screen.running, "the previous simulation to finish")
         self._simulation_since = time.monotonic()
-        await self.click("#simulate")
+        # running is set by the click's own handler; a click refused (no simulation left) never sets it: the guard
+        await self.click_until("#simulate", lambda: screen.running or self.app.simulations_recorded > before
+                               or self.app.simulation_failures > failures, "the simulation to start")
         await self.wait_until(
             lambda: self.app.simulations_recorded > before or self.app.simulation_failures > failures,
             "the simulation's record to be saved",

@@ -155,3 +155,38 @@ def test_an_error_in_the_app_ends_the_replay_at_once_naming_it(tmp_path: Path, r
     assert re.fullmatch(r"replay fails: the app failed while waiting for .+ \(RuntimeError: the guide broke; the "
                         r"traceback is in errors.log in the data folder\)", str(caught.value)), str(caught.value)
     assert "RuntimeError: the guide broke" in (tmp_path / "errors.log").read_text(encoding="utf-8")
+
+
+async def test_a_click_that_came_to_nothing_is_made_again(tmp_path: Path, runner, small_config) -> None:
+    """A Next clicked while the button ignores clicks (Textual's button does for 0.2 s after a press; here for
+    1 s) comes to nothing: the app is idle on the same screen. The replay clicks again, as a person would,
+    instead of waiting out its guard; the stage moves on once, and one simulation is saved, not two."""
+    from textual.widgets import Button
+
+    from evorobogami.study.protocol import StudySession
+    from evorobogami.tui.app import StudyApp
+    from evorobogami.tui.replay import PilotActions
+    from evorobogami.tui.screens.designer import DesignerScreen
+
+    config = small_config(tmp_path, simulation_duration_s=SIM_SECONDS, simulations_per_environment=1)
+    session = StudySession.open(config, "lost-click")
+    session.accept_consent()
+    session.finish_tutorial()
+    session.finish_practice()
+    script = replay_script_from_dict({"format": "evorobogami-replay", "format_version": 1,
+                                      "participant": "lost-click", "environments": {"ground": []}})
+    app = StudyApp(config, runner=runner, renderer=PreviewRenderer(enabled=False), session=session)
+    async with app.run_test(size=(100, 30)) as pilot:
+        actions = PilotActions(app, pilot, script, step_timeout_s=GUARD_S)
+        screen = await actions.designer()
+        await actions.simulate()
+        where = session.environment_index
+        next_button = screen.query_one("#next", Button)
+        next_button.add_class("-active")  # as just pressed: the first click is ignored
+        screen.set_timer(1.0, lambda: next_button.remove_class("-active"))
+        await asyncio.wait_for(actions.move_on(), timeout=GUARD_S)
+        assert session.environment_index == where + 1 and app.screen is not screen
+        assert isinstance(app.screen, DesignerScreen) and app.simulations_recorded == 1
+    events, _ = read_events(tmp_path / "participants" / "lost-click" / "events.jsonl")
+    ends = [e for e in events if e["event"] == "environment_end"]
+    assert len(ends) == 1 and ends[0]["simulations"] == 1

@@ -154,7 +154,7 @@ class DesignerScreen(ViewKeys):
         self.renderer = renderer
         self.running = False
         self._status_timer: Timer | None = None
-        self._moved_on = False
+        self.moved_on = False  # this screen has posted StageFinished (once; a second Next does nothing)
         self._shown_status: tuple[object, ...] | None = None  # what refresh_status last put on the panel
         self.key_notice = ReplacingNotice()  # why a key did nothing: one toast, however often it is pressed
 
@@ -321,8 +321,8 @@ class DesignerScreen(ViewKeys):
 
     def move_on(self, confirmed: bool | None = True) -> None:
         """Post ``StageFinished`` once (a confirm dialog's answer comes here)."""
-        if confirmed and not self._moved_on:
-            self._moved_on = True
+        if confirmed and not self.moved_on:
+            self.moved_on = True
             self.post_pending_edit()
             self.post_message(StageFinished())
 

@@ -47,7 +47,7 @@ class TutorialScreen(ViewKeys):
         self.design = design
         self.pages = pages
         self.renderer = renderer
-        self._finished = False
+        self.finished = False  # StageFinished posted (once)
 
     def compose(self) -> ComposeResult:
         yield Header(icon="")
@@ -91,8 +91,8 @@ class TutorialScreen(ViewKeys):
         self.action_finish()
 
     def action_finish(self) -> None:
-        if not self._finished:
-            self._finished = True
+        if not self.finished:
+            self.finished = True
             self.post_message(StageFinished())
 
     def action_guide_next(self) -> None:
