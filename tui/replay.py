@@ -209,14 +209,18 @@ class PilotActions:
         nothing: the app has handled everything, the screen is the same and ``took_effect()`` does not hold.
 
         Clicks get lost (about one tutorial replay in five, three at a time on 2 cores, sat at a Next that had
-        been clicked, the app idle): a button ignores a click within 0.2 s of its last press, and a click aimed
-        where the layout drew it a moment before can land beside it. ``took_effect`` must hold as soon as the
-        app has handled the click (a flag its handler sets, not a later screen), so that a slow app is never
-        clicked twice; a new screen always counts as the click's effect.
+        been clicked, the app idle): a button ignores a click within 0.2 s of its last press, and a click is
+        delivered by where the screen last drew its widgets, and a click aimed at the task's Next has been found
+        with the earlier-designs list open over it (its list focused, Next under it). A person would close the
+        list (Escape, choosing nothing) and click again.
+        ``took_effect`` must hold as soon as the app has handled the click (a flag its handler sets, not a later
+        screen), so that a slow app is never clicked twice; a new screen always counts as the click's effect.
         """
         screen = self.app.screen
         started = time.monotonic()
         while True:
+            if any(select.expanded for select in screen.query(Select)):  # an open list covers what is under it
+                await self.press("escape")
             await self.click(selector)
             if await self._within(SETTLE_TRY_S, lambda: self.app.screen is not screen or took_effect()):
                 return

@@ -157,11 +157,13 @@ def test_an_error_in_the_app_ends_the_replay_at_once_naming_it(tmp_path: Path, r
     assert "RuntimeError: the guide broke" in (tmp_path / "errors.log").read_text(encoding="utf-8")
 
 
-async def test_a_click_that_came_to_nothing_is_made_again(tmp_path: Path, runner, small_config) -> None:
+@pytest.mark.parametrize("obstacle", ["button ignores clicks", "list open over it"])
+async def test_a_click_that_came_to_nothing_is_made_again(tmp_path: Path, runner, small_config, obstacle) -> None:
     """A Next clicked while the button ignores clicks (Textual's button does for 0.2 s after a press; here for
-    1 s) comes to nothing: the app is idle on the same screen. The replay clicks again, as a person would,
-    instead of waiting out its guard; the stage moves on once, and one simulation is saved, not two."""
-    from textual.widgets import Button
+    1 s), or with the earlier-designs list open over it (found in replays), comes to nothing: the app is idle on
+    the same screen. The replay closes the list, choosing nothing, and clicks again, as a person would, instead
+    of waiting out its guard; the stage moves on once, with one simulation saved and the design unchanged."""
+    from textual.widgets import Button, Select
 
     from evorobogami.study.protocol import StudySession
     from evorobogami.tui.app import StudyApp
@@ -182,9 +184,16 @@ async def test_a_click_that_came_to_nothing_is_made_again(tmp_path: Path, runner
         await actions.simulate()
         where = session.environment_index
         next_button = screen.query_one("#next", Button)
-        next_button.add_class("-active")  # as just pressed: the first click is ignored
-        screen.set_timer(1.0, lambda: next_button.remove_class("-active"))
+        design = screen.design
+        if obstacle == "button ignores clicks":
+            next_button.add_class("-active")  # as just pressed: the first click is ignored
+            screen.set_timer(1.0, lambda: next_button.remove_class("-active"))
+        else:
+            screen.query_one("#load", Select).expanded = True
+            await pilot.pause()
+            assert app.get_widget_at(*next_button.region.offset)[0] is not next_button  # the list covers it
         await asyncio.wait_for(actions.move_on(), timeout=GUARD_S)
+        assert session.history("ground")[-1].design == design  # nothing loaded on the way
         assert session.environment_index == where + 1 and app.screen is not screen
         assert isinstance(app.screen, DesignerScreen) and app.simulations_recorded == 1
     events, _ = read_events(tmp_path / "participants" / "lost-click" / "events.jsonl")
