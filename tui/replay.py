@@ -195,14 +195,18 @@ class PilotActions:
     async def finish_tutorial(self) -> None:
         await self.wait_until(lambda: isinstance(self.app.screen, TutorialScreen) and self.app.screen.is_mounted,
                               "the tutorial")
-        screen = self.app.screen
-        assert isinstance(screen, TutorialScreen)
-        guide = screen.query_one(TutorialGuide)
-        while self.app.screen is screen and not screen.finished:  # a page a click; the last starts the practice
+        tutorial = self.app.screen
+        assert isinstance(tutorial, TutorialScreen)
+        guide = tutorial.query_one(TutorialGuide)
+
+        def finished() -> bool:  # the last page's Next posted StageFinished (the practice comes next)
+            return tutorial.finished
+
+        while not finished() and self.app.screen is tutorial:  # a page a click
             page = guide.page_index
-            await self.click_until("#guide-next", lambda: guide.page_index != page or screen.finished,  # noqa: B023
+            await self.click_until("#guide-next", lambda: guide.page_index != page or finished(),  # noqa: B023
                                    f"tutorial page {page + 2}")
-        await self.wait_until(lambda: self.app.screen is not screen, "the tutorial to end")
+        await self.wait_until(lambda: self.app.screen is not tutorial, "the tutorial to end")
 
     async def click_until(self, selector: str, took_effect: Callable[[], Any], what: str) -> None:
         """Click ``selector`` on the screen shown now, and again, as a person would, while the click has come to
