@@ -213,10 +213,10 @@ class PilotActions:
         nothing: the app has handled everything, the screen is the same and ``took_effect()`` does not hold.
 
         Clicks get lost (about one tutorial replay in five, three at a time on 2 cores, sat at a Next that had
-        been clicked, the app idle): a button ignores a click within 0.2 s of its last press, and a click is
-        delivered by where the screen last drew its widgets, and a click aimed at the task's Next has been found
-        with the earlier-designs list open over it (its list focused, Next under it). A person would close the
-        list (Escape, choosing nothing) and click again.
+        been clicked, the app idle): a button ignores a click within 0.2 s of its last press, and the task's Next
+        has been found under the earlier-designs list, open and focused, which took the clicks. A person would
+        close the list (Escape, choosing nothing) and click again.
+
         ``took_effect`` must hold as soon as the app has handled the click (a flag its handler sets, not a later
         screen), so that a slow app is never clicked twice; a new screen always counts as the click's effect.
         """
